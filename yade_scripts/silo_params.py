@@ -1,0 +1,292 @@
+"""One validated parameter object for every silo run (standard library only).
+
+The YADE scripts (run by YADE's embedded Python, numpy only) and the ``analysis``
+package both import this module, so a run and its analysis agree on every number.
+All values are SI.  Field names say what they are; the paper's symbols are given
+beside each field (Darias, Madrid & Pugnaloni, "Differential equation for the flow
+rate of discharging silos based on energy balance", Appendix A and "Simulations").
+
+Derived quantities (Rayleigh time, time step, contact damping ratio, areas) are
+properties, so there is one place where each is computed.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import warnings
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping
+
+__all__ = ["SiloParams", "ParameterError", "rayleigh_time", "damping_ratio_from_restitution"]
+
+
+class ParameterError(ValueError):
+    """A parameter value outside its allowed range (the message names both)."""
+
+
+def rayleigh_time(radius: float, density: float, young_modulus: float, poisson_ratio: float) -> float:
+    """Rayleigh time t_R = pi r sqrt(rho/G) / (0.1631 nu + 0.8766), with G = Y / (2 (1 + nu)).
+
+    For d = 1 mm, rho = 2500 kg/m^3, Y = 70 MPa, nu = 0.25 this is 1.618e-5 s (theory notes).
+    """
+    shear_modulus = young_modulus / (2.0 * (1.0 + poisson_ratio))
+    return math.pi * radius * math.sqrt(density / shear_modulus) / (0.1631 * poisson_ratio + 0.8766)
+
+
+def damping_ratio_from_restitution(restitution: float) -> float:
+    """Damping ratio beta for YADE's Mindlin law that reproduces the paper's gamma_n.
+
+    The paper (Appendix A, LIGGGHTS Hertz model) uses gamma_n = sqrt(5/6) |ln e| /
+    sqrt(ln^2 e + pi^2) * 2 sqrt(m* S_n) with S_n = 2 E* sqrt(R* delta).  YADE's
+    ``Ip2_FrictMat_FrictMat_MindlinPhys`` writes the normal dashpot as
+    2 beta_n sqrt(m* k_n') with the tangent stiffness k_n' = 2 E* sqrt(R* delta), so
+    beta_n = sqrt(5/6) |ln e| / sqrt(ln^2 e + pi^2); 0.014903 for e = 0.95.  YADE's own
+    ``en=`` keyword uses Thornton's polynomial instead (0.01566 for e = 0.95), which
+    would not be the paper's model.  The same beta is used for the tangential dashpot,
+    as in the paper's gamma_t.
+    """
+    if restitution >= 1.0:
+        return 0.0
+    log_e = math.log(restitution)
+    return math.sqrt(5.0 / 6.0) * -log_e / math.sqrt(log_e * log_e + math.pi * math.pi)
+
+
+def _range_error(name: str, value: Any, allowed: str) -> ParameterError:
+    return ParameterError(f"{name} = {value!r} is not allowed: {allowed}")
+
+
+@dataclass(frozen=True)
+class SiloParams:
+    """Every parameter of one flat-bottom silo discharge, in SI units.
+
+    Defaults are the paper's material on a scaled-down geometry sized so that
+    ``make run-yade`` (fill, settle and discharge) takes about ten minutes on two cores.
+    The paper's full size is Ds = 30 mm, Do = 6-10 mm, fill height about 10 Ds.
+    """
+
+    # --- material (paper: Appendix A and section "Simulations") ---
+    grain_diameter: float = 1.0e-3          # d [m]
+    grain_density: float = 2500.0           # rho [kg/m^3]
+    young_modulus: float = 70.0e6           # Y [Pa]
+    poisson_ratio: float = 0.25             # nu [-]
+    restitution: float = 0.95               # e [-], grain-grain and grain-wall
+    friction_grain: float = 0.5             # mu, grain-grain [-]
+    friction_wall: float = 0.5              # mu_wall, grain-wall [-]
+    gravity: float = 9.81                   # g [m/s^2]
+
+    # --- geometry ---
+    silo_diameter: float = 12.5e-3          # Ds [m]
+    orifice_diameter: float = 5.0e-3        # Do [m] (circle) or side L [m] (square)
+    orifice_shape: str = "circle"           # "circle" or "square"
+    fill_height: float = 20.0e-3            # z0 [m], settled column height
+    wall_segments: int = 48                 # polygon sides of the cylinder and the orifice
+    wall_band_height: float = 2.0e-3        # height of one ring of side facets [m]
+    removal_depth: float = 3.0e-3           # grains this far below the base leave [m]
+
+    # --- time integration ---
+    timestep_fraction: float = 0.3          # dt / t_R (paper: 5e-6 s = 0.31 t_R)
+    verlet_fraction: float = 0.3            # collider Verlet distance / grain radius
+
+    # --- fill and settle ---
+    fill_seed: int = 1                      # random cloud seed (defines the packing)
+    fill_overshoot: float = 1.12            # grains poured / grains needed for fill_height
+    settle_damping: float = 0.3             # NewtonIntegrator damping while settling only
+    settle_kinetic_energy: float = 1.0e-10  # KE per grain to call the packing settled [J]
+    settle_max_time: float = 2.0            # give up settling after this simulated time [s]
+    settle_timestep_fraction: float = 0.3   # dt / t_R while filling and settling
+
+    # --- discharge ---
+    stop_discharged_fraction: float = 0.8   # stop when this fraction of the mass has left
+    stop_time: float = 20.0                 # or after this simulated discharge time [s]
+    sample_interval: float = 2.5e-3         # time-series sampling [s] of simulated time
+
+    # --- what to log (lean scenes carry only what is asked) ---
+    log_energy: bool = True                 # Approach 2 energy terms (Python, per sample)
+    log_pressure: bool = True               # wall, base and bottom-grain stresses
+    log_orifice_profile: bool = True        # v_z(r), packing fraction(r) at the orifice
+    contact_dissipation: bool = False       # Approach 1: Mindlin calcEnergy accumulators
+    profile_window: tuple = (0.15, 0.75)    # discharged fractions averaged for profiles
+    snapshot_times: tuple = (0.0, 0.5, 1.0)  # discharge times of grain snapshots [s]
+    vtk_interval: float = 0.0               # VTK output period [s]; 0 = off
+
+    # --- stability guard ---
+    max_overlap_fraction: float = 0.05      # stop if an overlap exceeds this * d
+    energy_growth_tolerance: float = 1.0e-3  # stop if dissipation < -tol * |W_g| - 1e-9 J
+
+    # --- bookkeeping ---
+    run_name: str = ""                      # output folder name; "" = derived from params
+
+    # ------------------------------------------------------------------ validation
+    def __post_init__(self) -> None:
+        positive = ["grain_diameter", "grain_density", "young_modulus", "gravity",
+                    "silo_diameter", "orifice_diameter", "fill_height", "wall_band_height",
+                    "removal_depth", "timestep_fraction", "settle_timestep_fraction", "verlet_fraction",
+                    "settle_kinetic_energy", "settle_max_time", "stop_time",
+                    "sample_interval", "max_overlap_fraction", "energy_growth_tolerance",
+                    "fill_overshoot"]
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+                raise _range_error(name, value, "must be a positive finite number (SI units)")
+        if not 0.0 <= self.poisson_ratio < 0.5:
+            raise _range_error("poisson_ratio", self.poisson_ratio, "allowed range is [0, 0.5)")
+        if not 0.0 < self.restitution <= 1.0:
+            raise _range_error("restitution", self.restitution, "allowed range is (0, 1]")
+        for name in ("friction_grain", "friction_wall"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise _range_error(name, value, "friction coefficients must be >= 0")
+        if self.orifice_shape not in ("circle", "square"):
+            raise _range_error("orifice_shape", self.orifice_shape, "use 'circle' or 'square'")
+        d, ds, do = self.grain_diameter, self.silo_diameter, self.orifice_diameter
+        if do < 2.0 * d:
+            raise _range_error("orifice_diameter", do,
+                               f"must be at least 2 grain diameters ({2 * d:g} m) or the silo clogs at once")
+        span = do * math.sqrt(2.0) if self.orifice_shape == "square" else do
+        if span >= ds:
+            raise _range_error("orifice_diameter", do,
+                               f"orifice ({'diagonal ' if self.orifice_shape == 'square' else ''}{span:g} m) "
+                               f"must be smaller than the silo diameter {ds:g} m")
+        if ds < 2.5 * do:
+            warnings.warn(f"silo_diameter = {ds:g} m is below 2.5 orifice diameters ({2.5 * do:g} m): "
+                          "the flow rate will feel the silo wall (Nedderman)", stacklevel=3)
+        if self.fill_height < 2.0 * d:
+            raise _range_error("fill_height", self.fill_height, f"must be at least 2 grain diameters ({2 * d:g} m)")
+        if not isinstance(self.wall_segments, int) or self.wall_segments < 16 or self.wall_segments % 8:
+            raise _range_error("wall_segments", self.wall_segments,
+                               "must be a multiple of 8 and >= 16 (48 or more keeps the hole area error small)")
+        if self.timestep_fraction > 1.0:
+            raise _range_error("timestep_fraction", self.timestep_fraction,
+                               f"dt = {self.timestep:.3e} s exceeds the stable limit, the Rayleigh time "
+                               f"t_R = {self.rayleigh_time:.3e} s; allowed range is (0, 1] of t_R "
+                               "(0.1-0.3 recommended)")
+        if self.settle_timestep_fraction > 0.5:
+            raise _range_error("settle_timestep_fraction", self.settle_timestep_fraction,
+                               "allowed range is (0, 0.5] of the Rayleigh time")
+        if self.removal_depth < d:
+            raise _range_error("removal_depth", self.removal_depth, f"must be at least one grain diameter ({d:g} m)")
+        if not 0.0 < self.stop_discharged_fraction <= 1.0:
+            raise _range_error("stop_discharged_fraction", self.stop_discharged_fraction, "allowed range is (0, 1]")
+        if not 0.0 <= self.settle_damping < 1.0:
+            raise _range_error("settle_damping", self.settle_damping, "allowed range is [0, 1)")
+        if self.fill_overshoot < 1.0:
+            raise _range_error("fill_overshoot", self.fill_overshoot, "must be >= 1 (pour at least the grains needed)")
+        lo, hi = self.profile_window
+        if not 0.0 <= lo < hi <= 1.0:
+            raise _range_error("profile_window", self.profile_window, "need 0 <= start < end <= 1")
+        if self.sample_interval < 10 * self.timestep:
+            raise _range_error("sample_interval", self.sample_interval,
+                               f"must span at least 10 time steps ({10 * self.timestep:.3e} s)")
+        if self.vtk_interval < 0:
+            raise _range_error("vtk_interval", self.vtk_interval, "must be >= 0 (0 turns VTK off)")
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def grain_radius(self) -> float:
+        return 0.5 * self.grain_diameter
+
+    @property
+    def grain_mass(self) -> float:
+        return self.grain_density * math.pi / 6.0 * self.grain_diameter ** 3
+
+    @property
+    def silo_radius(self) -> float:
+        return 0.5 * self.silo_diameter
+
+    @property
+    def silo_area(self) -> float:
+        """As = pi Rs^2 [m^2]."""
+        return math.pi * self.silo_radius ** 2
+
+    @property
+    def orifice_area(self) -> float:
+        """Ao: pi Do^2/4 for a circle, L^2 for a square [m^2]."""
+        if self.orifice_shape == "square":
+            return self.orifice_diameter ** 2
+        return math.pi * self.orifice_diameter ** 2 / 4.0
+
+    @property
+    def rayleigh_time(self) -> float:
+        return rayleigh_time(self.grain_radius, self.grain_density, self.young_modulus, self.poisson_ratio)
+
+    @property
+    def timestep(self) -> float:
+        """dt = timestep_fraction * t_R [s]."""
+        return self.timestep_fraction * self.rayleigh_time
+
+    @property
+    def damping_ratio(self) -> float:
+        return damping_ratio_from_restitution(self.restitution)
+
+    # ------------------------------------------------------------------ identity
+    def to_dict(self) -> dict:
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "SiloParams":
+        """Build from a mapping; unknown names are refused (a typo must not pass silently)."""
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ParameterError(f"unknown parameter(s) {unknown}; known: {sorted(known)}")
+        kwargs = {}
+        for k, v in data.items():
+            default = known[k].default
+            if isinstance(default, tuple):
+                v = tuple(v)
+            elif isinstance(default, bool):
+                v = _as_bool(k, v)
+            elif isinstance(default, int):
+                if isinstance(v, float) and v.is_integer():
+                    v = int(v)
+            elif isinstance(default, float) and isinstance(v, int) and not isinstance(v, bool):
+                v = float(v)
+            kwargs[k] = v
+        return cls(**kwargs)
+
+    def replace(self, **changes: Any) -> "SiloParams":
+        return dataclasses.replace(self, **changes)
+
+    #: what defines a settled packing.  The orifice is absent: the packing settles on a
+    #: flat floor that is replaced by the holed base and its plug (flush with it) only
+    #: when the run starts, so every orifice reuses one packing.  The discharge time step,
+    #: the Verlet distance and the facet banding are absent too (settling uses its own
+    #: fixed time step), so benchmarks of those knobs all start from one packing.
+    PACKING_FIELDS = ("grain_diameter", "grain_density", "young_modulus", "poisson_ratio",
+                      "restitution", "friction_grain", "friction_wall", "gravity",
+                      "silo_diameter", "fill_height", "wall_segments", "fill_seed",
+                      "fill_overshoot", "settle_damping", "settle_kinetic_energy",
+                      "settle_max_time", "settle_timestep_fraction")
+
+    def packing_key(self) -> str:
+        """Hash of everything that defines the settled packing (see PACKING_FIELDS)."""
+        data = {k: getattr(self, k) for k in self.PACKING_FIELDS}
+        data["schema"] = 1
+        blob = json.dumps(data, sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    def default_run_name(self) -> str:
+        shape = "sq" if self.orifice_shape == "square" else "Do"
+        return (f"Ds{self.silo_diameter * 1e3:g}mm_{shape}{self.orifice_diameter * 1e3:g}mm_"
+                f"z{self.fill_height * 1e3:g}mm_mu{self.friction_grain:g}-{self.friction_wall:g}_"
+                f"e{self.restitution:g}_seed{self.fill_seed}")
+
+    @property
+    def name(self) -> str:
+        return self.run_name or self.default_run_name()
+
+
+def _as_bool(name: str, value: Any) -> bool:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, (int, float)) and value in (0, 1):
+        return bool(value)
+    if isinstance(value, str) and value.strip().lower() in ("1", "true", "yes", "on", "0", "false", "no", "off"):
+        return value.strip().lower() in ("1", "true", "yes", "on")
+    raise _range_error(name, value, "must be a boolean (true/false, 1/0)")

@@ -1,0 +1,164 @@
+"""The one scene builder: materials, walls, grains and engines of the silo.
+
+Runs inside YADE's Python.  Every YADE script of the package builds its scene here,
+so a choice made for the paper's contact model is made once.  The choices, each with
+its reason (all are covered by tests in ``tests/regression``):
+
+* Contacts: ``Law2_ScGeom_MindlinPhys_Mindlin`` with Y, nu per material gives the paper's
+  Hertz stiffness k_n = sqrt(d)/3 Y/(1 - nu^2) between grains and its k_t.
+* Damping: ``betan = betas`` set from e by ``SiloParams.damping_ratio`` (the paper's
+  gamma_n, gamma_t), *not* YADE's ``en=`` (Thornton's polynomial, another model).
+* Walls: ``Ig2_Facet_Sphere_ScGeom(hertzian=True)`` so a wall contact has R* = r as in
+  LIGGGHTS; YADE's default uses 2r/3.
+* ``NewtonIntegrator(damping=0)`` during discharge: YADE's default 0.2 non-viscous damping
+  would add a dissipation the paper's model has not.  Damping is used only to settle.
+* The side wall is split into rings of ``wall_band_height``: a full-height facet has a
+  bounding box that holds every grain near it (collider cost), and rings give the wall
+  stress in height bands for free.
+* The polygonal wall and hole have the area of the circles they stand for.
+* Collision masks: grains carry GRAIN_MASK, walls WALL_MASK and the collider avoids
+  wall-wall pairs (adjacent facets' boxes overlap; without this half of the potential
+  interactions of a small silo are facet-facet pairs that can never touch).
+"""
+from __future__ import annotations
+
+import math
+
+from yade import utils  # YADE's Python only
+from yade.minieigenHP import Vector3
+from yade.wrapper import (Bo1_Facet_Aabb, Bo1_Sphere_Aabb, Bo1_Wall_Aabb, ForceResetter, FrictMat,
+                          Ig2_Facet_Sphere_ScGeom, Ig2_Sphere_Sphere_ScGeom, Ig2_Wall_Sphere_ScGeom,
+                          InsertionSortCollider, InteractionLoop, Ip2_FrictMat_FrictMat_MindlinPhys,
+                          Law2_ScGeom_MindlinPhys_Mindlin, MatchMaker, NewtonIntegrator, Omega)
+
+O = Omega()
+
+GRAIN_MASK = 0b011
+WALL_MASK = 0b110
+WALL_ONLY_BIT = 0b100   # set in walls, not in grains: collider.avoidSelfInteractionMask
+
+
+def circumradius_for_area(radius: float, sides: int) -> float:
+    """Circumradius of the regular polygon with the area of a circle of ``radius``."""
+    return radius * math.sqrt(2.0 * math.pi / (sides * math.sin(2.0 * math.pi / sides)))
+
+
+class SiloGeometry:
+    """Vertices and facet groups of the silo; holds the body ids once added."""
+
+    def __init__(self, p):
+        self.p = p
+        n = p.wall_segments
+        self.angles = [2.0 * math.pi * i / n for i in range(n)]
+        self.wall_circumradius = circumradius_for_area(p.silo_radius, n)
+        self.wall_inradius = self.wall_circumradius * math.cos(math.pi / n)
+        self.side_ids: list[int] = []
+        self.side_normals: list[tuple[float, float]] = []   # outward unit normal (x, y)
+        self.side_band: list[int] = []                      # band index of each side facet
+        self.band_edges: list[float] = []
+        self.base_ids: list[int] = []
+        self.plug_ids: list[int] = []
+        self.floor_id: int | None = None
+
+    # ---------------------------------------------------------------- outlines
+    def _ring(self, radius: float, z: float):
+        return [Vector3(radius * math.cos(a), radius * math.sin(a), z) for a in self.angles]
+
+    def hole_outline(self, z: float = 0.0):
+        """Vertices of the orifice at the polygon's angles (corners of a square included)."""
+        p = self.p
+        if p.orifice_shape == "circle":
+            return self._ring(circumradius_for_area(0.5 * p.orifice_diameter, p.wall_segments), z)
+        half = 0.5 * p.orifice_diameter
+        pts = []
+        for a in self.angles:   # ray from the axis to the square's boundary
+            c, s = math.cos(a), math.sin(a)
+            t = half / max(abs(c), abs(s))
+            pts.append(Vector3(t * c, t * s, z))
+        return pts
+
+    # ---------------------------------------------------------------- bodies
+    def add_side_wall(self, height: float, material) -> None:
+        p = self.p
+        nb = max(1, int(math.ceil(height / p.wall_band_height)))
+        self.band_edges = [k * height / nb for k in range(nb + 1)]
+        n = p.wall_segments
+        for k in range(nb):
+            lo, hi = self._ring(self.wall_circumradius, self.band_edges[k]), self._ring(self.wall_circumradius, self.band_edges[k + 1])
+            for i in range(n):
+                j = (i + 1) % n
+                mid = 0.5 * (self.angles[i] + (self.angles[j] if j else 2 * math.pi))
+                for verts in ((lo[i], lo[j], hi[j]), (lo[i], hi[j], hi[i])):
+                    fid = O.bodies.append(utils.facet(verts, material=material, wire=True, mask=WALL_MASK))
+                    self.side_ids.append(fid)
+                    self.side_normals.append((math.cos(mid), math.sin(mid)))
+                    self.side_band.append(k)
+
+    def remove_side_bands_above(self, z: float) -> int:
+        """Erase side rings whose bottom edge is above ``z`` (no grain can reach them)."""
+        keep_ids, keep_n, keep_b, erased = [], [], [], 0
+        for fid, nrm, b in zip(self.side_ids, self.side_normals, self.side_band):
+            if self.band_edges[b] > z:
+                O.bodies.erase(fid)
+                erased += 1
+            else:
+                keep_ids.append(fid); keep_n.append(nrm); keep_b.append(b)
+        self.side_ids, self.side_normals, self.side_band = keep_ids, keep_n, keep_b
+        top_band = max(keep_b) if keep_b else 0
+        self.band_edges = self.band_edges[:top_band + 2]
+        return erased
+
+    def add_floor(self, material) -> None:
+        """Orifice-independent flat floor used while filling and settling."""
+        self.floor_id = O.bodies.append(utils.wall((0, 0, 0), axis=2, sense=1, material=material, mask=WALL_MASK))
+
+    def add_base_and_plug(self, material) -> None:
+        """Annular base with the orifice, and a plug of facets flush with it."""
+        outer, hole = self._ring(self.wall_circumradius, 0.0), self.hole_outline(0.0)
+        n = self.p.wall_segments
+        for i in range(n):
+            j = (i + 1) % n
+            for verts in ((hole[i], outer[i], outer[j]), (hole[i], outer[j], hole[j])):
+                self.base_ids.append(O.bodies.append(utils.facet(verts, material=material, wire=True, mask=WALL_MASK)))
+        centre = Vector3(0, 0, 0)
+        for i in range(n):
+            j = (i + 1) % n
+            self.plug_ids.append(O.bodies.append(utils.facet((centre, hole[i], hole[j]), material=material, wire=True, mask=WALL_MASK)))
+
+    def open_plug(self) -> None:
+        for fid in self.plug_ids:
+            O.bodies.erase(fid)
+        self.plug_ids = []
+
+
+def make_materials(p):
+    """Grain and wall materials (same elastic constants; friction set per pair by MatchMaker)."""
+    grain = O.materials.append(FrictMat(young=p.young_modulus, poisson=p.poisson_ratio, density=p.grain_density,
+                                        frictionAngle=math.atan(p.friction_grain), label="grain"))
+    wall = O.materials.append(FrictMat(young=p.young_modulus, poisson=p.poisson_ratio, density=p.grain_density,
+                                       frictionAngle=math.atan(p.friction_wall), label="wall"))
+    return grain, wall
+
+
+def make_engines(p, grain_mat: int, wall_mat: int, *, damping: float, floor: bool,
+                 contact_dissipation: bool = False, extra=()):
+    """Engines for one phase; only what the phase needs (no Wall functors without a floor)."""
+    b = p.damping_ratio
+    friction = MatchMaker(matches=((grain_mat, grain_mat, math.atan(p.friction_grain)),
+                                   (grain_mat, wall_mat, math.atan(p.friction_wall)),
+                                   (wall_mat, wall_mat, 0.0)))
+    bounders = [Bo1_Sphere_Aabb(), Bo1_Facet_Aabb()] + ([Bo1_Wall_Aabb()] if floor else [])
+    geoms = [Ig2_Sphere_Sphere_ScGeom(), Ig2_Facet_Sphere_ScGeom(hertzian=True)] + ([Ig2_Wall_Sphere_ScGeom()] if floor else [])
+    return [
+        ForceResetter(),
+        InsertionSortCollider(bounders, verletDist=p.verlet_fraction * p.grain_radius,
+                              avoidSelfInteractionMask=WALL_ONLY_BIT, label="collider"),
+        InteractionLoop(geoms,
+                        [Ip2_FrictMat_FrictMat_MindlinPhys(betan=b, betas=b, frictAngle=friction, label="ip2")],
+                        [Law2_ScGeom_MindlinPhys_Mindlin(calcEnergy=contact_dissipation, label="law")]),
+        NewtonIntegrator(damping=damping, gravity=(0, 0, -p.gravity), label="newton"),
+    ] + list(extra)
+
+
+def add_grain(p, pos, material) -> int:
+    return O.bodies.append(utils.sphere(pos, p.grain_radius, material=material, mask=GRAIN_MASK))
