@@ -267,7 +267,7 @@ class SiloParams:
     def packing_key(self) -> str:
         """Hash of everything that defines the settled packing (see PACKING_FIELDS)."""
         data = {k: getattr(self, k) for k in self.PACKING_FIELDS}
-        data["schema"] = 1
+        data["schema"] = 2
         blob = json.dumps(data, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 

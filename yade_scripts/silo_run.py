@@ -51,15 +51,13 @@ import yade  # noqa: E402
 from yade import utils  # noqa: E402
 from yade.wrapper import Omega, VTKRecorder  # noqa: E402
 
+import silo_guard as guard  # noqa: E402
 import silo_scene as scene  # noqa: E402
+from silo_guard import SimulationUnstable  # noqa: E402
 
 O = Omega()
 REPO_ROOT = os.path.dirname(_HERE)
 SCHEMA_VERSION = 1
-
-
-class SimulationUnstable(RuntimeError):
-    """The stability guard stopped the run; the message names the cause and the time step."""
 
 
 # ---------------------------------------------------------------------------- I/O helpers
@@ -218,7 +216,6 @@ def build_packing(p, path: str) -> dict:
         raise RuntimeError(f"the poured grains settled to {top * 1e3:.2f} mm, below fill_height = "
                            f"{p.fill_height * 1e3:.2f} mm: raise fill_overshoot (now {p.fill_overshoot})")
     settle(p, ids, p.settle_damping, p.settle_max_time, "after cut")
-    settle(p, ids, 0.0, p.settle_max_time, "undamped")
     pos, _, _ = column_state(p, ids)
     leak = int(np.sum(pos[:, 2] < -0.1 * r))
     if leak:
@@ -286,8 +283,10 @@ class DischargeRun:
         O.engines = scene.make_engines(p, self.grain_mat, self.wall_mat, damping=0.0, floor=False,
                                        contact_dissipation=p.contact_dissipation, extra=extra)
         self.law = O.engines[2].lawDispatcher.functors[0]
-        # re-seat on the new base (stiffness R* = r instead of the floor's), undamped
-        self.reseat_ke = settle(p, self.ids, 0.0, p.settle_max_time, "re-seat on base", progress=False)
+        # re-seat on the new base (stiffness R* = r instead of the floor's) to the settling
+        # criterion, with the settling damping; numerical damping is then off for the discharge
+        self.reseat_ke = settle(p, self.ids, p.settle_damping, p.settle_max_time, "re-seat on base", progress=False)
+        O.engines[3].damping = 0.0
         pos, _, _ = column_state(p, self.ids)
         if np.any(pos[:, 2] < -0.1 * p.grain_radius):
             raise RuntimeError("grains crossed the plug before discharge: the plug leaks")
@@ -420,31 +419,17 @@ class DischargeRun:
         self.profile_samples += 1
 
     def _guard(self, t, pos, row) -> None:
-        """Stop with a clear error instead of producing silent garbage."""
+        """Stop with a clear error instead of producing silent garbage (silo_guard)."""
         p = self.p
         dt = f"dt = {O.dt:.3e} s ({O.dt / p.rayleigh_time:.2f} t_R)"
-        if not np.all(np.isfinite(pos)):
-            raise SimulationUnstable(f"non-finite grain positions at t = {t:.4f} s; {dt}")
-        rxy = np.hypot(pos[:, 0], pos[:, 1])
-        worst = float(rxy.max(initial=0.0))
-        if worst > self.geo.wall_circumradius + p.grain_radius:
-            raise SimulationUnstable(f"a grain is outside the silo wall (r = {worst * 1e3:.3f} mm > "
-                                     f"{self.geo.wall_circumradius * 1e3:.3f} mm) at t = {t:.4f} s; {dt}")
-        outside_hole = (pos[:, 2] < -p.grain_radius) & (rxy > 0.5 * p.orifice_diameter * math.sqrt(2) + p.grain_radius)
-        if outside_hole.any():
-            raise SimulationUnstable(f"{int(outside_hole.sum())} grain(s) crossed the base outside the orifice at "
-                                     f"t = {t:.4f} s; {dt}")
-        if pos.size and float(pos[:, 2].max()) > self.top0 + 20 * p.grain_diameter:
-            raise SimulationUnstable(f"a grain flew {float(pos[:, 2].max()) * 1e3:.1f} mm high, far above the "
-                                     f"column top {self.top0 * 1e3:.1f} mm, at t = {t:.4f} s (energy blow-up); {dt}")
+        half = 0.5 * p.orifice_diameter * (math.sqrt(2) if p.orifice_shape == "square" else 1.0)
+        guard.check_positions(pos, t, dt, wall_circumradius=self.geo.wall_circumradius, grain_radius=p.grain_radius,
+                              orifice_halfspan=half * 1.01, column_top=self.top0, grain_diameter=p.grain_diameter)
         if p.log_energy:
-            if row["max_overlap_m"] > p.max_overlap_fraction * p.grain_diameter:
-                raise SimulationUnstable(f"overlap {row['max_overlap_m'] / p.grain_diameter:.3f} d exceeds "
-                                         f"max_overlap_fraction = {p.max_overlap_fraction} at t = {t:.4f} s; {dt}")
-            floor = -p.energy_growth_tolerance * abs(row["gravity_work_cum_J"]) - 1e-9
-            if row["dissipated_cum_J"] < floor:
-                raise SimulationUnstable(f"energy grows without a source: dissipation {row['dissipated_cum_J']:.3e} J "
-                                         f"< 0 (gravity work {row['gravity_work_cum_J']:.3e} J) at t = {t:.4f} s; {dt}")
+            guard.check_overlap(row["max_overlap_m"], t, dt, grain_diameter=p.grain_diameter,
+                                max_fraction=p.max_overlap_fraction)
+            guard.check_energy(row["dissipated_cum_J"], row["gravity_work_cum_J"], t, dt,
+                               tolerance=p.energy_growth_tolerance)
 
     # -------------------------------------------------------------- run
     def run(self, progress_every: float = 10.0) -> str:

@@ -1,0 +1,86 @@
+"""Energy budget of the grains inside the silo [energy-balance] from a run's time series.
+
+K_in' = W_g' - W_out' + W_el' - W_d', with W_el' = -dE_el/dt.  The run logs cumulative
+W_g (gravity work on the grains while inside), W_out (kinetic energy carried out by the
+grains that left), the kinetic and elastic energies inside, and W_d by the paper's
+Approach 2 (the balance between samples).  Powers are smoothed derivatives: a
+Savitzky-Golay filter of ``window_s`` seconds (a stated parameter) and polynomial order 2.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy.signal import savgol_filter
+
+from .io import ENERGY_COLUMNS, Run, RunError
+
+DEFAULT_WINDOW_S = 0.05
+
+
+def smoothed_derivative(t, y, window_s: float = DEFAULT_WINDOW_S, order: int = 2):
+    """dy/dt by a Savitzky-Golay filter over ``window_s`` seconds (uniform sampling required)."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    if len(t) < 5:
+        raise ValueError(f"need at least 5 samples for a smoothed derivative, got {len(t)}")
+    dt = float(np.median(np.diff(t)))
+    n = int(round(window_s / dt)) | 1
+    n = max(order + 2 + (order % 2 == 0), min(n, len(t) - (1 - len(t) % 2)))
+    if n % 2 == 0:
+        n -= 1
+    return savgol_filter(y, n, order, deriv=1, delta=dt, mode="interp")
+
+
+def smoothed(t, y, window_s: float = DEFAULT_WINDOW_S, order: int = 2):
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    dt = float(np.median(np.diff(t)))
+    n = int(round(window_s / dt)) | 1
+    n = max(order + 3, min(n, len(t) - (1 - len(t) % 2)))
+    if n % 2 == 0:
+        n -= 1
+    return savgol_filter(y, n, order, mode="interp")
+
+
+def powers(run: Run, window_s: float = DEFAULT_WINDOW_S) -> pd.DataFrame:
+    """W_g', W_out', W_el', K_in', W_d' [W] and Q [kg/s] against time, and M [kg]."""
+    if not run.has(ENERGY_COLUMNS):
+        raise RunError(f"{run.path}: run has no energy columns (log_energy was off)")
+    ts = run.timeseries
+    t = ts["time_s"].to_numpy()
+    k_in = ts["kinetic_translational_J"] + ts["kinetic_rotational_J"]
+    e_el = ts["elastic_normal_J"] + ts["elastic_tangential_J"]
+    out = pd.DataFrame({
+        "time_s": t,
+        "mass_inside_kg": ts["mass_inside_kg"].to_numpy(),
+        "flow_rate_kg_per_s": -smoothed_derivative(t, ts["mass_inside_kg"], window_s),
+        "gravity_power_W": smoothed_derivative(t, ts["gravity_work_cum_J"], window_s),
+        "outflow_power_W": smoothed_derivative(t, ts["kinetic_out_cum_J"], window_s),
+        "elastic_power_W": -smoothed_derivative(t, e_el, window_s),
+        "kinetic_power_W": smoothed_derivative(t, k_in, window_s),
+        "dissipated_power_W": smoothed_derivative(t, ts["dissipated_cum_J"], window_s),
+    })
+    out["closure_residual_W"] = (out["kinetic_power_W"] - (out["gravity_power_W"] - out["outflow_power_W"]
+                                                           + out["elastic_power_W"] - out["dissipated_power_W"]))
+    return out
+
+
+def gravity_power_model(mass, flow_rate, bulk_density: float, silo_area: float, gravity: float = 9.81):
+    """W_g' = -(g/(rho_b As)) M dM/dt [wg] (uniform column), for comparison with the DEM's."""
+    return gravity / (bulk_density * silo_area) * np.asarray(mass) * np.asarray(flow_rate)
+
+
+def approach_comparison(run: Run) -> dict:
+    """Approach 2 dissipation (balance) against Approach 1 (YADE's Mindlin accumulators).
+
+    Returns the cumulative totals at the end of the run and the relative difference
+    (A1 - A2)/A2; empty when the run did not track contact dissipation.
+    """
+    ts = run.timeseries
+    cols = ["dissipation_normal_damping_yade_J", "dissipation_shear_damping_yade_J", "dissipation_friction_yade_J"]
+    if not all(c in ts.columns for c in cols) or not run.has(ENERGY_COLUMNS):
+        return {}
+    a1 = float(sum(ts[c].iloc[-1] for c in cols))
+    a2 = float(ts["dissipated_cum_J"].iloc[-1])
+    return {"approach1_J": a1, "approach2_J": a2, "normal_damping_J": float(ts[cols[0]].iloc[-1]),
+            "shear_damping_J": float(ts[cols[1]].iloc[-1]), "friction_J": float(ts[cols[2]].iloc[-1]),
+            "relative_difference": (a1 - a2) / a2 if a2 else float("nan"),
+            "gravity_work_J": float(ts["gravity_work_cum_J"].iloc[-1])}

@@ -1,0 +1,215 @@
+"""Fits of the model to runs: plateau Q, Beverloo k (and C), tan(delta), mu(I) and alpha.
+
+Every fit returns its value with a standard error and states the data range it used.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import curve_fit, least_squares, minimize_scalar
+
+from . import theory
+from .energy import DEFAULT_WINDOW_S, powers, smoothed_derivative
+from .io import PRESSURE_COLUMNS, Run
+
+DEFAULT_WINDOW = (0.15, 0.75)   # discharged fraction of the initial mass used for plateaus
+
+
+@dataclass
+class Estimate:
+    value: float
+    stderr: float
+    note: str = ""
+
+    def as_dict(self) -> dict:
+        return {"value": self.value, "stderr": self.stderr, "note": self.note}
+
+
+def plateau_flow_rate(t, mass, mass0: float, window=DEFAULT_WINDOW, blocks: int = 5) -> Estimate:
+    """Q from a straight-line fit of M(t) where the discharged fraction is within ``window``.
+
+    The standard error comes from the spread of the slopes of ``blocks`` consecutive
+    sub-windows (M(t) is cumulative, so the residuals of one fit are correlated and its
+    formal error would be too small).
+    """
+    t, mass = np.asarray(t, float), np.asarray(mass, float)
+    frac = 1.0 - mass / mass0
+    lo, hi = window
+    sel = (frac >= lo) & (frac <= hi)
+    if sel.sum() < 2 * blocks:
+        raise ValueError(f"only {int(sel.sum())} samples with discharged fraction in {window}: "
+                         "the run is too short for a plateau fit")
+    ts, ms = t[sel], mass[sel]
+    q = -np.polyfit(ts, ms, 1)[0]
+    parts = np.array_split(np.arange(len(ts)), blocks)
+    slopes = [-np.polyfit(ts[i], ms[i], 1)[0] for i in parts if len(i) >= 3]
+    se = float(np.std(slopes, ddof=1) / math.sqrt(len(slopes))) if len(slopes) > 1 else float("nan")
+    return Estimate(float(q), se, f"linear fit of M(t) for discharged fraction {lo:g}-{hi:g}, "
+                                  f"error from {len(slopes)} blocks")
+
+
+def run_plateau(run: Run, window=DEFAULT_WINDOW) -> Estimate:
+    ts = run.timeseries
+    return plateau_flow_rate(ts["time_s"], ts["mass_inside_kg"], run.initial_mass, window)
+
+
+def measured_flow_rate(run: Run, window_s: float = DEFAULT_WINDOW_S):
+    """(M, Q) with Q = -dM/dt smoothed over ``window_s``."""
+    ts = run.timeseries
+    q = -smoothed_derivative(ts["time_s"], ts["mass_inside_kg"], window_s)
+    return ts["mass_inside_kg"].to_numpy(), q
+
+
+# ------------------------------------------------------------------------------ Beverloo
+def fit_k(orifice, q, q_err, bulk_density, grain_diameter: float, C: float = theory.C_CIRCLE,
+          gravity: float = 9.81) -> Estimate:
+    """k in Q = C rho_b sqrt(g) (Do - k d)^{5/2} with C fixed (weighted least squares)."""
+    orifice, q = np.asarray(orifice, float), np.asarray(q, float)
+    rho = np.broadcast_to(np.asarray(bulk_density, float), orifice.shape)
+    sigma = np.asarray(q_err, float) if q_err is not None else None
+    if sigma is not None and (np.any(~np.isfinite(sigma)) or np.any(sigma <= 0)):
+        sigma = None
+    if len(orifice) < 1:
+        raise ValueError("need at least one run to fit k")
+
+    def model(i, k):
+        i = np.asarray(i, int)
+        return theory.beverloo_array(orifice[i], grain_diameter, rho[i], C, k, gravity)
+    idx = np.arange(len(orifice))
+    popt, pcov = curve_fit(model, idx, q, p0=[1.5], sigma=sigma, absolute_sigma=sigma is not None)
+    se = float(np.sqrt(pcov[0, 0])) if np.isfinite(pcov[0, 0]) else float("nan")
+    return Estimate(float(popt[0]), se, f"C = {C:.5f} fixed, {len(orifice)} runs")
+
+
+def fit_C_k(orifice, q, q_err, bulk_density, grain_diameter: float, gravity: float = 9.81):
+    """C and k both free; needs three or more orifices."""
+    orifice, q = np.asarray(orifice, float), np.asarray(q, float)
+    if len(np.unique(orifice)) < 3:
+        raise ValueError(f"need runs at 3 or more orifice sizes to fit C and k, got {len(np.unique(orifice))}")
+    rho = np.broadcast_to(np.asarray(bulk_density, float), orifice.shape)
+    sigma = np.asarray(q_err, float) if q_err is not None else None
+    if sigma is not None and (np.any(~np.isfinite(sigma)) or np.any(sigma <= 0)):
+        sigma = None
+
+    def model(i, C, k):
+        i = np.asarray(i, int)
+        return theory.beverloo_array(orifice[i], grain_diameter, rho[i], C, k, gravity)
+    popt, pcov = curve_fit(model, np.arange(len(q)), q, p0=[0.58, 1.4], sigma=sigma,
+                           absolute_sigma=sigma is not None)
+    err = np.sqrt(np.diag(pcov))
+    return Estimate(float(popt[0]), float(err[0]), "C free"), Estimate(float(popt[1]), float(err[1]), "k free")
+
+
+# ------------------------------------------------------------------------------ pressures
+def pressure_samples(run: Run, window=(0.02, 0.98), min_height_d: float = 2.0):
+    """(M, <s_rr>, s_zz base) during the discharge, rows with column height > min_height_d d."""
+    ts = run.timeseries
+    if not run.has(PRESSURE_COLUMNS):
+        raise ValueError(f"{run.path}: run has no pressure columns (log_pressure was off)")
+    frac = 1.0 - ts["mass_inside_kg"] / run.initial_mass
+    d = run.params["grain_diameter"]
+    sel = (frac >= window[0]) & (frac <= window[1]) & (ts["column_height_m"] > min_height_d * d)
+    return (ts.loc[sel, "mass_inside_kg"].to_numpy(), ts.loc[sel, "wall_sigma_rr_mean_Pa"].to_numpy(),
+            ts.loc[sel, "base_sigma_zz_Pa"].to_numpy())
+
+
+def fit_tan_delta(runs, mu_wall: float | None = None, bounds=(0.03, 1.5)) -> Estimate:
+    """tan(delta) fitting <s_rr>(M) and s_zz(M) at once, tan(phi) by Jenike's rule [ec-jenike].
+
+    Residuals are relative to each pressure's mean, so both pressures weigh alike.
+    """
+    runs = list(runs)
+    data = []
+    for r in runs:
+        m, srr, szz = pressure_samples(r)
+        mw = r.params["friction_wall"] if mu_wall is None else mu_wall
+        data.append((r.silo(), mw, m, srr, szz))
+
+    def resid(td):
+        out = []
+        for silo, mw, m, srr, szz in data:
+            tphi = theory.jenike_tan_phi(mw, td)
+            B = theory.walters_B(td, tphi)
+            z = silo.column_height(m)
+            out.append((theory.mean_sigma_rr(z, silo, B, tphi) - srr) / np.mean(np.abs(srr)))
+            out.append((theory.base_pressure(z, silo, B) - szz) / np.mean(np.abs(szz)))
+        return np.concatenate(out)
+
+    res = minimize_scalar(lambda td: float(np.sum(resid(td) ** 2)), bounds=bounds, method="bounded")
+    td = float(res.x)
+    # standard error from the curvature of the sum of squares (Gauss-Newton)
+    h = 1e-4 * td
+    jac = (resid(td + h) - resid(td - h)) / (2 * h)
+    r = resid(td)
+    dof = max(1, len(r) - 1)
+    s2 = float(np.sum(r ** 2) / dof)
+    se = math.sqrt(s2 / float(jac @ jac)) if jac @ jac > 0 else float("nan")
+    return Estimate(td, se, f"{len(runs)} run(s), tan(phi) by Jenike's rule, relative residuals")
+
+
+# ------------------------------------------------------------------------------ dissipation
+def dissipation_samples(run: Run, window=DEFAULT_WINDOW, window_s: float = DEFAULT_WINDOW_S):
+    """(M, W_d'/Q) from the run's energy budget within the discharged-fraction window."""
+    pw = powers(run, window_s)
+    frac = 1.0 - pw["mass_inside_kg"] / run.initial_mass
+    sel = (frac >= window[0]) & (frac <= window[1]) & (pw["flow_rate_kg_per_s"] > 0)
+    return (pw.loc[sel, "mass_inside_kg"].to_numpy(),
+            (pw.loc[sel, "dissipated_power_W"] / pw.loc[sel, "flow_rate_kg_per_s"]).to_numpy())
+
+
+def fit_dissipation(runs, params: theory.ModelParams = theory.ModelParams(), window=DEFAULT_WINDOW):
+    """mu(I) and alpha of [wd] fitted to the measured W_d'/Q (Walters pressures, paper's tan delta)."""
+    data = []
+    for r in runs:
+        m, wq = dissipation_samples(r, window)
+        data.append((r.silo(), m, wq, r.params["friction_wall"]))
+
+    def resid(x):
+        mu, al = x
+        out = []
+        for silo, m, wq, mw in data:
+            p = params.replace(mu_I=mu, alpha=al, mu_wall=mw)
+            out.append((theory.dissipated_power_per_flow(m, silo, p) - wq) / np.mean(np.abs(wq)))
+        return np.concatenate(out)
+    sol = least_squares(resid, x0=[params.mu_I, params.alpha], bounds=([1e-4, 0.0], [2.0, 50.0]))
+    J = sol.jac
+    dof = max(1, len(sol.fun) - 2)
+    try:
+        cov = np.linalg.inv(J.T @ J) * float(sol.fun @ sol.fun) / dof
+        err = np.sqrt(np.diag(cov))
+    except np.linalg.LinAlgError:
+        err = np.array([np.nan, np.nan])
+    return (Estimate(float(sol.x[0]), float(err[0]), "mu(I) from W_d/Q"),
+            Estimate(float(sol.x[1]), float(err[1]), "alpha from W_d/Q"))
+
+
+# ------------------------------------------------------------------------------ mu(I) from Q(M)
+def fit_mu_I(run: Run, rule: str, params: theory.ModelParams = theory.ModelParams(), window=DEFAULT_WINDOW,
+             bounds=(0.01, 0.6)):
+    """mu(I) that makes the ODE's Q(M) match the run's Q(M), under one low-friction rule.
+
+    Returns (Estimate, rms relative residual of Q(M)).  The error is from the curvature.
+    """
+    m, q = measured_flow_rate(run)
+    frac = 1.0 - m / run.initial_mass
+    sel = (frac >= window[0]) & (frac <= window[1])
+    m, q = m[sel], q[sel]
+    silo = run.silo()
+    base = params.replace(mu_wall=run.params["friction_wall"])
+
+    def resid(mu):
+        p = theory.apply_low_friction_rule(base, mu, rule)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return (theory.flow_rate(m, silo, p, warn=False) - q) / np.mean(q)
+    res = minimize_scalar(lambda mu: float(np.sum(resid(mu) ** 2)), bounds=bounds, method="bounded")
+    mu = float(res.x)
+    r = resid(mu)
+    h = 1e-4 * mu
+    jac = (resid(mu + h) - resid(mu - h)) / (2 * h)
+    s2 = float(r @ r) / max(1, len(r) - 1)
+    se = math.sqrt(s2 / float(jac @ jac)) if jac @ jac > 0 else float("nan")
+    return Estimate(mu, se, f"rule {rule}"), float(np.sqrt(np.mean(r ** 2)))
