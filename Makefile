@@ -1,0 +1,79 @@
+# silo-dem: make run-yade | make analyse | make test | make bench | make clean
+# On a fresh Debian 12 machine (as root) run-yade and test install what they need.
+SHELL := /bin/bash
+.ONESHELL:
+.SHELLFLAGS := -eu -o pipefail -c
+
+PYTHON ?= python3
+VENV ?= .venv
+VPY := $(VENV)/bin/python
+THREADS ?= 2
+RESULTS ?= results
+YADE_ARGS ?=
+STAMP_YADE := $(VENV)/.yade-ok
+STAMP_PY := $(VENV)/.installed
+
+.PHONY: all run-yade analyse analyze test test-unit test-regression bench stress golden study-orifice study-friction clean deps yade python-env help
+
+help:
+	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
+	@echo "make analyse    figures and fitted numbers from the runs in $(RESULTS)/"
+	@echo "make test       unit tests and regression tests on short discharges"
+	@echo "make bench      run-time-against-error benchmarks -> $(RESULTS)/benchmarks/"
+	@echo "make clean      remove caches and the virtual environment"
+
+deps: yade python-env
+
+# --- YADE from Debian's package (idempotent: skipped when yade is on PATH) ---
+yade: $(STAMP_YADE)
+$(STAMP_YADE):
+	if ! command -v yade >/dev/null 2>&1; then
+	  if [ "$$(id -u)" != 0 ]; then echo "yade is missing; run as root or: sudo apt-get install yade" >&2; exit 1; fi
+	  export DEBIAN_FRONTEND=noninteractive
+	  apt-get update
+	  apt-get install -y --no-install-recommends yade
+	fi
+	yade --version | head -n 3 | grep -q "2023\|20[2-9][0-9]"
+	mkdir -p $(VENV) && touch $@
+
+# --- the Python environment of analysis/ and the tests (a virtual environment) ---
+python-env: $(STAMP_PY)
+$(STAMP_PY): pyproject.toml
+	if ! $(PYTHON) -c "import venv, ensurepip" >/dev/null 2>&1; then
+	  if [ "$$(id -u)" != 0 ]; then echo "$(PYTHON) lacks venv/ensurepip; install python3-venv" >&2; exit 1; fi
+	  export DEBIAN_FRONTEND=noninteractive
+	  apt-get update && apt-get install -y --no-install-recommends python3-venv python3-pip
+	fi
+	[ -x $(VPY) ] || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	touch $@
+
+# --- the default discharge ---
+run-yade: deps
+	mkdir -p $(RESULTS)/runs
+	yade -n -j $(THREADS) -x yade_scripts/silo_run.py results_dir=$(RESULTS)/runs $(YADE_ARGS) | tee $(RESULTS)/run-yade.log
+	$(VENV)/bin/silo-analysis quick $(RESULTS)/runs --latest
+
+# --- analysis of what is in results/ (never runs a simulation) ---
+analyse analyze: python-env
+	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
+
+# --- tests: fast unit tier, then the YADE regression tier (YADE required) ---
+test: deps
+	SILO_REQUIRE_YADE=1 $(VPY) -m pytest tests
+
+test-unit: python-env
+	$(VPY) -m pytest tests/unit
+
+test-regression: deps
+	SILO_REQUIRE_YADE=1 $(VPY) -m pytest tests/regression
+
+golden: deps
+	$(VPY) tests/regression/make_golden.py
+
+bench: deps
+	$(VPY) -m yade_scripts.bench_driver --results $(RESULTS)/benchmarks
+
+clean:
+	rm -rf $(VENV) $(RESULTS)/cache .pytest_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

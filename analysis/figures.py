@@ -1,0 +1,258 @@
+"""Figures: each function takes data and returns a matplotlib Figure (only the CLI writes files).
+
+Numbering follows the paper: Fig. 3 energy budget, 4 pressures, 5 dissipation,
+6 Beverloo, 7 Q(M) and M(t), 8 friction series; plus a slice of grains and the
+orifice profiles.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from . import fits, theory  # noqa: E402
+from .energy import DEFAULT_WINDOW_S, powers  # noqa: E402
+from .io import Run  # noqa: E402
+
+
+def _label(run: Run) -> str:
+    p = run.params
+    return (f"Do = {p['orifice_diameter'] * 1e3:g} mm, Ds = {p['silo_diameter'] * 1e3:g} mm, "
+            f"μ = {p['friction_grain']:g}")
+
+
+def fig_energy_budget(run: Run, window_s: float = DEFAULT_WINDOW_S):
+    """Fig. 3: powers of the work-energy balance against time."""
+    pw = powers(run, window_s)
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    series = [("gravity_power_W", r"$\dot W_g$"), ("dissipated_power_W", r"$\dot W_d$"),
+              ("outflow_power_W", r"$\dot W_{out}$"), ("elastic_power_W", r"$|\dot W_{el}|$"),
+              ("kinetic_power_W", r"$|\dot K_{in}|$")]
+    for col, lab in series:
+        y = pw[col].abs() if col in ("elastic_power_W", "kinetic_power_W") else pw[col]
+        ax.semilogy(pw["time_s"], np.clip(y, 1e-12, None), label=lab)
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("power [W]")
+    ax.set_title(f"Energy budget ({_label(run)}; smoothing {window_s * 1e3:g} ms)", fontsize=9)
+    ax.legend(fontsize=8, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def fig_pressures(runs, tan_delta_fit: float | None = None):
+    """Fig. 4: <sigma_rr> and base sigma_zz against M, with Walters lines."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for n, run in enumerate(runs):
+        c = colors[n % len(colors)]
+        m, srr, szz = fits.pressure_samples(run)
+        silo = run.silo()
+        axes[0].plot(m * 1e3, srr, ".", ms=2, color=c, alpha=0.5, label=_label(run))
+        axes[1].plot(m * 1e3, szz, ".", ms=2, color=c, alpha=0.5)
+        ts = run.timeseries
+        if "bottom_sigma_zz_grains_Pa" in ts:
+            frac = 1 - ts["mass_inside_kg"] / run.initial_mass
+            sel = (frac > 0.02) & (frac < 0.98)
+            axes[1].plot(ts.loc[sel, "mass_inside_kg"] * 1e3, ts.loc[sel, "bottom_sigma_zz_grains_Pa"], "x", ms=2,
+                         color=c, alpha=0.3)
+        mm = np.linspace(1e-6, run.initial_mass, 200)
+        for td, ls in ((0.204, "--"), (tan_delta_fit, "-")):
+            if td is None:
+                continue
+            tphi = theory.jenike_tan_phi(run.params["friction_wall"], td)
+            B = theory.walters_B(td, tphi)
+            z = silo.column_height(mm)
+            axes[0].plot(mm * 1e3, theory.mean_sigma_rr(z, silo, B, tphi), ls, color=c, lw=1)
+            axes[1].plot(mm * 1e3, theory.base_pressure(z, silo, B), ls, color=c, lw=1)
+    axes[0].set_ylabel(r"$\langle\sigma_{rr}\rangle$ [Pa]")
+    axes[1].set_ylabel(r"$\sigma_{zz}^{bott}$ [Pa] (dots: base; x: grains 0–$R_s$)")
+    for ax in axes:
+        ax.set_xlabel("mass in the silo M [g]")
+    note = "Walters: dashed tanδ = 0.204 (paper)"
+    if tan_delta_fit is not None:
+        note += f", solid tanδ = {tan_delta_fit:.3f} (fit)"
+    axes[0].set_title(note, fontsize=9)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def fig_dissipation(runs, mu_alpha_fit=None, params: theory.ModelParams = theory.ModelParams()):
+    """Fig. 5: W_d/Q against M with [wd] (mu(I) = 0.2, alpha = 2.5) and its two terms."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for n, run in enumerate(runs):
+        c = colors[n % len(colors)]
+        m, wq = fits.dissipation_samples(run, window=(0.02, 0.98))
+        ax.plot(m * 1e3, wq, ".", ms=3, color=c, alpha=0.6, label=_label(run))
+        silo = run.silo()
+        mm = np.linspace(1e-6, run.initial_mass, 200)
+        p = params.replace(mu_wall=run.params["friction_wall"])
+        tot, t1, t2 = theory.dissipated_power_per_flow(mm, silo, p, terms=True)
+        ax.plot(mm * 1e3, tot, "-", color=c, lw=1.2)
+        ax.plot(mm * 1e3, t1, "--", color=c, lw=0.8)
+        ax.plot(mm * 1e3, t2, "-.", color=c, lw=0.8)
+        if mu_alpha_fit is not None:
+            pf = p.replace(mu_I=mu_alpha_fit[0], alpha=mu_alpha_fit[1])
+            ax.plot(mm * 1e3, theory.dissipated_power_per_flow(mm, silo, pf), ":", color="k", lw=1.2)
+    ax.set_xlabel("mass in the silo M [g]")
+    ax.set_ylabel(r"$\dot W_d / Q$ [J/kg]")
+    t = f"[wd] μ(I) = {params.mu_I:g}, α = {params.alpha:g}: solid total, dashed wall, dash-dot converging"
+    if mu_alpha_fit is not None:
+        t += f"\ndotted: fit μ(I) = {mu_alpha_fit[0]:.3f}, α = {mu_alpha_fit[1]:.2f}"
+    ax.set_title(t, fontsize=8)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def fig_beverloo(table, k_fit=None, Ck_fit=None):
+    """Fig. 6: Q against (Do/d - k)^{5/2} with Beverloo, C = pi sqrt2/8."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    k = k_fit if k_fit is not None else theory.K_PAPER
+    x = (table["Do"] / table["d"] - k) ** 2.5
+    ax.errorbar(x, table["Q"] * 1e3, yerr=table["Q_err"] * 1e3, fmt="o", label="DEM (this package)")
+    xs = np.linspace(0, max(x.max() * 1.1, 1), 100)
+    rho, d, g = float(np.mean(table["rho_b"])), float(table["d"].iloc[0]), 9.81
+    ax.plot(xs, theory.C_CIRCLE * rho * math.sqrt(g) * d ** 2.5 * xs * 1e3, "-",
+            label=f"Beverloo C = π√2/8, k = {k:.2f}" + (" (fit)" if k_fit is not None else ""))
+    if Ck_fit is not None:
+        C2, k2 = Ck_fit
+        Do = table["Do"].to_numpy()
+        order = np.argsort(Do)
+        ax.plot(x.to_numpy()[order], theory.beverloo_array(Do[order], d, rho, C2, k2) * 1e3, "--",
+                label=f"C = {C2:.3f}, k = {k2:.2f} both free")
+    ax.set_xlabel(r"$(D_o/d - k)^{5/2}$")
+    ax.set_ylabel("Q [g/s]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def fig_flow_rate(runs, params: theory.ModelParams = theory.ModelParams(), window_s: float = DEFAULT_WINDOW_S):
+    """Fig. 7: Q(M)/Q_Beverloo with the ODE (Walters and measured pressures), and M(t)."""
+    fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.2))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for n, run in enumerate(runs):
+        c = colors[n % len(colors)]
+        silo = run.silo()
+        p = params.replace(mu_wall=run.params["friction_wall"])
+        qb = theory.beverloo(silo, k=p.k)
+        m, q = fits.measured_flow_rate(run, window_s)
+        axes[0].plot(m * 1e3, q / qb, ".", ms=2, color=c, alpha=0.5, label=_label(run))
+        mm = np.linspace(1e-7, run.initial_mass, 300)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            axes[0].plot(mm * 1e3, theory.flow_rate(mm, silo, p, warn=False) / qb, "-", color=c, lw=1.2)
+        if run.has(("wall_sigma_rr_mean_Pa", "base_sigma_zz_Pa")):
+            ts = run.timeseries
+            Fm = theory.bracket_measured(silo.column_height(ts["mass_inside_kg"]), ts["wall_sigma_rr_mean_Pa"],
+                                         ts["base_sigma_zz_Pa"], silo, p)
+            qm = theory.flow_rate_from_bracket(Fm, silo, p)
+            from .energy import smoothed
+            axes[0].plot(ts["mass_inside_kg"] * 1e3, smoothed(ts["time_s"], qm, window_s) / qb, "--", color=c, lw=1)
+        ts = run.timeseries
+        axes[1].plot(ts["time_s"], ts["mass_inside_kg"] * 1e3, "-", color=c, lw=2, alpha=0.5)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sol = theory.solve_discharge(run.initial_mass, silo, p)
+        axes[1].plot(sol.t, sol.mass * 1e3, "--", color="k", lw=0.8)
+    axes[0].set_xlabel("mass in the silo M [g]")
+    axes[0].set_ylabel(r"$Q / Q_{Beverloo}$")
+    axes[0].set_title("ODE (diff): solid Walters closure, dashed measured pressures", fontsize=9)
+    axes[0].set_ylim(bottom=0)
+    axes[0].legend(fontsize=7)
+    axes[1].set_xlabel("time t [s]")
+    axes[1].set_ylabel("M [g]")
+    axes[1].set_title("M(t): DEM (thick) and ODE (dashed)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def fig_friction(runs, mu_fits: dict, rule: str, params: theory.ModelParams = theory.ModelParams()):
+    """Fig. 8: Q(M)/Q_B for a friction series with the ODE at fitted mu(I), and mu(I)(mu)."""
+    fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.2))
+    cmap = plt.get_cmap("viridis")
+    mus = sorted({r.params["friction_grain"] for r in runs})
+    for run in runs:
+        mu = run.params["friction_grain"]
+        c = cmap(mus.index(mu) / max(1, len(mus) - 1))
+        silo = run.silo()
+        qb = theory.beverloo(silo)
+        m, q = fits.measured_flow_rate(run)
+        axes[0].plot(m * 1e3, q / qb, ".", ms=2, color=c, alpha=0.5, label=f"μ = {mu:g}")
+        if run.name in mu_fits:
+            p = theory.apply_low_friction_rule(params.replace(mu_wall=run.params["friction_wall"]),
+                                               mu_fits[run.name], rule)
+            mm = np.linspace(1e-7, run.initial_mass, 200)
+            axes[0].plot(mm * 1e3, theory.flow_rate(mm, silo, p, warn=False) / qb, "-", color=c, lw=1)
+    axes[0].set_xlabel("mass in the silo M [g]")
+    axes[0].set_ylabel(r"$Q / Q_{Beverloo}$")
+    axes[0].set_title(f"ODE with fitted μ(I), rule '{rule}'", fontsize=9)
+    axes[0].legend(fontsize=7)
+    xs = [r.params["friction_grain"] for r in runs if r.name in mu_fits]
+    ys = [mu_fits[r.name] for r in runs if r.name in mu_fits]
+    axes[1].plot(xs, ys, "o-")
+    axes[1].axhline(0.2, ls=":", color="gray", label="paper μ(I) = 0.2 for μ > 0.4")
+    axes[1].set_xlabel("grain friction μ")
+    axes[1].set_ylabel("fitted μ(I)")
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def fig_slice(run: Run, half_width: float | None = None):
+    """Grains in a vertical slice through the axis, coloured by speed, at the snapshot times."""
+    snaps = {k: v for k, v in run.snapshots.items() if k.startswith("t")}
+    if not snaps:
+        raise ValueError(f"{run.path}: no snapshots (snapshots.npz missing or empty)")
+    keys = sorted(snaps, key=lambda k: float(k[1:]))
+    p = run.params
+    r = 0.5 * p["grain_diameter"]
+    hw = half_width if half_width is not None else 1.5 * p["grain_diameter"]
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 5.0), squeeze=False)
+    vmax = max(float(np.max(np.linalg.norm(snaps[k][:, 3:6], axis=1), initial=0.0)) for k in keys) or 1.0
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Circle
+    for ax, k in zip(axes[0], keys):
+        a = snaps[k]
+        sel = np.abs(a[:, 1]) < hw
+        speed = np.linalg.norm(a[sel, 3:6], axis=1)
+        circles = [Circle((x * 1e3, z * 1e3), r * 1e3) for x, z in zip(a[sel, 0], a[sel, 2])]
+        pc = PatchCollection(circles, cmap="inferno", norm=matplotlib.colors.Normalize(0, vmax))
+        pc.set_array(speed)
+        ax.add_collection(pc)
+        rs, ro = 0.5 * p["silo_diameter"] * 1e3, 0.5 * p["orifice_diameter"] * 1e3
+        ax.plot([-rs, -rs, -ro], [a[:, 2].max() * 1e3 + 2, 0, 0], "k-", lw=2)
+        ax.plot([rs, rs, ro], [a[:, 2].max() * 1e3 + 2, 0, 0], "k-", lw=2)
+        ax.set_xlim(-rs - 1, rs + 1)
+        ax.set_ylim(-p["removal_depth"] * 1e3 - 1, max(a[:, 2].max() * 1e3 + 2, 5))
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {float(k[1:]):.2f} s", fontsize=9)
+        ax.set_xlabel("x [mm]")
+    axes[0][0].set_ylabel("z [mm]")
+    fig.colorbar(pc, ax=axes[0].tolist(), label="speed [m/s]", shrink=0.8)
+    return fig
+
+
+def fig_orifice_profile(run: Run):
+    """v_z(r) and packing fraction at the orifice plane (Appendix C)."""
+    prof = run.orifice_profile
+    if prof is None:
+        raise ValueError(f"{run.path}: no orifice_profile.csv")
+    r = 0.5 * (prof["r_low_m"] + prof["r_high_m"]) * 1e3
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.plot(r, prof["velocity_z_down_m_per_s"], "o-", label=r"$v_o(r)$ [m/s]")
+    ax.plot(r, prof["packing_fraction"], "s-", label="packing fraction")
+    ax.axvline(0.5 * run.params["orifice_diameter"] * 1e3, color="gray", ls=":")
+    ax.set_xlabel("r [mm]")
+    ax.set_title(f"orifice plane, {_label(run)}; ρo/ρb = {run.summary.get('orifice_density_ratio', float('nan')):.3f}",
+                 fontsize=8)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,25 @@
+import os
+import shutil
+import sys
+
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+sys.path.insert(0, os.path.join(REPO, "yade_scripts"))
+
+
+def pytest_collection_modifyitems(config, items):
+    """The YADE tier needs YADE: where it is required (make test, CI) a missing YADE is an error."""
+    if shutil.which("yade"):
+        return
+    required = os.environ.get("SILO_REQUIRE_YADE") == "1" or os.environ.get("CI") == "true"
+    yade_items = [it for it in items if "yade" in it.keywords]
+    if not yade_items:
+        return
+    if required:
+        raise pytest.UsageError("YADE is required for the regression tier (SILO_REQUIRE_YADE/CI set) but "
+                                "`yade` is not on PATH: run `make test`, which installs Debian's yade package")
+    skip = pytest.mark.skip(reason="yade not installed (run `make test` to install it)")
+    for it in yade_items:
+        it.add_marker(skip)

@@ -1,0 +1,55 @@
+"""The short discharges of the regression tier and a helper that runs them under YADE.
+
+One small scene (about 1000 grains, Ds = 10 mm = 2.5 Do, Do = 4 mm, z0 = 14 mm) serves
+every regression test; tests vary only what they check (friction, restitution,
+duration, Approach 1 tracking).  Packings are cached per test session.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SCRIPTS = os.path.join(REPO, "yade_scripts")
+sys.path.insert(0, REPO)
+
+TEST_SCENE = {
+    "silo_diameter": 10.0e-3,
+    "orifice_diameter": 4.0e-3,
+    "fill_height": 14.0e-3,
+    "stop_time": 0.2,
+    "stop_discharged_fraction": 1.0,
+    "sample_interval": 2.5e-3,
+    "profile_window": [0.02, 0.5],
+    "snapshot_times": [0.0, 0.1],
+}
+#: discharged-fraction window of the plateau fit for these short runs
+TEST_WINDOW = (0.03, 0.40)
+
+
+def yade_executable() -> str | None:
+    return shutil.which("yade")
+
+
+def run_yade(script: str, words: list[str], threads: int = 1, timeout: float = 600.0) -> subprocess.CompletedProcess:
+    exe = yade_executable()
+    if exe is None:
+        raise RuntimeError("yade is not installed (make test installs Debian's yade package)")
+    cmd = [exe, "-n", "-j", str(threads), "-x", os.path.join(SCRIPTS, script)] + words
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+    env.pop("PARAM_TABLE", None)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
+
+
+def discharge(results_dir: str, name: str, threads: int = 1, **overrides) -> str:
+    """Run one discharge of the test scene; return its folder (raises with the log on failure)."""
+    params = dict(TEST_SCENE, run_name=name, **overrides)
+    words = [f"{k}={json.dumps(v)}" for k, v in params.items()] + [f"results_dir={results_dir}"]
+    proc = run_yade("silo_run.py", words, threads=threads)
+    out = os.path.join(results_dir, name)
+    if proc.returncode != 0:
+        raise RuntimeError(f"yade run {name} failed (rc {proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
+    return out

@@ -1,0 +1,125 @@
+"""Regression tier: short discharges of the test scene in YADE (about 1000 grains each).
+
+Tolerances: the flow-rate band is mean +- 4 sd of Q/Q_Beverloo measured over 5 seeds
+(golden/flow_spread.json, regenerated only by `make golden`).  Energy tolerances are
+stated beside each test with where they come from.
+"""
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from scenes import REPO, TEST_WINDOW, discharge
+
+from analysis import fits, theory
+from analysis.energy import approach_comparison
+from analysis.io import load_run
+
+pytestmark = pytest.mark.yade
+GOLDEN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "golden", "flow_spread.json")
+
+
+@pytest.fixture(scope="session")
+def workdir(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("silo"))
+
+
+@pytest.fixture(scope="session")
+def baseline(workdir):
+    return load_run(discharge(os.path.join(workdir, "runs"), "baseline", fill_seed=1), snapshots=True)
+
+
+def test_baseline_is_complete_and_grains_stay_inside(baseline):
+    run = baseline
+    assert run.meta["status"] == "complete"
+    assert run.meta["stop_reason"] == "stop_time"
+    p = run.params
+    # the guard (silo_guard) checked every sample; check the snapshots independently
+    rw = 0.5 * p["silo_diameter"] * 1.01 + 0.5 * p["grain_diameter"]
+    for key, a in run.snapshots.items():
+        if not key.startswith("t"):
+            continue
+        r = np.hypot(a[:, 0], a[:, 1])
+        assert r.max() < rw, key
+        below = a[:, 2] < -0.5 * p["grain_diameter"]
+        assert np.all(r[below] < 0.5 * p["orifice_diameter"] + p["grain_diameter"]), key
+    # before the plug opened nothing had left, and grains did leave afterwards
+    ts = run.timeseries
+    assert ts["discharged_mass_kg"].iloc[0] == 0
+    assert ts["discharged_mass_kg"].iloc[-1] > 0.2 * run.initial_mass
+    assert len(run.exits) == run.summary["grains"] - ts["grains_inside"].iloc[-1]
+
+
+def test_flow_rate_lies_in_the_measured_band_around_beverloo(baseline):
+    with open(GOLDEN) as fh:
+        gold = json.load(fh)
+    q = fits.run_plateau(baseline, TEST_WINDOW).value
+    ratio = q / theory.beverloo(baseline.silo())
+    lo = gold["ratio_mean"] - gold["band_sd_multiple"] * gold["ratio_sd"]
+    hi = gold["ratio_mean"] + gold["band_sd_multiple"] * gold["ratio_sd"]
+    assert lo < ratio < hi, f"Q/Q_Beverloo = {ratio:.3f} outside the seed band [{lo:.3f}, {hi:.3f}]"
+
+
+def test_same_seed_one_thread_is_deterministic(baseline, workdir):
+    """A second run from the same packing, stopped earlier, repeats the baseline exactly."""
+    again = load_run(discharge(os.path.join(workdir, "runs"), "again", fill_seed=1, stop_time=0.05))
+    assert again.meta["packing_reused"] is True
+    n = len(again.timeseries)
+    a = again.timeseries.drop(columns=["mass_flow_rate_kg_per_s"])
+    b = baseline.timeseries.iloc[:n].drop(columns=["mass_flow_rate_kg_per_s"])
+    assert np.array_equal(a.to_numpy(), b.to_numpy(), equal_nan=True)
+
+
+def test_energy_balance_mu0_approach2_equals_yade_damping(workdir):
+    """mu = 0: the balance (Approach 2) and YADE's accumulated dashpot work (Approach 1) agree.
+
+    Tolerance 2 %: YADE's counters integrate F.v per step while Approach 2 differences
+    sampled energies; the yade-notes measured 0.3 % on a longer discharge.
+    """
+    run = load_run(discharge(os.path.join(workdir, "runs"), "mu0", friction_grain=0.0, friction_wall=0.0,
+                             contact_dissipation=True, stop_time=0.1))
+    c = approach_comparison(run)
+    assert c["friction_J"] == pytest.approx(0.0, abs=1e-12)
+    assert c["approach2_J"] > 0.05 * c["gravity_work_J"]
+    assert abs(c["relative_difference"]) < 0.02, c
+
+
+def test_elastic_frictionless_grains_dissipate_nearly_nothing(workdir):
+    """mu = 0 and e = 1: no dissipative force remains, so the balance must close to ~0.
+
+    Tolerance: |W_d| < 1 % of the gravity work (integration error of the leapfrog
+    scheme; a missing energy term, e.g. rotation or the elastic energy, exceeds it).
+    """
+    run = load_run(discharge(os.path.join(workdir, "runs"), "elastic", friction_grain=0.0, friction_wall=0.0,
+                             restitution=1.0, stop_time=0.1))
+    ts = run.timeseries
+    wg, wd = ts["gravity_work_cum_J"].iloc[-1], ts["dissipated_cum_J"].iloc[-1]
+    assert wg > 0
+    assert abs(wd) < 0.01 * wg, (wd, wg)
+
+
+def test_contact_model_is_the_papers():
+    from scenes import run_yade
+    proc = run_yade("contact_checks.py", [], threads=1, timeout=300)
+    line = [l for l in proc.stdout.splitlines() if l.startswith("CONTACT_CHECKS ")]
+    assert line, proc.stdout[-2000:] + proc.stderr[-2000:]
+    c = json.loads(line[0].split(" ", 1)[1])
+    e = c["restitution_target"]
+    assert c["grain_restitution"] == pytest.approx(e, rel=0.01)
+    assert c["grain_restitution_fine_dt"] == pytest.approx(e, rel=0.01)
+    assert c["wall_restitution"] == pytest.approx(e, rel=0.01)
+    assert c["kn_grain_yade"] == pytest.approx(c["kn_grain_paper"], rel=1e-6)
+    assert c["kn_wall_yade"] == pytest.approx(c["kn_wall_expected"], rel=1e-6)
+    assert c["resting_contacts"] == 1
+    assert c["resting_overlap_m"] == pytest.approx(c["resting_overlap_hertz_Rstar_r_m"], rel=0.01)
+    assert abs(c["resting_overlap_m"] / c["resting_overlap_hertz_Rstar_2r3_m"] - 1) > 0.05
+
+
+def test_bad_parameters_stop_yade_before_it_runs(workdir):
+    from scenes import run_yade
+    proc = run_yade("silo_run.py", ["orifice_diameter=0.02", f"results_dir={workdir}/bad"], timeout=120)
+    assert proc.returncode != 0 or "error" in proc.stderr
+    assert "orifice_diameter = 0.02 is not allowed" in proc.stderr
+    assert not os.path.exists(os.path.join(workdir, "bad"))
