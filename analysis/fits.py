@@ -205,7 +205,10 @@ def fit_mu_I(run: Run, rule: str, params: theory.ModelParams = theory.ModelParam
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return (theory.flow_rate(m, silo, p, warn=False) - q) / np.mean(q)
-    res = minimize_scalar(lambda mu: float(np.sum(resid(mu) ** 2)), bounds=bounds, method="bounded")
+    lo, hi = bounds
+    if rule != "fixed":     # tan(phi) = mu(I) may not exceed tan(delta) [eq-B]
+        hi = min(hi, 0.999 * params.tan_delta)
+    res = minimize_scalar(lambda mu: float(np.sum(resid(mu) ** 2)), bounds=(lo, hi), method="bounded")
     mu = float(res.x)
     r = resid(mu)
     h = 1e-4 * mu
