@@ -80,7 +80,7 @@ class SiloParams:
     silo_diameter: float = 12.5e-3          # Ds [m]
     orifice_diameter: float = 5.0e-3        # Do [m] (circle) or side L [m] (square)
     orifice_shape: str = "circle"           # "circle" or "square"
-    fill_height: float = 20.0e-3            # z0 [m], settled column height
+    fill_height: float = 16.0e-3            # z0 [m], settled column height
     wall_segments: int = 48                 # polygon sides of the cylinder and the orifice
     wall_band_height: float = 2.0e-3        # height of one ring of side facets [m]
     removal_depth: float = 3.0e-3           # grains this far below the base leave [m]
@@ -98,7 +98,7 @@ class SiloParams:
     settle_timestep_fraction: float = 0.3   # dt / t_R while filling and settling
 
     # --- discharge ---
-    stop_discharged_fraction: float = 0.8   # stop when this fraction of the mass has left
+    stop_discharged_fraction: float = 0.75  # stop when this fraction of the mass has left
     stop_time: float = 20.0                 # or after this simulated discharge time [s]
     sample_interval: float = 2.5e-3         # time-series sampling [s] of simulated time
 

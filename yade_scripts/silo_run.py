@@ -101,9 +101,9 @@ def params_from_command_line(argv: list[str]) -> tuple[SiloParams, dict]:
     """``name=value`` words -> SiloParams; table rows (yade-batch) override defaults too.
 
     Returns the parameters and the run options that are not physics
-    (``results_dir``, ``cache_dir``).
+    (``results_dir``, ``cache_dir``, ``timing=1`` for YADE's per-engine timing).
     """
-    options = {"results_dir": os.path.join(REPO_ROOT, "results", "runs"), "cache_dir": None}
+    options = {"results_dir": os.path.join(REPO_ROOT, "results", "runs"), "cache_dir": None, "timing": "0"}
     values: dict = {}
     for word in argv:
         if "=" not in word:
@@ -129,7 +129,7 @@ def params_from_command_line(argv: list[str]) -> tuple[SiloParams, dict]:
             if isinstance(v, str) and v.startswith("["):
                 v = json.loads(v)
             values[k] = v
-        for k in ("results_dir", "cache_dir"):
+        for k in ("results_dir", "cache_dir", "timing"):
             if hasattr(table, k):
                 options[k] = getattr(table, k)
     params = SiloParams.from_dict(values)
@@ -247,8 +247,9 @@ def load_or_build_packing(p, cache_dir: str) -> tuple[str, bool]:
 class DischargeRun:
     """Holds the scene of one discharge and the records it produces."""
 
-    def __init__(self, p: SiloParams, out_dir: str, packing: str):
-        self.p, self.out_dir, self.packing = p, out_dir, packing
+    def __init__(self, p: SiloParams, out_dir: str, packing: str, timing: bool = False):
+        self.p, self.out_dir, self.packing, self.timing = p, out_dir, packing, timing
+        self.engine_times = None
         self.rows: list[list] = []
         self.band_rows: list[list] = []
         self.exits: list[list] = []
@@ -441,7 +442,12 @@ class DischargeRun:
             self.e_in0 = e["kinetic_translational_J"] + e["kinetic_rotational_J"] + e["elastic_normal_J"] + e["elastic_tangential_J"]
         self.base_dissip = (self.law.normDampDissip, self.law.shearDampDissip, self.law.frictionDissipation)
         self.geo.open_plug()
+        if self.timing:
+            O.timingEnabled = True
+            for e in O.engines:
+                e.execTime, e.execCount = 0, 0
         t_open, it_open = O.time, O.iter
+        self.python_time = 0.0
         chunk = max(1, int(round(p.sample_interval / O.dt)))
         self.sample(0.0)
         w0 = last = time.time()
@@ -449,7 +455,9 @@ class DischargeRun:
         while True:
             O.run(chunk, True)
             t = O.time - t_open
+            ps = time.time()
             self.sample(t)
+            self.python_time += time.time() - ps
             frac = 1.0 - len(self.ids) / self.n0
             now = time.time()
             if now - last > progress_every:
@@ -471,6 +479,9 @@ class DischargeRun:
                 break
         self.wall_time = time.time() - w0
         self.steps = O.iter - it_open
+        if self.timing:
+            self.engine_times = {(e.label or type(e).__name__): e.execTime * 1e-9 for e in O.engines}
+            O.timingEnabled = False
         return reason
 
     # -------------------------------------------------------------- outputs
@@ -566,13 +577,14 @@ def run_from_params(p: SiloParams, options: dict) -> tuple[str, dict]:
     packing, cached = load_or_build_packing(p, options["cache_dir"])
     meta.update({"packing_file": os.path.relpath(packing, REPO_ROOT), "packing_reused": cached,
                  "fill_wall_time_s": time.time() - w0})
-    run = DischargeRun(p, out_dir, packing)
+    run = DischargeRun(p, out_dir, packing, timing=str(options.get("timing", "0")).lower() in ("1", "true", "yes"))
     status = "failed"
     try:
         run.prepare()
         meta["grains"] = run.n0
         reason = run.run()
         meta.update({"stop_reason": reason, "steps": run.steps, "discharge_wall_time_s": run.wall_time,
+                     "python_sampling_time_s": run.python_time, "engine_times_s": run.engine_times,
                      "grain_steps_per_s": sum(r["grains_inside"] for r in run.rows[1:]) * max(1, int(round(p.sample_interval / O.dt))) / max(run.wall_time, 1e-9)})
         status = "complete" if reason in ("discharged_fraction", "stop_time", "empty") else "interrupted"
     except KeyboardInterrupt:

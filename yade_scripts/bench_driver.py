@@ -1,0 +1,225 @@
+"""Benchmarks: run time against error, scene choices, stiffness and a stability stress test.
+
+    make bench            (python -m yade_scripts.bench_driver --results results/benchmarks)
+
+Every case starts from the same settled packing of the bench scene (the regression
+test scene: Ds = 10 mm, Do = 4 mm, z0 = 14 mm, about 1000 grains) unless the case
+changes what defines a packing (stiffness, friction, restitution).  Each case is one
+YADE process; cases are run one after the other so they see the same machine.
+
+Outputs in ``--results``: ``cases.csv`` (one row per case), ``stress.csv``,
+``time_vs_error.png`` and ``README.md`` (the tables, with the choices they support).
+Timings are discharge wall time only (the fill is cached); ratios are against the
+default case measured in the same invocation.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+BENCH_SCENE = {"silo_diameter": 10.0e-3, "orifice_diameter": 4.0e-3, "fill_height": 14.0e-3, "stop_time": 0.2,
+               "stop_discharged_fraction": 1.0, "profile_window": [0.0, 1.0], "snapshot_times": []}
+Q_WINDOW_S = (0.05, 0.2)     # simulated-time window of the flow-rate fit in these short runs
+
+
+def run_case(name, results, params, threads=1, timeout=1800):
+    words = [f"{k}={json.dumps(v)}" for k, v in dict(BENCH_SCENE, run_name=name, **params).items()]
+    words += [f"results_dir={os.path.join(results, 'runs')}", f"cache_dir={os.path.join(REPO, 'results', 'cache')}",
+              "timing=1"]
+    t0 = time.time()
+    proc = subprocess.run(["yade", "-n", "-j", str(threads), "-x", os.path.join(REPO, "yade_scripts", "silo_run.py")]
+                          + words, capture_output=True, text=True, timeout=timeout,
+                          env=dict(os.environ, OMP_NUM_THREADS=str(threads)))
+    out = os.path.join(results, "runs", name)
+    meta = {}
+    if os.path.exists(os.path.join(out, "meta.json")):
+        with open(os.path.join(out, "meta.json")) as fh:
+            meta = json.load(fh)
+    row = {"case": name, "threads": threads, "status": meta.get("status", "no-output"), "rc": proc.returncode,
+           "error": (meta.get("error") or (proc.stderr.strip().splitlines() or [""])[-1])[:300] if proc.returncode else "",
+           "process_wall_s": time.time() - t0}
+    row.update({k: v for k, v in params.items() if not isinstance(v, list)})
+    if meta.get("status") != "complete":
+        return row
+    import pandas as pd
+    ts = pd.read_csv(os.path.join(out, "timeseries.csv"))
+    t, m = ts["time_s"].to_numpy(), ts["mass_inside_kg"].to_numpy()
+    sel = (t >= Q_WINDOW_S[0]) & (t <= Q_WINDOW_S[1])
+    row.update({"discharge_wall_s": meta["discharge_wall_time_s"], "steps": meta["steps"],
+                "grain_steps_per_s": meta["grain_steps_per_s"], "timestep_s": meta["derived"]["timestep_s"],
+                "python_sampling_s": meta.get("python_sampling_time_s"),
+                "Q_kg_per_s": float(-np.polyfit(t[sel], m[sel], 1)[0]),
+                "discharged_mass_kg": float(ts["discharged_mass_kg"].iloc[-1])})
+    for col, key in (("wall_sigma_rr_mean_Pa", "wall_sigma_rr_Pa"), ("base_sigma_zz_Pa", "base_sigma_zz_Pa")):
+        if col in ts:
+            row[key] = float(ts.loc[sel, col].mean())
+    if "max_overlap_m" in ts:
+        row["max_overlap_over_d"] = float(ts["max_overlap_m"].max() / meta["parameters"]["grain_diameter"])
+        wg = float(ts["gravity_work_cum_J"].iloc[-1])
+        row["dissipation_over_gravity_work"] = float(ts["dissipated_cum_J"].iloc[-1]) / wg if wg else float("nan")
+    if "dissipation_normal_damping_yade_J" in ts:
+        a1 = sum(float(ts[c].iloc[-1]) for c in ("dissipation_normal_damping_yade_J", "dissipation_shear_damping_yade_J",
+                                                  "dissipation_friction_yade_J"))
+        row["approach1_minus_2_over_2"] = (a1 - float(ts["dissipated_cum_J"].iloc[-1])) / float(ts["dissipated_cum_J"].iloc[-1])
+    for k, v in (meta.get("engine_times_s") or {}).items():
+        row[f"engine_{k}_s"] = v
+    return row
+
+
+def write_csv(path, rows):
+    keys = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--results", default=os.path.join(REPO, "results", "benchmarks"))
+    ap.add_argument("--only", default="", help="comma list of groups: dt,energy,choices,stiffness,stress")
+    args = ap.parse_args(argv)
+    res = args.results
+    os.makedirs(res, exist_ok=True)
+    groups = set(filter(None, args.only.split(","))) or {"dt", "energy", "choices", "stiffness", "stress"}
+    rows = []
+
+    def case(name, threads=1, group="", **params):
+        print(f"[bench] {name} ...", flush=True)
+        r = run_case(name, res, params, threads=threads)
+        r["group"] = group
+        print(f"[bench] {name}: {r['status']} wall {r.get('discharge_wall_s', float('nan')):.1f} s "
+              f"Q {r.get('Q_kg_per_s', float('nan')):.4e} {r.get('error', '')}", flush=True)
+        rows.append(r)
+        write_csv(os.path.join(res, "cases.csv"), rows)
+        return r
+
+    case("default", group="choices")            # fills the packing once
+    if "dt" in groups:
+        for f in (0.05, 0.1, 0.2, 0.3, 0.4, 0.5):
+            case(f"dt{f:g}", group="dt", timestep_fraction=f, contact_dissipation=True)
+    if "energy" in groups:                        # frictionless, elastic: any dissipation is integration error
+        for f in (0.1, 0.2, 0.3, 0.5, 0.7):
+            case(f"elastic_dt{f:g}", group="energy", timestep_fraction=f, friction_grain=0.0, friction_wall=0.0,
+                 restitution=1.0, stop_time=0.1)
+    if "choices" in groups:
+        case("straightforward", group="choices", wall_band_height=20e-3, verlet_fraction=0.5, contact_dissipation=True)
+        case("bands_full_height", group="choices", wall_band_height=20e-3)
+        case("bands_1mm", group="choices", wall_band_height=1e-3)
+        case("bands_5mm", group="choices", wall_band_height=5e-3)
+        for v in (0.05, 0.15, 0.6):
+            case(f"verlet{v:g}", group="choices", verlet_fraction=v)
+        case("lean_no_logging", group="choices", log_energy=False, log_pressure=False, log_orifice_profile=False)
+        case("approach1_on", group="choices", contact_dissipation=True)
+        case("sample_10ms", group="choices", sample_interval=1e-2)
+        case("default_j2", threads=2, group="choices")
+        case("default_repeat", group="choices")
+    if "stiffness" in groups:
+        case("soft_Y7MPa", group="stiffness", young_modulus=7e6)
+        case("soft_Y20MPa", group="stiffness", young_modulus=20e6)
+    if "stress" in groups:
+        for f in (0.7, 0.9, 1.0):
+            case(f"stress_dt{f:g}", group="stress", timestep_fraction=f)
+        case("stress_e0.99", group="stress", restitution=0.99)
+        case("stress_mu0", group="stress", friction_grain=0.0, friction_wall=0.0)
+        case("stress_mu1", group="stress", friction_grain=1.0, friction_wall=1.0)
+        case("stress_orifice_min", group="stress", orifice_diameter=2e-3)
+        case("stress_orifice_large", group="stress", orifice_diameter=8e-3)
+        case("stress_high_pour", group="stress", fill_overshoot=2.5)
+    summarize(res, rows)
+
+
+def summarize(res, rows):
+    by = {r["case"]: r for r in rows}
+    base = by.get("default", {})
+    lines = ["# Benchmarks (make bench)", "",
+             "Bench scene: Ds = 10 mm, Do = 4 mm, z0 = 14 mm (about 1000 grains), 0.2 s of discharge from one "
+             "cached packing; one YADE process per case, run one after another on this 2-core machine. "
+             "`ratio` = default discharge wall time / case wall time (higher is faster). Q is fitted over "
+             f"t = {Q_WINDOW_S[0]}-{Q_WINDOW_S[1]} s.", ""]
+
+    def table(group, cols):
+        sel = [r for r in rows if r.get("group") == group or (group == "choices" and r["case"] == "default")]
+        if not sel:
+            return []
+        out = ["| case | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+        for r in sel:
+            cells = []
+            for c in cols:
+                v = r.get(c, "")
+                if c == "ratio" and base.get("discharge_wall_s") and r.get("discharge_wall_s"):
+                    v = base["discharge_wall_s"] / r["discharge_wall_s"]
+                if c == "dQ_vs_ref" and r.get("Q_kg_per_s") and ref_q:
+                    v = r["Q_kg_per_s"] / ref_q - 1
+                cells.append(f"{v:.4g}" if isinstance(v, float) else str(v))
+            out.append(f"| {r['case']} | " + " | ".join(cells) + " |")
+        return out + [""]
+    ref_q = by.get("dt0.05", {}).get("Q_kg_per_s")
+    lines += ["## Time step (reference: 0.05 t_R)", ""] + table(
+        "dt", ["timestep_fraction", "discharge_wall_s", "grain_steps_per_s", "Q_kg_per_s", "dQ_vs_ref",
+               "max_overlap_over_d", "approach1_minus_2_over_2", "wall_sigma_rr_Pa", "base_sigma_zz_Pa"])
+    lines += ["## Energy drift of frictionless elastic grains (mu = 0, e = 1: W_d should be 0)", ""] + table(
+        "energy", ["timestep_fraction", "discharge_wall_s", "dissipation_over_gravity_work", "max_overlap_over_d"])
+    lines += ["## Scene choices", ""] + table(
+        "choices", ["threads", "discharge_wall_s", "ratio", "grain_steps_per_s", "python_sampling_s", "Q_kg_per_s",
+                    "engine_InteractionLoop_s", "engine_collider_s", "engine_newton_s"])
+    lines += ["## Grain stiffness", ""] + table(
+        "stiffness", ["young_modulus", "timestep_s", "discharge_wall_s", "ratio", "Q_kg_per_s", "wall_sigma_rr_Pa",
+                      "base_sigma_zz_Pa", "max_overlap_over_d"])
+    lines += ["## Stability stress test", "", "Each case either completes (and its numbers are in the row) or stops "
+              "with the guard's message.", ""]
+    for r in rows:
+        if r.get("group") == "stress":
+            lines.append(f"- **{r['case']}**: {r['status']}" + (f" - {r['error']}" if r.get("error") else
+                                                                   f", Q = {r.get('Q_kg_per_s', float('nan')):.3e} kg/s, "
+                                                                   f"max overlap {r.get('max_overlap_over_d', float('nan')):.4f} d"))
+    with open(os.path.join(res, "README.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    write_csv(os.path.join(res, "stress.csv"), [r for r in rows if r.get("group") == "stress"])
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        dts = [r for r in rows if r.get("group") == "dt" and r.get("Q_kg_per_s")]
+        el = [r for r in rows if r.get("group") == "energy" and r.get("discharge_wall_s")]
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        if dts and ref_q:
+            axes[0].plot([r["discharge_wall_s"] for r in dts], [abs(r["Q_kg_per_s"] / ref_q - 1) * 100 for r in dts], "o-",
+                         label="|Q/Q_ref - 1| (single packing)")
+            axes[0].plot([r["discharge_wall_s"] for r in dts], [abs(r.get("approach1_minus_2_over_2", np.nan)) * 100 for r in dts],
+                         "s--", label="|A1 - A2|/A2 dissipation")
+            for r in dts:
+                axes[0].annotate(f"{r['timestep_fraction']:g} t_R", (r["discharge_wall_s"], abs(r["Q_kg_per_s"] / ref_q - 1) * 100),
+                                 fontsize=7)
+            axes[0].set_yscale("log")
+            axes[0].set_xlabel("discharge wall time [s]")
+            axes[0].set_ylabel("error [%]")
+            axes[0].legend(fontsize=8)
+        if el:
+            axes[1].plot([r["timestep_fraction"] for r in el], [abs(r["dissipation_over_gravity_work"]) * 100 for r in el], "o-")
+            axes[1].set_yscale("log")
+            axes[1].set_xlabel("dt / t_R")
+            axes[1].set_ylabel("|W_d| / W_g [%]  (μ = 0, e = 1)")
+        fig.tight_layout()
+        fig.savefig(os.path.join(res, "time_vs_error.png"), dpi=120)
+    except Exception as exc:  # the tables matter more than the plot
+        print(f"[bench] plot failed: {exc}")
+    shutil.rmtree(os.path.join(res, "runs"), ignore_errors=True) if os.environ.get("BENCH_KEEP_RUNS") != "1" else None
+
+
+if __name__ == "__main__":
+    main()
