@@ -74,6 +74,17 @@ golden: deps
 bench: deps
 	$(VPY) -m yade_scripts.bench_driver --results $(RESULTS)/benchmarks
 
+# --- studies with yade-batch (resumable: complete runs are not rerun) ---
+STUDY_SIZE ?= pilot
+STUDY_SUFFIX := $(if $(filter full,$(STUDY_SIZE)),,-pilot)
+study-orifice: deps
+	$(VPY) -m yade_scripts.study yade_scripts/studies/orifice$(STUDY_SUFFIX).table --jobs $(THREADS) --results $(RESULTS)/runs
+	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
+
+study-friction: deps
+	$(VPY) -m yade_scripts.study yade_scripts/studies/friction$(STUDY_SUFFIX).table --jobs $(THREADS) --results $(RESULTS)/runs
+	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
+
 clean:
 	rm -rf $(VENV) $(RESULTS)/cache .pytest_cache
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

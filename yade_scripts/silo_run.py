@@ -101,9 +101,11 @@ def params_from_command_line(argv: list[str]) -> tuple[SiloParams, dict]:
     """``name=value`` words -> SiloParams; table rows (yade-batch) override defaults too.
 
     Returns the parameters and the run options that are not physics
-    (``results_dir``, ``cache_dir``, ``timing=1`` for YADE's per-engine timing).
+    (``results_dir``, ``cache_dir``, ``timing=1`` for YADE's per-engine timing,
+    ``fill_only=1`` to build the cached packing and stop).
     """
-    options = {"results_dir": os.path.join(REPO_ROOT, "results", "runs"), "cache_dir": None, "timing": "0"}
+    options = {"results_dir": os.path.join(REPO_ROOT, "results", "runs"), "cache_dir": None, "timing": "0",
+               "fill_only": "0"}
     values: dict = {}
     for word in argv:
         if "=" not in word:
@@ -121,6 +123,7 @@ def params_from_command_line(argv: list[str]) -> tuple[SiloParams, dict]:
         from yade.utils import readParamsFromTable
         defaults = {k: v for k, v in SiloParams().to_dict().items()}
         defaults.update(values)
+        defaults.update({k: (v if v is not None else "") for k, v in options.items()})
         readParamsFromTable(noTableOk=True, **{k: (json.dumps(v) if isinstance(v, (list, tuple)) else v)
                                                for k, v in defaults.items()})
         values = {}
@@ -129,8 +132,8 @@ def params_from_command_line(argv: list[str]) -> tuple[SiloParams, dict]:
             if isinstance(v, str) and v.startswith("["):
                 v = json.loads(v)
             values[k] = v
-        for k in ("results_dir", "cache_dir", "timing"):
-            if hasattr(table, k):
+        for k in options:
+            if getattr(table, k, ""):
                 options[k] = getattr(table, k)
     params = SiloParams.from_dict(values)
     if options["cache_dir"] is None:
@@ -632,6 +635,10 @@ def main(argv: list[str]) -> int:
     print(f"[params] run {p.name}: Ds = {p.silo_diameter * 1e3:g} mm, Do = {p.orifice_diameter * 1e3:g} mm "
           f"({p.orifice_shape}), z0 = {p.fill_height * 1e3:g} mm, dt = {p.timestep:.3e} s "
           f"({p.timestep_fraction:g} t_R), threads = {O.numThreads if hasattr(O, 'numThreads') else '?'}", flush=True)
+    if str(options["fill_only"]) == "1":
+        path, cached = load_or_build_packing(p, options["cache_dir"])
+        print(f"[fill] packing {'reused' if cached else 'built'}: {path}", flush=True)
+        return 0
     try:
         out_dir, meta = run_from_params(p, options)
     except SimulationUnstable as exc:
