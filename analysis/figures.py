@@ -215,7 +215,8 @@ def fig_slice(run: Run, half_width: float | None = None):
     p = run.params
     r = 0.5 * p["grain_diameter"]
     hw = half_width if half_width is not None else 1.5 * p["grain_diameter"]
-    fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 5.0), squeeze=False)
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 5.0), squeeze=False, sharey=True)
+    ztop = max(float(snaps[k][:, 2].max()) for k in keys) * 1e3 + 2
     vmax = max(float(np.max(np.linalg.norm(snaps[k][:, 3:6], axis=1), initial=0.0)) for k in keys) or 1.0
     from matplotlib.collections import PatchCollection
     from matplotlib.patches import Circle
@@ -228,12 +229,12 @@ def fig_slice(run: Run, half_width: float | None = None):
         pc.set_array(speed)
         ax.add_collection(pc)
         rs, ro = 0.5 * p["silo_diameter"] * 1e3, 0.5 * p["orifice_diameter"] * 1e3
-        ax.plot([-rs, -rs, -ro], [a[:, 2].max() * 1e3 + 2, 0, 0], "k-", lw=2)
-        ax.plot([rs, rs, ro], [a[:, 2].max() * 1e3 + 2, 0, 0], "k-", lw=2)
+        ax.plot([-rs, -rs, -ro], [ztop, 0, 0], "k-", lw=2)
+        ax.plot([rs, rs, ro], [ztop, 0, 0], "k-", lw=2)
         ax.set_xlim(-rs - 1, rs + 1)
-        ax.set_ylim(-p["removal_depth"] * 1e3 - 1, max(a[:, 2].max() * 1e3 + 2, 5))
+        ax.set_ylim(-p["removal_depth"] * 1e3 - 1, ztop)
         ax.set_aspect("equal")
-        ax.set_title(f"t = {float(k[1:]):.2f} s", fontsize=9)
+        ax.set_title(f"t = {float(k[1:]):.2f} s, slice |y| < {hw * 1e3:g} mm", fontsize=8)
         ax.set_xlabel("x [mm]")
     axes[0][0].set_ylabel("z [mm]")
     fig.colorbar(pc, ax=axes[0].tolist(), label="speed [m/s]", shrink=0.8)
