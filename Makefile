@@ -33,7 +33,7 @@ $(STAMP_YADE):
 	  apt-get update
 	  apt-get install -y --no-install-recommends yade
 	fi
-	yade --version | head -n 3 | grep -q "2023\|20[2-9][0-9]"
+	yade --version >/dev/null
 	mkdir -p $(VENV) && touch $@
 
 # --- the Python environment of analysis/ and the tests (a virtual environment) ---

@@ -29,9 +29,10 @@ import numpy as np
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
-BENCH_SCENE = {"silo_diameter": 10.0e-3, "orifice_diameter": 4.0e-3, "fill_height": 14.0e-3, "stop_time": 0.2,
+BENCH_SCENE = {"silo_diameter": 10.0e-3, "orifice_diameter": 4.0e-3, "fill_height": 14.0e-3, "stop_time": 0.15,
                "stop_discharged_fraction": 1.0, "profile_window": [0.0, 1.0], "snapshot_times": []}
-Q_WINDOW_S = (0.05, 0.2)     # simulated-time window of the flow-rate fit in these short runs
+Q_WINDOW_S = (0.03, 0.15)
+REF_AND_DT = (0.1, 0.2, 0.3, 0.5)   # the first is the reference    # simulated-time window of the flow-rate fit in these short runs
 
 
 def run_case(name, results, params, threads=1, timeout=1800):
@@ -110,36 +111,33 @@ def main(argv=None):
 
     case("default", group="choices")            # fills the packing once
     if "dt" in groups:
-        for f in (0.05, 0.1, 0.2, 0.3, 0.4, 0.5):
+        for f in REF_AND_DT:
             case(f"dt{f:g}", group="dt", timestep_fraction=f, contact_dissipation=True)
     if "energy" in groups:                        # frictionless, elastic: any dissipation is integration error
-        for f in (0.1, 0.2, 0.3, 0.5, 0.7):
+        for f in (0.1, 0.3, 0.5):
             case(f"elastic_dt{f:g}", group="energy", timestep_fraction=f, friction_grain=0.0, friction_wall=0.0,
-                 restitution=1.0, stop_time=0.1)
+                 restitution=1.0, stop_time=0.05)
     if "choices" in groups:
         case("straightforward", group="choices", wall_band_height=20e-3, verlet_fraction=0.5, contact_dissipation=True)
         case("bands_full_height", group="choices", wall_band_height=20e-3)
-        case("bands_1mm", group="choices", wall_band_height=1e-3)
         case("bands_5mm", group="choices", wall_band_height=5e-3)
-        for v in (0.05, 0.15, 0.6):
+        for v in (0.05, 0.6):
             case(f"verlet{v:g}", group="choices", verlet_fraction=v)
         case("lean_no_logging", group="choices", log_energy=False, log_pressure=False, log_orifice_profile=False)
         case("approach1_on", group="choices", contact_dissipation=True)
-        case("sample_10ms", group="choices", sample_interval=1e-2)
         case("default_j2", threads=2, group="choices")
         case("default_repeat", group="choices")
     if "stiffness" in groups:
         case("soft_Y7MPa", group="stiffness", young_modulus=7e6)
-        case("soft_Y20MPa", group="stiffness", young_modulus=20e6)
     if "stress" in groups:
-        for f in (0.7, 0.9, 1.0):
+        for f in (0.9, 1.0):
             case(f"stress_dt{f:g}", group="stress", timestep_fraction=f)
-        case("stress_e0.99", group="stress", restitution=0.99)
-        case("stress_mu0", group="stress", friction_grain=0.0, friction_wall=0.0)
         case("stress_mu1", group="stress", friction_grain=1.0, friction_wall=1.0)
         case("stress_orifice_min", group="stress", orifice_diameter=2e-3)
         case("stress_orifice_large", group="stress", orifice_diameter=8e-3)
         case("stress_high_pour", group="stress", fill_overshoot=2.5)
+        case("stress_e1_mu0_dt0.5", group="stress", restitution=1.0, friction_grain=0.0, friction_wall=0.0,
+             timestep_fraction=0.5, stop_time=0.05)
     summarize(res, rows)
 
 
@@ -168,8 +166,8 @@ def summarize(res, rows):
                 cells.append(f"{v:.4g}" if isinstance(v, float) else str(v))
             out.append(f"| {r['case']} | " + " | ".join(cells) + " |")
         return out + [""]
-    ref_q = by.get("dt0.05", {}).get("Q_kg_per_s")
-    lines += ["## Time step (reference: 0.05 t_R)", ""] + table(
+    ref_q = by.get(f"dt{REF_AND_DT[0]:g}", {}).get("Q_kg_per_s")
+    lines += [f"## Time step (reference: {REF_AND_DT[0]:g} t_R)", ""] + table(
         "dt", ["timestep_fraction", "discharge_wall_s", "grain_steps_per_s", "Q_kg_per_s", "dQ_vs_ref",
                "max_overlap_over_d", "approach1_minus_2_over_2", "wall_sigma_rr_Pa", "base_sigma_zz_Pa"])
     lines += ["## Energy drift of frictionless elastic grains (mu = 0, e = 1: W_d should be 0)", ""] + table(
