@@ -39,6 +39,19 @@ def _scene(p, dt, gravity):
     return g, w
 
 
+def _collide(separating, max_steps=100000):
+    """Step until the contact has ended and ``separating()``; return k_n0 seen during contact."""
+    kno = None
+    for _ in range(max_steps):
+        O.run(1, True)
+        real = [i for i in O.interactions if i.isReal]
+        if real and kno is None:
+            kno = real[0].phys.kno
+        if not real and separating():
+            return kno
+    raise RuntimeError(f"the collision did not end within {max_steps} steps")
+
+
 def head_on(p, dt, speed=0.5):
     g, w = _scene(p, dt, gravity=False)
     r = p.grain_radius
@@ -46,14 +59,7 @@ def head_on(p, dt, speed=0.5):
     b = scene.add_grain(p, (2 * r + 0.2 * r, 0, 0), g)
     O.bodies[a].state.vel = Vector3(speed / 2, 0, 0)
     O.bodies[b].state.vel = Vector3(-speed / 2, 0, 0)
-    kno = None
-    for _ in range(100000):
-        O.run(1, True)
-        real = [i for i in O.interactions if i.isReal]
-        if real and kno is None:
-            kno = real[0].phys.kno
-        if not real and O.bodies[b].state.vel[0] - O.bodies[a].state.vel[0] > 0:
-            break
+    kno = _collide(lambda: O.bodies[b].state.vel[0] - O.bodies[a].state.vel[0] > 0)
     e = (O.bodies[b].state.vel[0] - O.bodies[a].state.vel[0]) / speed
     return e, kno
 
@@ -73,14 +79,7 @@ def wall_drop(p, dt, speed=0.5):
     x, y = _over_one_base_facet(p, geo)
     a = scene.add_grain(p, (x, y, 1.2 * r), g)
     O.bodies[a].state.vel = Vector3(0, 0, -speed)
-    kno = None
-    for _ in range(100000):
-        O.run(1, True)
-        real = [i for i in O.interactions if i.isReal]
-        if real and kno is None:
-            kno = real[0].phys.kno
-        if not real and O.bodies[a].state.vel[2] > 0:
-            break
+    kno = _collide(lambda: O.bodies[a].state.vel[2] > 0)
     return O.bodies[a].state.vel[2] / speed, kno
 
 
