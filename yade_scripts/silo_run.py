@@ -577,12 +577,13 @@ def run_from_params(p: SiloParams, options: dict) -> tuple[str, dict]:
             "seed": p.fill_seed, "start_time": iso_now(), "command": sys.argv}
     atomic_write_text(os.path.join(out_dir, "meta.json"), json.dumps(meta, indent=1))
     w0 = time.time()
-    packing, cached = load_or_build_packing(p, options["cache_dir"])
-    meta.update({"packing_file": os.path.relpath(packing, REPO_ROOT), "packing_reused": cached,
-                 "fill_wall_time_s": time.time() - w0})
-    run = DischargeRun(p, out_dir, packing, timing=str(options.get("timing", "0")).lower() in ("1", "true", "yes"))
+    run = None
     status = "failed"
     try:
+        packing, cached = load_or_build_packing(p, options["cache_dir"])
+        meta.update({"packing_file": os.path.relpath(packing, REPO_ROOT), "packing_reused": cached,
+                     "fill_wall_time_s": time.time() - w0})
+        run = DischargeRun(p, out_dir, packing, timing=str(options.get("timing", "0")).lower() in ("1", "true", "yes"))
         run.prepare()
         meta["grains"] = run.n0
         reason = run.run()
@@ -603,7 +604,7 @@ def run_from_params(p: SiloParams, options: dict) -> tuple[str, dict]:
         raise
     finally:
         meta["wall_time_s"] = time.time() - w0
-        if hasattr(run, "n0"):
+        if run is not None and hasattr(run, "n0"):
             run.write(status, meta)
         else:
             meta.update({"status": status, "end_time": iso_now()})

@@ -123,3 +123,27 @@ def test_bad_parameters_stop_yade_before_it_runs(workdir):
     assert proc.returncode != 0 or "error" in proc.stderr
     assert "orifice_diameter = 0.02 is not allowed" in proc.stderr
     assert not os.path.exists(os.path.join(workdir, "bad"))
+
+
+def test_an_interrupted_run_is_never_marked_complete(baseline, workdir):
+    """SIGTERM during the discharge: meta.json says 'interrupted' and the readers refuse the run."""
+    import signal
+    import subprocess
+    import time
+    from scenes import SCRIPTS, TEST_SCENE
+    from analysis.io import RunError
+    words = [f"{k}={json.dumps(v)}" for k, v in dict(TEST_SCENE, run_name="killed", fill_seed=1, stop_time=5.0).items()]
+    proc = subprocess.Popen(["yade", "-n", "-j", "1", "-x", os.path.join(SCRIPTS, "silo_run.py")] + words
+                            + [f"results_dir={workdir}/runs"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    meta = os.path.join(workdir, "runs", "killed", "meta.json")
+    deadline = time.time() + 120
+    while time.time() < deadline and not os.path.exists(meta):
+        time.sleep(0.5)
+    time.sleep(8.0)
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode != 0, out[-2000:]
+    with open(meta) as fh:
+        assert json.load(fh)["status"] == "interrupted"
+    with pytest.raises(RunError, match="'interrupted', not 'complete'"):
+        load_run(os.path.join(workdir, "runs", "killed"))
