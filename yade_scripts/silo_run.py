@@ -118,14 +118,14 @@ def params_from_command_line(argv: list[str]) -> tuple[SiloParams, dict]:
             values[key] = json.loads(raw)
         except json.JSONDecodeError:
             values[key] = raw
-    if os.environ.get("PARAM_TABLE"):        # yade-batch sets this for each job
-        from yade.params import table
+    if os.environ.get("YADE_BATCH") or os.environ.get("PARAM_TABLE"):   # a yade-batch job (table:line)
         from yade.utils import readParamsFromTable
         defaults = {k: v for k, v in SiloParams().to_dict().items()}
         defaults.update(values)
         defaults.update({k: (v if v is not None else "") for k, v in options.items()})
         readParamsFromTable(noTableOk=True, **{k: (json.dumps(v) if isinstance(v, (list, tuple)) else v)
                                                for k, v in defaults.items()})
+        from yade.params import table      # created by readParamsFromTable
         values = {}
         for k in SiloParams().to_dict():
             v = getattr(table, k)

@@ -44,6 +44,9 @@ def row_params(row) -> SiloParams:
     for k, v in row.items():
         if k == "description" or k.startswith("!"):
             continue
+        if len(v) >= 2 and v[0] == v[-1] and v[0] in "'\"":
+            values[k] = v[1:-1]          # a quoted string, as yade-batch wants strings
+            continue
         try:
             values[k] = json.loads(v)
         except json.JSONDecodeError:
@@ -94,7 +97,8 @@ def main(argv=None):
     with open(pend_path, "w") as fh:
         fh.write(" ".join(cols) + "\n")
         for row, p in pending:
-            fh.write(" ".join([row[c] for c in header] + [results, cache]) + "\n")
+            # yade-batch evaluates each cell as Python: paths go in as string literals
+            fh.write(" ".join([row[c] for c in header] + [repr(results), repr(cache)]) + "\n")
     log = os.path.join(scratch, f"{name}.@.log")
     cmd = ["yade-batch", "-j", str(args.jobs), "--log", log, pend_path, os.path.join(HERE, "silo_run.py")]
     print("[study] " + " ".join(cmd), flush=True)

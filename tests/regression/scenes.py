@@ -41,6 +41,7 @@ def run_yade(script: str, words: list[str], threads: int = 1, timeout: float = 6
     cmd = [exe, "-n", "-j", str(threads), "-x", os.path.join(SCRIPTS, script)] + words
     env = dict(os.environ, OMP_NUM_THREADS=str(threads))
     env.pop("PARAM_TABLE", None)
+    env.pop("YADE_BATCH", None)
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
 
 
