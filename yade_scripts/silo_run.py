@@ -626,7 +626,8 @@ def main(argv: list[str]) -> int:
     signal.signal(signal.SIGTERM, _terminate)
     try:
         with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
+            warnings.simplefilter("ignore")
+            warnings.simplefilter("always", UserWarning)
             p, options = params_from_command_line(argv)
         for w in caught:
             print(f"[params] warning: {w.message}", flush=True)
