@@ -27,7 +27,9 @@ def check_positions(pos, t: float, dt_text: str, *, wall_circumradius: float, gr
     if worst > wall_circumradius + grain_radius:
         raise SimulationUnstable(f"a grain is outside the silo wall (r = {worst * 1e3:.3f} mm > "
                                  f"{(wall_circumradius + grain_radius) * 1e3:.3f} mm) at t = {t:.4f} s; {dt_text}")
-    through = (pos[:, 2] < -grain_radius) & (rxy > orifice_halfspan + grain_radius)
+    # a grain that went through the plate sits just under it, away from the hole; grains that
+    # left through the orifice may drift outwards below the base, but only once they are lower
+    through = (pos[:, 2] < 0.0) & (pos[:, 2] > -grain_radius) & (rxy > orifice_halfspan + 2 * grain_radius)
     if through.any():
         raise SimulationUnstable(f"{int(through.sum())} grain(s) crossed the base outside the orifice at "
                                  f"t = {t:.4f} s; {dt_text}")

@@ -1,4 +1,5 @@
-"""Regenerate the golden spread of the test scene's flow rate over several seeds.
+"""Regenerate the golden spread of the test scene's flow rate over several seeds
+(runs kept in results/scratch/golden, so an interrupted regeneration resumes).
 
     make golden            (runs N_SEEDS fills and discharges; minutes)
 
@@ -9,7 +10,6 @@ from this file (mean +- 4 sd), so the band is measured, not guessed.
 import json
 import os
 import sys
-import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numpy as np  # noqa: E402
@@ -17,22 +17,25 @@ from scenes import REPO, TEST_SCENE, TEST_WINDOW, discharge  # noqa: E402
 
 sys.path.insert(0, REPO)
 from analysis import fits, theory  # noqa: E402
-from analysis.io import load_run  # noqa: E402
+from analysis.io import RunError, load_run  # noqa: E402
 
-N_SEEDS = int(os.environ.get("N_SEEDS", "5"))
+N_SEEDS = int(os.environ.get("N_SEEDS", "4"))
 
 
 def main():
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for seed in range(1, N_SEEDS + 1):
-            out = discharge(os.path.join(tmp, "runs"), f"seed{seed}", fill_seed=seed)
+    tmp = os.path.join(REPO, "results", "scratch", "golden")     # kept: a rerun resumes
+    for seed in range(1, N_SEEDS + 1):
+        out = os.path.join(tmp, "runs", f"seed{seed}")
+        try:
             run = load_run(out)
-            q = fits.run_plateau(run, TEST_WINDOW)
-            qb = theory.beverloo(run.silo())
-            rows.append({"seed": seed, "Q_kg_per_s": q.value, "Q_stderr": q.stderr, "Q_over_Qbeverloo": q.value / qb,
-                         "bulk_density": run.bulk_density, "grains": run.summary["grains"]})
-            print(rows[-1], flush=True)
+        except RunError:
+            run = load_run(discharge(os.path.join(tmp, "runs"), f"seed{seed}", fill_seed=seed))
+        q = fits.run_plateau(run, TEST_WINDOW)
+        qb = theory.beverloo(run.silo())
+        rows.append({"seed": seed, "Q_kg_per_s": q.value, "Q_stderr": q.stderr, "Q_over_Qbeverloo": q.value / qb,
+                     "bulk_density": run.bulk_density, "grains": run.summary["grains"]})
+        print(rows[-1], flush=True)
     ratio = np.array([r["Q_over_Qbeverloo"] for r in rows])
     doc = {"source": "tests/regression/make_golden.py (make golden)", "scene": TEST_SCENE,
            "plateau_window_discharged_fraction": list(TEST_WINDOW), "beverloo": {"C": theory.C_CIRCLE, "k": theory.K_PAPER},

@@ -14,13 +14,15 @@ def good():
 
 def test_a_sound_state_passes():
     check_positions(good(), 0.1, DT, **KW)
+    # a grain that left through the orifice and drifted outwards while falling is fine
+    check_positions(np.vstack([good(), [3.5e-3, 0.0, -2.5e-3]]), 0.1, DT, **KW)
     check_overlap(1e-6, 0.1, DT, grain_diameter=1e-3, max_fraction=0.05)
     check_energy(1e-6, 2e-5, 0.1, DT, tolerance=1e-3)
 
 
 @pytest.mark.parametrize("bad, msg", [
     ([6e-3, 0, 3e-3], "outside the silo wall"),
-    ([4e-3, 0, -1e-3], "crossed the base outside the orifice"),
+    ([4e-3, 0, -0.3e-3], "crossed the base outside the orifice"),
     ([0, 0, 50e-3], "flew to z = 50.0 mm"),
     ([np.nan, 0, 0], "non-finite"),
 ])
