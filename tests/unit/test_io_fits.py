@@ -13,6 +13,7 @@ from analysis.io import RunError, find_runs, load_run
 D = 1e-3
 
 
+
 def write_run(folder, status="complete", q=2e-3, m0=5e-3, noise=0.0, seed=0, orifice=6e-3, mu=0.5,
               pressures=None, energy=False):
     """A run folder in the schema of yade_scripts/silo_run.py, with M(t) = M0 - Q t."""
