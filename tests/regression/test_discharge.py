@@ -76,7 +76,7 @@ def test_energy_balance_mu0_approach2_equals_yade_damping(workdir):
     """mu = 0: the balance (Approach 2) and YADE's accumulated dashpot work (Approach 1) agree.
 
     Tolerance 2 %: YADE's counters integrate F.v per step while Approach 2 differences
-    sampled energies; the yade-notes measured 0.3 % on a longer discharge.
+    sampled energies; measured 0.6 % on this scene (0.3 % in the yade-notes, longer run).
     """
     run = load_run(discharge(os.path.join(workdir, "runs"), "mu0", friction_grain=0.0, friction_wall=0.0,
                              contact_dissipation=True, stop_time=0.1))
@@ -89,15 +89,16 @@ def test_energy_balance_mu0_approach2_equals_yade_damping(workdir):
 def test_elastic_frictionless_grains_dissipate_nearly_nothing(workdir):
     """mu = 0 and e = 1: no dissipative force remains, so the balance must close to ~0.
 
-    Tolerance: |W_d| < 1 % of the gravity work (integration error of the leapfrog
-    scheme; a missing energy term, e.g. rotation or the elastic energy, exceeds it).
+    Tolerance: |W_d| < 0.2 % of the gravity work; measured 0.026 % at dt = 0.3 t_R (the
+    leapfrog scheme's error).  A missing or double-counted term (kinetic energy carried
+    out, elastic energy, the exit height in the gravity work) exceeds it.
     """
     run = load_run(discharge(os.path.join(workdir, "runs"), "elastic", friction_grain=0.0, friction_wall=0.0,
                              restitution=1.0, stop_time=0.1))
     ts = run.timeseries
     wg, wd = ts["gravity_work_cum_J"].iloc[-1], ts["dissipated_cum_J"].iloc[-1]
     assert wg > 0
-    assert abs(wd) < 0.01 * wg, (wd, wg)
+    assert abs(wd) < 0.002 * wg, (wd, wg)
 
 
 def test_contact_model_is_the_papers():
