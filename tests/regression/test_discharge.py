@@ -91,7 +91,8 @@ def test_elastic_frictionless_grains_dissipate_nearly_nothing(workdir):
 
     Tolerance: |W_d| < 0.2 % of the gravity work; measured 0.026 % at dt = 0.3 t_R (the
     leapfrog scheme's error).  A missing or double-counted term (kinetic energy carried
-    out, elastic energy, the exit height in the gravity work) exceeds it.
+    out, the exit height in the gravity work) exceeds it; the elastic energy itself is
+    only ~0.05 % of W_g here, too small for this test to see.
     """
     run = load_run(discharge(os.path.join(workdir, "runs"), "elastic", friction_grain=0.0, friction_wall=0.0,
                              restitution=1.0, stop_time=0.1))
