@@ -76,7 +76,7 @@ bench: deps
 
 # --- studies with yade-batch (resumable: complete runs are not rerun) ---
 STUDY_SIZE ?= pilot
-STUDY_SUFFIX := $(if $(filter full,$(STUDY_SIZE)),,-pilot)
+STUDY_SUFFIX := $(if $(filter full,$(STUDY_SIZE)),,-$(STUDY_SIZE))
 study-orifice: deps
 	$(VPY) -m yade_scripts.study yade_scripts/studies/orifice$(STUDY_SUFFIX).table --jobs $(THREADS) --results $(RESULTS)/runs
 	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
