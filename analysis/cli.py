@@ -63,7 +63,9 @@ def analyse(runs_dir: str, out_dir: str) -> dict:
     # one representative run: the default scene if present, else the longest
     rep = max(runs, key=lambda r: (r.params["friction_grain"] == 0.5, r.summary.get("grains", 0)))
     series = report.orifice_series(runs)
-    main_runs = max(series, key=len) if series else [rep]
+    main_runs = list(max(series, key=len)) if series else []
+    if rep not in main_runs:
+        main_runs.insert(0, rep)
     try:
         if rep.has(ENERGY_COLUMNS):
             written += _save(figures.fig_energy_budget(rep), out_dir, "fig3_energy_budget")
