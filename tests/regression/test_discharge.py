@@ -149,3 +149,14 @@ def test_an_interrupted_run_is_never_marked_complete(baseline, workdir):
         assert json.load(fh)["status"] == "interrupted"
     with pytest.raises(RunError, match="'interrupted', not 'complete'"):
         load_run(os.path.join(workdir, "runs", "killed"))
+
+
+def test_square_orifice_and_vtk_output(baseline, workdir):
+    """The square orifice option discharges from the same packing; VTK files come when asked."""
+    run = load_run(discharge(os.path.join(workdir, "runs"), "square", fill_seed=1, orifice_shape="square",
+                             orifice_diameter=3.5e-3, stop_time=0.1, vtk_interval=0.05))
+    assert run.meta["packing_reused"] is True
+    assert run.meta["derived"]["orifice_area_m2"] == pytest.approx(3.5e-3 ** 2)
+    assert len(run.exits) > 10
+    vtk = os.listdir(os.path.join(run.path, "vtk"))
+    assert any(f.endswith(".vtu") or f.endswith(".vtk") for f in vtk), vtk
