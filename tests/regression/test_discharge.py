@@ -1,6 +1,7 @@
 """Regression tier: short discharges of the test scene in YADE (about 1000 grains each).
 
-Tolerances: the flow-rate band is mean +- 4 sd of Q/Q_Beverloo measured over 5 seeds
+Tolerances: the flow-rate band is mean +- 4 sd of Q/Q_Beverloo measured over 4 seeds
+(1.558 +- 0.162; with 4 seeds, +- 4 sd is about a 96 % prediction interval)
 (golden/flow_spread.json, regenerated only by `make golden`).  Energy tolerances are
 stated beside each test with where they come from.
 """
@@ -53,8 +54,11 @@ def test_baseline_is_complete_and_grains_stay_inside(baseline):
 
 
 def test_flow_rate_lies_in_the_measured_band_around_beverloo(baseline):
+    from scenes import TEST_SCENE
     with open(GOLDEN) as fh:
         gold = json.load(fh)
+    assert gold["scene"] == TEST_SCENE and gold["plateau_window_discharged_fraction"] == list(TEST_WINDOW), \
+        "golden/flow_spread.json is for another scene: run `make golden`"
     q = fits.run_plateau(baseline, TEST_WINDOW).value
     ratio = q / theory.beverloo(baseline.silo())
     lo = gold["ratio_mean"] - gold["band_sd_multiple"] * gold["ratio_sd"]
