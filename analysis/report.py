@@ -29,6 +29,11 @@ def run_summary(run: Run, window=fits.DEFAULT_WINDOW) -> dict:
            "bulk_density_kg_per_m3": run.bulk_density,
            "orifice_density_ratio": _f(run.summary.get("orifice_density_ratio")),
            "wall_time_s": _f(run.meta.get("wall_time_s")), "grain_steps_per_s": _f(run.meta.get("grain_steps_per_s"))}
+    ts = run.timeseries
+    out["discharged_fraction_final"] = float(ts["discharged_mass_kg"].iloc[-1] / run.initial_mass)
+    tail = ts[ts["time_s"] >= 0.5 * ts["time_s"].iloc[-1]]
+    out["clogged"] = bool(len(tail) > 10 and tail["discharged_mass_kg"].iloc[-1] == tail["discharged_mass_kg"].iloc[0]
+                          and out["discharged_fraction_final"] < p.get("stop_discharged_fraction", 1.0))
     try:
         q = fits.run_plateau(run, window)
         qb = theory.beverloo(run.silo())
@@ -190,9 +195,11 @@ def markdown(summary: dict, skipped) -> str:
     for name, r in summary["runs"].items():
         def g(k, fmt="{:.3g}", scale=1.0):
             v = r.get(k)
-            return fmt.format(v * scale) if isinstance(v, (int, float)) and v is not None else "–"
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            return fmt.format(v * scale) if ok else "–"
+        qcell = "clogged" if r.get("clogged") else g('Q_kg_per_s', '{:.4f}', 1e3)
         lines.append(f"| {name} | {r.get('grains')} | {g('bulk_density_kg_per_m3', '{:.0f}')} | "
-                     f"{g('Q_kg_per_s', '{:.4f}', 1e3)} | {g('Q_stderr_kg_per_s', '{:.4f}', 1e3)} | "
+                     f"{qcell} | {g('Q_stderr_kg_per_s', '{:.4f}', 1e3)} | "
                      f"{g('Q_over_Q_beverloo', '{:.3f}')} | {g('orifice_density_ratio', '{:.3f}')} | "
                      f"{g('tan_delta_fit', '{:.3f}')} | {g('dissipated_fraction_of_gravity_work', '{:.3f}')} | "
                      f"{g('dissipation_model_paper_mean_ratio', '{:.3f}')} | {g('ode_walters_over_dem', '{:.3f}')} | "
