@@ -51,8 +51,20 @@ def plateau_flow_rate(t, mass, mass0: float, window=DEFAULT_WINDOW, blocks: int 
                                   f"error from {len(slopes)} blocks")
 
 
-def run_plateau(run: Run, window=DEFAULT_WINDOW) -> Estimate:
+def plateau_window(run: Run, window=DEFAULT_WINDOW) -> tuple[float, float]:
+    """The discharged-fraction window of the plateau fit, shrunk to fit a run stopped early.
+
+    (0.15, 0.75) for a run that discharged beyond 0.75; otherwise (0.25 f, 0.95 f) capped by
+    those values, where f is the fraction the run discharged.
+    """
+    f = float(run.timeseries["discharged_mass_kg"].iloc[-1] / run.initial_mass)
+    lo, hi = window
+    return (min(lo, 0.25 * f), min(hi, 0.95 * f))
+
+
+def run_plateau(run: Run, window=None) -> Estimate:
     ts = run.timeseries
+    window = plateau_window(run) if window is None else window
     return plateau_flow_rate(ts["time_s"], ts["mass_inside_kg"], run.initial_mass, window)
 
 

@@ -20,7 +20,7 @@ def _f(x):
     return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
 
 
-def run_summary(run: Run, window=fits.DEFAULT_WINDOW) -> dict:
+def run_summary(run: Run, window=None) -> dict:
     p = run.params
     out = {"path": run.path, "silo_diameter_m": p["silo_diameter"], "orifice_diameter_m": p["orifice_diameter"],
            "orifice_shape": p.get("orifice_shape", "circle"), "friction_grain": p["friction_grain"],
@@ -34,7 +34,11 @@ def run_summary(run: Run, window=fits.DEFAULT_WINDOW) -> dict:
     tail = ts[ts["time_s"] >= 0.5 * ts["time_s"].iloc[-1]]
     out["clogged"] = bool(len(tail) > 10 and tail["discharged_mass_kg"].iloc[-1] == tail["discharged_mass_kg"].iloc[0]
                           and out["discharged_fraction_final"] < p.get("stop_discharged_fraction", 1.0))
+    window = fits.plateau_window(run) if window is None else window
+    out["plateau_window_discharged_fraction"] = list(window)
     try:
+        if out["clogged"]:
+            raise ValueError("the orifice clogged: no flow rate")
         q = fits.run_plateau(run, window)
         qb = theory.beverloo(run.silo())
         out.update({"Q_kg_per_s": q.value, "Q_stderr_kg_per_s": _f(q.stderr), "Q_fit": q.note,
@@ -49,7 +53,7 @@ def run_summary(run: Run, window=fits.DEFAULT_WINDOW) -> dict:
         except ValueError as exc:
             out["tan_delta_error"] = str(exc)
     if "Q_kg_per_s" in out:
-        out.update(ode_comparison(run))
+        out.update(ode_comparison(run, window))
     if run.has(ENERGY_COLUMNS):
         ts = run.timeseries
         wg = float(ts["gravity_work_cum_J"].iloc[-1])
@@ -66,14 +70,14 @@ def run_summary(run: Run, window=fits.DEFAULT_WINDOW) -> dict:
             out["energy_residual"] = None
             out["energy_residual_note"] = "Approach 1 off; Approach 2 closes the balance by construction"
         try:
-            m, wq = fits.dissipation_samples(run)
+            m, wq = fits.dissipation_samples(run, window)
             model = theory.dissipated_power_per_flow(m, run.silo(), theory.ModelParams(mu_wall=p["friction_wall"]))
             out["dissipation_model_paper_mean_ratio"] = float(np.mean(wq) / np.mean(model))
             out["dissipation_model_note"] = "mean measured W_d'/Q over mean [wd] with mu(I) = 0.2, alpha = 2.5 (window of the Q fit)"
         except ValueError as exc:
             out["dissipation_model_error"] = str(exc)
         try:
-            mu, al = fits.fit_dissipation([run])
+            mu, al = fits.fit_dissipation([run], window=window)
             out["dissipation_fit"] = {"mu_I": mu.value, "mu_I_stderr": _f(mu.stderr), "alpha": al.value,
                                       "alpha_stderr": _f(al.stderr)}
         except (ValueError, np.linalg.LinAlgError) as exc:
@@ -127,7 +131,8 @@ def friction_series(runs):
 
 def across_runs(runs, per_run: dict) -> dict:
     out = {}
-    series = orifice_series(runs)
+    flowing = [r for r in runs if "Q_kg_per_s" in per_run[r.name]]
+    series = orifice_series(flowing)
     if series:
         g = max(series, key=len)
         rows = [per_run[r.name] for r in g if "Q_kg_per_s" in per_run[r.name]]
@@ -148,11 +153,13 @@ def across_runs(runs, per_run: dict) -> dict:
             o["tan_delta_all_runs"] = td.as_dict()
         en = [r for r in g if r.has(ENERGY_COLUMNS)]
         if en:
-            mu, al = fits.fit_dissipation(en)
+            wins = [tuple(per_run[r.name]["plateau_window_discharged_fraction"]) for r in en]
+            window = (max(w[0] for w in wins), min(w[1] for w in wins))
+            mu, al = fits.fit_dissipation(en, window=window)
             o["dissipation_fit_all_runs"] = {"mu_I": mu.as_dict(), "alpha": al.as_dict()}
         out["orifice_series"] = o
         out["_orifice_table"] = tab
-    fseries = friction_series(runs)
+    fseries = friction_series(flowing)
     if fseries:
         g = max(fseries, key=len)
         res = {}
@@ -204,7 +211,8 @@ def markdown(summary: dict, skipped) -> str:
                      f"{g('tan_delta_fit', '{:.3f}')} | {g('dissipated_fraction_of_gravity_work', '{:.3f}')} | "
                      f"{g('dissipation_model_paper_mean_ratio', '{:.3f}')} | {g('ode_walters_over_dem', '{:.3f}')} | "
                      f"{g('ode_measured_pressures_over_dem', '{:.3f}')} | {g('energy_residual', '{:+.4f}')} |")
-    lines += ["", "Q: linear fit of M(t) over the discharged fraction 0.15–0.75, SE from 5 blocks. "
+    lines += ["", "Q: linear fit of M(t) over the discharged fraction 0.15–0.75 (shrunk to 0.25–0.95 of what a "
+              "shorter run discharged), SE from 5 blocks. "
               "W_d/Q ÷ (wd): measured dissipated power per flow rate over the paper's model with μ(I) = 0.2, α = 2.5 "
               "(Walters pressures, tanδ = 0.204). Q_ODE/Q: the ODE (diff) closed by Walters or by the pressures "
               "this run measured, over the DEM's Q, in the same window. Energy residual: (Approach 1 − Approach 2)/"
@@ -216,7 +224,7 @@ def markdown(summary: dict, skipped) -> str:
         o = a["orifice_series"]
         k = o["k_with_C_fixed"]
         lines += ["## Orifice series", "", f"- k with C = π√2/8 fixed: **{k['value']:.3f} ± {k['stderr']:.3f}** "
-                  f"(paper 1.72 ± 0.02), {len(o['runs'])} runs"]
+                  f"(paper 1.72 ± 0.02), from {len(o['runs'])} flowing runs (clogged runs excluded)"]
         if "C_free" in o:
             lines.append(f"- C and k free: C = {o['C_free']['value']:.3f} ± {o['C_free']['stderr']:.3f}, "
                          f"k = {o['k_free']['value']:.2f} ± {o['k_free']['stderr']:.2f}")
@@ -225,8 +233,10 @@ def markdown(summary: dict, skipped) -> str:
             lines.append(f"- tanδ from ⟨σrr⟩ and σzz: {t['value']:.3f} ± {t['stderr']:.3f} (paper 0.204)")
         if "dissipation_fit_all_runs" in o:
             d = o["dissipation_fit_all_runs"]
+            loose = any(not (x["stderr"] is not None and x["stderr"] < abs(x["value"])) for x in (d["mu_I"], d["alpha"]))
             lines.append(f"- dissipation fit: μ(I) = {d['mu_I']['value']:.3f} ± {d['mu_I']['stderr']:.3f}, "
-                         f"α = {d['alpha']['value']:.2f} ± {d['alpha']['stderr']:.2f} (paper 0.2, 2.5)")
+                         f"α = {d['alpha']['value']:.2f} ± {d['alpha']['stderr']:.2f} (paper 0.2, 2.5)"
+                         + (" — unconstrained by these runs (error larger than the value)" if loose else ""))
         lines.append("")
     if "friction_series" in a:
         f = a["friction_series"]
