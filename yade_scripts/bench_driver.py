@@ -32,7 +32,8 @@ sys.path.insert(0, REPO)
 BENCH_SCENE = {"silo_diameter": 10.0e-3, "orifice_diameter": 4.0e-3, "fill_height": 14.0e-3, "stop_time": 0.15,
                "stop_discharged_fraction": 1.0, "profile_window": [0.0, 1.0], "snapshot_times": []}
 Q_WINDOW_S = (0.03, 0.15)
-REF_AND_DT = (0.1, 0.2, 0.3, 0.5)   # the first is the reference    # simulated-time window of the flow-rate fit in these short runs
+REF_AND_DT = (0.1, 0.2, 0.3, 0.5)   # the first is the reference
+Q_WINDOW_S_LOCAL = [Q_WINDOW_S]    # simulated-time window of the flow-rate fit in these short runs
 
 
 def run_case(name, results, params, threads=1, timeout=1800):
@@ -57,7 +58,8 @@ def run_case(name, results, params, threads=1, timeout=1800):
     import pandas as pd
     ts = pd.read_csv(os.path.join(out, "timeseries.csv"))
     t, m = ts["time_s"].to_numpy(), ts["mass_inside_kg"].to_numpy()
-    sel = (t >= Q_WINDOW_S[0]) & (t <= Q_WINDOW_S[1])
+    win = Q_WINDOW_S_LOCAL[0]
+    sel = (t >= win[0]) & (t <= win[1])
     row.update({"discharge_wall_s": meta["discharge_wall_time_s"], "steps": meta["steps"],
                 "grain_steps_per_s": meta["grain_steps_per_s"], "timestep_s": meta["derived"]["timestep_s"],
                 "python_sampling_s": meta.get("python_sampling_time_s"),
@@ -93,8 +95,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--results", default=os.path.join(REPO, "results", "benchmarks"))
     ap.add_argument("--only", default="", help="comma list of groups: dt,energy,choices,stiffness,stress")
+    ap.add_argument("--stop-time", type=float, default=None,
+                    help="simulated discharge time per case [s] (default %g)" % BENCH_SCENE["stop_time"])
     args = ap.parse_args(argv)
     res = args.results
+    if args.stop_time:
+        BENCH_SCENE["stop_time"] = args.stop_time
+        Q_WINDOW_S_LOCAL[0] = (min(Q_WINDOW_S[0], 0.2 * args.stop_time), args.stop_time)
     os.makedirs(res, exist_ok=True)
     groups = set(filter(None, args.only.split(","))) or {"dt", "energy", "choices", "stiffness", "stress"}
     rows = []
@@ -145,10 +152,10 @@ def summarize(res, rows):
     by = {r["case"]: r for r in rows}
     base = by.get("default", {})
     lines = ["# Benchmarks (make bench)", "",
-             "Bench scene: Ds = 10 mm, Do = 4 mm, z0 = 14 mm (about 1000 grains), 0.2 s of discharge from one "
+             f"Bench scene: Ds = 10 mm, Do = 4 mm, z0 = 14 mm (about 1000 grains), {BENCH_SCENE['stop_time']:g} s of discharge from one "
              "cached packing; one YADE process per case, run one after another on this 2-core machine. "
              "`ratio` = default discharge wall time / case wall time (higher is faster). Q is fitted over "
-             f"t = {Q_WINDOW_S[0]}-{Q_WINDOW_S[1]} s.", ""]
+             f"t = {Q_WINDOW_S_LOCAL[0][0]:g}-{Q_WINDOW_S_LOCAL[0][1]:g} s.", ""]
 
     def table(group, cols):
         sel = [r for r in rows if r.get("group") == group or (group == "choices" and r["case"] == "default")]
@@ -216,7 +223,8 @@ def summarize(res, rows):
         fig.savefig(os.path.join(res, "time_vs_error.png"), dpi=120)
     except Exception as exc:  # the tables matter more than the plot
         print(f"[bench] plot failed: {exc}")
-    shutil.rmtree(os.path.join(res, "runs"), ignore_errors=True) if os.environ.get("BENCH_KEEP_RUNS") != "1" else None
+    if os.environ.get("BENCH_KEEP_RUNS") != "1":
+        shutil.rmtree(os.path.join(res, "runs"), ignore_errors=True)
 
 
 if __name__ == "__main__":
