@@ -159,7 +159,9 @@ def fit_tan_delta(runs, mu_wall: float | None = None, bounds=(0.03, 1.5)) -> Est
     dof = max(1, len(r) - 1)
     s2 = float(np.sum(r ** 2) / dof)
     se = math.sqrt(s2 / float(jac @ jac)) if jac @ jac > 0 else float("nan")
-    return Estimate(td, se, f"{len(runs)} run(s), tan(phi) by Jenike's rule, relative residuals")
+    at_bound = min(td - bounds[0], bounds[1] - td) < 1e-3 * (bounds[1] - bounds[0])
+    return Estimate(td, se, f"{len(runs)} run(s), tan(phi) by Jenike's rule, relative residuals"
+                    + (f"; AT THE BOUND {bounds}: Walters cannot fit these pressures" if at_bound else ""))
 
 
 # ------------------------------------------------------------------------------ dissipation

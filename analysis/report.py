@@ -50,6 +50,7 @@ def run_summary(run: Run, window=None) -> dict:
             td = fits.fit_tan_delta([run])
             out["tan_delta_fit"] = td.value
             out["tan_delta_stderr"] = _f(td.stderr)
+            out["tan_delta_note"] = td.note
         except ValueError as exc:
             out["tan_delta_error"] = str(exc)
     if "Q_kg_per_s" in out:
@@ -205,10 +206,11 @@ def markdown(summary: dict, skipped) -> str:
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
             return fmt.format(v * scale) if ok else "–"
         qcell = "clogged" if r.get("clogged") else g('Q_kg_per_s', '{:.4f}', 1e3)
+        tdcell = "at bound" if "AT THE BOUND" in r.get("tan_delta_note", "") else g('tan_delta_fit', '{:.3f}')
         lines.append(f"| {name} | {r.get('grains')} | {g('bulk_density_kg_per_m3', '{:.0f}')} | "
                      f"{qcell} | {g('Q_stderr_kg_per_s', '{:.4f}', 1e3)} | "
                      f"{g('Q_over_Q_beverloo', '{:.3f}')} | {g('orifice_density_ratio', '{:.3f}')} | "
-                     f"{g('tan_delta_fit', '{:.3f}')} | {g('dissipated_fraction_of_gravity_work', '{:.3f}')} | "
+                     f"{tdcell} | {g('dissipated_fraction_of_gravity_work', '{:.3f}')} | "
                      f"{g('dissipation_model_paper_mean_ratio', '{:.3f}')} | {g('ode_walters_over_dem', '{:.3f}')} | "
                      f"{g('ode_measured_pressures_over_dem', '{:.3f}')} | {g('energy_residual', '{:+.4f}')} |")
     lines += ["", "Q: linear fit of M(t) over the discharged fraction 0.15–0.75 (shrunk to 0.25–0.95 of what a "
@@ -230,7 +232,8 @@ def markdown(summary: dict, skipped) -> str:
                          f"k = {o['k_free']['value']:.2f} ± {o['k_free']['stderr']:.2f}")
         if "tan_delta_all_runs" in o:
             t = o["tan_delta_all_runs"]
-            lines.append(f"- tanδ from ⟨σrr⟩ and σzz: {t['value']:.3f} ± {t['stderr']:.3f} (paper 0.204)")
+            lines.append(f"- tanδ from ⟨σrr⟩ and σzz: {t['value']:.3f} ± {t['stderr']:.3f} (paper 0.204)"
+                         + (" — at the fit's bound: Walters does not describe these pressures" if "AT THE BOUND" in t["note"] else ""))
         if "dissipation_fit_all_runs" in o:
             d = o["dissipation_fit_all_runs"]
             loose = any(not (x["stderr"] is not None and x["stderr"] < abs(x["value"])) for x in (d["mu_I"], d["alpha"]))

@@ -97,11 +97,16 @@ def main(argv=None):
     ap.add_argument("--only", default="", help="comma list of groups: dt,energy,choices,stiffness,stress")
     ap.add_argument("--stop-time", type=float, default=None,
                     help="simulated discharge time per case [s] (default %g)" % BENCH_SCENE["stop_time"])
+    ap.add_argument("--summarize", action="store_true", help="only rebuild README.md and the plot from cases.csv")
+    ap.add_argument("--note", default="", help="a sentence on how the cases were run, put under the title")
     args = ap.parse_args(argv)
     res = args.results
     if args.stop_time:
         BENCH_SCENE["stop_time"] = args.stop_time
         Q_WINDOW_S_LOCAL[0] = (min(Q_WINDOW_S[0], 0.2 * args.stop_time), args.stop_time)
+    if args.summarize:
+        summarize(res, read_cases(os.path.join(res, "cases.csv")), args.note)
+        return
     os.makedirs(res, exist_ok=True)
     groups = set(filter(None, args.only.split(","))) or {"dt", "energy", "choices", "stiffness", "stress"}
     rows = []
@@ -145,17 +150,33 @@ def main(argv=None):
         case("stress_high_pour", group="stress", fill_overshoot=2.5)
         case("stress_e1_mu0_dt0.5", group="stress", restitution=1.0, friction_grain=0.0, friction_wall=0.0,
              timestep_fraction=0.5, stop_time=0.05)
-    summarize(res, rows)
+    summarize(res, rows, args.note)
 
 
-def summarize(res, rows):
+def read_cases(path):
+    rows = []
+    with open(path) as fh:
+        for r in csv.DictReader(fh):
+            out = {}
+            for k, v in r.items():
+                if v == "":
+                    continue
+                try:
+                    out[k] = int(v) if k in ("threads", "rc", "steps") else float(v)
+                except ValueError:
+                    out[k] = v
+            rows.append(out)
+    return rows
+
+
+def summarize(res, rows, note=""):
     by = {r["case"]: r for r in rows}
     base = by.get("default", {})
     lines = ["# Benchmarks (make bench)", "",
              f"Bench scene: Ds = 10 mm, Do = 4 mm, z0 = 14 mm (about 1000 grains), {BENCH_SCENE['stop_time']:g} s of discharge from one "
              "cached packing; one YADE process per case, run one after another on this 2-core machine. "
              "`ratio` = default discharge wall time / case wall time (higher is faster). Q is fitted over "
-             f"t = {Q_WINDOW_S_LOCAL[0][0]:g}-{Q_WINDOW_S_LOCAL[0][1]:g} s.", ""]
+             f"t = {Q_WINDOW_S_LOCAL[0][0]:g}-{Q_WINDOW_S_LOCAL[0][1]:g} s.", ""] + ([note, ""] if note else [])
 
     def table(group, cols):
         sel = [r for r in rows if r.get("group") == group or (group == "choices" and r["case"] == "default")]
