@@ -167,6 +167,8 @@ def fig_flow_rate(runs, params: theory.ModelParams = theory.ModelParams(), windo
     axes[0].set_title("ODE (diff): solid Walters closure, dashed measured pressures", fontsize=9)
     axes[0].set_ylim(bottom=0)
     axes[0].legend(fontsize=7)
+    t_dem = max(float(r.timeseries["time_s"].iloc[-1]) for r in runs)
+    axes[1].set_xlim(0, 1.5 * t_dem)
     axes[1].set_xlabel("time t [s]")
     axes[1].set_ylabel("M [g]")
     axes[1].set_title("M(t): DEM (thick) and ODE (dashed)", fontsize=9)
