@@ -260,7 +260,8 @@ class DischargeRun:
         self.profile_sum_v = None
         self.profile_count = None
         self.profile_samples = 0
-        self.guard_messages: list[str] = []
+        self.kinetic_out = 0.0          # kinetic energy carried out by removed grains [J]
+        self.potential_at_exit = 0.0    # their potential energy where they were removed [J]
 
     # -------------------------------------------------------------- scene
     def prepare(self) -> None:
@@ -319,6 +320,8 @@ class DischargeRun:
             for k in np.nonzero(gone)[0]:
                 v2, w2 = float(vel[k] @ vel[k]), float(ang[k] @ ang[k])
                 self.exits.append([t, m, 0.5 * m * v2, 0.5 * inertia * w2, float(pos[k, 2])])
+                self.kinetic_out += self.exits[-1][2] + self.exits[-1][3]        # running totals:
+                self.potential_at_exit += m * p.gravity * self.exits[-1][4]      # no re-sum per sample
                 O.bodies.erase(self.ids[k])
             keep = ~gone
             self.ids = [i for i, kp in zip(self.ids, keep) if kp]
@@ -361,10 +364,7 @@ class DischargeRun:
                 fs = ph.shearForce
                 e_shear += (fs[0] ** 2 + fs[1] ** 2 + fs[2] ** 2) / (2.0 * ph.ks)
             max_overlap = max(max_overlap, i.geom.penetrationDepth)
-        self.max_overlap = max_overlap
-        exits = self.exits
-        w_out = sum(e[2] + e[3] for e in exits)
-        u_exit = sum(e[1] * p.gravity * e[4] for e in exits)
+        w_out, u_exit = self.kinetic_out, self.potential_at_exit
         # gravity work on the grains while inside: U(0) - U_inside(t) - U of grains at exit
         w_grav = self.u0 - u_grav - u_exit
         e_in = k_trans + k_rot + e_norm + e_shear
@@ -562,7 +562,6 @@ class DischargeRun:
 def run_from_params(p: SiloParams, options: dict) -> tuple[str, dict]:
     out_dir = os.path.join(options["results_dir"], p.name)
     os.makedirs(out_dir, exist_ok=True)
-    threads = int(os.environ.get("OMP_NUM_THREADS", "0") or 0) or getattr(O, "numThreads", 1)
     meta = {"schema_version": SCHEMA_VERSION, "status": "running", "run_name": p.name,
             "parameters": p.to_dict(),
             "derived": {"rayleigh_time_s": p.rayleigh_time, "timestep_s": p.timestep,
@@ -572,7 +571,7 @@ def run_from_params(p: SiloParams, options: dict) -> tuple[str, dict]:
             "yade": {"version": yade.config.version, "revision": yade.config.revision,
                      "features": list(yade.config.features)},
             "python": sys.version.split()[0], "numpy": np.__version__,
-            "git": git_state(), "threads": O.numThreads if hasattr(O, "numThreads") else threads,
+            "git": git_state(), "threads": O.numThreads,
             "host": socket.gethostname(), "platform": platform.platform(),
             "seed": p.fill_seed, "start_time": iso_now(), "command": sys.argv}
     atomic_write_text(os.path.join(out_dir, "meta.json"), json.dumps(meta, indent=1))
@@ -636,7 +635,7 @@ def main(argv: list[str]) -> int:
         return 2
     print(f"[params] run {p.name}: Ds = {p.silo_diameter * 1e3:g} mm, Do = {p.orifice_diameter * 1e3:g} mm "
           f"({p.orifice_shape}), z0 = {p.fill_height * 1e3:g} mm, dt = {p.timestep:.3e} s "
-          f"({p.timestep_fraction:g} t_R), threads = {O.numThreads if hasattr(O, 'numThreads') else '?'}", flush=True)
+          f"({p.timestep_fraction:g} t_R), threads = {O.numThreads}", flush=True)
     if str(options["fill_only"]) == "1":
         path, cached = load_or_build_packing(p, options["cache_dir"])
         print(f"[fill] packing {'reused' if cached else 'built'}: {path}", flush=True)
