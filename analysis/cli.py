@@ -66,40 +66,35 @@ def analyse(runs_dir: str, out_dir: str) -> dict:
     main_runs = list(max(series, key=len)) if series else []
     if rep not in main_runs:
         main_runs.insert(0, rep)
-    try:
-        if rep.has(ENERGY_COLUMNS):
-            written += _save(figures.fig_energy_budget(rep), out_dir, "fig3_energy_budget")
-        press = [r for r in main_runs if r.has(PRESSURE_COLUMNS)]
-        if press:
-            td = summary["across_runs"].get("orifice_series", {}).get("tan_delta_all_runs", {}).get("value")
-            td = td or summary["runs"][press[0].name].get("tan_delta_fit")
-            written += _save(figures.fig_pressures(press, td), out_dir, "fig4_pressures")
-        en = [r for r in main_runs if r.has(ENERGY_COLUMNS)]
-        if en:
-            fit = summary["runs"][en[0].name].get("dissipation_fit")
-            allfit = summary["across_runs"].get("orifice_series", {}).get("dissipation_fit_all_runs")
-            mf = (allfit["mu_I"]["value"], allfit["alpha"]["value"]) if allfit else (
-                (fit["mu_I"], fit["alpha"]) if fit else None)
-            written += _save(figures.fig_dissipation(en, mf), out_dir, "fig5_dissipation")
-        if table is not None:
-            o = summary["across_runs"]["orifice_series"]
-            ck = (o["C_free"]["value"], o["k_free"]["value"]) if "C_free" in o else None
-            written += _save(figures.fig_beverloo(table, o["k_with_C_fixed"]["value"], ck), out_dir, "fig6_beverloo")
-        written += _save(figures.fig_flow_rate(main_runs), out_dir, "fig7_flow_rate")
-        fr = summary["across_runs"].get("friction_series")
-        if fr and fr.get("best_rule"):
-            rule = fr["best_rule"]
-            fits_ = {n: v["mu_I"] for n, v in fr["rules"][rule]["per_run"].items()}
-            fruns = [r for r in runs if r.name in fr["runs"]]
-            written += _save(figures.fig_friction(fruns, fits_, rule), out_dir, "fig8_friction")
-        if rep.snapshots:
-            written += _save(figures.fig_slice(rep), out_dir, "grains_slice")
-        if rep.orifice_profile is not None:
-            written += _save(figures.fig_orifice_profile(rep), out_dir, "orifice_profile")
-    finally:
-        for w in caught:
-            if "skipping run" not in str(w.message):
-                pass
+    if rep.has(ENERGY_COLUMNS):
+        written += _save(figures.fig_energy_budget(rep), out_dir, "fig3_energy_budget")
+    press = [r for r in main_runs if r.has(PRESSURE_COLUMNS)]
+    if press:
+        td = summary["across_runs"].get("orifice_series", {}).get("tan_delta_all_runs", {}).get("value")
+        td = td or summary["runs"][press[0].name].get("tan_delta_fit")
+        written += _save(figures.fig_pressures(press, td), out_dir, "fig4_pressures")
+    en = [r for r in main_runs if r.has(ENERGY_COLUMNS)]
+    if en:
+        fit = summary["runs"][en[0].name].get("dissipation_fit")
+        allfit = summary["across_runs"].get("orifice_series", {}).get("dissipation_fit_all_runs")
+        mf = (allfit["mu_I"]["value"], allfit["alpha"]["value"]) if allfit else (
+            (fit["mu_I"], fit["alpha"]) if fit else None)
+        written += _save(figures.fig_dissipation(en, mf), out_dir, "fig5_dissipation")
+    if table is not None:
+        o = summary["across_runs"]["orifice_series"]
+        ck = (o["C_free"]["value"], o["k_free"]["value"]) if "C_free" in o else None
+        written += _save(figures.fig_beverloo(table, o["k_with_C_fixed"]["value"], ck), out_dir, "fig6_beverloo")
+    written += _save(figures.fig_flow_rate(main_runs), out_dir, "fig7_flow_rate")
+    fr = summary["across_runs"].get("friction_series")
+    if fr and fr.get("best_rule"):
+        rule = fr["best_rule"]
+        fits_ = {n: v["mu_I"] for n, v in fr["rules"][rule]["per_run"].items()}
+        fruns = [r for r in runs if r.name in fr["runs"]]
+        written += _save(figures.fig_friction(fruns, fits_, rule), out_dir, "fig8_friction")
+    if rep.snapshots:
+        written += _save(figures.fig_slice(rep), out_dir, "grains_slice")
+    if rep.orifice_profile is not None:
+        written += _save(figures.fig_orifice_profile(rep), out_dir, "orifice_profile")
     doc = _jsonable(dict(summary, skipped=[{"path": p, "reason": r} for p, r in skipped],
                          figures=[os.path.relpath(p, out_dir) for p in written]))
     _atomic_text(os.path.join(out_dir, "summary.json"), json.dumps(doc, indent=1))
