@@ -21,7 +21,8 @@ def _save(fig, out_dir: str, name: str) -> list[str]:
     for ext in ("png", "pdf"):
         path = os.path.join(out_dir, f"{name}.{ext}")
         tmp = path + ".tmp." + ext
-        fig.savefig(tmp, dpi=130)
+        meta = {"CreationDate": None} if ext == "pdf" else {}   # reproducible files: no timestamp
+        fig.savefig(tmp, dpi=130, metadata=meta, format=ext)
         os.replace(tmp, path)
         paths.append(path)
     plt.close(fig)
