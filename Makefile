@@ -12,14 +12,17 @@ RESULTS ?= results
 YADE_ARGS ?=
 STAMP_YADE := $(VENV)/.yade-ok
 STAMP_PY := $(VENV)/.installed
+# YADE's Python imports the package as yade_scripts.* from the repository root
+export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: all run-yade analyse analyze test test-unit test-regression bench stress golden study-orifice study-friction clean deps yade python-env help
+.PHONY: all run-yade analyse analyze test test-unit test-regression bench stress golden studies clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
 	@echo "make analyse    figures and fitted numbers from the runs in $(RESULTS)/"
 	@echo "make test       unit tests and regression tests on short discharges"
 	@echo "make bench      run-time-against-error benchmarks -> $(RESULTS)/benchmarks/"
+	@echo "make study-NAME run a study of analysis/studies.py (STUDY_SIZE=mini|pilot|full); make studies lists them"
 	@echo "make clean      remove caches and the virtual environment"
 
 deps: yade python-env
@@ -72,17 +75,17 @@ golden: deps
 	$(VPY) tests/regression/make_golden.py
 
 bench: deps
-	$(VPY) -m yade_scripts.bench_driver --results $(RESULTS)/benchmarks
+	$(VPY) -m analysis.drivers.bench --results $(RESULTS)/benchmarks
 
-# --- studies with yade-batch (resumable: complete runs are not rerun) ---
+# --- studies (analysis/studies.py: a table per size + what varies, fits, figures) ---
+# resumable: complete rows are never rerun.  make study-orifice STUDY_SIZE=mini
 STUDY_SIZE ?= pilot
-STUDY_SUFFIX := $(if $(filter full,$(STUDY_SIZE)),,-$(STUDY_SIZE))
-study-orifice: deps
-	$(VPY) -m yade_scripts.study yade_scripts/studies/orifice$(STUDY_SUFFIX).table --jobs $(THREADS) --results $(RESULTS)/runs
-	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
+studies: python-env
+	@$(VPY) -c 'from analysis.studies import STUDIES; [print("make study-" + s.name, " sizes", "|".join(s.sizes), " ", s.title) for s in STUDIES]'
 
-study-friction: deps
-	$(VPY) -m yade_scripts.study yade_scripts/studies/friction$(STUDY_SUFFIX).table --jobs $(THREADS) --results $(RESULTS)/runs
+
+study-%: deps
+	$(VPY) -m analysis.drivers.study $* --size $(STUDY_SIZE) --jobs $(THREADS) --results $(RESULTS)/runs
 	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
 
 clean:

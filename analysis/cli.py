@@ -1,11 +1,12 @@
 """Console command ``silo-analysis``: the only part of the package that writes files.
 
     silo-analysis analyse results/runs --out results/analysis
-    silo-analysis quick results/runs --latest       (Q and Q/Q_Beverloo of a run)
+    silo-analysis quick results/runs --latest       (grains, rho_b, Q +- SE, Q/Q_Beverloo, rho_o/rho_b)
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -48,54 +49,78 @@ def _jsonable(o):
     return o
 
 
-def analyse(runs_dir: str, out_dir: str) -> dict:
+def _fig_beverloo(group, result, summary):
     from . import figures, report
+    table = report.orifice_table(group, summary["runs"])
+    ck = (result["C_free"]["value"], result["k_free"]["value"]) if "C_free" in result else None
+    return figures.fig_beverloo(table, result["k_with_C_fixed"]["value"], ck)
+
+
+def _fig_friction(group, result, summary):
+    from . import figures
+    rule = result.get("best_rule")
+    if not rule:
+        return None
+    mu_fits = {n: v["mu_I"] for n, v in result["rules"][rule]["per_run"].items()}
+    return figures.fig_friction(group, mu_fits, rule)
+
+
+#: figure name (as in ``studies.Study.figures``, also the file name) -> builder(series runs, the study's
+#: across-run results, the whole summary) -> Figure or None
+STUDY_FIGURES = {"fig6_beverloo": _fig_beverloo, "fig8_friction": _fig_friction}
+
+
+def analyse(runs_dir: str, out_dir: str) -> dict:
+    from . import figures, report, studies
     from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, find_runs
     os.makedirs(out_dir, exist_ok=True)
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True):
         warnings.simplefilter("always")
         runs, skipped = find_runs(runs_dir, snapshots=True)
     for path, why in skipped:
         print(f"warning: skipped {path}: {why}", file=sys.stderr)
     if not runs:
         raise SystemExit(f"no complete run under {runs_dir}: run `make run-yade` first")
-    summary, table = report.build_summary(runs)
-    written = []
+    summary = report.build_summary(runs)
+    across = summary["across_runs"]
     # one representative run: the default scene if present, else the longest
-    rep = max(runs, key=lambda r: (r.params["friction_grain"] == 0.5, r.summary.get("grains", 0)))
-    series = report.orifice_series(runs)
-    main_runs = list(max(series, key=len)) if series else []
+    rep = max(runs, key=lambda r: (r.params.friction_grain == 0.5, r.measured.get("grains", 0)))
+    # figures 4, 5 and 7 show the largest series of the overview study (and the representative run)
+    overview = next((s for s in studies.STUDIES if s.overview), None)
+    main_runs = list(overview.main_series(runs)) if overview else []
+    main_fits = across.get(report.series_key(overview), {}) if overview else {}
     if rep not in main_runs:
         main_runs.insert(0, rep)
+    jobs = []       # (figure name, builder); drawn in the order of their names (the paper's numbering)
     if rep.has(ENERGY_COLUMNS):
-        written += _save(figures.fig_energy_budget(rep), out_dir, "fig3_energy_budget")
+        jobs.append(("fig3_energy_budget", lambda: figures.fig_energy_budget(rep)))
     press = [r for r in main_runs if r.has(PRESSURE_COLUMNS)]
     if press:
-        td = summary["across_runs"].get("orifice_series", {}).get("tan_delta_all_runs", {}).get("value")
+        td = main_fits.get("tan_delta_all_runs", {}).get("value")
         td = td or summary["runs"][press[0].name].get("tan_delta_fit")
-        written += _save(figures.fig_pressures(press, td), out_dir, "fig4_pressures")
+        jobs.append(("fig4_pressures", lambda: figures.fig_pressures(press, td)))
     en = [r for r in main_runs if r.has(ENERGY_COLUMNS)]
     if en:
         fit = summary["runs"][en[0].name].get("dissipation_fit")
-        allfit = summary["across_runs"].get("orifice_series", {}).get("dissipation_fit_all_runs")
+        allfit = main_fits.get("dissipation_fit_all_runs")
         mf = (allfit["mu_I"]["value"], allfit["alpha"]["value"]) if allfit else (
             (fit["mu_I"], fit["alpha"]) if fit else None)
-        written += _save(figures.fig_dissipation(en, mf), out_dir, "fig5_dissipation")
-    if table is not None:
-        o = summary["across_runs"]["orifice_series"]
-        ck = (o["C_free"]["value"], o["k_free"]["value"]) if "C_free" in o else None
-        written += _save(figures.fig_beverloo(table, o["k_with_C_fixed"]["value"], ck), out_dir, "fig6_beverloo")
-    written += _save(figures.fig_flow_rate(main_runs), out_dir, "fig7_flow_rate")
-    fr = summary["across_runs"].get("friction_series")
-    if fr and fr.get("best_rule"):
-        rule = fr["best_rule"]
-        fits_ = {n: v["mu_I"] for n, v in fr["rules"][rule]["per_run"].items()}
-        fruns = [r for r in runs if r.name in fr["runs"]]
-        written += _save(figures.fig_friction(fruns, fits_, rule), out_dir, "fig8_friction")
+        jobs.append(("fig5_dissipation", lambda: figures.fig_dissipation(en, mf)))
+    jobs.append(("fig7_flow_rate", lambda: figures.fig_flow_rate(main_runs)))
+    for study in studies.STUDIES:
+        result = across.get(report.series_key(study))
+        if result:
+            group = [r for r in runs if r.name in result["runs"]]
+            jobs += [(name, functools.partial(STUDY_FIGURES[name], group, result, summary)) for name in study.figures]
     if rep.snapshots:
-        written += _save(figures.fig_slice(rep), out_dir, "grains_slice")
+        jobs.append(("grains_slice", lambda: figures.fig_slice(rep)))
     if rep.orifice_profile is not None:
-        written += _save(figures.fig_orifice_profile(rep), out_dir, "orifice_profile")
+        jobs.append(("orifice_profile", lambda: figures.fig_orifice_profile(rep)))
+    written = []
+    for name, build in sorted(jobs, key=lambda j: j[0]):
+        fig = build()
+        if fig is not None:
+            written += _save(fig, out_dir, name)
     doc = _jsonable(dict(summary, skipped=[{"path": p, "reason": r} for p, r in skipped],
                          figures=[os.path.relpath(p, out_dir) for p in written]))
     _atomic_text(os.path.join(out_dir, "summary.json"), json.dumps(doc, indent=1))
@@ -105,6 +130,7 @@ def analyse(runs_dir: str, out_dir: str) -> dict:
 
 
 def quick(runs_dir: str, latest: bool = True) -> int:
+    """Print the numbers of the latest run (or of every run): the end-of-run summary of ``make run-yade``."""
     from . import fits, theory
     from .io import RunError, load_run
     candidates = []
@@ -124,17 +150,23 @@ def quick(runs_dir: str, latest: bool = True) -> int:
     for d in chosen:
         try:
             run = load_run(d)
-        except RunError as exc:
+            q = fits.run_plateau(run)
+        except (RunError, ValueError) as exc:
             print(f"{d}: {exc}", file=sys.stderr)
             rc = 1
             continue
-        q = fits.run_plateau(run)
         silo = run.silo()
-        qb = theory.beverloo(silo)
-        print(f"{run.name}: {run.summary['grains']} grains, rho_b = {run.bulk_density:.1f} kg/m^3, "
-              f"Q = {q.value:.4e} +- {q.stderr:.1e} kg/s ({q.note}); Q_Beverloo (C = pi sqrt2/8, k = 1.72) = "
-              f"{qb:.4e} kg/s; Q/Q_Beverloo = {q.value / qb:.3f}; rho_o/rho_b = "
-              f"{run.summary.get('orifice_density_ratio', float('nan')):.3f}; wall time {run.meta.get('wall_time_s', 0):.0f} s")
+        C = theory.C_SQUARE if silo.orifice_shape == "square" else theory.C_CIRCLE
+        qb = theory.beverloo(silo, C)
+        try:
+            ratio = fits.orifice_density(run).ratio
+        except ValueError:
+            ratio = float("nan")
+        wall = run.meta.get("wall_time_s")
+        print(f"{run.name}: {run.measured.get('grains')} grains, rho_b = {run.bulk_density:.1f} kg/m^3, "
+              f"Q = {q.value:.4e} +- {q.stderr:.1e} kg/s ({q.note}); Q_Beverloo (C = {C:.4f}, k = {theory.PAPER.k:g}) = "
+              f"{qb:.4e} kg/s; Q/Q_Beverloo = {q.value / qb:.3f}; rho_o/rho_b = {ratio:.3f}; "
+              f"wall time {wall if isinstance(wall, (int, float)) else float('nan'):.0f} s")
     return rc
 
 
@@ -144,7 +176,7 @@ def main(argv=None) -> int:
     a = sub.add_parser("analyse", help="figures, summary.json and report.md from every complete run")
     a.add_argument("runs_dir")
     a.add_argument("--out", default="results/analysis")
-    q = sub.add_parser("quick", help="print Q and Q/Q_Beverloo of a run")
+    q = sub.add_parser("quick", help="print grains, rho_b, Q +- SE, Q_Beverloo, Q/Q_Beverloo, rho_o/rho_b of a run")
     q.add_argument("runs_dir")
     q.add_argument("--latest", action="store_true", help="only the most recent run")
     args = ap.parse_args(argv)

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 from scipy.signal import savgol_filter
 
-from .io import ENERGY_COLUMNS, Run, RunError
+from .io import CONTACT_DISSIPATION_COLUMNS, ENERGY_COLUMNS, Run, RunError
 
 DEFAULT_WINDOW_S = 0.05
 
@@ -63,11 +63,6 @@ def powers(run: Run, window_s: float = DEFAULT_WINDOW_S) -> pd.DataFrame:
     return out
 
 
-def gravity_power_model(mass, flow_rate, bulk_density: float, silo_area: float, gravity: float = 9.81):
-    """W_g' = -(g/(rho_b As)) M dM/dt [wg] (uniform column), for comparison with the DEM's."""
-    return gravity / (bulk_density * silo_area) * np.asarray(mass) * np.asarray(flow_rate)
-
-
 def approach_comparison(run: Run) -> dict:
     """Approach 2 dissipation (balance) against Approach 1 (YADE's Mindlin accumulators).
 
@@ -75,12 +70,14 @@ def approach_comparison(run: Run) -> dict:
     (A1 - A2)/A2; empty when the run did not track contact dissipation.
     """
     ts = run.timeseries
-    cols = ["dissipation_normal_damping_yade_J", "dissipation_shear_damping_yade_J", "dissipation_friction_yade_J"]
-    if not all(c in ts.columns for c in cols) or not run.has(ENERGY_COLUMNS):
+    cols = list(CONTACT_DISSIPATION_COLUMNS)
+    if not run.has(cols) or not run.has(ENERGY_COLUMNS):
         return {}
     a1 = float(sum(ts[c].iloc[-1] for c in cols))
     a2 = float(ts["dissipated_cum_J"].iloc[-1])
-    return {"approach1_J": a1, "approach2_J": a2, "normal_damping_J": float(ts[cols[0]].iloc[-1]),
-            "shear_damping_J": float(ts[cols[1]].iloc[-1]), "friction_J": float(ts[cols[2]].iloc[-1]),
+    return {"approach1_J": a1, "approach2_J": a2,
+            "normal_damping_J": float(ts["dissipation_normal_damping_yade_J"].iloc[-1]),
+            "shear_damping_J": float(ts["dissipation_shear_damping_yade_J"].iloc[-1]),
+            "friction_J": float(ts["dissipation_friction_yade_J"].iloc[-1]),
             "relative_difference": (a1 - a2) / a2 if a2 else float("nan"),
             "gravity_work_J": float(ts["gravity_work_cum_J"].iloc[-1])}

@@ -6,7 +6,6 @@ orifice profiles.
 """
 from __future__ import annotations
 
-import math
 import warnings
 
 import matplotlib
@@ -16,14 +15,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import fits, theory  # noqa: E402
-from .energy import DEFAULT_WINDOW_S, powers  # noqa: E402
+from .energy import DEFAULT_WINDOW_S, powers, smoothed  # noqa: E402
 from .io import Run  # noqa: E402
 
 
 def _label(run: Run) -> str:
     p = run.params
-    return (f"Do = {p['orifice_diameter'] * 1e3:g} mm, Ds = {p['silo_diameter'] * 1e3:g} mm, "
-            f"μ = {p['friction_grain']:g}")
+    return f"Do = {p.orifice_diameter * 1e3:g} mm, Ds = {p.silo_diameter * 1e3:g} mm, μ = {p.friction_grain:g}"
 
 
 def fig_energy_budget(run: Run, window_s: float = DEFAULT_WINDOW_S):
@@ -61,10 +59,10 @@ def fig_pressures(runs, tan_delta_fit: float | None = None):
             axes[1].plot(ts.loc[sel, "mass_inside_kg"] * 1e3, ts.loc[sel, "bottom_sigma_zz_grains_Pa"], "x", ms=2,
                          color=c, alpha=0.3)
         mm = np.linspace(1e-6, run.initial_mass, 200)
-        for td, ls in ((0.204, "--"), (tan_delta_fit, "-")):
+        for td, ls in ((theory.PAPER.tan_delta, "--"), (tan_delta_fit, "-")):
             if td is None:
                 continue
-            tphi = theory.jenike_tan_phi(run.params["friction_wall"], td)
+            tphi = theory.jenike_tan_phi(run.params.friction_wall, td)
             B = theory.walters_B(td, tphi)
             z = silo.column_height(mm)
             axes[0].plot(mm * 1e3, theory.mean_sigma_rr(z, silo, B, tphi), ls, color=c, lw=1)
@@ -73,7 +71,7 @@ def fig_pressures(runs, tan_delta_fit: float | None = None):
     axes[1].set_ylabel(r"$\sigma_{zz}^{bott}$ [Pa] (dots: base; x: grains 0–$R_s$)")
     for ax in axes:
         ax.set_xlabel("mass in the silo M [g]")
-    note = "Walters: dashed tanδ = 0.204 (paper)"
+    note = f"Walters: dashed tanδ = {theory.PAPER.tan_delta:g} (paper)"
     if tan_delta_fit is not None:
         note += f", solid tanδ = {tan_delta_fit:.3f} (fit)"
     axes[0].set_title(note, fontsize=9)
@@ -83,7 +81,7 @@ def fig_pressures(runs, tan_delta_fit: float | None = None):
 
 
 def fig_dissipation(runs, mu_alpha_fit=None, params: theory.ModelParams = theory.ModelParams()):
-    """Fig. 5: W_d/Q against M with [wd] (mu(I) = 0.2, alpha = 2.5) and its two terms."""
+    """Fig. 5: W_d/Q against M with [wd] (the paper's mu(I) and alpha by default) and its two terms."""
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for n, run in enumerate(runs):
@@ -92,7 +90,7 @@ def fig_dissipation(runs, mu_alpha_fit=None, params: theory.ModelParams = theory
         ax.plot(m * 1e3, wq, ".", ms=3, color=c, alpha=0.6, label=_label(run))
         silo = run.silo()
         mm = np.linspace(1e-6, run.initial_mass, 200)
-        p = params.replace(mu_wall=run.params["friction_wall"])
+        p = params.replace(mu_wall=run.params.friction_wall)
         tot, t1, t2 = theory.dissipated_power_per_flow(mm, silo, p, terms=True)
         ax.plot(mm * 1e3, tot, "-", color=c, lw=1.2)
         ax.plot(mm * 1e3, t1, "--", color=c, lw=0.8)
@@ -114,12 +112,13 @@ def fig_dissipation(runs, mu_alpha_fit=None, params: theory.ModelParams = theory
 def fig_beverloo(table, k_fit=None, Ck_fit=None):
     """Fig. 6: Q against (Do/d - k)^{5/2} with Beverloo, C = pi sqrt2/8."""
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    k = k_fit if k_fit is not None else theory.K_PAPER
+    k = k_fit if k_fit is not None else theory.PAPER.k
     x = (table["Do"] / table["d"] - k) ** 2.5
     ax.errorbar(x, table["Q"] * 1e3, yerr=table["Q_err"] * 1e3, fmt="o", label="DEM (this package)")
     xs = np.linspace(0, max(x.max() * 1.1, 1), 100)
-    rho, d, g = float(np.mean(table["rho_b"])), float(table["d"].iloc[0]), 9.81
-    ax.plot(xs, theory.C_CIRCLE * rho * math.sqrt(g) * d ** 2.5 * xs * 1e3, "-",
+    rho, d = float(np.mean(table["rho_b"])), float(table["d"].iloc[0])
+    # Q against x = (Do/d - k)^{5/2}: the orifice with that x is Do = d (x^{2/5} + k)
+    ax.plot(xs, theory.beverloo_array(d * (xs ** 0.4 + k), d, rho, theory.C_CIRCLE, k) * 1e3, "-",
             label=f"Beverloo C = π√2/8, k = {k:.2f}" + (" (fit)" if k_fit is not None else ""))
     if Ck_fit is not None:
         C2, k2 = Ck_fit
@@ -141,7 +140,7 @@ def fig_flow_rate(runs, params: theory.ModelParams = theory.ModelParams(), windo
     for n, run in enumerate(runs):
         c = colors[n % len(colors)]
         silo = run.silo()
-        p = params.replace(mu_wall=run.params["friction_wall"])
+        p = params.replace(mu_wall=run.params.friction_wall)
         qb = theory.beverloo(silo, k=p.k)
         m, q = fits.measured_flow_rate(run, window_s)
         axes[0].plot(m * 1e3, q / qb, ".", ms=2, color=c, alpha=0.5, label=_label(run))
@@ -154,7 +153,6 @@ def fig_flow_rate(runs, params: theory.ModelParams = theory.ModelParams(), windo
             Fm = theory.bracket_measured(silo.column_height(ts["mass_inside_kg"]), ts["wall_sigma_rr_mean_Pa"],
                                          ts["base_sigma_zz_Pa"], silo, p)
             qm = theory.flow_rate_from_bracket(Fm, silo, p)
-            from .energy import smoothed
             axes[0].plot(ts["mass_inside_kg"] * 1e3, smoothed(ts["time_s"], qm, window_s) / qb, "--", color=c, lw=1)
         ts = run.timeseries
         axes[1].plot(ts["time_s"], ts["mass_inside_kg"] * 1e3, "-", color=c, lw=2, alpha=0.5)
@@ -180,16 +178,16 @@ def fig_friction(runs, mu_fits: dict, rule: str, params: theory.ModelParams = th
     """Fig. 8: Q(M)/Q_B for a friction series with the ODE at fitted mu(I), and mu(I)(mu)."""
     fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.2))
     cmap = plt.get_cmap("viridis")
-    mus = sorted({r.params["friction_grain"] for r in runs})
+    mus = sorted({r.params.friction_grain for r in runs})
     for run in runs:
-        mu = run.params["friction_grain"]
+        mu = run.params.friction_grain
         c = cmap(mus.index(mu) / max(1, len(mus) - 1))
         silo = run.silo()
         qb = theory.beverloo(silo)
         m, q = fits.measured_flow_rate(run)
         axes[0].plot(m * 1e3, q / qb, ".", ms=2, color=c, alpha=0.5, label=f"μ = {mu:g}")
         if run.name in mu_fits:
-            p = theory.apply_low_friction_rule(params.replace(mu_wall=run.params["friction_wall"]),
+            p = theory.apply_low_friction_rule(params.replace(mu_wall=run.params.friction_wall),
                                                mu_fits[run.name], rule)
             mm = np.linspace(1e-7, run.initial_mass, 200)
             axes[0].plot(mm * 1e3, theory.flow_rate(mm, silo, p, warn=False) / qb, "-", color=c, lw=1)
@@ -197,10 +195,10 @@ def fig_friction(runs, mu_fits: dict, rule: str, params: theory.ModelParams = th
     axes[0].set_ylabel(r"$Q / Q_{Beverloo}$")
     axes[0].set_title(f"ODE with fitted μ(I), rule '{rule}'", fontsize=9)
     axes[0].legend(fontsize=7)
-    xs = [r.params["friction_grain"] for r in runs if r.name in mu_fits]
+    xs = [r.params.friction_grain for r in runs if r.name in mu_fits]
     ys = [mu_fits[r.name] for r in runs if r.name in mu_fits]
     axes[1].plot(xs, ys, "o-")
-    axes[1].axhline(0.2, ls=":", color="gray", label="paper μ(I) = 0.2 for μ > 0.4")
+    axes[1].axhline(theory.PAPER.mu_I, ls=":", color="gray", label=f"paper μ(I) = {theory.PAPER.mu_I:g} for μ > 0.4")
     axes[1].set_xlabel("grain friction μ")
     axes[1].set_ylabel("fitted μ(I)")
     axes[1].legend(fontsize=8)
@@ -215,8 +213,8 @@ def fig_slice(run: Run, half_width: float | None = None):
         raise ValueError(f"{run.path}: no snapshots (snapshots.npz missing or empty)")
     keys = sorted(snaps, key=lambda k: float(k[1:]))
     p = run.params
-    r = 0.5 * p["grain_diameter"]
-    hw = half_width if half_width is not None else 1.5 * p["grain_diameter"]
+    r = p.grain_radius
+    hw = half_width if half_width is not None else 1.5 * p.grain_diameter
     fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 5.0), squeeze=False, sharey=True)
     ztop = max(float(snaps[k][:, 2].max()) for k in keys) * 1e3 + 2
     vmax = max(float(np.max(np.linalg.norm(snaps[k][:, 3:6], axis=1), initial=0.0)) for k in keys) or 1.0
@@ -230,11 +228,11 @@ def fig_slice(run: Run, half_width: float | None = None):
         pc = PatchCollection(circles, cmap="inferno", norm=matplotlib.colors.Normalize(0, vmax))
         pc.set_array(speed)
         ax.add_collection(pc)
-        rs, ro = 0.5 * p["silo_diameter"] * 1e3, 0.5 * p["orifice_diameter"] * 1e3
+        rs, ro = p.silo_radius * 1e3, 0.5 * p.orifice_diameter * 1e3
         ax.plot([-rs, -rs, -ro], [ztop, 0, 0], "k-", lw=2)
         ax.plot([rs, rs, ro], [ztop, 0, 0], "k-", lw=2)
         ax.set_xlim(-rs - 1, rs + 1)
-        ax.set_ylim(-p["removal_depth"] * 1e3 - 1, ztop)
+        ax.set_ylim(-p.removal_depth * 1e3 - 1, ztop)
         ax.set_aspect("equal")
         ax.set_title(f"t = {float(k[1:]):.2f} s, slice |y| < {hw * 1e3:g} mm", fontsize=8)
         ax.set_xlabel("x [mm]")
@@ -252,10 +250,13 @@ def fig_orifice_profile(run: Run):
     fig, ax = plt.subplots(figsize=(5.5, 4))
     ax.plot(r, prof["velocity_z_down_m_per_s"], "o-", label=r"$v_o(r)$ [m/s]")
     ax.plot(r, prof["packing_fraction"], "s-", label="packing fraction")
-    ax.axvline(0.5 * run.params["orifice_diameter"] * 1e3, color="gray", ls=":")
+    ax.axvline(0.5 * run.params.orifice_diameter * 1e3, color="gray", ls=":")
     ax.set_xlabel("r [mm]")
-    ax.set_title(f"orifice plane, {_label(run)}; ρo/ρb = {run.summary.get('orifice_density_ratio', float('nan')):.3f}",
-                 fontsize=8)
+    try:
+        ratio = fits.orifice_density(run).ratio
+    except ValueError:
+        ratio = float("nan")
+    ax.set_title(f"orifice plane, {_label(run)}; ρo/ρb = {ratio:.3f}", fontsize=8)
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig

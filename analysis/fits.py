@@ -1,4 +1,4 @@
-"""Fits of the model to runs: plateau Q, Beverloo k (and C), tan(delta), mu(I) and alpha.
+"""Fits of the model to runs: plateau Q, rho_o, Beverloo k (and C), tan(delta), mu(I) and alpha.
 
 Every fit returns its value with a standard error and states the data range it used.
 """
@@ -28,13 +28,28 @@ class Estimate:
         return {"value": self.value, "stderr": self.stderr, "note": self.note}
 
 
-def plateau_flow_rate(t, mass, mass0: float, window=DEFAULT_WINDOW, blocks: int = 5) -> Estimate:
-    """Q from a straight-line fit of M(t) where the discharged fraction is within ``window``.
+def flow_rate_fit(t, discharged, blocks: int = 5, min_rows: int = 3, where: str = "") -> Estimate:
+    """Q as the slope of a straight line (``np.polyfit``, degree 1) of the discharged mass against time.
 
-    The standard error comes from the spread of the slopes of ``blocks`` consecutive
-    sub-windows (M(t) is cumulative, so the residuals of one fit are correlated and its
-    formal error would be too small).
+    The one flow-rate fit of the package (plateau Q, the benchmarks' Q, the Q of rho_o).
+    Its standard error is that of the mean of the slopes of ``blocks`` consecutive
+    sub-windows, s / sqrt(n) with s their sample standard deviation and n the blocks of 3
+    or more rows: M(t) is cumulative, so the residuals of one fit are correlated and its
+    formal error would be too small.  The error is NaN with fewer than two such blocks.
+    ``where`` (e.g. " for t = 0-1 s") goes into the note.
     """
+    t, discharged = np.asarray(t, float), np.asarray(discharged, float)
+    if len(t) < max(min_rows, 2):
+        raise ValueError(f"only {len(t)} samples for a straight-line fit of M(t) (need {max(min_rows, 2)})")
+    q = float(np.polyfit(t, discharged, 1)[0])
+    parts = np.array_split(np.arange(len(t)), blocks)
+    slopes = [np.polyfit(t[i], discharged[i], 1)[0] for i in parts if len(i) >= 3]
+    se = float(np.std(slopes, ddof=1) / math.sqrt(len(slopes))) if len(slopes) > 1 else float("nan")
+    return Estimate(q, se, f"linear fit of M(t){where}, error from {len(slopes)} blocks")
+
+
+def plateau_flow_rate(t, mass, mass0: float, window=DEFAULT_WINDOW, blocks: int = 5) -> Estimate:
+    """Q from ``flow_rate_fit`` over the rows whose discharged fraction 1 - M/M0 is within ``window``."""
     t, mass = np.asarray(t, float), np.asarray(mass, float)
     frac = 1.0 - mass / mass0
     lo, hi = window
@@ -42,13 +57,61 @@ def plateau_flow_rate(t, mass, mass0: float, window=DEFAULT_WINDOW, blocks: int 
     if sel.sum() < 2 * blocks:
         raise ValueError(f"only {int(sel.sum())} samples with discharged fraction in {window}: "
                          "the run is too short for a plateau fit")
-    ts, ms = t[sel], mass[sel]
-    q = -np.polyfit(ts, ms, 1)[0]
-    parts = np.array_split(np.arange(len(ts)), blocks)
-    slopes = [-np.polyfit(ts[i], ms[i], 1)[0] for i in parts if len(i) >= 3]
-    se = float(np.std(slopes, ddof=1) / math.sqrt(len(slopes))) if len(slopes) > 1 else float("nan")
-    return Estimate(float(q), se, f"linear fit of M(t) for discharged fraction {lo:g}-{hi:g}, "
-                                  f"error from {len(slopes)} blocks")
+    return flow_rate_fit(t[sel], mass0 - mass[sel], blocks, where=f" for discharged fraction {lo:g}-{hi:g}")
+
+
+def time_window_flow_rate(t, discharged, window_s, blocks: int = 5) -> Estimate:
+    """Q from ``flow_rate_fit`` over the rows with ``window_s[0] <= t <= window_s[1]`` (simulated time)."""
+    t, discharged = np.asarray(t, float), np.asarray(discharged, float)
+    sel = (t >= window_s[0]) & (t <= window_s[1])
+    return flow_rate_fit(t[sel], discharged[sel], blocks, where=f" for t = {window_s[0]:g}-{window_s[1]:g} s")
+
+
+@dataclass(frozen=True)
+class OrificeDensity:
+    """rho_o = Q_w / (v_o Ao) at the orifice: Q_w fitted over ``params.profile_window``."""
+
+    flow_rate: float        # Q_w [kg/s]
+    mean_velocity: float    # v_o, area average of the downward velocity over the orifice [m/s]
+    density: float          # rho_o [kg/m^3]
+    ratio: float            # rho_o / rho_b
+
+    def as_dict(self) -> dict:
+        return {"orifice_flow_rate_kg_per_s": self.flow_rate, "orifice_mean_velocity_m_per_s": self.mean_velocity,
+                "orifice_density_kg_per_m3": self.density, "orifice_density_ratio": self.ratio}
+
+
+def orifice_density(run: Run) -> OrificeDensity:
+    """rho_o and rho_o/rho_b from the orifice profile and M(t) (Appendix C of the paper).
+
+    Q_w: ``flow_rate_fit`` of the discharged mass over the rows whose discharged fraction
+    of the initial mass is within ``params.profile_window`` (the window the profile was
+    averaged over; 3 rows or more).  v_o = sum(v(r) A_bin) / Ao over the rings inside the
+    orifice (r_high <= Do/2), A_bin = pi (r_high^2 - r_low^2); circle only.
+    rho_o = Q_w / (v_o Ao).  Raises ValueError (with the reason) where it cannot be computed.
+    """
+    p = run.params
+    prof = run.orifice_profile
+    if prof is None or len(prof) == 0:
+        raise ValueError(f"{run.path}: no orifice profile (log_orifice_profile was off)")
+    if p.orifice_shape != "circle":
+        raise ValueError(f"{run.path}: the orifice profile is radial; no mean velocity for a {p.orifice_shape} orifice")
+    ts = run.timeseries
+    t, dm = ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy()
+    frac = dm / run.initial_mass
+    lo, hi = p.profile_window
+    sel = (frac >= lo) & (frac <= hi)
+    if sel.sum() < 3:
+        raise ValueError(f"{run.path}: only {int(sel.sum())} samples in the profile window {p.profile_window}")
+    q_w = flow_rate_fit(t[sel], dm[sel]).value
+    r_low, r_high = prof["r_low_m"].to_numpy(), prof["r_high_m"].to_numpy()
+    area_bin = math.pi * (r_high ** 2 - r_low ** 2)
+    inside = r_high <= 0.5 * p.orifice_diameter + 1e-12
+    v_mean = float(np.sum(prof["velocity_z_down_m_per_s"].to_numpy()[inside] * area_bin[inside]) / p.orifice_area)
+    if not (q_w > 0 and v_mean > 0):
+        raise ValueError(f"{run.path}: no flow at the orifice (Q_w = {q_w:.3g} kg/s, v_o = {v_mean:.3g} m/s)")
+    rho_o = q_w / (v_mean * p.orifice_area)
+    return OrificeDensity(q_w, v_mean, rho_o, rho_o / run.bulk_density)
 
 
 def plateau_window(run: Run, window=DEFAULT_WINDOW) -> tuple[float, float]:
@@ -76,7 +139,7 @@ def measured_flow_rate(run: Run, window_s: float = DEFAULT_WINDOW_S):
 
 
 # ------------------------------------------------------------------------------ Beverloo
-def fit_k(orifice, q, q_err, bulk_density, grain_diameter: float, C: float = theory.C_CIRCLE,
+def fit_k(orifice, q, q_err, bulk_density, grain_diameter: float, C: float = theory.PAPER.C,
           gravity: float = 9.81) -> Estimate:
     """k in Q = C rho_b sqrt(g) (Do - k d)^{5/2} with C fixed (weighted least squares)."""
     orifice, q = np.asarray(orifice, float), np.asarray(q, float)
@@ -122,7 +185,7 @@ def pressure_samples(run: Run, window=(0.02, 0.98), min_height_d: float = 2.0):
     if not run.has(PRESSURE_COLUMNS):
         raise ValueError(f"{run.path}: run has no pressure columns (log_pressure was off)")
     frac = 1.0 - ts["mass_inside_kg"] / run.initial_mass
-    d = run.params["grain_diameter"]
+    d = run.params.grain_diameter
     sel = (frac >= window[0]) & (frac <= window[1]) & (ts["column_height_m"] > min_height_d * d)
     return (ts.loc[sel, "mass_inside_kg"].to_numpy(), ts.loc[sel, "wall_sigma_rr_mean_Pa"].to_numpy(),
             ts.loc[sel, "base_sigma_zz_Pa"].to_numpy())
@@ -137,7 +200,7 @@ def fit_tan_delta(runs, mu_wall: float | None = None, bounds=(0.03, 1.5)) -> Est
     data = []
     for r in runs:
         m, srr, szz = pressure_samples(r)
-        mw = r.params["friction_wall"] if mu_wall is None else mu_wall
+        mw = r.params.friction_wall if mu_wall is None else mu_wall
         data.append((r.silo(), mw, m, srr, szz))
 
     def resid(td):
@@ -179,7 +242,7 @@ def fit_dissipation(runs, params: theory.ModelParams = theory.ModelParams(), win
     data = []
     for r in runs:
         m, wq = dissipation_samples(r, window)
-        data.append((r.silo(), m, wq, r.params["friction_wall"]))
+        data.append((r.silo(), m, wq, r.params.friction_wall))
 
     def resid(x):
         mu, al = x
@@ -212,7 +275,7 @@ def fit_mu_I(run: Run, rule: str, params: theory.ModelParams = theory.ModelParam
     sel = (frac >= window[0]) & (frac <= window[1])
     m, q = m[sel], q[sel]
     silo = run.silo()
-    base = params.replace(mu_wall=run.params["friction_wall"])
+    base = params.replace(mu_wall=run.params.friction_wall)
 
     def resid(mu):
         p = theory.apply_low_friction_rule(base, mu, rule)

@@ -1,8 +1,11 @@
-"""Read the runs that ``yade_scripts/silo_run.py`` writes (the one output schema).
+"""Read the run folders the simulation writes, by the contract's schema (``yade_scripts.contract``).
 
-A run is a folder with ``meta.json`` and CSV files whose columns carry units.  Columns
-are read by name; a run that is incomplete, or whose files are missing or corrupt, is
-refused with a ``RunError`` that names the file and the reason.
+A run is a folder with ``meta.json`` and CSV files whose columns carry units; the file
+names, the column groups and the status values are those of
+``yade_scripts.contract.schema``, and the parameters come back as the run's
+``SiloParams``.  Columns are read by name; a run that is incomplete, of a schema version
+this reader does not know, or whose files are missing or corrupt, is refused with a
+``RunError`` that names the file and the reason.
 """
 from __future__ import annotations
 
@@ -16,13 +19,21 @@ from typing import Optional
 import numpy as np
 import pandas as pd
 
+from yade_scripts.contract import schema
+from yade_scripts.contract.params import ParameterError, SiloParams
+
 from .theory import Silo
 
-REQUIRED_COLUMNS = ("time_s", "mass_inside_kg", "grains_inside", "discharged_mass_kg", "mass_flow_rate_kg_per_s")
-ENERGY_COLUMNS = ("potential_energy_J", "kinetic_translational_J", "kinetic_rotational_J", "elastic_normal_J",
-                  "elastic_tangential_J", "gravity_work_cum_J", "kinetic_out_cum_J", "dissipated_cum_J")
-PRESSURE_COLUMNS = ("column_height_m", "wall_sigma_rr_mean_Pa", "base_sigma_zz_Pa", "bottom_sigma_zz_grains_Pa")
-SUPPORTED_SCHEMA = (1,)
+SUPPORTED_SCHEMA = (schema.SCHEMA_VERSION,)
+
+#: time-series column groups (names from the schema; a group is there when its switch is on)
+MASS_COLUMNS = schema.TIMESERIES.group("mass")
+ENERGY_COLUMNS = schema.TIMESERIES.group("energy")
+PRESSURE_COLUMNS = schema.TIMESERIES.group("pressure")
+CONTACT_DISSIPATION_COLUMNS = schema.TIMESERIES.group("contact_dissipation")
+
+#: the optional tables: Run attribute -> schema table
+OPTIONAL_TABLES = {"exits": schema.EXITS, "wall_bands": schema.WALL_BANDS, "orifice_profile": schema.ORIFICE_PROFILE}
 
 
 class RunError(ValueError):
@@ -33,6 +44,7 @@ class RunError(ValueError):
 class Run:
     path: str
     meta: dict
+    params: SiloParams
     timeseries: pd.DataFrame
     exits: Optional[pd.DataFrame] = None
     wall_bands: Optional[pd.DataFrame] = None
@@ -44,26 +56,20 @@ class Run:
         return self.meta.get("run_name", os.path.basename(self.path))
 
     @property
-    def params(self) -> dict:
-        return self.meta["parameters"]
-
-    @property
-    def summary(self) -> dict:
-        return self.meta.get("summary", {})
+    def measured(self) -> dict:
+        """The simulation's measurements of the settled column (``schema.MEASURED``)."""
+        return self.meta.get("measured") or {}
 
     @property
     def bulk_density(self) -> float:
-        return float(self.summary["bulk_density_kg_per_m3"])
+        return float(self.measured["bulk_density_kg_per_m3"])
 
     @property
     def initial_mass(self) -> float:
-        return float(self.summary["initial_mass_kg"])
+        return float(self.measured["initial_mass_kg"])
 
     def silo(self) -> Silo:
-        p = self.params
-        return Silo(silo_diameter=p["silo_diameter"], orifice_diameter=p["orifice_diameter"],
-                    grain_diameter=p["grain_diameter"], bulk_density=self.bulk_density, gravity=p["gravity"],
-                    orifice_shape=p.get("orifice_shape", "circle"))
+        return Silo.from_params(self.params, self.bulk_density)
 
     def has(self, columns) -> bool:
         return all(c in self.timeseries.columns and self.timeseries[c].notna().all() for c in columns)
@@ -85,9 +91,13 @@ def _read_csv(path: str, required=()) -> pd.DataFrame:
     return df
 
 
+def _positive(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+
+
 def load_run(path: str, require_complete: bool = True, snapshots: bool = False) -> Run:
     """Load one run folder; refuse it unless ``meta.json`` says ``complete`` (by default)."""
-    meta_path = os.path.join(path, "meta.json")
+    meta_path = os.path.join(path, schema.META)
     try:
         with open(meta_path) as fh:
             meta = json.load(fh)
@@ -95,32 +105,41 @@ def load_run(path: str, require_complete: bool = True, snapshots: bool = False) 
         raise RunError(f"{meta_path}: file is missing (not a run folder?)") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise RunError(f"{meta_path}: corrupt JSON ({exc})") from None
-    if not isinstance(meta, dict) or "status" not in meta or "parameters" not in meta:
+    if not isinstance(meta, dict) or "status" not in meta or not isinstance(meta.get("parameters"), dict):
         raise RunError(f"{meta_path}: lacks 'status' or 'parameters'")
     if meta.get("schema_version") not in SUPPORTED_SCHEMA:
         raise RunError(f"{meta_path}: schema_version {meta.get('schema_version')!r} not in {SUPPORTED_SCHEMA}")
-    if require_complete and meta["status"] != "complete":
+    if require_complete and meta["status"] != schema.COMPLETE:
         why = f" ({meta['error']})" if meta.get("error") else ""
-        raise RunError(f"{meta_path}: run status is {meta['status']!r}, not 'complete'{why}")
-    ts = _read_csv(os.path.join(path, "timeseries.csv"), REQUIRED_COLUMNS)
+        raise RunError(f"{meta_path}: run status is {meta['status']!r}, not {schema.COMPLETE!r}{why}")
+    try:
+        with warnings.catch_warnings():     # the run warned about its parameters when it ran
+            warnings.simplefilter("ignore", UserWarning)
+            params = SiloParams.from_dict(meta["parameters"])
+    except (ParameterError, TypeError) as exc:
+        raise RunError(f"{meta_path}: parameters are not valid SiloParams ({exc})") from None
+    measured = meta.get("measured")
+    if measured is not None and not isinstance(measured, dict):
+        raise RunError(f"{meta_path}: 'measured' is not an object")
+    if require_complete:
+        for key in schema.REQUIRED_MEASURED:
+            v = (measured or {}).get(key)
+            if not _positive(v):
+                raise RunError(f"{meta_path}: measured.{key} = {v!r} is not a positive number")
+    ts_path = os.path.join(path, schema.TIMESERIES.file)
+    ts = _read_csv(ts_path, schema.TIMESERIES.columns(params))
     if len(ts) < 2:
-        raise RunError(f"{os.path.join(path, 'timeseries.csv')}: fewer than 2 rows")
+        raise RunError(f"{ts_path}: fewer than 2 rows")
     t = ts["time_s"].to_numpy()
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise RunError(f"{os.path.join(path, 'timeseries.csv')}: time_s is not finite and increasing")
-    if require_complete:
-        for key in ("bulk_density_kg_per_m3", "initial_mass_kg"):
-            v = meta.get("summary", {}).get(key)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise RunError(f"{meta_path}: summary.{key} = {v!r} is not a positive number")
-    run = Run(path=path, meta=meta, timeseries=ts)
-    opt = {"exits": "exits.csv", "wall_bands": "wall_bands.csv", "orifice_profile": "orifice_profile.csv"}
-    for attr, fname in opt.items():
-        fp = os.path.join(path, fname)
+        raise RunError(f"{ts_path}: time_s is not finite and increasing")
+    run = Run(path=path, meta=meta, params=params, timeseries=ts)
+    for attr, table in OPTIONAL_TABLES.items():
+        fp = os.path.join(path, table.file)
         if os.path.exists(fp):
-            setattr(run, attr, _read_csv(fp))
+            setattr(run, attr, _read_csv(fp, table.columns(params)))
     if snapshots:
-        fp = os.path.join(path, "snapshots.npz")
+        fp = os.path.join(path, schema.SNAPSHOTS)
         if os.path.exists(fp):
             try:
                 with np.load(fp) as z:
@@ -137,7 +156,7 @@ def find_runs(root: str, snapshots: bool = False) -> tuple[list[Run], list[tuple
         return runs, skipped
     for dirpath, dirnames, filenames in sorted(os.walk(root)):
         dirnames.sort()
-        if "meta.json" not in filenames:
+        if schema.META not in filenames:
             continue
         try:
             runs.append(load_run(dirpath, snapshots=snapshots))

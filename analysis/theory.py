@@ -1,13 +1,15 @@
 """The paper's model: Walters stresses, dissipated power, the flow-rate ODE, Beverloo.
 
-Equation labels in brackets are those of Darias, Madrid & Pugnaloni (the reference
-paper in ``shared/reference``); ``shared/theory-notes.md`` lists the paper's slips that
-are corrected here.  SI units throughout.  Symbols: Ds silo diameter, Rs = Ds/2,
-As = pi Rs^2, Do orifice diameter (side L for a square), d grain diameter, rho_b bulk
-density, rho_o = rho_ratio * rho_b effective density at the orifice, z = M/(rho_b As).
+Equation labels in brackets are those of the reference paper (Darias, Madrid &
+Pugnaloni, "Differential equation for the flow rate of discharging silos based on energy
+balance"); the project's theory notes list the paper's slips that are corrected here.
+SI units throughout.  Symbols: Ds silo diameter, Rs = Ds/2, As = pi Rs^2, Do orifice
+diameter (side L for a square), d grain diameter, rho_b bulk density,
+rho_o = rho_ratio * rho_b effective density at the orifice, z = M/(rho_b As).
 
-Every function is a plain function of explicit inputs; ``ModelParams`` holds the
-model's constants with the paper's values as defaults.
+Every function is a plain function of explicit inputs; ``PAPER`` holds the paper's
+published numbers (the one place they are written), ``ModelParams`` the model's constants
+with the paper's values as defaults.
 """
 from __future__ import annotations
 
@@ -23,7 +25,32 @@ from scipy.optimize import brentq
 
 C_CIRCLE = math.pi * math.sqrt(2.0) / 8.0   # 0.55536, from (diff) with rho_o = rho_b/2
 C_SQUARE = math.sqrt(2.0) / 2.0             # square orifice of side L, same rho_o
-K_PAPER = 1.72                              # the paper's fit, with C = pi sqrt(2)/8
+
+
+@dataclass(frozen=True)
+class PaperValues:
+    """The reference paper's published numbers (Ds = 30 mm, z0 = 10 Ds, LIGGGHTS), SI."""
+
+    k: float = 1.72                     # Beverloo k with C = pi sqrt(2)/8 fixed
+    k_stderr: float = 0.02
+    C: float = C_CIRCLE                 # Beverloo C from (diff) with rho_o = rho_b/2
+    tan_delta: float = 0.204            # internal yield locus, fitted to the pressures
+    mu_I: float = 0.2                   # effective friction mu(I) for mu > 0.4
+    alpha: float = 2.5                  # converging-zone factor
+    rho_ratio: float = 0.55             # measured rho_o/rho_b at the orifice
+    Q_6mm_kg_per_s: float = 3.12e-3     # Q at Do = 6 mm
+    bulk_density: float = 1475.0        # rho_b [kg/m^3]
+    silo_diameter: float = 30.0e-3      # Ds [m]
+
+    def as_dict(self) -> dict:
+        """For ``summary.json`` (k as (value, stderr))."""
+        return {"k": (self.k, self.k_stderr), "rho_ratio": self.rho_ratio, "tan_delta": self.tan_delta,
+                "mu_I": self.mu_I, "alpha": self.alpha, "Q_6mm_kg_per_s": self.Q_6mm_kg_per_s, "C": self.C,
+                "bulk_density_kg_per_m3": self.bulk_density, "silo_diameter_m": self.silo_diameter}
+
+
+PAPER = PaperValues()
+K_PAPER = PAPER.k                           # the paper's fit, with C = pi sqrt(2)/8
 
 LOW_FRICTION_RULES = ("fixed", "tanphi_equals_muI", "all_linked")
 
@@ -36,9 +63,16 @@ class Silo:
     silo_diameter: float
     orifice_diameter: float
     grain_diameter: float = 1.0e-3
-    bulk_density: float = 1475.0
+    bulk_density: float = PAPER.bulk_density
     gravity: float = 9.81
     orifice_shape: str = "circle"
+
+    @classmethod
+    def from_params(cls, params, bulk_density: float) -> "Silo":
+        """The silo of a run: geometry from its ``SiloParams``, rho_b as measured by the run."""
+        return cls(silo_diameter=params.silo_diameter, orifice_diameter=params.orifice_diameter,
+                   grain_diameter=params.grain_diameter, bulk_density=float(bulk_density), gravity=params.gravity,
+                   orifice_shape=params.orifice_shape)
 
     def __post_init__(self):
         for name in ("silo_diameter", "orifice_diameter", "grain_diameter", "bulk_density", "gravity"):
@@ -149,9 +183,9 @@ class ModelParams:
     correction Do -> Do - k d (1.72).
     """
 
-    mu_I: float = 0.2
-    alpha: float = 2.5
-    tan_delta: float = 0.204
+    mu_I: float = PAPER.mu_I
+    alpha: float = PAPER.alpha
+    tan_delta: float = PAPER.tan_delta
     tan_phi: Optional[float] = None
     mu_wall: float = 0.5
     B: Optional[float] = None
@@ -276,18 +310,17 @@ def asymptotic_flow_rate(mass, silo: Silo, params: ModelParams):
     return flow_rate_from_bracket(F, silo, params)
 
 
-def beverloo(silo: Silo, C: Optional[float] = None, k: float = K_PAPER):
-    """Q = C rho_b sqrt(g) (Do - k d)^{5/2} [beverloo]; C = pi sqrt2/8 (circle) or sqrt2/2 (square)."""
+def beverloo_array(orifice, grain_diameter, bulk_density, C=C_CIRCLE, k=K_PAPER, gravity=9.81):
+    """Q = C rho_b sqrt(g) (Do - k d)^{5/2} [beverloo], 0 where Do <= k d; ``orifice`` may be an array [m]."""
+    de = np.clip(np.asarray(orifice, float) - k * grain_diameter, 0.0, None)
+    return C * np.asarray(bulk_density, float) * math.sqrt(gravity) * de ** 2.5
+
+
+def beverloo(silo: Silo, C: Optional[float] = None, k: float = K_PAPER) -> float:
+    """[beverloo] for one silo; C = pi sqrt2/8 (circle) or sqrt2/2 (square) when not given."""
     if C is None:
         C = C_SQUARE if silo.orifice_shape == "square" else C_CIRCLE
-    de = silo.orifice_diameter - k * silo.grain_diameter
-    return C * silo.bulk_density * math.sqrt(silo.gravity) * max(de, 0.0) ** 2.5
-
-
-def beverloo_array(orifice, grain_diameter, bulk_density, C=C_CIRCLE, k=K_PAPER, gravity=9.81):
-    """Vectorised Beverloo for fits: Q(Do) with Do an array [m]."""
-    de = np.clip(np.asarray(orifice, float) - k * grain_diameter, 0.0, None)
-    return C * bulk_density * math.sqrt(gravity) * de ** 2.5
+    return float(beverloo_array(silo.orifice_diameter, silo.grain_diameter, silo.bulk_density, C, k, silo.gravity))
 
 
 @dataclass

@@ -4,9 +4,11 @@ import sys
 
 import pytest
 
+# the repository root, so that ``analysis`` and ``yade_scripts.contract`` import as packages
+# (also without the editable install); tests import them by their package paths
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
-sys.path.insert(0, os.path.join(REPO, "yade_scripts"))
+if REPO not in sys.path:
+    sys.path.insert(0, REPO)
 
 
 def pytest_collection_modifyitems(config, items):

@@ -15,16 +15,17 @@ import math
 import os
 import sys
 
-_HERE = os.path.dirname(os.path.abspath(sys.argv[0]))
-sys.path.insert(0, _HERE)
+try:                                 # PYTHONPATH holds the repository under make and the tests
+    import yade_scripts              # noqa: F401
+except ImportError:
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(sys.argv[0]))))
 
-from silo_params import SiloParams  # noqa: E402
-
-from yade import utils  # noqa: E402
 from yade.minieigenHP import Vector3  # noqa: E402
 from yade.wrapper import Omega  # noqa: E402
 
-import silo_scene as scene  # noqa: E402
+from yade_scripts.contract import SiloParams  # noqa: E402
+from yade_scripts.contract.words import split_words  # noqa: E402
+from yade_scripts.sim import scene  # noqa: E402
 
 O = Omega()
 
@@ -35,7 +36,7 @@ def _scene(p, dt, gravity):
     g, w = scene.make_materials(p)
     O.engines = scene.make_engines(p, g, w, damping=0.0, floor=False)
     if not gravity:
-        O.engines[3].gravity = (0, 0, 0)
+        scene.engine("newton").gravity = (0, 0, 0)
     return g, w
 
 
@@ -85,7 +86,7 @@ def wall_drop(p, dt, speed=0.5):
 
 def resting_overlap(p):
     g, w = _scene(p, p.timestep, gravity=True)
-    O.engines[3].damping = 0.5
+    scene.engine("newton").damping = 0.5
     geo = scene.SiloGeometry(p)
     geo.add_base_and_plug(w)
     r = p.grain_radius
@@ -97,10 +98,7 @@ def resting_overlap(p):
 
 
 def main(argv):
-    values = {}
-    for word in argv:
-        k, v = word.split("=", 1)
-        values[k] = json.loads(v)
+    values, _ = split_words(argv, {})
     p = SiloParams.from_dict(values)
     e_star = p.young_modulus / (2 * (1 - p.poisson_ratio ** 2))
     out = {"restitution_target": p.restitution, "timestep_s": p.timestep}

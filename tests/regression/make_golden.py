@@ -34,7 +34,7 @@ def main():
         q = fits.run_plateau(run, TEST_WINDOW)
         qb = theory.beverloo(run.silo())
         rows.append({"seed": seed, "Q_kg_per_s": q.value, "Q_stderr": q.stderr, "Q_over_Qbeverloo": q.value / qb,
-                     "bulk_density": run.bulk_density, "grains": run.summary["grains"]})
+                     "bulk_density": run.bulk_density, "grains": run.measured["grains"]})
         print(rows[-1], flush=True)
     ratio = np.array([r["Q_over_Qbeverloo"] for r in rows])
     doc = {"source": "tests/regression/make_golden.py (make golden)", "scene": TEST_SCENE,

@@ -6,7 +6,6 @@ duration, Approach 1 tracking).  Packings are cached per test session.
 """
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
@@ -15,6 +14,8 @@ import sys
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCRIPTS = os.path.join(REPO, "yade_scripts")
 sys.path.insert(0, REPO)
+from yade_scripts.contract import SiloParams  # noqa: E402
+from yade_scripts.contract.words import to_words  # noqa: E402
 
 TEST_SCENE = {
     "silo_diameter": 10.0e-3,
@@ -30,6 +31,11 @@ TEST_SCENE = {
 TEST_WINDOW = (0.03, 0.40)
 
 
+def scene_words(name: str, **overrides) -> list:
+    """``name=value`` words of the test scene with ``overrides`` (only fields that differ from the defaults)."""
+    return to_words(SiloParams.from_dict(dict(TEST_SCENE, run_name=name, **overrides)), only_changed=True)
+
+
 def yade_executable() -> str | None:
     return shutil.which("yade")
 
@@ -39,7 +45,7 @@ def run_yade(script: str, words: list[str], threads: int = 1, timeout: float = 6
     if exe is None:
         raise RuntimeError("yade is not installed (make test installs Debian's yade package)")
     cmd = [exe, "-n", "-j", str(threads), "-x", os.path.join(SCRIPTS, script)] + words
-    env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), PYTHONPATH=REPO)
     env.pop("PARAM_TABLE", None)
     env.pop("YADE_BATCH", None)
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
@@ -47,8 +53,7 @@ def run_yade(script: str, words: list[str], threads: int = 1, timeout: float = 6
 
 def discharge(results_dir: str, name: str, threads: int = 1, **overrides) -> str:
     """Run one discharge of the test scene; return its folder (raises with the log on failure)."""
-    params = dict(TEST_SCENE, run_name=name, **overrides)
-    words = [f"{k}={json.dumps(v)}" for k, v in params.items()] + [f"results_dir={results_dir}"]
+    words = scene_words(name, **overrides) + [f"results_dir={results_dir}"]
     proc = run_yade("silo_run.py", words, threads=threads)
     out = os.path.join(results_dir, name)
     if proc.returncode != 0:

@@ -38,19 +38,19 @@ def test_baseline_is_complete_and_grains_stay_inside(baseline):
     assert run.meta["stop_reason"] == "stop_time"
     p = run.params
     # the guard (silo_guard) checked every sample; check the snapshots independently
-    rw = 0.5 * p["silo_diameter"] * 1.01 + 0.5 * p["grain_diameter"]
+    rw = 0.5 * p.silo_diameter * 1.01 + 0.5 * p.grain_diameter
     for key, a in run.snapshots.items():
         if not key.startswith("t"):
             continue
         r = np.hypot(a[:, 0], a[:, 1])
         assert r.max() < rw, key
-        below = a[:, 2] < -0.5 * p["grain_diameter"]
-        assert np.all(r[below] < 0.5 * p["orifice_diameter"] + p["grain_diameter"]), key
+        below = a[:, 2] < -0.5 * p.grain_diameter
+        assert np.all(r[below] < 0.5 * p.orifice_diameter + p.grain_diameter), key
     # before the plug opened nothing had left, and grains did leave afterwards
     ts = run.timeseries
     assert ts["discharged_mass_kg"].iloc[0] == 0
     assert ts["discharged_mass_kg"].iloc[-1] > 0.05 * run.initial_mass   # about 13 % leave in 0.2 s
-    assert len(run.exits) == run.summary["grains"] - ts["grains_inside"].iloc[-1]
+    assert len(run.exits) == run.measured["grains"] - ts["grains_inside"].iloc[-1]
 
 
 def test_flow_rate_lies_in_the_measured_band_around_beverloo(baseline):
@@ -71,8 +71,10 @@ def test_same_seed_one_thread_is_deterministic(baseline, workdir):
     again = load_run(discharge(os.path.join(workdir, "runs"), "again", fill_seed=1, stop_time=0.05))
     assert again.meta["packing_reused"] is True
     n = len(again.timeseries)
-    a = again.timeseries.drop(columns=["mass_flow_rate_kg_per_s"])
-    b = baseline.timeseries.iloc[:n].drop(columns=["mass_flow_rate_kg_per_s"])
+    assert n > 10
+    a = again.timeseries
+    b = baseline.timeseries.iloc[:n]
+    assert list(a.columns) == list(b.columns)
     assert np.array_equal(a.to_numpy(), b.to_numpy(), equal_nan=True)
 
 
@@ -126,8 +128,8 @@ def test_contact_model_is_the_papers():
 def test_bad_parameters_stop_yade_before_it_runs(workdir):
     from scenes import run_yade
     proc = run_yade("silo_run.py", ["orifice_diameter=0.02", f"results_dir={workdir}/bad"], timeout=120)
-    assert proc.returncode != 0 or "error" in proc.stderr
-    assert "orifice_diameter = 0.02 is not allowed" in proc.stderr
+    assert proc.returncode == 2, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "[params] error: orifice_diameter = 0.02 is not allowed" in proc.stderr
     assert not os.path.exists(os.path.join(workdir, "bad"))
 
 
@@ -135,17 +137,23 @@ def test_an_interrupted_run_is_never_marked_complete(baseline, workdir):
     """SIGTERM during the discharge: meta.json says 'interrupted' and the readers refuse the run."""
     import signal
     import subprocess
-    import time
-    from scenes import SCRIPTS, TEST_SCENE
+    from scenes import SCRIPTS
     from analysis.io import RunError
-    words = [f"{k}={json.dumps(v)}" for k, v in dict(TEST_SCENE, run_name="killed", fill_seed=1, stop_time=5.0).items()]
+    from scenes import scene_words
+    words = scene_words("killed", fill_seed=1, stop_time=5.0)
     proc = subprocess.Popen(["yade", "-n", "-j", "1", "-x", os.path.join(SCRIPTS, "silo_run.py")] + words
-                            + [f"results_dir={workdir}/runs"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            + [f"results_dir={workdir}/runs"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=dict(os.environ, PYTHONPATH=REPO))
     meta = os.path.join(workdir, "runs", "killed", "meta.json")
-    deadline = time.time() + 120
-    while time.time() < deadline and not os.path.exists(meta):
-        time.sleep(0.5)
-    time.sleep(8.0)
+    # wait until the discharge has started (the run says so when the plug opens), then stop it
+    seen = []
+    for line in proc.stdout:
+        seen.append(line)
+        if line.startswith("[discharge] plug open"):
+            break
+    assert proc.poll() is None, "".join(seen)[-2000:]
+    with open(meta) as fh:
+        assert json.load(fh)["status"] == "running"
     proc.send_signal(signal.SIGTERM)
     out, _ = proc.communicate(timeout=120)
     assert proc.returncode != 0, out[-2000:]

@@ -1,17 +1,18 @@
 """The console command on synthetic runs: files written, bad runs skipped and named."""
 import json
-import os
+import math
 
 import numpy as np
 
 from analysis import cli, theory
-from test_io_fits import write_run
+from synthetic import RHO_B, write_run
+from test_io_fits import _profile
 
 
 def test_analyse_writes_summary_report_and_figures(tmp_path):
     runs = tmp_path / "runs"
     for do in (5e-3, 6e-3, 7e-3):
-        q = theory.beverloo(theory.Silo(20e-3, do, 1e-3, 1400.0))
+        q = theory.beverloo(theory.Silo(20e-3, do, 1e-3, RHO_B))
         write_run(str(runs / f"Do{do * 1e3:g}"), q=q, m0=8e-3, noise=1e-7, orifice=do, pressures=0.25, seed=int(do * 1e4))
     write_run(str(runs / "broken"), status="interrupted")
     out = tmp_path / "analysis"
@@ -24,13 +25,44 @@ def test_analyse_writes_summary_report_and_figures(tmp_path):
     assert saved["skipped"][0]["path"].endswith("broken") and "interrupted" in saved["skipped"][0]["reason"]
     for name in ("fig4_pressures.png", "fig6_beverloo.png", "fig7_flow_rate.png", "fig4_pressures.pdf"):
         assert (out / name).stat().st_size > 1000, name
+    stems = [f.rsplit(".", 1)[0] for f in saved["figures"]]
+    assert stems == sorted(stems) == ["fig4_pressures"] * 2 + ["fig6_beverloo"] * 2 + ["fig7_flow_rate"] * 2
     assert "k with C = π√2/8 fixed" in (out / "report.md").read_text()
     td = saved["across_runs"]["orifice_series"]["tan_delta_all_runs"]["value"]
     assert abs(td - 0.25) < 0.02
+    assert saved["paper"]["k"] == [theory.PAPER.k, theory.PAPER.k_stderr]
 
 
-def test_quick_prints_the_ratio(tmp_path, capsys):
-    q = theory.beverloo(theory.Silo(20e-3, 6e-3, 1e-3, 1400.0))
-    write_run(str(tmp_path / "r"), q=q, m0=8e-3)
+def test_analyse_draws_the_friction_study(tmp_path):
+    runs = tmp_path / "runs"
+    silo = theory.Silo(20e-3, 6e-3, 1e-3, RHO_B)
+    for mu in (0.1, 0.3):
+        p = theory.apply_low_friction_rule(theory.ModelParams(mu_wall=mu), 0.1 + 0.1 * mu, "tanphi_equals_muI")
+        m0 = float(silo.mass(0.05))
+        sol = theory.solve_discharge(m0, silo, p)
+        t = np.arange(0, 0.9 * sol.t[-1], 2.5e-3)
+        m = np.interp(t, sol.t, sol.mass)
+        write_run(str(runs / f"mu{mu:g}"), m0=m0, mu=mu, t=t, mass=m)
+    doc = cli.analyse(str(runs), str(tmp_path / "out"))
+    fr = doc["across_runs"]["friction_series"]
+    assert sorted(fr["runs"]) == ["mu0.1", "mu0.3"] and fr["best_rule"] == "tanphi_equals_muI"
+    assert "fig8_friction.png" in doc["figures"] and "orifice_series" not in doc["across_runs"]
+    assert "## Friction series" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_quick_prints_the_numbers_of_the_run(tmp_path, capsys):
+    q, do = theory.beverloo(theory.Silo(20e-3, 6e-3, 1e-3, RHO_B)), 6e-3
+    v0 = q / (0.55 * RHO_B * math.pi * do ** 2 / 4)
+    write_run(str(tmp_path / "r"), q=q, m0=8e-3, orifice=do, log_orifice_profile=True,
+              tables={"orifice_profile.csv": _profile(v0)})
     assert cli.main(["quick", str(tmp_path), "--latest"]) == 0
-    assert "Q/Q_Beverloo = 1.000" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    for text in ("r: 6112 grains", "rho_b = 1400.0 kg/m^3", f"Q = {q:.4e} +- ", "Q_Beverloo (C = 0.5554, k = 1.72)",
+                 "Q/Q_Beverloo = 1.000", "rho_o/rho_b = 0.550", "wall time 2 s"):
+        assert text in out, text
+
+
+def test_quick_names_a_run_it_cannot_read(tmp_path, capsys):
+    write_run(str(tmp_path / "r"), status="failed", meta={"error": "boom"})
+    assert cli.main(["quick", str(tmp_path)]) == 1
+    assert "run status is 'failed', not 'complete' (boom)" in capsys.readouterr().err

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from silo_guard import SimulationUnstable, check_energy, check_overlap, check_positions
+from yade_scripts.measure.guard import SimulationUnstable, check_energy, check_overlap, check_positions
 
 KW = dict(wall_circumradius=5e-3, grain_radius=0.5e-3, orifice_halfspan=2e-3, column_top=14e-3, grain_diameter=1e-3)
 DT = "dt = 4.854e-06 s (0.30 t_R)"

@@ -4,56 +4,58 @@ import math
 import os
 
 import numpy as np
-import pandas as pd
 import pytest
+from scipy import stats
 
 from analysis import fits, theory
-from analysis.io import RunError, find_runs, load_run
-
-D = 1e-3
-
-
-
-def write_run(folder, status="complete", q=2e-3, m0=5e-3, noise=0.0, seed=0, orifice=6e-3, mu=0.5,
-              pressures=None, energy=False):
-    """A run folder in the schema of yade_scripts/silo_run.py, with M(t) = M0 - Q t."""
-    os.makedirs(folder, exist_ok=True)
-    rng = np.random.default_rng(seed)
-    t = np.arange(0, 0.9 * m0 / q, 2.5e-3)
-    # the noise of a discharge is in the flow rate, so M(t) wanders like a random walk
-    m = m0 - q * t - noise * np.cumsum(rng.standard_normal(t.size))
-    ts = pd.DataFrame({"time_s": t, "mass_inside_kg": m, "grains_inside": np.round(m / 1.309e-6),
-                       "discharged_mass_kg": m0 - m, "mass_flow_rate_kg_per_s": np.full(t.size, q)})
-    params = {"silo_diameter": 20e-3, "orifice_diameter": orifice, "grain_diameter": D, "gravity": 9.81,
-              "friction_grain": mu, "friction_wall": mu, "restitution": 0.95, "fill_seed": seed,
-              "orifice_shape": "circle", "fill_height": 20e-3}
-    if pressures is not None:
-        silo = theory.Silo(20e-3, orifice, D, 1400.0)
-        td = pressures
-        tphi = theory.jenike_tan_phi(mu, td)
-        B = theory.walters_B(td, tphi)
-        z = silo.column_height(m)
-        ts["column_height_m"] = z
-        ts["wall_sigma_rr_mean_Pa"] = theory.mean_sigma_rr(z, silo, B, tphi) * (1 + 0.03 * rng.standard_normal(t.size))
-        ts["base_sigma_zz_Pa"] = theory.base_pressure(z, silo, B) * (1 + 0.03 * rng.standard_normal(t.size))
-        ts["bottom_sigma_zz_grains_Pa"] = ts["base_sigma_zz_Pa"]
-    ts.to_csv(os.path.join(folder, "timeseries.csv"), index=False)
-    meta = {"schema_version": 1, "status": status, "run_name": os.path.basename(folder), "parameters": params,
-            "summary": {"bulk_density_kg_per_m3": 1400.0, "initial_mass_kg": m0, "grains": int(m0 / 1.309e-6)}}
-    with open(os.path.join(folder, "meta.json"), "w") as fh:
-        json.dump(meta, fh)
-    return folder
+from analysis.io import SUPPORTED_SCHEMA, RunError, find_runs, load_run
+from synthetic import D, RHO_B, write_run
+from yade_scripts.contract import schema
 
 
 def test_a_good_run_loads_and_columns_are_read_by_name(tmp_path):
     run = load_run(write_run(str(tmp_path / "a")))
-    assert run.bulk_density == 1400.0 and run.silo().orifice_diameter == 6e-3
+    assert run.bulk_density == RHO_B and run.silo().orifice_diameter == 6e-3
+    assert run.params.friction_wall == 0.5 and run.params.orifice_shape == "circle"
+    assert run.measured["initial_mass_kg"] == 5e-3
+    assert list(run.timeseries.columns) == schema.TIMESERIES.columns(run.params)
+    assert SUPPORTED_SCHEMA == (schema.SCHEMA_VERSION,)
 
 
 @pytest.mark.parametrize("status", ["running", "interrupted", "failed", "unstable"])
 def test_incomplete_runs_are_refused(tmp_path, status):
     path = write_run(str(tmp_path / "a"), status=status)
     with pytest.raises(RunError, match=f"run status is '{status}', not 'complete'"):
+        load_run(path)
+
+
+def test_other_schema_versions_are_refused_by_name(tmp_path):
+    path = write_run(str(tmp_path / "a"), meta={"schema_version": 1})
+    with pytest.raises(RunError, match=r"meta.json: schema_version 1 not in \(2,\)"):
+        load_run(path)
+
+
+def test_invalid_parameters_are_refused_naming_meta_json(tmp_path):
+    path = write_run(str(tmp_path / "a"))
+    with open(os.path.join(path, "meta.json")) as fh:
+        meta = json.load(fh)
+    meta["parameters"]["restitution"] = 1.5
+    with open(os.path.join(path, "meta.json"), "w") as fh:
+        json.dump(meta, fh)
+    with pytest.raises(RunError, match=r"meta.json: parameters are not valid SiloParams \(restitution = 1.5"):
+        load_run(path)
+    meta["parameters"] = {"orifice_diamter": 4e-3}
+    with open(os.path.join(path, "meta.json"), "w") as fh:
+        json.dump(meta, fh)
+    with pytest.raises(RunError, match=r"meta.json: .*unknown parameter"):
+        load_run(path)
+
+
+@pytest.mark.parametrize("key", schema.REQUIRED_MEASURED)
+@pytest.mark.parametrize("value", [None, 0.0, -1.0, float("nan")])
+def test_required_measurements_must_be_positive(tmp_path, key, value):
+    path = write_run(str(tmp_path / "a"), measured={key: value})
+    with pytest.raises(RunError, match=f"meta.json: measured.{key} = "):
         load_run(path)
 
 
@@ -72,6 +74,36 @@ def test_corrupt_files_are_refused_naming_the_file(tmp_path):
     os.remove(os.path.join(path, "timeseries.csv"))
     with pytest.raises(RunError, match=r"timeseries.csv: file is missing"):
         load_run(path)
+    path = write_run(str(tmp_path / "d"), t=[0.0], mass=[5e-3])
+    with pytest.raises(RunError, match=r"timeseries.csv: fewer than 2 rows"):
+        load_run(path)
+
+
+def test_a_switched_on_group_must_be_complete(tmp_path):
+    path = write_run(str(tmp_path / "a"), pressures=0.25)
+    ts = os.path.join(path, "timeseries.csv")
+    with open(ts) as fh:
+        lines = fh.read().splitlines()
+    cols = lines[0].split(",")
+    drop = cols.index("base_sigma_zz_Pa")
+    with open(ts, "w") as fh:
+        fh.write("\n".join(",".join(c for i, c in enumerate(line.split(",")) if i != drop) for line in lines) + "\n")
+    with pytest.raises(RunError, match=r"timeseries.csv: missing column\(s\) \['base_sigma_zz_Pa'\]"):
+        load_run(path)
+
+
+@pytest.mark.parametrize("bad", ["repeat", "decrease", "nan"])
+def test_time_must_increase(tmp_path, bad):
+    t = np.arange(0, 2.0, 2.5e-3)
+    if bad == "repeat":
+        t[100] = t[99]
+    elif bad == "decrease":
+        t[100], t[101] = t[101], t[100]
+    else:
+        t[50] = np.nan
+    path = write_run(str(tmp_path / bad), t=t, mass=5e-3 - 2e-3 * np.nan_to_num(t))
+    with pytest.raises(RunError, match=r"timeseries.csv: time_s is not finite and increasing"):
+        load_run(path)
 
 
 def test_find_runs_skips_bad_ones_with_a_warning(tmp_path):
@@ -82,6 +114,7 @@ def test_find_runs_skips_bad_ones_with_a_warning(tmp_path):
     assert [r.name for r in runs] == ["good"] and len(skipped) == 1
 
 
+# ------------------------------------------------------------------------------ the one flow-rate fit
 def test_plateau_fit_recovers_Q_with_an_honest_error(tmp_path):
     estimates = []
     for seed in range(20):
@@ -94,6 +127,92 @@ def test_plateau_fit_recovers_Q_with_an_honest_error(tmp_path):
     assert 0.4 < np.median(errs) / vals.std() < 2.5
 
 
+def test_the_plateau_error_has_the_coverage_the_estimator_predicts():
+    """Share of |Q_hat - Q| <= SE over 2000 random-walk M(t) is P(|T| <= 1) of Student's t, blocks - 1 dof.
+
+    The blocks' slopes of a random walk depend on disjoint sets of its steps, so they are
+    independent and alike; the SE (their s/sqrt(n)) then makes (Q_hat - Q)/SE close to
+    t-distributed with n - 1 = 4 degrees of freedom.  Measured beforehand with 40000
+    series (seed 12345): coverage 0.6266 against 0.6261 predicted (binomial sd 0.0024),
+    and 0.8876 against 0.8839 at 2 SE.  Here, 2000 series: the binomial sd is
+    sqrt(p (1 - p) / 2000) = 0.0108 (0.0072 at 2 SE); the tolerance is 4 sd.  Dropping the
+    1/sqrt(n) would push the share at 1 SE to P(|T| <= sqrt 5) = 0.91.
+    """
+    n_series, blocks, q, m0, noise = 2000, 5, 2e-3, 5e-3, 2e-6
+    rng = np.random.default_rng(20261214)
+    t = np.arange(0, 0.9 * m0 / q, 2.5e-3)
+    z = np.empty(n_series)
+    for i in range(n_series):
+        m = m0 - q * t - noise * np.cumsum(rng.standard_normal(t.size))
+        est = fits.plateau_flow_rate(t, m, m0, (0.15, 0.75), blocks)
+        z[i] = (est.value - q) / est.stderr
+    for k in (1.0, 2.0):
+        p = 2 * stats.t.cdf(k, blocks - 1) - 1
+        sd = math.sqrt(p * (1 - p) / n_series)
+        share = float(np.mean(np.abs(z) <= k))
+        assert abs(share - p) < 4 * sd, f"share within {k:g} SE is {share:.4f}, the estimator predicts {p:.4f} ± {sd:.4f}"
+
+
+def test_every_flow_rate_goes_through_the_one_core_fit(tmp_path, monkeypatch):
+    run = load_run(write_run(str(tmp_path / "r"), log_orifice_profile=True, tables={
+        "orifice_profile.csv": [{"r_low_m": 0.0, "r_high_m": 3e-3, "velocity_z_down_m_per_s": 0.1,
+                                 "packing_fraction": 0.3, "grain_samples": 100}]}))
+    calls = []
+    core = fits.flow_rate_fit
+
+    def spy(*a, **kw):
+        calls.append(len(a[0]))
+        return core(*a, **kw)
+    monkeypatch.setattr(fits, "flow_rate_fit", spy)
+    ts = run.timeseries
+    for est in (fits.run_plateau(run), fits.time_window_flow_rate(ts["time_s"], ts["discharged_mass_kg"], (0.1, 1.0))):
+        assert est.value == pytest.approx(2e-3, rel=1e-6)
+    assert fits.orifice_density(run).flow_rate == pytest.approx(2e-3, rel=1e-6)
+    assert len(calls) == 3
+
+
+def test_the_core_fit_needs_three_rows_and_reports_nan_error_without_blocks():
+    with pytest.raises(ValueError, match="only 2 samples"):
+        fits.flow_rate_fit([0.0, 1.0], [0.0, 1.0])
+    est = fits.flow_rate_fit([0.0, 1.0, 2.0], [0.0, 2.0, 4.0])
+    assert est.value == pytest.approx(2.0) and math.isnan(est.stderr)
+
+
+# ------------------------------------------------------------------------------ rho_o
+def _profile(v_inside, v_outside=50.0, do=6e-3, width=0.5e-3, r_max=5e-3):
+    edges = np.arange(0.0, r_max + 1e-12, width)
+    return [{"r_low_m": a, "r_high_m": b, "velocity_z_down_m_per_s": v_inside if b <= do / 2 + 1e-12 else v_outside,
+             "packing_fraction": 0.3, "grain_samples": 10} for a, b in zip(edges[:-1], edges[1:])]
+
+
+def test_orifice_density_from_the_profile_and_the_plateau(tmp_path):
+    q, do = 2e-3, 6e-3
+    ao = math.pi * do ** 2 / 4
+    v0 = q / (0.55 * RHO_B * ao)        # uniform velocity that makes rho_o/rho_b = 0.55
+    run = load_run(write_run(str(tmp_path / "r"), q=q, orifice=do, log_orifice_profile=True,
+                             tables={"orifice_profile.csv": _profile(v0)}))
+    od = fits.orifice_density(run)
+    assert od.flow_rate == pytest.approx(q, rel=1e-6)
+    assert od.mean_velocity == pytest.approx(v0, rel=1e-6)      # the rings outside the orifice are left out
+    assert od.density == pytest.approx(0.55 * RHO_B, rel=1e-6)
+    assert od.ratio == pytest.approx(0.55, rel=1e-6)
+
+
+def test_orifice_density_is_refused_with_the_reason(tmp_path):
+    run = load_run(write_run(str(tmp_path / "none")))
+    with pytest.raises(ValueError, match="no orifice profile"):
+        fits.orifice_density(run)
+    run = load_run(write_run(str(tmp_path / "sq"), orifice=6e-3, orifice_shape="square", log_orifice_profile=True,
+                             tables={"orifice_profile.csv": _profile(0.1)}))
+    with pytest.raises(ValueError, match="square orifice"):
+        fits.orifice_density(run)
+    run = load_run(write_run(str(tmp_path / "still"), log_orifice_profile=True,
+                             tables={"orifice_profile.csv": _profile(0.0)}))
+    with pytest.raises(ValueError, match="no flow at the orifice"):
+        fits.orifice_density(run)
+
+
+# ------------------------------------------------------------------------------ Beverloo and the model
 def test_fit_k_recovers_k_with_C_fixed_and_both_free():
     rng = np.random.default_rng(1)
     do = np.array([5, 6, 7, 8, 9, 10]) * 1e-3
@@ -117,15 +236,12 @@ def test_fit_tan_delta_recovers_the_value(tmp_path):
 
 
 def test_fit_mu_I_recovers_the_value_used_to_make_the_data(tmp_path):
-    silo = theory.Silo(20e-3, 6e-3, D, 1400.0)
+    silo = theory.Silo(20e-3, 6e-3, D, RHO_B)
     p = theory.apply_low_friction_rule(theory.ModelParams(mu_wall=0.3), 0.12, "tanphi_equals_muI")
     m0 = float(silo.mass(0.1))
     sol = theory.solve_discharge(m0, silo, p)
-    folder = tmp_path / "ode"
-    write_run(str(folder), m0=m0, mu=0.3)
     t = np.arange(0, sol.t[-1] * 0.9, 2.5e-3)
     m = np.interp(t, sol.t, sol.mass)
-    pd.DataFrame({"time_s": t, "mass_inside_kg": m, "grains_inside": m / 1.3e-6, "discharged_mass_kg": m0 - m,
-                  "mass_flow_rate_kg_per_s": 0 * t}).to_csv(folder / "timeseries.csv", index=False)
-    est, rms = fits.fit_mu_I(load_run(str(folder)), "tanphi_equals_muI")
+    run = load_run(write_run(str(tmp_path / "ode"), m0=m0, mu=0.3, t=t, mass=m))
+    est, rms = fits.fit_mu_I(run, "tanphi_equals_muI")
     assert est.value == pytest.approx(0.12, rel=0.02) and rms < 0.01

@@ -1,10 +1,26 @@
 """The parameter object refuses bad input with a message naming the value and the range."""
-import math
 import warnings
+from dataclasses import fields
 
 import pytest
 
-from silo_params import ParameterError, SiloParams, damping_ratio_from_restitution, rayleigh_time
+from yade_scripts.contract.params import ParameterError, SiloParams, damping_ratio_from_restitution, rayleigh_time
+
+#: what defines a settled packing, decided here independently of ``SiloParams.PACKING_FIELDS``:
+#: the material, gravity, the silo that holds the packing and how it was poured and settled
+DEFINES_THE_PACKING = {
+    "grain_diameter", "grain_density", "young_modulus", "poisson_ratio", "restitution", "friction_grain",
+    "friction_wall", "gravity", "silo_diameter", "fill_height", "wall_segments", "fill_seed", "fill_overshoot",
+    "settle_damping", "settle_kinetic_energy", "settle_max_time", "settle_timestep_fraction",
+}
+#: what does not: the orifice (cut into the base after settling), the discharge's numerics,
+#: stop criteria, logging, the stability guard and bookkeeping
+LEAVES_THE_PACKING = {
+    "orifice_diameter", "orifice_shape", "wall_band_height", "removal_depth", "timestep_fraction",
+    "verlet_fraction", "stop_discharged_fraction", "stop_time", "sample_interval", "log_energy", "log_pressure",
+    "log_orifice_profile", "contact_dissipation", "profile_window", "snapshot_times", "vtk_interval",
+    "max_overlap_fraction", "energy_growth_tolerance", "run_name",
+}
 
 
 @pytest.mark.parametrize("changes, message", [
@@ -45,14 +61,49 @@ def test_rayleigh_time_and_damping_ratio_of_the_theory_notes():
     assert damping_ratio_from_restitution(1.0) == 0.0
 
 
-def test_packing_key_ignores_orifice_duration_and_logging_but_not_material():
+def test_every_field_is_classified_for_the_packing():
+    names = {f.name for f in fields(SiloParams)}
+    assert not DEFINES_THE_PACKING & LEAVES_THE_PACKING
+    unclassified = names - DEFINES_THE_PACKING - LEAVES_THE_PACKING
+    assert not unclassified, f"decide whether {sorted(unclassified)} define a packing (add to one set above)"
+    assert not (DEFINES_THE_PACKING | LEAVES_THE_PACKING) - names, "a classified field is not a SiloParams field"
+
+
+def _changed(p: SiloParams, name: str) -> SiloParams:
+    """``p`` with one field changed to another valid value."""
+    v = getattr(p, name)
+    if isinstance(v, bool):
+        candidates = [not v]
+    elif isinstance(v, int):
+        candidates = [v + 8]
+    elif isinstance(v, float):
+        candidates = [v * 0.9, v * 1.1, 0.01, 1.0]
+    elif isinstance(v, str):
+        candidates = {"orifice_shape": ["square"], "run_name": ["another_name"]}[name]
+    else:       # tuples
+        candidates = {"profile_window": [(0.2, 0.7)], "snapshot_times": [(0.0, 0.25)]}[name]
+    for c in candidates:
+        if c == v:
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                return p.replace(**{name: c})
+        except ParameterError:
+            continue
+    raise AssertionError(f"no valid other value for {name} = {v!r}: extend _changed")
+
+
+@pytest.mark.parametrize("name", sorted(f.name for f in fields(SiloParams)))
+def test_packing_key_changes_exactly_with_the_fields_that_define_a_packing(name):
     p = SiloParams()
-    same = [p.replace(orifice_diameter=4e-3), p.replace(stop_time=1.0), p.replace(log_energy=False),
-            p.replace(timestep_fraction=0.1), p.replace(wall_band_height=5e-3), p.replace(verlet_fraction=0.1)]
-    for q in same:
-        assert q.packing_key() == p.packing_key()
-    for q in [p.replace(fill_seed=2), p.replace(friction_grain=0.1), p.replace(fill_height=30e-3), p.replace(restitution=0.9)]:
-        assert q.packing_key() != p.packing_key()
+    q = _changed(p, name)
+    assert getattr(q, name) != getattr(p, name)
+    if name in DEFINES_THE_PACKING:
+        assert q.packing_key() != p.packing_key(), f"{name} defines the packing but does not change packing_key()"
+    else:
+        assert name in LEAVES_THE_PACKING, f"{name} is not classified"
+        assert q.packing_key() == p.packing_key(), f"{name} changes packing_key() but does not define the packing"
 
 
 def test_from_dict_round_trip_and_typos():

@@ -1,13 +1,18 @@
-"""Study tables: every row is a valid parameter set; complete runs are not rerun."""
+"""Studies: the registry's tables are valid series; the driver resumes, and --status runs nothing."""
 import glob
 import json
 import os
+import subprocess
 
 import pytest
 
-from yade_scripts import study
+from analysis import cli, report, studies
+from analysis.drivers import study
+from yade_scripts.contract.params import SiloParams
+from yade_scripts.contract.words import split_words
 
-TABLES = sorted(glob.glob(os.path.join(os.path.dirname(study.__file__), "studies", "*.table")))
+TABLES = sorted(glob.glob(os.path.join(studies.TABLE_DIR, "*.table")))
+STUDY_TABLES = [(s, size) for s in studies.STUDIES for size in s.sizes]
 
 
 @pytest.mark.parametrize("table", TABLES, ids=os.path.basename)
@@ -22,9 +27,60 @@ def test_every_row_is_valid_and_keeps_ds_over_2_5_do(table):
     assert len(names) == len(rows), "two rows would write the same run folder"
 
 
-def test_orifice_pilot_rows_share_one_packing():
-    rows = study.read_table([t for t in TABLES if t.endswith("orifice-pilot.table")][0])[1]
-    assert len({study.row_params(r).packing_key() for r in rows}) == 1
+def test_every_table_belongs_to_a_study():
+    registered = {os.path.basename(s.table_path(size)) for s, size in STUDY_TABLES}
+    assert registered == {os.path.basename(t) for t in TABLES}
+
+
+@pytest.mark.parametrize("st, size", STUDY_TABLES, ids=[f"{s.name}-{size}" for s, size in STUDY_TABLES])
+def test_each_study_table_is_one_series_of_its_study(st, size):
+    """The rows differ only in what the registry says the study varies."""
+    rows = study.read_table(st.table_path(size))[1]
+    params = [study.row_params(r) for r in rows]
+    series = st.series(params)
+    assert len(series) == 1 and len(series[0]) == len(params)
+
+
+def test_every_fit_and_figure_the_registry_names_exists():
+    for st in studies.STUDIES:
+        assert st.fits and set(st.fits) <= set(report.STUDY_FITS), st.name
+        assert st.figures and set(st.figures) <= set(cli.STUDY_FIGURES), st.name
+    assert len({s.name for s in studies.STUDIES}) == len(studies.STUDIES)
+    assert sum(s.overview for s in studies.STUDIES) == 1
+
+
+def test_series_group_by_every_physics_field_but_the_varied_ones():
+    orifice, friction = studies.get("orifice"), studies.get("friction")
+    base = SiloParams()
+    ps = [base.replace(orifice_diameter=do) for do in (4e-3, 4.5e-3, 5e-3)]
+    other = [base.replace(orifice_diameter=do, restitution=0.9) for do in (4e-3, 5e-3)]
+    lone = [base.replace(orifice_diameter=4e-3, grain_density=2600.0)]
+    square = [base.replace(orifice_diameter=do, orifice_shape="square") for do in (4e-3, 5e-3)]
+    reseeded = [base.replace(orifice_diameter=3.5e-3, fill_seed=7, stop_time=1.0)]
+    series = orifice.series(ps + other + lone + square + reseeded)
+    assert series == [ps + reseeded, other]      # seeds and stop criteria may differ; squares are not Beverloo's C
+    assert orifice.main_series(ps + other) == ps
+    fr = [base.replace(friction_grain=mu, friction_wall=mu) for mu in (0.1, 0.3)]
+    unlinked = [base.replace(friction_grain=0.2, friction_wall=0.5)]
+    assert friction.series(fr + unlinked + ps[:2]) == [fr]          # other orifices: another series
+    assert friction.series(fr + ps) == [fr + ps[2:]]                  # the default run is mu = 0.5 of it
+    assert friction.series(fr[:1]) == []
+    with pytest.raises(KeyError, match="no study 'nope'"):
+        studies.get("nope")
+    with pytest.raises(ValueError, match="not SiloParams fields"):
+        studies.Study(name="x", title="x", varies=("orifice_diamter",), tables=(), fits=(), figures=())
+
+
+def test_the_driver_resolves_a_study_name_size_or_table_path(tmp_path):
+    assert study.resolve_table("orifice", "mini").endswith("orifice-mini.table")
+    assert study.resolve_table("orifice", "full").endswith(os.sep + "orifice.table")
+    assert study.resolve_table("friction", "pilot").endswith("friction-pilot.table")
+    path = TABLES[0]
+    assert study.resolve_table(path) == path
+    with pytest.raises(SystemExit, match="neither a study nor a table file"):
+        study.resolve_table("friction", "mini")
+    with pytest.raises(SystemExit, match="neither a study nor a table file"):
+        study.resolve_table(str(tmp_path / "missing.table"))
 
 
 def test_status_tells_complete_from_interrupted(tmp_path):
@@ -35,3 +91,55 @@ def test_status_tells_complete_from_interrupted(tmp_path):
     assert study.status(str(tmp_path), p) == "interrupted"
     (tmp_path / p.name / "meta.json").write_text(json.dumps({"status": "complete"}))
     assert study.status(str(tmp_path), p) == "complete"
+
+
+def _mark(results, p, status):
+    os.makedirs(os.path.join(results, p.name), exist_ok=True)
+    with open(os.path.join(results, p.name, "meta.json"), "w") as fh:
+        json.dump({"status": status}, fh)
+
+
+def test_status_flag_lists_every_row_and_runs_nothing(tmp_path, monkeypatch, capsys):
+    def no_yade(*a, **kw):
+        raise AssertionError(f"--status ran {a[0]}")
+    monkeypatch.setattr(subprocess, "run", no_yade)
+    results = str(tmp_path / "runs")
+    rows = study.read_table(studies.get("orifice").table_path("pilot"))[1]
+    _mark(results, study.row_params(rows[0]), "complete")
+    _mark(results, study.row_params(rows[1]), "interrupted")
+    assert study.main(["orifice", "--size", "pilot", "--results", results, "--status"]) == 0
+    out = capsys.readouterr().out
+    for row, st in zip(rows, ["complete", "interrupted", "missing"]):
+        assert f"{row['description']}: {study.row_params(row).name} is {st}" in out
+    assert "1 of 3 rows complete" in out
+    assert not os.path.exists(tmp_path / "scratch")
+
+
+def test_the_driver_builds_each_packing_once_then_batches_the_incomplete_rows(tmp_path, monkeypatch):
+    results = str(tmp_path / "runs")
+    rows = study.read_table(studies.get("orifice").table_path("pilot"))[1]
+    params = [study.row_params(r) for r in rows]
+    _mark(results, params[0], "complete")
+    calls = []
+
+    def fake_run(cmd, check=False, env=None, **kw):
+        calls.append((cmd, env))
+        if cmd[0] == "yade-batch":            # the batch completes every pending row
+            for p in params:
+                _mark(results, p, "complete")
+        return subprocess.CompletedProcess(cmd, 0)
+    monkeypatch.setattr(subprocess, "run", fake_run)
+    assert study.main(["orifice", "--size", "pilot", "--jobs", "1", "--results", results]) == 0
+    fills = [c for c, _ in calls if c[0] == "yade"]
+    assert len(fills) == 1                    # the pilot rows share one packing
+    cmd = fills[0]
+    assert cmd[:5] == ["yade", "-n", "-j", "1", "-x"] and cmd[5] == os.path.join(study.REPO, "yade_scripts", "silo_run.py")
+    assert cmd[-1] == "fill_only=1"
+    values, opts = split_words(cmd[6:], {"cache_dir": "", "fill_only": "0"})
+    assert SiloParams.from_dict(values) == params[1] and opts["fill_only"] == "1"
+    for _, env in calls:
+        assert env["PYTHONPATH"].split(os.pathsep)[0] == study.REPO
+    batch = [c for c, _ in calls if c[0] == "yade-batch"][0]
+    pending = open(batch[-2]).read().splitlines()
+    assert pending[0].split()[-2:] == ["results_dir", "cache_dir"]
+    assert [line.split()[0] for line in pending[1:]] == [r["description"] for r in rows[1:]]

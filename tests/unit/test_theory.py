@@ -177,3 +177,30 @@ def test_bad_geometry_is_refused_with_the_value():
         Silo(silo_diameter=0.03, orifice_diameter=0.04)
     with pytest.raises(ValueError, match="Do - k d"):
         Silo(silo_diameter=0.03, orifice_diameter=1.5e-3).effective_orifice(1.72)
+
+
+def test_the_papers_numbers_are_in_one_place():
+    P = theory.PAPER
+    assert (P.k, P.k_stderr, P.tan_delta, P.mu_I, P.alpha, P.rho_ratio) == (1.72, 0.02, 0.204, 0.2, 2.5, 0.55)
+    assert P.C == pytest.approx(math.pi * math.sqrt(2) / 8) and P.Q_6mm_kg_per_s == 3.12e-3
+    assert (P.bulk_density, P.silo_diameter) == (1475.0, 30e-3)
+    m = ModelParams()
+    assert (m.mu_I, m.alpha, m.tan_delta, m.k) == (P.mu_I, P.alpha, P.tan_delta, P.k)
+    with pytest.raises(Exception):
+        P.k = 1.5       # frozen
+
+
+def test_beverloo_for_one_silo_is_the_array_formula():
+    do = np.array([4e-3, 6e-3, 1.5e-3])
+    q = theory.beverloo_array(do, 1e-3, 1475.0, theory.C_CIRCLE, 1.72, 9.81)
+    for d_o, qi in zip(do, q):
+        assert theory.beverloo(Silo(orifice_diameter=d_o, **PAPER_SILO)) == qi
+    assert q[-1] == 0.0        # Do < k d: nothing flows
+
+
+def test_silo_from_params_takes_geometry_from_the_run_and_the_measured_bulk_density():
+    from yade_scripts.contract.params import SiloParams
+    p = SiloParams(orifice_diameter=4e-3, orifice_shape="square")
+    s = Silo.from_params(p, 1500.0)
+    assert (s.silo_diameter, s.orifice_diameter, s.grain_diameter, s.gravity, s.orifice_shape, s.bulk_density) == (
+        p.silo_diameter, 4e-3, p.grain_diameter, p.gravity, "square", 1500.0)

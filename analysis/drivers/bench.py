@@ -1,6 +1,6 @@
 """Benchmarks: run time against error, scene choices, stiffness and a stability stress test.
 
-    make bench            (python -m yade_scripts.bench_driver --results results/benchmarks)
+    make bench            (python -m analysis.drivers.bench --results results/benchmarks)
 
 Every case starts from the same settled packing of the bench scene (the regression
 test scene: Ds = 10 mm, Do = 4 mm, z0 = 14 mm, about 1000 grains) unless the case
@@ -17,17 +17,22 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import os
 import shutil
 import subprocess
-import sys
 import time
 
 import numpy as np
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
+from yade_scripts.contract import schema
+from yade_scripts.contract.params import ParameterError, SiloParams
+from yade_scripts.contract.words import to_words
+
+from .. import fits
+from ..io import CONTACT_DISSIPATION_COLUMNS, ENERGY_COLUMNS, RunError, load_run
+from .study import SILO_RUN, yade_env
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 BENCH_SCENE = {"silo_diameter": 10.0e-3, "orifice_diameter": 4.0e-3, "fill_height": 14.0e-3, "stop_time": 0.15,
                "stop_discharged_fraction": 1.0, "profile_window": [0.0, 1.0], "snapshot_times": []}
@@ -36,46 +41,64 @@ REF_AND_DT = (0.1, 0.2, 0.3, 0.5)   # the first is the reference
 Q_WINDOW_S_LOCAL = [Q_WINDOW_S]    # simulated-time window of the flow-rate fit in these short runs
 
 
-def run_case(name, results, params, threads=1, timeout=1800):
-    words = [f"{k}={json.dumps(v)}" for k, v in dict(BENCH_SCENE, run_name=name, **params).items()]
-    words += [f"results_dir={os.path.join(results, 'runs')}", f"cache_dir={os.path.join(REPO, 'results', 'cache')}",
-              "timing=1"]
-    t0 = time.time()
-    proc = subprocess.run(["yade", "-n", "-j", str(threads), "-x", os.path.join(REPO, "yade_scripts", "silo_run.py")]
-                          + words, capture_output=True, text=True, timeout=timeout,
-                          env=dict(os.environ, OMP_NUM_THREADS=str(threads)))
-    out = os.path.join(results, "runs", name)
-    meta = {}
-    if os.path.exists(os.path.join(out, "meta.json")):
-        with open(os.path.join(out, "meta.json")) as fh:
+def _read_meta(folder) -> dict:
+    """The run's meta.json, {} when it is missing or unreadable (the case row says why)."""
+    try:
+        with open(os.path.join(folder, schema.META)) as fh:
             meta = json.load(fh)
-    row = {"case": name, "threads": threads, "status": meta.get("status", "no-output"), "rc": proc.returncode,
-           "error": (meta.get("error") or (proc.stderr.strip().splitlines() or [""])[-1])[:300] if proc.returncode else "",
-           "process_wall_s": time.time() - t0}
+        return meta if isinstance(meta, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def run_case(name, results, params, threads=1, timeout=1800):
+    try:
+        p = SiloParams.from_dict(dict(BENCH_SCENE, run_name=name, **params))
+    except ParameterError as exc:        # refused before YADE starts: the row says why
+        return dict({"case": name, "threads": threads, "status": "refused", "rc": None, "error": str(exc)[:300]},
+                    **{k: v for k, v in params.items() if not isinstance(v, list)})
+    words = to_words(p) + [f"results_dir={os.path.join(results, 'runs')}",
+                           f"cache_dir={os.path.join(REPO, 'results', 'cache')}", "timing=1"]
+    t0 = time.time()
+    proc = subprocess.run(["yade", "-n", "-j", str(threads), "-x", SILO_RUN] + words, capture_output=True, text=True,
+                          timeout=timeout, env=yade_env(OMP_NUM_THREADS=str(threads)))
+    out = os.path.join(results, "runs", name)
+    row = {"case": name, "threads": threads, "rc": proc.returncode, "process_wall_s": time.time() - t0}
     row.update({k: v for k, v in params.items() if not isinstance(v, list)})
-    if meta.get("status") != "complete":
+    meta = _read_meta(out)
+    row["status"] = meta.get("status", "no-output")
+    row["error"] = (meta.get("error") or (proc.stderr.strip().splitlines() or [""])[-1])[:300] if proc.returncode else ""
+    if row["status"] != schema.COMPLETE:
         return row
-    import pandas as pd
-    ts = pd.read_csv(os.path.join(out, "timeseries.csv"))
-    t, m = ts["time_s"].to_numpy(), ts["mass_inside_kg"].to_numpy()
+    try:
+        run = load_run(out)
+    except RunError as exc:
+        row["read_error"] = str(exc)[:300]
+        return row
+    ts = run.timeseries
     win = Q_WINDOW_S_LOCAL[0]
-    sel = (t >= win[0]) & (t <= win[1])
+    sel = (ts["time_s"] >= win[0]) & (ts["time_s"] <= win[1])
+    try:
+        q = fits.time_window_flow_rate(ts["time_s"], ts["discharged_mass_kg"], win)
+    except ValueError as exc:
+        q = fits.Estimate(float("nan"), float("nan"))
+        row["Q_error"] = str(exc)
     row.update({"discharge_wall_s": meta["discharge_wall_time_s"], "steps": meta["steps"],
                 "grain_steps_per_s": meta["grain_steps_per_s"], "timestep_s": meta["derived"]["timestep_s"],
                 "python_sampling_s": meta.get("python_sampling_time_s"),
-                "Q_kg_per_s": float(-np.polyfit(t[sel], m[sel], 1)[0]),
+                "Q_kg_per_s": q.value, "Q_stderr_kg_per_s": q.stderr,
                 "discharged_mass_kg": float(ts["discharged_mass_kg"].iloc[-1])})
     for col, key in (("wall_sigma_rr_mean_Pa", "wall_sigma_rr_Pa"), ("base_sigma_zz_Pa", "base_sigma_zz_Pa")):
-        if col in ts:
+        if run.has([col]):
             row[key] = float(ts.loc[sel, col].mean())
-    if "max_overlap_m" in ts:
-        row["max_overlap_over_d"] = float(ts["max_overlap_m"].max() / meta["parameters"]["grain_diameter"])
+    if run.has(ENERGY_COLUMNS):
+        row["max_overlap_over_d"] = float(ts["max_overlap_m"].max() / run.params.grain_diameter)
         wg = float(ts["gravity_work_cum_J"].iloc[-1])
         row["dissipation_over_gravity_work"] = float(ts["dissipated_cum_J"].iloc[-1]) / wg if wg else float("nan")
-    if "dissipation_normal_damping_yade_J" in ts:
-        a1 = sum(float(ts[c].iloc[-1]) for c in ("dissipation_normal_damping_yade_J", "dissipation_shear_damping_yade_J",
-                                                  "dissipation_friction_yade_J"))
-        row["approach1_minus_2_over_2"] = (a1 - float(ts["dissipated_cum_J"].iloc[-1])) / float(ts["dissipated_cum_J"].iloc[-1])
+        if run.has(CONTACT_DISSIPATION_COLUMNS):
+            a1 = sum(float(ts[c].iloc[-1]) for c in CONTACT_DISSIPATION_COLUMNS)
+            a2 = float(ts["dissipated_cum_J"].iloc[-1])
+            row["approach1_minus_2_over_2"] = (a1 - a2) / a2 if a2 else float("nan")
     for k, v in (meta.get("engine_times_s") or {}).items():
         row[f"engine_{k}_s"] = v
     return row

@@ -1,8 +1,9 @@
 """One validated parameter object for every silo run (standard library only).
 
-The YADE scripts (run by YADE's embedded Python, numpy only) and the ``analysis``
-package both import this module, so a run and its analysis agree on every number.
-All values are SI.  Field names say what they are; the paper's symbols are given
+The YADE side (``yade_scripts.sim``, run by YADE's embedded Python) builds its scene
+from it, and the ``analysis`` side gets it back from every run folder
+(``analysis.io.load_run(...).params``), so a run and its analysis agree on every
+number.  All values are SI.  Field names say what they are; the paper's symbols are given
 beside each field (Darias, Madrid & Pugnaloni, "Differential equation for the flow
 rate of discharging silos based on energy balance", Appendix A and "Simulations").
 
@@ -253,7 +254,8 @@ class SiloParams:
     def replace(self, **changes: Any) -> "SiloParams":
         return dataclasses.replace(self, **changes)
 
-    #: what defines a settled packing.  The orifice is absent: the packing settles on a
+    #: what defines a settled packing (``tests/unit/test_params.py`` classifies every field
+    #: independently, so a field dropped from here fails a test).  The orifice is absent: the packing settles on a
     #: flat floor that is replaced by the holed base and its plug (flush with it) only
     #: when the run starts, so every orifice reuses one packing.  The discharge time step,
     #: the Verlet distance and the facet banding are absent too (settling uses its own

@@ -1,7 +1,9 @@
-"""The one scene builder: materials, walls, grains and engines of the silo.
+"""The one scene builder: materials, walls, grains, engines and the contact law's accessors.
 
 Runs inside YADE's Python.  Every YADE script of the package builds its scene here,
-so a choice made for the paper's contact model is made once.  The choices, each with
+so a choice made for the paper's contact model is made once, and changing the law
+touches this file (and its checks in ``contact_checks.py``) only.  Engines are found by
+their labels (``engine("newton")``), never by their position in ``O.engines``.  The choices, each with
 its reason (all are covered by tests in ``tests/regression``):
 
 * Contacts: ``Law2_ScGeom_MindlinPhys_Mindlin`` with Y, nu per material gives the paper's
@@ -24,15 +26,17 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from yade import utils  # YADE's Python only
 from yade.minieigenHP import Vector3
 from yade.wrapper import (Bo1_Facet_Aabb, Bo1_Sphere_Aabb, Bo1_Wall_Aabb, ForceResetter, FrictMat,
                           Ig2_Facet_Sphere_ScGeom, Ig2_Sphere_Sphere_ScGeom, Ig2_Wall_Sphere_ScGeom,
                           InsertionSortCollider, InteractionLoop, Ip2_FrictMat_FrictMat_MindlinPhys,
-                          Law2_ScGeom_MindlinPhys_Mindlin, MatchMaker, NewtonIntegrator, Omega)
+                          Law2_ScGeom_MindlinPhys_Mindlin, MatchMaker, NewtonIntegrator, Omega, Sphere)
 
 O = Omega()
 
+GRAIN_MATERIAL, WALL_MATERIAL = "grain", "wall"     # material labels (make_materials)
 GRAIN_MASK = 0b011
 WALL_MASK = 0b110
 WALL_ONLY_BIT = 0b100   # set in walls, not in grains: collider.avoidSelfInteractionMask
@@ -58,7 +62,6 @@ class SiloGeometry:
         self.band_edges: list[float] = []
         self.base_ids: list[int] = []
         self.plug_ids: list[int] = []
-        self.floor_id: int | None = None
 
     # ---------------------------------------------------------------- outlines
     def _ring(self, radius: float, z: float):
@@ -94,23 +97,9 @@ class SiloGeometry:
                     self.side_normals.append((math.cos(mid), math.sin(mid)))
                     self.side_band.append(k)
 
-    def remove_side_bands_above(self, z: float) -> int:
-        """Erase side rings whose bottom edge is above ``z`` (no grain can reach them)."""
-        keep_ids, keep_n, keep_b, erased = [], [], [], 0
-        for fid, nrm, b in zip(self.side_ids, self.side_normals, self.side_band):
-            if self.band_edges[b] > z:
-                O.bodies.erase(fid)
-                erased += 1
-            else:
-                keep_ids.append(fid); keep_n.append(nrm); keep_b.append(b)
-        self.side_ids, self.side_normals, self.side_band = keep_ids, keep_n, keep_b
-        top_band = max(keep_b) if keep_b else 0
-        self.band_edges = self.band_edges[:top_band + 2]
-        return erased
-
     def add_floor(self, material) -> None:
         """Orifice-independent flat floor used while filling and settling."""
-        self.floor_id = O.bodies.append(utils.wall((0, 0, 0), axis=2, sense=1, material=material, mask=WALL_MASK))
+        O.bodies.append(utils.wall((0, 0, 0), axis=2, sense=1, material=material, mask=WALL_MASK))
 
     def add_base_and_plug(self, material) -> None:
         """Annular base with the orifice, and a plug of facets flush with it."""
@@ -134,9 +123,9 @@ class SiloGeometry:
 def make_materials(p):
     """Grain and wall materials (same elastic constants; friction set per pair by MatchMaker)."""
     grain = O.materials.append(FrictMat(young=p.young_modulus, poisson=p.poisson_ratio, density=p.grain_density,
-                                        frictionAngle=math.atan(p.friction_grain), label="grain"))
+                                        frictionAngle=math.atan(p.friction_grain), label=GRAIN_MATERIAL))
     wall = O.materials.append(FrictMat(young=p.young_modulus, poisson=p.poisson_ratio, density=p.grain_density,
-                                       frictionAngle=math.atan(p.friction_wall), label="wall"))
+                                       frictionAngle=math.atan(p.friction_wall), label=WALL_MATERIAL))
     return grain, wall
 
 
@@ -162,3 +151,90 @@ def make_engines(p, grain_mat: int, wall_mat: int, *, damping: float, floor: boo
 
 def add_grain(p, pos, material) -> int:
     return O.bodies.append(utils.sphere(pos, p.grain_radius, material=material, mask=GRAIN_MASK))
+
+
+# ---------------------------------------------------------------------------- lookups
+def engine(label: str):
+    """The engine, or the functor inside the InteractionLoop, that carries ``label``."""
+    for e in O.engines:
+        if e.label == label:
+            return e
+        if isinstance(e, InteractionLoop):
+            for disp in (e.geomDispatcher, e.physDispatcher, e.lawDispatcher):
+                for f in disp.functors:
+                    if f.label == label:
+                        return f
+    raise KeyError(f"no engine or functor labelled {label!r} in the scene")
+
+
+def material_id(label: str) -> int:
+    for i, m in enumerate(O.materials):
+        if m.label == label:
+            return i
+    raise KeyError(f"no material labelled {label!r} in the scene")
+
+
+def erase_walls() -> None:
+    """Erase every body that is not a grain (floor, facets)."""
+    for b in list(O.bodies):
+        if not isinstance(b.shape, Sphere):
+            O.bodies.erase(b.id)
+
+
+def body_stresses_zz(ids) -> list:
+    """sigma_zz of each grain ``ids`` (YADE's Love-Weber stress in the solid, tension positive)."""
+    stresses = utils.bodyStressTensors()
+    return [stresses[i][2, 2] for i in ids]
+
+
+def grain_ids() -> list:
+    return [b.id for b in O.bodies if isinstance(b.shape, Sphere)]
+
+
+def grain_state(ids):
+    """Positions, velocities and angular velocities of the grains ``ids`` as (n, 3) arrays."""
+    n = len(ids)
+    pos = np.empty((n, 3)); vel = np.empty((n, 3)); ang = np.empty((n, 3))
+    for k, i in enumerate(ids):
+        s = O.bodies[i].state
+        pos[k] = s.pos; vel[k] = s.vel; ang[k] = s.angVel
+    return pos, vel, ang
+
+
+def facet_forces(ids):
+    """Forces on the bodies ``ids`` as an (n, 3) array (synchronised across threads)."""
+    out = np.empty((len(ids), 3))
+    for k, i in enumerate(ids):
+        out[k] = O.forces.f(i, sync=True)
+    return out
+
+
+# ---------------------------------------------------------------------------- contact law accessors
+def contact_energies() -> tuple[float, float, float]:
+    """(Hertz normal elastic energy, tangential spring energy, largest overlap) over real contacts.
+
+    The normal part is the law's own sum 0.4 kn delta^{5/2}; the tangential part is
+    |F_s|^2 / (2 k_s) per contact, with the shear force YADE stores for Mindlin.
+    """
+    law = engine("law")
+    e_norm = float(law.normElastEnergy()) if O.interactions.countReal() else 0.0
+    e_shear, max_overlap = 0.0, 0.0
+    for i in O.interactions:
+        if not i.isReal:
+            continue
+        ph = i.phys
+        if ph.ks > 0:
+            fs = ph.shearForce
+            e_shear += (fs[0] ** 2 + fs[1] ** 2 + fs[2] ** 2) / (2.0 * ph.ks)
+        max_overlap = max(max_overlap, i.geom.penetrationDepth)
+    return e_norm, e_shear, max_overlap
+
+
+def contact_dissipation() -> tuple[float, float, float]:
+    """YADE's own accumulators (Approach 1): normal dashpot, shear dashpot, friction [J].
+
+    Meaningful only when the law was built with ``calcEnergy=True``
+    (``make_engines(contact_dissipation=True)``).
+    """
+    law = engine("law")
+    return law.normDampDissip, law.shearDampDissip, law.frictionDissipation

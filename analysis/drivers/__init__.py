@@ -1,0 +1,1 @@
+"""Drivers that launch YADE: ``python -m analysis.drivers.study`` and ``python -m analysis.drivers.bench``."""

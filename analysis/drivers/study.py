@@ -1,0 +1,140 @@
+"""Resumable studies with yade-batch: run the rows of a study table whose run is not complete.
+
+    python -m analysis.drivers.study orifice --size pilot --jobs 1 --results results/runs
+    python -m analysis.drivers.study friction --status          (each row's status; runs nothing)
+    python -m analysis.drivers.study yade_scripts/studies/orifice-mini.table
+
+The study name is looked up in ``analysis.studies.STUDIES`` (which table each size
+uses); a path to a table file is accepted too.  A row's run folder is
+``<results>/<SiloParams.name>`` (the name is derived from its parameters), so a complete
+run is never run again and an interrupted one is rerun.  Packings are built first, one at
+a time (``yade_scripts/silo_run.py ... fill_only=1``), so parallel jobs never fill the same
+packing twice.  YADE is launched with the repository root on ``PYTHONPATH`` so that its
+scripts import ``yade_scripts.contract``.  yade-batch shows its status page on
+http://localhost:9080 while it runs.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+
+from yade_scripts.contract import schema
+from yade_scripts.contract.params import SiloParams
+from yade_scripts.contract.words import params_from_cells, to_words
+
+from .. import studies
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SILO_RUN = os.path.join(REPO, "yade_scripts", "silo_run.py")
+
+
+def read_table(path):
+    """(header, rows): a yade-batch table, rows as dicts column -> cell text."""
+    rows, header = [], None
+    with open(path) as fh:
+        for line in fh:
+            line = line.strip()
+            if not line or line.startswith("#"):
+                continue
+            words = shlex.split(line)
+            if header is None:
+                header = words
+                continue
+            if len(words) != len(header):
+                raise SystemExit(f"{path}: row {words} has {len(words)} values for {len(header)} columns")
+            rows.append(dict(zip(header, words)))
+    return header, rows
+
+
+def row_params(row) -> SiloParams:
+    """One table row as parameters (``description`` and yade-batch's ``!`` columns are not)."""
+    return params_from_cells(row)
+
+
+def resolve_table(study: str, size: str = "pilot") -> str:
+    """A study name of the registry (with its size), or a path to a table file."""
+    try:
+        return studies.get(study).table_path(size)
+    except KeyError as exc:
+        if os.path.isfile(study):
+            return study
+        raise SystemExit(f"{study!r} is neither a study nor a table file: {exc.args[0]}") from None
+
+
+def status(results_dir, p: SiloParams) -> str:
+    meta = os.path.join(results_dir, p.name, schema.META)
+    try:
+        with open(meta) as fh:
+            return json.load(fh).get("status", "unknown")
+    except (OSError, json.JSONDecodeError):
+        return "missing"
+
+
+def yade_env(**extra) -> dict:
+    """The environment of a YADE process: the repository root first on PYTHONPATH."""
+    path = os.environ.get("PYTHONPATH")
+    return dict(os.environ, PYTHONPATH=REPO + (os.pathsep + path if path else ""), **extra)
+
+
+def fill_command(p: SiloParams, cache: str, jobs: int) -> list:
+    return ["yade", "-n", "-j", str(jobs), "-x", SILO_RUN] + to_words(p) + [f"cache_dir={cache}", "fill_only=1"]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("study", help=f"a study ({', '.join(s.name for s in studies.STUDIES)}) or a table file")
+    ap.add_argument("--size", default="pilot", choices=studies.SIZES, help="which table of the study (default pilot)")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--results", default=os.path.join(REPO, "results", "runs"))
+    ap.add_argument("--status", action="store_true", help="list each row's status and run nothing")
+    args = ap.parse_args(argv)
+    table = resolve_table(args.study, args.size)
+    results = os.path.abspath(args.results)
+    cache = os.path.join(os.path.dirname(results), "cache")
+    header, rows = read_table(table)
+    pending = []
+    for row in rows:
+        p = row_params(row)
+        st = status(results, p)
+        print(f"[study] {row.get('description', p.name)}: {p.name} is {st}")
+        if st != schema.COMPLETE:
+            pending.append((row, p))
+    if args.status:
+        print(f"[study] {table}: {len(rows) - len(pending)} of {len(rows)} rows complete")
+        return 0
+    if not pending:
+        print("[study] every run is complete; nothing to do")
+        return 0
+    built = set()
+    for row, p in pending:          # one packing at a time, before the parallel jobs
+        if p.packing_key() in built:
+            continue
+        built.add(p.packing_key())
+        subprocess.run(fill_command(p, cache, args.jobs), check=True, env=yade_env())
+    scratch = os.path.join(os.path.dirname(results), "scratch")
+    os.makedirs(scratch, exist_ok=True)
+    name = os.path.splitext(os.path.basename(table))[0]
+    pend_path = os.path.join(scratch, f"{name}.pending.table")
+    cols = list(header) + ["results_dir", "cache_dir"]
+    with open(pend_path, "w") as fh:
+        fh.write(" ".join(cols) + "\n")
+        for row, p in pending:
+            # yade-batch evaluates each cell as Python: paths go in as string literals
+            fh.write(" ".join([row[c] for c in header] + [repr(results), repr(cache)]) + "\n")
+    log = os.path.join(scratch, f"{name}.@.log")
+    cmd = ["yade-batch", "-j", str(args.jobs), "--log", log, pend_path, SILO_RUN]
+    print("[study] " + " ".join(cmd), flush=True)
+    rc = subprocess.run(cmd, env=yade_env()).returncode     # a copy of silo_run.py finds the package too
+    left = [p.name for _, p in pending if status(results, p) != schema.COMPLETE]
+    if left:
+        print(f"[study] incomplete after the batch: {left} (rerun the target to resume)", file=sys.stderr)
+        return 1
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""Studies as data: what each study varies, its tables, its fits and its figures.
+
+A study is a table of runs (one per size: ``mini``, ``pilot``, ``full``; the files in
+``yade_scripts/studies/``) and one entry of ``STUDIES`` saying which parameter fields it
+varies, which across-run fits ``analysis.report`` makes of a series and which figures
+``analysis.cli`` draws.  A *series* is a group of runs that agree on every field of
+``PHYSICS_FIELDS`` except the varied ones and that have at least two distinct values of
+the varied fields.  The study driver (``python -m analysis.drivers.study NAME``), the
+report and the CLI iterate this registry; nothing else knows the studies by name.
+
+Standard library and the contract only, so the study driver imports it cheaply.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, fields
+
+from yade_scripts.contract.params import SiloParams
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TABLE_DIR = os.path.join(REPO, "yade_scripts", "studies")
+SIZES = ("mini", "pilot", "full")
+
+#: the fields that define the physics of a run (material and geometry); runs of one series
+#: agree on all of these except the study's varied fields.  Seeds, numerics, stop
+#: criteria and logging may differ within a series.
+PHYSICS_FIELDS = ("grain_diameter", "grain_density", "young_modulus", "poisson_ratio", "restitution",
+                  "friction_grain", "friction_wall", "gravity",
+                  "silo_diameter", "orifice_diameter", "orifice_shape", "fill_height")
+
+
+@dataclass(frozen=True)
+class Study:
+    name: str                # summary.json key: f"{name}_series"
+    title: str               # report section
+    varies: tuple            # SiloParams fields the study varies
+    tables: tuple            # ((size, file name in yade_scripts/studies), ...)
+    fits: tuple              # names of analysis.report.STUDY_FITS, in report order
+    figures: tuple           # names of analysis.cli.STUDY_FIGURES (also the figure file names)
+    together: bool = False   # the varied fields take one common value in every run
+    where: tuple = ()        # ((field, value), ...) a run must have to belong to the study
+    overview: bool = False   # its largest series is what figures 4, 5 and 7 show
+
+    def __post_init__(self):
+        known = {f.name for f in fields(SiloParams)}
+        bad = [f for f in self.varies + tuple(k for k, _ in self.where) if f not in known]
+        if bad:
+            raise ValueError(f"study {self.name!r}: {bad} are not SiloParams fields")
+        if not set(self.varies) <= set(PHYSICS_FIELDS):
+            raise ValueError(f"study {self.name!r}: varies {self.varies}, not all in PHYSICS_FIELDS")
+
+    # ------------------------------------------------------------------ tables
+    @property
+    def sizes(self) -> tuple:
+        return tuple(size for size, _ in self.tables)
+
+    def table_path(self, size: str = "pilot") -> str:
+        table = dict(self.tables)
+        if size not in table:
+            raise KeyError(f"study {self.name!r} has no {size!r} table; sizes: {list(table)}")
+        return os.path.join(TABLE_DIR, table[size])
+
+    # ------------------------------------------------------------------ series
+    def admits(self, params: SiloParams) -> bool:
+        if any(getattr(params, k) != v for k, v in self.where):
+            return False
+        return not self.together or len({getattr(params, f) for f in self.varies}) == 1
+
+    def value(self, params: SiloParams):
+        """What the study varies, for one run: the common value if ``together``, else a tuple."""
+        values = tuple(getattr(params, f) for f in self.varies)
+        return values[0] if self.together or len(values) == 1 else values
+
+    def key(self, params: SiloParams) -> tuple:
+        """The physics fields a series shares (every one except the varied ones)."""
+        return tuple((f, getattr(params, f)) for f in PHYSICS_FIELDS if f not in self.varies)
+
+    def series(self, runs) -> list:
+        """Groups of runs (or of ``SiloParams``) that differ only in what the study varies.
+
+        Each group keeps the order of ``runs`` and has at least two distinct values of
+        the varied fields; groups come in the order of their first run.
+        """
+        groups: dict = {}
+        for r in runs:
+            p = _params(r)
+            if self.admits(p):
+                groups.setdefault(self.key(p), []).append(r)
+        return [g for g in groups.values() if len({self.value(_params(r)) for r in g}) >= 2]
+
+    def main_series(self, runs) -> list:
+        """The largest series (the first of those of equal size); [] when there is none."""
+        series = self.series(runs)
+        return max(series, key=len) if series else []
+
+
+def _params(item) -> SiloParams:
+    return item if isinstance(item, SiloParams) else item.params
+
+
+STUDIES = (
+    Study(name="orifice", title="Orifice series", varies=("orifice_diameter",),
+          tables=(("mini", "orifice-mini.table"), ("pilot", "orifice-pilot.table"), ("full", "orifice.table")),
+          fits=("k_with_C_fixed", "C_and_k_free", "tan_delta", "dissipation"), figures=("fig6_beverloo",),
+          where=(("orifice_shape", "circle"),), overview=True),
+    Study(name="friction", title="Friction series", varies=("friction_grain", "friction_wall"),
+          tables=(("pilot", "friction-pilot.table"), ("full", "friction.table")),
+          fits=("mu_I_per_rule",), figures=("fig8_friction",), together=True),
+)
+
+
+def get(name: str) -> Study:
+    for s in STUDIES:
+        if s.name == name:
+            return s
+    raise KeyError(f"no study {name!r}; studies: {[s.name for s in STUDIES]}")

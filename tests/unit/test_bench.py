@@ -1,0 +1,52 @@
+"""The benchmark driver: words the YADE script reads back, runs read by name, Q by the one fit."""
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+from analysis.drivers import bench
+from synthetic import write_run
+from yade_scripts.contract.params import SiloParams
+from yade_scripts.contract.words import split_words
+
+OPTIONS = {"results_dir": "", "cache_dir": "", "timing": "0", "fill_only": "0"}
+
+
+def test_a_case_is_launched_with_words_and_read_back_with_load_run(tmp_path, monkeypatch):
+    launched = []
+
+    def fake_yade(cmd, **kw):
+        launched.append((cmd, kw["env"]))
+        values, opts = split_words(cmd[6:], OPTIONS)
+        p = SiloParams.from_dict(values)
+        t = np.arange(0, 0.15, 2.5e-3)
+        write_run(os.path.join(opts["results_dir"], p.run_name), q=1.2e-3, m0=5e-3, t=t, mass=5e-3 - 1.2e-3 * t,
+                  meta={"steps": 30000, "grain_steps_per_s": 5e5, "discharge_wall_time_s": 12.5,
+                        "python_sampling_time_s": 0.5, "engine_times_s": {"newton": 3.0}})
+        return subprocess.CompletedProcess(cmd, 0, "", "")
+    monkeypatch.setattr(subprocess, "run", fake_yade)
+    row = bench.run_case("dt0.2", str(tmp_path), {"timestep_fraction": 0.2})
+    cmd, env = launched[0]
+    assert cmd[:6] == ["yade", "-n", "-j", "1", "-x", os.path.join(bench.REPO, "yade_scripts", "silo_run.py")]
+    assert "timing=1" in cmd and env["PYTHONPATH"].split(os.pathsep)[0] == bench.REPO
+    values, opts = split_words(cmd[6:], OPTIONS)
+    assert SiloParams.from_dict(values) == SiloParams.from_dict(dict(bench.BENCH_SCENE, run_name="dt0.2",
+                                                                     timestep_fraction=0.2))
+    assert opts["results_dir"] == os.path.join(str(tmp_path), "runs")
+    assert row["status"] == "complete" and row["timestep_fraction"] == 0.2
+    assert row["Q_kg_per_s"] == pytest.approx(1.2e-3, rel=1e-6)
+    assert row["discharge_wall_s"] == 12.5 and row["engine_newton_s"] == 3.0
+
+
+def test_a_failed_case_keeps_its_message(tmp_path, monkeypatch):
+    def fake_yade(cmd, **kw):
+        values, opts = split_words(cmd[6:], OPTIONS)
+        write_run(os.path.join(opts["results_dir"], values["run_name"]), status="unstable",
+                  meta={"error": "overlap 0.080 d exceeds max_overlap_fraction"})
+        return subprocess.CompletedProcess(cmd, 3, "", "Traceback\\nSimulationUnstable")
+    monkeypatch.setattr(subprocess, "run", fake_yade)
+    row = bench.run_case("stress_dt1", str(tmp_path), {"timestep_fraction": 1.0})
+    assert row["status"] == "unstable" and "overlap 0.080 d" in row["error"] and "Q_kg_per_s" not in row
+    row = bench.run_case("bad", str(tmp_path), {"timestep_fraction": 2.0})
+    assert row["status"] == "refused" and "timestep_fraction = 2.0" in row["error"]

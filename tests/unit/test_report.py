@@ -1,0 +1,51 @@
+"""Across-run numbers: clogged runs are flagged and kept out of the series fits."""
+import numpy as np
+import pytest
+
+from analysis import report, theory
+from analysis.io import find_runs, load_run
+from synthetic import RHO_B, write_run
+
+
+def clogging_run(folder, q=1.5e-3, m0=8e-3, stop_at=0.3, orifice=4e-3):
+    """Flows at Q until ``stop_at`` of the mass has left, half way through the run, then nothing moves."""
+    t_stop = stop_at * m0 / q
+    t = np.arange(0, 2 * t_stop, 2.5e-3)
+    mass = m0 - q * np.minimum(t, t_stop)
+    return write_run(folder, q=q, m0=m0, t=t, mass=mass, orifice=orifice)
+
+
+def test_a_run_that_stops_flowing_is_flagged_clogged(tmp_path):
+    run = load_run(clogging_run(str(tmp_path / "clog")))
+    s = report.run_summary(run)
+    assert s["clogged"] is True and "Q_kg_per_s" not in s and "clogged" in s["Q_error"]
+    flowing = report.run_summary(load_run(write_run(str(tmp_path / "ok"))))
+    assert flowing["clogged"] is False and flowing["Q_kg_per_s"] == pytest.approx(2e-3, rel=1e-6)
+
+
+def test_a_clogged_run_is_left_out_of_the_orifice_series_fit(tmp_path):
+    root = tmp_path / "runs"
+    names = []
+    for do in (5e-3, 6e-3, 7e-3):
+        q = theory.beverloo(theory.Silo(20e-3, do, 1e-3, RHO_B))
+        names.append(f"Do{do * 1e3:g}")
+        write_run(str(root / names[-1]), q=q, m0=8e-3, orifice=do, seed=int(do * 1e4))
+    clogging_run(str(root / "Do4_clogged"), orifice=4e-3)
+    runs, _ = find_runs(str(root))
+    summary = report.build_summary(runs)
+    series = summary["across_runs"]["orifice_series"]
+    assert "Do4_clogged" not in series["runs"] and sorted(series["runs"]) == sorted(names)
+    assert summary["runs"]["Do4_clogged"]["clogged"] is True
+    assert series["k_with_C_fixed"]["value"] == pytest.approx(theory.PAPER.k, abs=1e-3)
+    assert "| Do4_clogged | " in report.markdown(summary, []) and "clogged" in report.markdown(summary, [])
+
+
+def test_run_summary_takes_rho_o_from_the_analysis(tmp_path):
+    from test_io_fits import _profile
+    do, q = 6e-3, 2e-3
+    v0 = q / (0.6 * RHO_B * np.pi * do ** 2 / 4)
+    s = report.run_summary(load_run(write_run(str(tmp_path / "r"), q=q, orifice=do, log_orifice_profile=True,
+                                              tables={"orifice_profile.csv": _profile(v0)})))
+    assert s["orifice_density_ratio"] == pytest.approx(0.6, rel=1e-6)
+    s = report.run_summary(load_run(write_run(str(tmp_path / "n"))))
+    assert s["orifice_density_ratio"] is None and "no orifice profile" in s["orifice_density_error"]

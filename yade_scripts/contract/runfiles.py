@@ -1,0 +1,52 @@
+"""Writing a run folder's files atomically, in the schema's format (standard library only).
+
+A reader never sees half a file: each file is written to a temporary name beside its
+target, flushed to disk and renamed over it.  CSV cells are formatted by
+``schema.float_text``, so the writer in the simulation and the synthetic runs of the
+tests produce the same text for the same numbers.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+
+from . import schema
+
+
+def atomic_write_bytes(path: str, data: bytes) -> None:
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_write_text(path: str, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def write_csv(path: str, header, rows) -> None:
+    """``rows``: sequences in ``header`` order."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for r in rows:
+        w.writerow([schema.float_text(v) for v in r])
+    atomic_write_text(path, buf.getvalue())
+
+
+def write_table(folder: str, table: "schema.Table", params, rows) -> str:
+    """Write ``rows`` (dicts by column name) as ``table`` for a run with ``params``."""
+    names = table.columns(params)
+    path = os.path.join(folder, table.file)
+    write_csv(path, names, (schema.row_cells(r, names) for r in rows))
+    return path
+
+
+def write_meta(folder: str, meta: dict) -> str:
+    path = os.path.join(folder, schema.META)
+    atomic_write_text(path, json.dumps(meta, indent=1, default=float))
+    return path

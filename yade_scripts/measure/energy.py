@@ -1,0 +1,47 @@
+"""Energies of the grains inside and the work-energy balance (the paper's Approach 2).
+
+    W_d(t) = W_g(t) - W_out(t) - [E_in(t) - E_in(0)],   E_in = K_trans + K_rot + E_el,n + E_el,t
+
+W_g is the work of gravity on the grains while they are inside: U(0) minus the potential
+energy of the grains inside now minus that of the removed grains where they were removed.
+W_out is the kinetic energy the removed grains carried out.  Sums run in grain order, so
+a run repeats bit for bit.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def grain_energies(pos, vel, ang, mass: float, inertia: float, gravity: float) -> tuple[float, float, float]:
+    """(U = sum m g z, K_trans, K_rot) of equal grains [J]; rows of pos/vel/ang are grains."""
+    u = float(mass * gravity * pos[:, 2].sum())
+    k_trans = float(0.5 * mass * np.einsum("ij,ij->", vel, vel))
+    k_rot = float(0.5 * inertia * np.einsum("ij,ij->", ang, ang))
+    return u, k_trans, k_rot
+
+
+class EnergyBalance:
+    """Cumulative W_g, W_out and W_d since the reference state given to ``__init__``."""
+
+    def __init__(self, potential0: float):
+        self.potential0 = potential0     # U of every grain at the start [J]
+        self.stored0 = None              # E_in at the start, set by the first ``row`` [J]
+
+    def row(self, potential: float, k_trans: float, k_rot: float, e_normal: float, e_shear: float,
+            max_overlap: float, kinetic_out: float, potential_at_exit: float) -> dict:
+        """One time-series row of the energy group (the schema's column names)."""
+        w_grav = self.potential0 - potential - potential_at_exit
+        stored = k_trans + k_rot + e_normal + e_shear
+        if self.stored0 is None:
+            w_diss = 0.0
+        else:
+            w_diss = w_grav - kinetic_out - (stored - self.stored0)
+        return {"potential_energy_J": potential, "kinetic_translational_J": k_trans,
+                "kinetic_rotational_J": k_rot, "elastic_normal_J": e_normal, "elastic_tangential_J": e_shear,
+                "gravity_work_cum_J": w_grav, "kinetic_out_cum_J": kinetic_out, "dissipated_cum_J": w_diss,
+                "max_overlap_m": max_overlap}
+
+    def set_reference(self, row: dict) -> None:
+        """Take E_in of ``row`` as E_in(0)."""
+        self.stored0 = (row["kinetic_translational_J"] + row["kinetic_rotational_J"] + row["elastic_normal_J"]
+                        + row["elastic_tangential_J"])

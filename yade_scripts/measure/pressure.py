@@ -1,0 +1,61 @@
+"""Stresses on the walls and in the grains, from forces and per-grain stresses as arrays.
+
+* Wall: the normal force on each band of side facets over the band's area, and the
+  column average: the whole lateral force over circumference x column height.
+* Base: the vertical force on the base and the plug over their area (the annulus
+  As - Ao once the plug is out).
+* Bottom grains: the mean vertical stress in the grains whose centre lies between the
+  base and Rs (Love-Weber: sum of the grains' stress x volume over the layer's volume).
+
+Sums run in facet or grain order, so a run repeats bit for bit.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def band_normal_forces(forces, normals, band, nbands: int) -> list:
+    """Outward normal force on each band [N]; rows: facets (force x, y; normal x, y; band index)."""
+    forces, normals = np.asarray(forces, float), np.asarray(normals, float)
+    fn = forces[:, 0] * normals[:, 0] + forces[:, 1] * normals[:, 1]
+    out = [0.0] * nbands
+    for b, v in zip(band, fn.tolist()):
+        out[b] += v
+    return out
+
+
+def base_force(fz) -> float:
+    """Downward force of the grains on the base [N] from the facets' z forces."""
+    total = 0.0
+    for v in fz:
+        total -= float(v)
+    return total
+
+
+def band_stresses(band_force, band_edges, silo_radius: float) -> list:
+    """Normal stress on each band [Pa]: its force over 2 pi Rs x its height."""
+    circ = 2 * math.pi * silo_radius
+    return [f / (circ * (band_edges[b + 1] - band_edges[b])) for b, f in enumerate(band_force)]
+
+
+def bottom_sigma_zz(z, szz, *, grain_volume: float, silo_radius: float, silo_area: float,
+                    column_height: float, grain_diameter: float) -> float:
+    """Compressive mean sigma_zz [Pa] of the grains with 0 <= z < Rs (tension-positive ``szz``)."""
+    total = 0.0
+    for zi, s in zip(z, szz):
+        if 0.0 <= zi < silo_radius:
+            total += s
+    height = min(silo_radius, max(column_height, grain_diameter))
+    return -total * grain_volume / (silo_area * height)
+
+
+def pressure_row(band_force, base_fz: float, bottom_szz: float, *, column_height: float, silo_radius: float,
+                 base_area: float, grain_diameter: float) -> dict:
+    """One time-series row of the pressure group (the schema's column names)."""
+    circ = 2 * math.pi * silo_radius
+    return {"column_height_m": column_height,
+            "wall_sigma_rr_mean_Pa": sum(band_force) / (circ * max(column_height, grain_diameter)),
+            "base_sigma_zz_Pa": base_fz / base_area,
+            "bottom_sigma_zz_grains_Pa": bottom_szz}

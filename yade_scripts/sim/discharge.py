@@ -1,0 +1,301 @@
+"""The discharge: open the plug, step, sample, write the run folder (YADE's Python).
+
+``DischargeRun`` only steps the scene, gathers arrays from it, hands them to the
+measurement functions of ``yade_scripts.measure`` and writes what they return in the
+schema of ``yade_scripts.contract.schema``.  It fits nothing: every fitted number
+(plateau Q, rho_o/rho_b, ...) is computed by the ``analysis`` package from the files.
+"""
+from __future__ import annotations
+
+import io
+import math
+import os
+import sys
+import time
+
+import numpy as np
+from yade.wrapper import Omega, VTKRecorder
+
+from ..contract import schema
+from ..contract.runfiles import atomic_write_bytes, write_meta, write_table
+from ..measure import guard
+from ..measure.column import bulk_density
+from ..measure.energy import EnergyBalance, grain_energies
+from ..measure.exits import ExitLedger, leaving
+from ..measure.guard import SimulationUnstable
+from ..measure.pressure import band_normal_forces, band_stresses, base_force, bottom_sigma_zz, pressure_row
+from ..measure.profile import OrificeProfile
+from . import scene, sidecar
+from .packing import load_or_build_packing, settle
+
+O = Omega()
+
+
+class DischargeRun:
+    """The scene of one discharge, from the cached packing, and the records it produces.
+
+    The constructor loads the packing, replaces its floor by the holed base and plug,
+    re-seats the grains and measures the settled column; ``run`` opens the plug and
+    discharges; ``write`` writes the run folder.
+    """
+
+    def __init__(self, p, out_dir: str, packing: str, timing: bool = False):
+        self.p, self.out_dir, self.packing, self.timing = p, out_dir, packing, timing
+        r, m = p.grain_radius, p.grain_mass
+        self.inertia = 0.4 * m * r * r
+        # records
+        self.rows: list[dict] = []
+        self.band_rows: list[dict] = []
+        self.snapshots: dict[str, np.ndarray] = {}
+        self.exits = ExitLedger(m, self.inertia, p.gravity)
+        self.profile = OrificeProfile(p.orifice_diameter, p.orifice_shape, p.grain_diameter)
+        self.energy: EnergyBalance | None = None         # set when the plug opens
+        self.base_dissipation = (0.0, 0.0, 0.0)          # YADE's accumulators when the plug opens
+        # timing
+        self.engine_times: dict | None = None
+        self.python_time = 0.0
+        self.wall_time = 0.0
+        self.steps = 0
+        # the scene and the settled column
+        self.geo = scene.SiloGeometry(p)
+        self.ids: list[int] = []
+        self.top0 = 0.0
+        self._build_scene()
+        self.reseat_ke = settle(p, self.ids, p.settle_damping, p.settle_max_time, "re-seat on base", progress=False)
+        scene.engine("newton").damping = 0.0
+        pos, _, _ = scene.grain_state(self.ids)
+        if np.any(pos[:, 2] < -0.1 * r):
+            raise RuntimeError("grains crossed the plug before discharge: the plug leaks")
+        self.n0 = len(self.ids)
+        self.mass0 = self.n0 * m
+        self.bulk_density = bulk_density(pos[:, 2], top=self.top0, grain_diameter=p.grain_diameter,
+                                         grain_mass=m, silo_area=p.silo_area)
+        self.fill_height = self.mass0 / (self.bulk_density * p.silo_area)
+
+    # -------------------------------------------------------------- scene
+    def _build_scene(self) -> None:
+        """The packing's floor becomes the holed base plus its plug; side rings as asked."""
+        p, geo = self.p, self.geo
+        O.load(self.packing)
+        O.dt = p.timestep
+        grain_mat, wall_mat = scene.material_id(scene.GRAIN_MATERIAL), scene.material_id(scene.WALL_MATERIAL)
+        scene.erase_walls()
+        self.ids = scene.grain_ids()
+        pos, _, _ = scene.grain_state(self.ids)
+        self.top0 = float(pos[:, 2].max() + p.grain_radius)
+        geo.add_side_wall(self.top0 + 2 * p.grain_diameter, wall_mat)
+        geo.add_base_and_plug(wall_mat)
+        extra = []
+        if p.vtk_interval > 0:
+            vtk_dir = os.path.join(self.out_dir, schema.VTK_DIR)
+            os.makedirs(vtk_dir, exist_ok=True)
+            extra.append(VTKRecorder(fileName=os.path.join(vtk_dir, "silo-"), recorders=["spheres", "velocity", "facets"],
+                                     iterPeriod=max(1, int(round(p.vtk_interval / p.timestep)))))
+        # re-seat on the new base (stiffness R* = r instead of the floor's) with the settling
+        # damping; numerical damping is then off for the discharge
+        O.engines = scene.make_engines(p, grain_mat, wall_mat, damping=0.0, floor=False,
+                                       contact_dissipation=p.contact_dissipation, extra=extra)
+
+    # -------------------------------------------------------------- sampling
+    def sample(self, t: float) -> None:
+        """Remove grains that left, record one row of every time series, run the guard."""
+        p, m = self.p, self.p.grain_mass
+        pos, vel, ang = scene.grain_state(self.ids)
+        gone = leaving(pos, p.removal_depth)
+        if gone.any():
+            self.exits.record(t, pos[gone], vel[gone], ang[gone])
+            for k in np.nonzero(gone)[0]:
+                O.bodies.erase(self.ids[k])
+            keep = ~gone
+            self.ids = [i for i, kp in zip(self.ids, keep) if kp]
+            pos, vel, ang = pos[keep], vel[keep], ang[keep]
+        n_in = len(self.ids)
+        row = {"time_s": t, "mass_inside_kg": n_in * m, "grains_inside": n_in,
+               "discharged_mass_kg": (self.n0 - n_in) * m}
+        if p.log_energy:
+            row.update(self._energy_row(pos, vel, ang))
+        if p.log_pressure:
+            row.update(self._pressure_row(t, pos, n_in * m))
+        if p.contact_dissipation:
+            now = scene.contact_dissipation()
+            row.update({"dissipation_normal_damping_yade_J": now[0] - self.base_dissipation[0],
+                        "dissipation_shear_damping_yade_J": now[1] - self.base_dissipation[1],
+                        "dissipation_friction_yade_J": now[2] - self.base_dissipation[2]})
+        frac = 1.0 - n_in / self.n0
+        lo, hi = p.profile_window
+        if p.log_orifice_profile and lo <= frac <= hi:
+            self.profile.add(pos, vel)
+        for ts in p.snapshot_times:
+            key = f"t{ts:.4f}"
+            if key not in self.snapshots and t >= ts - 0.5 * p.sample_interval:
+                self.snapshots[key] = np.hstack([pos, vel]).astype(np.float32)
+        self._guard(t, pos, row)
+        self.rows.append(row)
+
+    def _energy_row(self, pos, vel, ang) -> dict:
+        p = self.p
+        u, k_trans, k_rot = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
+        e_norm, e_shear, max_overlap = scene.contact_energies()
+        return self.energy.row(u, k_trans, k_rot, e_norm, e_shear, max_overlap,
+                               self.exits.kinetic_out, self.exits.potential_at_exit)
+
+    def _pressure_row(self, t, pos, mass_inside) -> dict:
+        p, geo = self.p, self.geo
+        nb = len(geo.band_edges) - 1
+        band_force = band_normal_forces(scene.facet_forces(geo.side_ids), geo.side_normals, geo.side_band, nb)
+        base_fz = base_force(scene.facet_forces(geo.base_ids + geo.plug_ids)[:, 2])
+        for b, s in enumerate(band_stresses(band_force, geo.band_edges, p.silo_radius)):
+            self.band_rows.append({"time_s": t, "band_z_low_m": geo.band_edges[b],
+                                   "band_z_high_m": geo.band_edges[b + 1], "wall_sigma_rr_Pa": s})
+        z_col = mass_inside / (self.bulk_density * p.silo_area)
+        stresses = scene.body_stresses_zz(self.ids)
+        szz = bottom_sigma_zz(pos[:, 2], stresses, grain_volume=4.0 / 3.0 * math.pi * p.grain_radius ** 3,
+                              silo_radius=p.silo_radius, silo_area=p.silo_area, column_height=z_col,
+                              grain_diameter=p.grain_diameter)
+        base_area = p.silo_area - (0.0 if geo.plug_ids else p.orifice_area)
+        return pressure_row(band_force, base_fz, szz, column_height=z_col, silo_radius=p.silo_radius,
+                            base_area=base_area, grain_diameter=p.grain_diameter)
+
+    def _guard(self, t, pos, row) -> None:
+        """Stop with a clear error instead of producing silent garbage (measure.guard)."""
+        p = self.p
+        dt = f"dt = {O.dt:.3e} s ({O.dt / p.rayleigh_time:.2f} t_R)"
+        half = 0.5 * p.orifice_diameter * (math.sqrt(2) if p.orifice_shape == "square" else 1.0)
+        guard.check_positions(pos, t, dt, wall_circumradius=self.geo.wall_circumradius, grain_radius=p.grain_radius,
+                              orifice_halfspan=half * 1.01, column_top=self.top0, grain_diameter=p.grain_diameter)
+        if p.log_energy:
+            guard.check_overlap(row["max_overlap_m"], t, dt, grain_diameter=p.grain_diameter,
+                                max_fraction=p.max_overlap_fraction)
+            guard.check_energy(row["dissipated_cum_J"], row["gravity_work_cum_J"], t, dt,
+                               tolerance=p.energy_growth_tolerance)
+
+    # -------------------------------------------------------------- run
+    def run(self, progress_every: float = 10.0) -> str:
+        """Open the plug and discharge to a stop criterion; return the schema's stop reason."""
+        p = self.p
+        pos, vel, ang = scene.grain_state(self.ids)
+        u0, _, _ = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
+        self.energy = EnergyBalance(u0)
+        if p.log_energy:
+            self.energy.set_reference(self._energy_row(pos, vel, ang))
+        self.base_dissipation = scene.contact_dissipation()
+        self.geo.open_plug()
+        print(f"[discharge] plug open: {self.n0} grains, rho_b = {self.bulk_density:.1f} kg/m^3", flush=True)
+        if self.timing:
+            O.timingEnabled = True
+            for e in O.engines:
+                e.execTime, e.execCount = 0, 0
+        t_open, it_open = O.time, O.iter
+        chunk = max(1, int(round(p.sample_interval / O.dt)))
+        self.sample(0.0)
+        w0 = last = time.time()
+        while True:
+            O.run(chunk, True)
+            t = O.time - t_open
+            ps = time.time()
+            self.sample(t)
+            self.python_time += time.time() - ps
+            frac = 1.0 - len(self.ids) / self.n0
+            now = time.time()
+            if now - last > progress_every:
+                last = now
+                eta = (now - w0) * max(0.0, min((p.stop_discharged_fraction - frac) / max(frac, 1e-9),
+                                                (p.stop_time - t) / max(t, 1e-9)))
+                print(f"[discharge] t = {t:.3f} s  discharged {100 * frac:5.1f} %  "
+                      f"{self._grain_steps() * chunk / (now - w0):.2e} grain-steps/s  "
+                      f"{(O.iter - it_open) / (now - w0):.0f} steps/s  ETA {eta / 60:.1f} min", flush=True)
+            if frac >= p.stop_discharged_fraction - 1e-12:
+                reason = "discharged_fraction"
+                break
+            if t >= p.stop_time - 1e-12:
+                reason = "stop_time"
+                break
+            if not self.ids:
+                reason = "empty"
+                break
+        self.wall_time = time.time() - w0
+        self.steps = O.iter - it_open
+        if self.timing:
+            self.engine_times = {(e.label or type(e).__name__): e.execTime * 1e-9 for e in O.engines}
+            O.timingEnabled = False
+        return reason
+
+    def _grain_steps(self) -> int:
+        """Grains inside summed over the samples since the plug opened (x steps per sample)."""
+        return sum(row["grains_inside"] for row in self.rows)
+
+    def grain_steps_per_second(self) -> float:
+        chunk = max(1, int(round(self.p.sample_interval / O.dt)))
+        return sum(r["grains_inside"] for r in self.rows[1:]) * chunk / max(self.wall_time, 1e-9)
+
+    # -------------------------------------------------------------- outputs
+    def measured(self) -> dict:
+        """The settled column's measurements for ``meta["measured"]`` (schema.MEASURED)."""
+        return {"grains": self.n0, "initial_mass_kg": self.mass0, "bulk_density_kg_per_m3": self.bulk_density,
+                "fill_height_m": self.fill_height, "column_top_m": self.top0, "reseat_ke_per_grain_J": self.reseat_ke}
+
+    def write(self, status: str, meta: dict) -> None:
+        p, out = self.p, self.out_dir
+        write_table(out, schema.TIMESERIES, p, self.rows)
+        if schema.WALL_BANDS.present(p):
+            write_table(out, schema.WALL_BANDS, p, self.band_rows)
+        write_table(out, schema.EXITS, p, (dict(zip(schema.EXITS.columns(), r)) for r in self.exits.rows))
+        if schema.ORIFICE_PROFILE.present(p) and self.profile.samples:
+            write_table(out, schema.ORIFICE_PROFILE, p, self.profile.rows())
+        if self.snapshots:
+            buf = io.BytesIO()
+            np.savez_compressed(buf, **self.snapshots, columns=np.array(schema.SNAPSHOT_COLUMNS))
+            atomic_write_bytes(os.path.join(out, schema.SNAPSHOTS), buf.getvalue())
+        meta.update({"status": status, "measured": self.measured(), "end_time": sidecar.iso_now()})
+        write_meta(out, meta)
+
+
+# ---------------------------------------------------------------------------- one run
+def run_from_params(p, options: dict) -> tuple[str, dict]:
+    """Fill (or reuse the cached packing), discharge and write ``<results_dir>/<p.name>``."""
+    out_dir = os.path.join(options["results_dir"], p.name)
+    os.makedirs(out_dir, exist_ok=True)
+    meta = sidecar.initial_meta(p)
+    write_meta(out_dir, meta)
+    w0 = time.time()
+    run = None
+    status = schema.FAILED
+    try:
+        packing, cached = load_or_build_packing(p, options["cache_dir"])
+        meta.update({"packing_file": os.path.relpath(packing, sidecar.REPO_ROOT), "packing_reused": cached,
+                     "fill_wall_time_s": time.time() - w0})
+        run = DischargeRun(p, out_dir, packing, timing=str(options.get("timing", "0")).lower() in ("1", "true", "yes"))
+        meta["grains"] = run.n0
+        reason = run.run()
+        meta.update({"stop_reason": reason, "steps": run.steps, "discharge_wall_time_s": run.wall_time,
+                     "python_sampling_time_s": run.python_time, "engine_times_s": run.engine_times,
+                     "grain_steps_per_s": run.grain_steps_per_second()})
+        status = schema.COMPLETE if reason in schema.STOP_REASONS else schema.INTERRUPTED
+    except KeyboardInterrupt:
+        status = schema.INTERRUPTED
+        meta["error"] = "interrupted by a signal"
+        raise
+    except SimulationUnstable as exc:
+        status = schema.UNSTABLE
+        meta["error"] = str(exc)
+        raise
+    except Exception as exc:
+        meta["error"] = f"{type(exc).__name__}: {exc}"
+        raise
+    finally:
+        meta["wall_time_s"] = time.time() - w0
+        if run is not None:
+            run.write(status, meta)
+        else:
+            meta.update({"status": status, "end_time": sidecar.iso_now()})
+            write_meta(out_dir, meta)
+    return out_dir, meta
+
+
+def print_result(meta: dict, out_dir: str) -> None:
+    """The run's own end line: what it measured and how long it took (fits come from analysis)."""
+    s = meta["measured"]
+    print(f"[result] {meta['status']}: {s['grains']} grains, rho_b = {s['bulk_density_kg_per_m3']:.1f} kg/m^3, "
+          f"stop: {meta.get('stop_reason')}; discharge wall time {meta.get('discharge_wall_time_s', float('nan')):.0f} s "
+          f"({meta.get('grain_steps_per_s', float('nan')):.2e} grain-steps/s) -> {os.path.relpath(out_dir)}",
+          file=sys.stdout, flush=True)

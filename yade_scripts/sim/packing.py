@@ -1,0 +1,105 @@
+"""The settled packing: pour, settle, cut flat, settle again, and cache it (YADE's Python).
+
+A packing is defined by the fields ``SiloParams.PACKING_FIELDS`` and stored as
+``<cache_dir>/packing-<packing_key>.yade.gz`` with a JSON note beside it, so runs that
+differ only in the orifice, duration, time step or logging start from the same grains.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+
+import numpy as np
+from yade import pack, utils
+from yade.wrapper import Omega
+
+from ..contract.runfiles import atomic_write_text
+from . import scene
+
+O = Omega()
+
+
+def settle(p, ids, damping: float, max_time: float, label: str, progress: bool = True) -> float:
+    """Run until the kinetic energy per grain is below ``settle_kinetic_energy``; return it."""
+    scene.engine("newton").damping = damping
+    chunk = max(50, int(round(0.005 / O.dt)))
+    t0, w0 = O.time, time.time()
+    while True:
+        O.run(chunk, True)
+        ke = utils.kineticEnergy() / max(1, len(ids))
+        if progress:
+            print(f"[settle:{label}] t = {O.time - t0:.3f} s  KE/grain = {ke:.2e} J  "
+                  f"(target {p.settle_kinetic_energy:.1e})  wall {time.time() - w0:.0f} s", flush=True)
+        if ke < p.settle_kinetic_energy and O.time - t0 > 0.01:
+            return ke
+        if O.time - t0 > max_time:
+            raise RuntimeError(f"settling ({label}) did not reach KE/grain < {p.settle_kinetic_energy:g} J within "
+                               f"settle_max_time = {max_time:g} s (KE/grain = {ke:.3e} J)")
+
+
+def build_packing(p, path: str) -> dict:
+    """Pour a random cloud on a flat floor, settle, cut the column at fill_height, settle again."""
+    O.reset()
+    O.dt = p.settle_timestep_fraction * p.rayleigh_time
+    grain_mat, wall_mat = scene.make_materials(p)
+    geo = scene.SiloGeometry(p)
+    geo.add_floor(wall_mat)
+    r = p.grain_radius
+    v_grain = math.pi / 6 * p.grain_diameter ** 3
+    n_needed = 0.60 * p.silo_area * p.fill_height / v_grain
+    n_pour = int(math.ceil(p.fill_overshoot * n_needed))
+    cloud_fraction = 0.25                                 # loose, so placement is easy
+    r_in = geo.wall_inradius - r * 1.02
+    cloud_height = n_pour * v_grain / (cloud_fraction * math.pi * r_in ** 2)
+    geo.add_side_wall(cloud_height + 4 * p.grain_diameter, wall_mat)
+    sp = pack.SpherePack()
+    n_box = int(n_pour * 4 / math.pi * 1.05) + 10
+    sp.makeCloud((-r_in, -r_in, 1.05 * r), (r_in, r_in, 1.05 * r + cloud_height), rMean=r, rRelFuzz=0,
+                 num=n_box, seed=p.fill_seed)
+    placed = 0
+    for centre, rad in sp:
+        if centre[0] ** 2 + centre[1] ** 2 <= r_in ** 2 and placed < n_pour:
+            scene.add_grain(p, centre, grain_mat)
+            placed += 1
+    O.engines = scene.make_engines(p, grain_mat, wall_mat, damping=p.settle_damping, floor=True)
+    ids = scene.grain_ids()
+    print(f"[fill] poured {len(ids)} grains (cloud {cloud_height * 1e3:.1f} mm tall), target "
+          f"column {p.fill_height * 1e3:.1f} mm", flush=True)
+    settle(p, ids, p.settle_damping, p.settle_max_time, "pour")
+    # cut the column flat at fill_height (centres above z0 - r go)
+    for i in [i for i in ids if O.bodies[i].state.pos[2] > p.fill_height - r]:
+        O.bodies.erase(i)
+    ids = scene.grain_ids()
+    top = max(O.bodies[i].state.pos[2] for i in ids) + r
+    if top < p.fill_height - 2 * p.grain_diameter:
+        raise RuntimeError(f"the poured grains settled to {top * 1e3:.2f} mm, below fill_height = "
+                           f"{p.fill_height * 1e3:.2f} mm: raise fill_overshoot (now {p.fill_overshoot})")
+    settle(p, ids, p.settle_damping, p.settle_max_time, "after cut")
+    pos, _, _ = scene.grain_state(ids)
+    leak = int(np.sum(pos[:, 2] < -0.1 * r))
+    if leak:
+        raise RuntimeError(f"{leak} grains are below the floor after settling: the container leaks")
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = path + f".tmp-{os.getpid()}.yade.gz"
+    O.save(tmp)
+    os.replace(tmp, path)
+    info = {"packing_key": p.packing_key(), "grains": len(ids), "poured": placed,
+            "settled_time_s": O.time, "parameters": {k: getattr(p, k) for k in p.PACKING_FIELDS}}
+    atomic_write_text(path.replace(".yade.gz", ".json"), json.dumps(info, indent=1))
+    return info
+
+
+def packing_path(p, cache_dir: str) -> str:
+    return os.path.join(cache_dir, f"packing-{p.packing_key()}.yade.gz")
+
+
+def load_or_build_packing(p, cache_dir: str) -> tuple[str, bool]:
+    """Path of the cached packing of ``p`` (built first when missing) and whether it was cached."""
+    path = packing_path(p, cache_dir)
+    if os.path.exists(path) and os.path.exists(path.replace(".yade.gz", ".json")):
+        return path, True
+    print(f"[fill] no cached packing {os.path.basename(path)}: filling and settling", flush=True)
+    build_packing(p, path)
+    return path, False
