@@ -109,9 +109,13 @@ def analyse(runs_dir: str, out_dir: str) -> dict:
     jobs.append(("fig7_flow_rate", lambda: figures.fig_flow_rate(main_runs)))
     for study in studies.STUDIES:
         result = across.get(report.series_key(study))
-        if result:
+        if result and not result.get("fits_skipped"):
             group = [r for r in runs if r.name in result["runs"]]
             jobs += [(name, functools.partial(STUDY_FIGURES[name], group, result, summary)) for name in study.figures]
+    banded = [r for r in runs if r.wall_bands is not None and "pressure_ratio" in summary["runs"][r.name]]
+    if banded:      # K(z) of the run with the tallest column
+        tallest = max(banded, key=lambda r: r.initial_column_height)
+        jobs.append(("fig_pressure_ratio", lambda: figures.fig_pressure_ratio(tallest)))
     if rep.snapshots:
         jobs.append(("grains_slice", lambda: figures.fig_slice(rep)))
     if rep.orifice_profile is not None:

@@ -1,9 +1,13 @@
-"""Energy budget of the grains inside the silo [energy-balance] from a run's time series.
+"""Energy budget [energy-balance] from a run's time series.
 
-K_in' = W_g' - W_out' + W_el' - W_d', with W_el' = -dE_el/dt.  The run logs cumulative
-W_g (gravity work on the grains while inside), W_out (kinetic energy carried out by the
-grains that left), the kinetic and elastic energies inside, and W_d by the paper's
-Approach 2 (the balance between samples).  Powers are smoothed derivatives: a
+The system is the paper's: the grains whose centre is above the orifice plane z = 0
+(schema 3).  K_in' = W_g' - W_out' + W_el' - W_d', with W_el' = -dE_el/dt.  The run logs
+cumulative W_g (gravity work on the system's grains while in it), W_out (kinetic energy
+carried across the orifice plane, net of re-entries), the system's kinetic and elastic
+energies, and W_d by the paper's Approach 2 (the balance between samples).  The
+``energy_all`` group is the same balance over every grain of the simulation (down to the
+removal plane): that is what YADE's own contact counters (Approach 1) see, so
+``approach_comparison`` compares Approach 1 with it.  Powers are smoothed derivatives: a
 Savitzky-Golay filter of ``window_s`` seconds (a stated parameter) and polynomial order 2.
 """
 from __future__ import annotations
@@ -12,7 +16,7 @@ import numpy as np
 import pandas as pd
 from scipy.signal import savgol_filter
 
-from .io import CONTACT_DISSIPATION_COLUMNS, ENERGY_COLUMNS, Run, RunError
+from .io import CONTACT_DISSIPATION_COLUMNS, ENERGY_ALL_COLUMNS, ENERGY_COLUMNS, Run, RunError
 
 DEFAULT_WINDOW_S = 0.05
 
@@ -63,21 +67,48 @@ def powers(run: Run, window_s: float = DEFAULT_WINDOW_S) -> pd.DataFrame:
     return out
 
 
-def approach_comparison(run: Run) -> dict:
-    """Approach 2 dissipation (balance) against Approach 1 (YADE's Mindlin accumulators).
+def work_fractions(run: Run) -> dict:
+    """Cumulative ratios at the end of the run: W_d/W_g and W_out/W_g of the plane system (the
+    paper's), and W_d/W_g of every grain of the simulation (``energy_all``); {} without energy columns."""
+    ts = run.timeseries
+    if not run.has(ENERGY_COLUMNS):
+        return {}
+    wg = float(ts["gravity_work_cum_J"].iloc[-1])
+    out = {"gravity_work_J": wg, "dissipated_J": float(ts["dissipated_cum_J"].iloc[-1]),
+           "kinetic_out_J": float(ts["kinetic_out_cum_J"].iloc[-1])}
+    out["dissipated_over_gravity_work"] = out["dissipated_J"] / wg if wg else None
+    out["kinetic_out_over_gravity_work"] = out["kinetic_out_J"] / wg if wg else None
+    if run.has(ENERGY_ALL_COLUMNS):
+        wga = float(ts["gravity_work_all_cum_J"].iloc[-1])
+        out.update({"gravity_work_all_J": wga, "dissipated_all_J": float(ts["dissipated_all_cum_J"].iloc[-1]),
+                    "kinetic_removed_J": float(ts["kinetic_removed_cum_J"].iloc[-1])})
+        out["dissipated_all_over_gravity_work_all"] = out["dissipated_all_J"] / wga if wga else None
+    return out
 
+
+def approach_comparison(run: Run) -> dict:
+    """Approach 1 (YADE's Mindlin accumulators, every contact) against Approach 2 over every grain.
+
+    YADE's counters see every contact of the simulation, so Approach 2 here is the balance of
+    every grain (``dissipated_all_cum_J``), not the plane system's ``dissipated_cum_J``.
     Returns the cumulative totals at the end of the run and the relative difference
-    (A1 - A2)/A2; empty when the run did not track contact dissipation.
+    (A1 - A2)/A2 (``approach2_J``: all grains; ``approach2_plane_J``: the plane system, for
+    reference); empty when the run did not track contact dissipation.
     """
     ts = run.timeseries
     cols = list(CONTACT_DISSIPATION_COLUMNS)
-    if not run.has(cols) or not run.has(ENERGY_COLUMNS):
+    if not run.has(cols) or not run.has(ENERGY_ALL_COLUMNS):
         return {}
     a1 = float(sum(ts[c].iloc[-1] for c in cols))
-    a2 = float(ts["dissipated_cum_J"].iloc[-1])
-    return {"approach1_J": a1, "approach2_J": a2,
-            "normal_damping_J": float(ts["dissipation_normal_damping_yade_J"].iloc[-1]),
-            "shear_damping_J": float(ts["dissipation_shear_damping_yade_J"].iloc[-1]),
-            "friction_J": float(ts["dissipation_friction_yade_J"].iloc[-1]),
-            "relative_difference": (a1 - a2) / a2 if a2 else float("nan"),
-            "gravity_work_J": float(ts["gravity_work_cum_J"].iloc[-1])}
+    a2 = float(ts["dissipated_all_cum_J"].iloc[-1])
+    out = {"approach1_J": a1, "approach2_J": a2,
+           "normal_damping_J": float(ts["dissipation_normal_damping_yade_J"].iloc[-1]),
+           "shear_damping_J": float(ts["dissipation_shear_damping_yade_J"].iloc[-1]),
+           "friction_J": float(ts["dissipation_friction_yade_J"].iloc[-1]),
+           "relative_difference": (a1 - a2) / a2 if a2 else float("nan"),
+           "gravity_work_all_J": float(ts["gravity_work_all_cum_J"].iloc[-1]),
+           "system": "every grain of the simulation (energy_all)"}
+    if run.has(ENERGY_COLUMNS):
+        out["approach2_plane_J"] = float(ts["dissipated_cum_J"].iloc[-1])
+        out["gravity_work_J"] = float(ts["gravity_work_cum_J"].iloc[-1])
+    return out

@@ -1,8 +1,9 @@
 """Figures: each function takes data and returns a matplotlib Figure (only the CLI writes files).
 
 Numbering follows the paper: Fig. 3 energy budget, 4 pressures, 5 dissipation,
-6 Beverloo, 7 Q(M) and M(t), 8 friction series; plus a slice of grains and the
-orifice profiles.
+6 Beverloo, 7 Q(M) and M(t), 8 friction series; plus the local pressure ratio K(z),
+a slice of grains and the orifice profiles.  Every label says which measured quantity
+is drawn (see ``analysis.pressure`` for which pressure is compared with which).
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from . import fits, theory  # noqa: E402
+from . import fits, pressure, theory  # noqa: E402
 from .energy import DEFAULT_WINDOW_S, powers, smoothed  # noqa: E402
 from .io import Run  # noqa: E402
 
@@ -25,25 +26,31 @@ def _label(run: Run) -> str:
 
 
 def fig_energy_budget(run: Run, window_s: float = DEFAULT_WINDOW_S):
-    """Fig. 3: powers of the work-energy balance against time."""
+    """Fig. 3: powers of the work-energy balance of the grains above the orifice plane against time."""
     pw = powers(run, window_s)
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    series = [("gravity_power_W", r"$\dot W_g$"), ("dissipated_power_W", r"$\dot W_d$"),
-              ("outflow_power_W", r"$\dot W_{out}$"), ("elastic_power_W", r"$|\dot W_{el}|$"),
-              ("kinetic_power_W", r"$|\dot K_{in}|$")]
+    series = [("gravity_power_W", r"$\dot W_g$ (gravity on the system)"),
+              ("dissipated_power_W", r"$\dot W_d$ (Approach 2)"),
+              ("outflow_power_W", r"$\dot W_{out}$ (kinetic energy across $z = 0$)"),
+              ("elastic_power_W", r"$|\dot W_{el}|$"), ("kinetic_power_W", r"$|\dot K_{in}|$")]
     for col, lab in series:
         y = pw[col].abs() if col in ("elastic_power_W", "kinetic_power_W") else pw[col]
         ax.semilogy(pw["time_s"], np.clip(y, 1e-12, None), label=lab)
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("power [W]")
-    ax.set_title(f"Energy budget ({_label(run)}; smoothing {window_s * 1e3:g} ms)", fontsize=9)
+    ax.set_title(f"Energy budget of the grains above the orifice plane z = 0\n({_label(run)}; smoothing "
+                 f"{window_s * 1e3:g} ms)", fontsize=9)
     ax.legend(fontsize=8, ncol=2)
     fig.tight_layout()
     return fig
 
 
 def fig_pressures(runs, tan_delta_fit: float | None = None):
-    """Fig. 4: <sigma_rr> and base sigma_zz against M, with Walters lines."""
+    """Fig. 4: <sigma_rr> and the two bottom sigma_zz against M, with Walters lines.
+
+    Right panel: dots, base force / As against eq-szzo (lines); crosses, the grains' mean
+    sigma_zz over the bottom Rs against Walters averaged over that layer (dotted, paper's tan delta).
+    """
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for n, run in enumerate(runs):
@@ -51,31 +58,59 @@ def fig_pressures(runs, tan_delta_fit: float | None = None):
         m, srr, szz = fits.pressure_samples(run)
         silo = run.silo()
         axes[0].plot(m * 1e3, srr, ".", ms=2, color=c, alpha=0.5, label=_label(run))
-        axes[1].plot(m * 1e3, szz, ".", ms=2, color=c, alpha=0.5)
+        axes[1].plot(m * 1e3, szz, ".", ms=2, color=c, alpha=0.5,
+                     label="base force / As" if n == 0 else None)
         ts = run.timeseries
-        if "bottom_sigma_zz_grains_Pa" in ts:
-            frac = 1 - ts["mass_inside_kg"] / run.initial_mass
-            sel = (frac > 0.02) & (frac < 0.98)
-            axes[1].plot(ts.loc[sel, "mass_inside_kg"] * 1e3, ts.loc[sel, "bottom_sigma_zz_grains_Pa"], "x", ms=2,
-                         color=c, alpha=0.3)
+        frac = 1 - ts["mass_inside_kg"] / run.initial_mass
+        sel = (frac > 0.02) & (frac < 0.98)
+        axes[1].plot(ts.loc[sel, "mass_inside_kg"] * 1e3, ts.loc[sel, "bottom_sigma_zz_grains_Pa"], "x", ms=2,
+                     color=c, alpha=0.3, label="grains' σzz, base to Rs" if n == 0 else None)
         mm = np.linspace(1e-6, run.initial_mass, 200)
+        z = silo.column_height(mm)
         for td, ls in ((theory.PAPER.tan_delta, "--"), (tan_delta_fit, "-")):
             if td is None:
                 continue
             tphi = theory.jenike_tan_phi(run.params.friction_wall, td)
             B = theory.walters_B(td, tphi)
-            z = silo.column_height(mm)
             axes[0].plot(mm * 1e3, theory.mean_sigma_rr(z, silo, B, tphi), ls, color=c, lw=1)
             axes[1].plot(mm * 1e3, theory.base_pressure(z, silo, B), ls, color=c, lw=1)
-    axes[0].set_ylabel(r"$\langle\sigma_{rr}\rangle$ [Pa]")
-    axes[1].set_ylabel(r"$\sigma_{zz}^{bott}$ [Pa] (dots: base; x: grains 0–$R_s$)")
+        B, _ = pressure.walters_closure(run)
+        axes[1].plot(mm * 1e3, theory.layer_mean_sigma_zz(z, silo, B), ":", color=c, lw=1.2,
+                     label=f"Walters mean over the bottom Rs (tanδ = {theory.PAPER.tan_delta:g})" if n == 0 else None)
+    axes[0].set_ylabel(r"$\langle\sigma_{rr}\rangle$ (wall) [Pa]")
+    axes[1].set_ylabel(r"$\sigma_{zz}$ at the bottom [Pa]")
+    axes[1].set_title("dots: base force / As vs eq-szzo (lines); x: grains' σzz 0–Rs vs Walters' layer mean (dotted)",
+                      fontsize=7)
     for ax in axes:
         ax.set_xlabel("mass in the silo M [g]")
     note = f"Walters: dashed tanδ = {theory.PAPER.tan_delta:g} (paper)"
     if tan_delta_fit is not None:
-        note += f", solid tanδ = {tan_delta_fit:.3f} (fit)"
-    axes[0].set_title(note, fontsize=9)
+        note += f", solid tanδ = {tan_delta_fit:.3f} (fit to ⟨σrr⟩ and base force/As)"
+    axes[0].set_title(note, fontsize=8)
     axes[0].legend(fontsize=7)
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def fig_pressure_ratio(run: Run, window=None, tan_delta: float = theory.PAPER.tan_delta):
+    """K(z) = sigma_rr/sigma_zz per wall band (plateau window) against z/Ds, with Walters' B/tan(phi)."""
+    window = fits.plateau_window(run) if window is None else window
+    k = pressure.local_pressure_ratio(run, window)
+    if k.empty:
+        raise ValueError(f"{run.path}: no wall band wholly below the free surface in the window {tuple(window)}")
+    ds = run.params.silo_diameter
+    fig, ax = plt.subplots(figsize=(5.8, 4.2))
+    ax.errorbar(k["z_mid_m"] / ds, k["K"], yerr=k["K_stderr"], fmt="o", ms=4,
+                label="DEM: wall band σrr / grains' σzz in the band")
+    kw = pressure.walters_K(run, tan_delta)
+    ax.axhline(kw, color="k", ls="--", label=f"Walters B/tanφ = {kw:.3f} (tanδ = {tan_delta:g}, Jenike)")
+    ax.set_xlabel(r"height of the band's middle $z/D_s$")
+    ax.set_ylabel(r"$K = \sigma_{rr}/\sigma_{zz}$")
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"Local pressure ratio over discharged fraction {window[0]:.2f}–{window[1]:.2f}\n({_label(run)})",
+                 fontsize=8)
+    ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
 
@@ -148,10 +183,10 @@ def fig_flow_rate(runs, params: theory.ModelParams = theory.ModelParams(), windo
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             axes[0].plot(mm * 1e3, theory.flow_rate(mm, silo, p, warn=False) / qb, "-", color=c, lw=1.2)
-        if run.has(("wall_sigma_rr_mean_Pa", "base_sigma_zz_Pa")):
-            ts = run.timeseries
+        if run.has(("wall_sigma_rr_mean_Pa", "bottom_sigma_zz_grains_Pa")):
+            ts = run.timeseries      # sigma_zz^o: the grains' mean over the bottom Rs (the paper's definition)
             Fm = theory.bracket_measured(silo.column_height(ts["mass_inside_kg"]), ts["wall_sigma_rr_mean_Pa"],
-                                         ts["base_sigma_zz_Pa"], silo, p)
+                                         ts["bottom_sigma_zz_grains_Pa"], silo, p)
             qm = theory.flow_rate_from_bracket(Fm, silo, p)
             axes[0].plot(ts["mass_inside_kg"] * 1e3, smoothed(ts["time_s"], qm, window_s) / qb, "--", color=c, lw=1)
         ts = run.timeseries
@@ -162,7 +197,8 @@ def fig_flow_rate(runs, params: theory.ModelParams = theory.ModelParams(), windo
         axes[1].plot(sol.t, sol.mass * 1e3, "--", color="k", lw=0.8)
     axes[0].set_xlabel("mass in the silo M [g]")
     axes[0].set_ylabel(r"$Q / Q_{Beverloo}$")
-    axes[0].set_title("ODE (diff): solid Walters closure, dashed measured pressures", fontsize=9)
+    axes[0].set_title("ODE (diff): solid Walters closure, dashed measured pressures\n"
+                      "(wall ⟨σrr⟩, grains' σzz over the bottom Rs)", fontsize=8)
     axes[0].set_ylim(bottom=0)
     axes[0].legend(fontsize=7)
     t_dem = max(float(r.timeseries["time_s"].iloc[-1]) for r in runs)

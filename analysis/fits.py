@@ -179,27 +179,46 @@ def fit_C_k(orifice, q, q_err, bulk_density, grain_diameter: float, gravity: flo
 
 
 # ------------------------------------------------------------------------------ pressures
+#: which measured column stands for which of Walters' pressures in the tan(delta) fits
+#: (like with like): the base value eq-szzo is the cross-section mean of the base force,
+#: base force / As; the column average eq-walters2 is the wall's lateral force over its area.
+TAN_DELTA_COLUMNS = {"wall": "wall_sigma_rr_mean_Pa", "base": "base_force_per_silo_area_Pa"}
+PRESSURE_NAMES = {"wall": "<s_rr> (wall_sigma_rr_mean_Pa)", "base": "base sigma_zz (base_force_per_silo_area_Pa)"}
+
+
 def pressure_samples(run: Run, window=(0.02, 0.98), min_height_d: float = 2.0):
-    """(M, <s_rr>, s_zz base) during the discharge, rows with column height > min_height_d d."""
+    """(M, <s_rr>, base force / As) during the discharge, rows with column height > min_height_d d.
+
+    The third array is ``base_force_per_silo_area_Pa``: the cross-section mean that Walters'
+    base value (eq-szzo) stands for, so the tan(delta) fits compare like with like.
+    """
     ts = run.timeseries
     if not run.has(PRESSURE_COLUMNS):
         raise ValueError(f"{run.path}: run has no pressure columns (log_pressure was off)")
     frac = 1.0 - ts["mass_inside_kg"] / run.initial_mass
     d = run.params.grain_diameter
     sel = (frac >= window[0]) & (frac <= window[1]) & (ts["column_height_m"] > min_height_d * d)
-    return (ts.loc[sel, "mass_inside_kg"].to_numpy(), ts.loc[sel, "wall_sigma_rr_mean_Pa"].to_numpy(),
-            ts.loc[sel, "base_sigma_zz_Pa"].to_numpy())
+    return (ts.loc[sel, "mass_inside_kg"].to_numpy(), ts.loc[sel, TAN_DELTA_COLUMNS["wall"]].to_numpy(),
+            ts.loc[sel, TAN_DELTA_COLUMNS["base"]].to_numpy())
 
 
-def fit_tan_delta(runs, mu_wall: float | None = None, bounds=(0.03, 1.5)) -> Estimate:
-    """tan(delta) fitting <s_rr>(M) and s_zz(M) at once, tan(phi) by Jenike's rule [ec-jenike].
+def fit_tan_delta(runs, mu_wall: float | None = None, bounds=(0.03, 1.5), pressures=("wall", "base")) -> Estimate:
+    """tan(delta) fitting Walters to the measured pressures, tan(phi) by Jenike's rule [ec-jenike].
 
-    Residuals are relative to each pressure's mean, so both pressures weigh alike.
+    ``pressures``: ``("wall", "base")`` (the joint fit, as the paper's), ``("wall",)`` (<s_rr>(M)
+    alone against eq-walters2) or ``("base",)`` (base force / As against eq-szzo alone).
+    Residuals are relative to each pressure's mean, so both pressures weigh alike.  The note
+    says ``AT THE BOUND`` when the optimum sits at a bound of ``bounds``.
     """
     runs = list(runs)
+    pressures = tuple(pressures)
+    if not pressures or not set(pressures) <= set(TAN_DELTA_COLUMNS):
+        raise ValueError(f"pressures = {pressures!r}: choose among {tuple(TAN_DELTA_COLUMNS)}")
     data = []
     for r in runs:
         m, srr, szz = pressure_samples(r)
+        if len(m) < 2:
+            raise ValueError(f"{r.path}: fewer than 2 pressure samples")
         mw = r.params.friction_wall if mu_wall is None else mu_wall
         data.append((r.silo(), mw, m, srr, szz))
 
@@ -209,8 +228,10 @@ def fit_tan_delta(runs, mu_wall: float | None = None, bounds=(0.03, 1.5)) -> Est
             tphi = theory.jenike_tan_phi(mw, td)
             B = theory.walters_B(td, tphi)
             z = silo.column_height(m)
-            out.append((theory.mean_sigma_rr(z, silo, B, tphi) - srr) / np.mean(np.abs(srr)))
-            out.append((theory.base_pressure(z, silo, B) - szz) / np.mean(np.abs(szz)))
+            if "wall" in pressures:
+                out.append((theory.mean_sigma_rr(z, silo, B, tphi) - srr) / np.mean(np.abs(srr)))
+            if "base" in pressures:
+                out.append((theory.base_pressure(z, silo, B) - szz) / np.mean(np.abs(szz)))
         return np.concatenate(out)
 
     res = minimize_scalar(lambda td: float(np.sum(resid(td) ** 2)), bounds=bounds, method="bounded")
@@ -223,8 +244,111 @@ def fit_tan_delta(runs, mu_wall: float | None = None, bounds=(0.03, 1.5)) -> Est
     s2 = float(np.sum(r ** 2) / dof)
     se = math.sqrt(s2 / float(jac @ jac)) if jac @ jac > 0 else float("nan")
     at_bound = min(td - bounds[0], bounds[1] - td) < 1e-3 * (bounds[1] - bounds[0])
-    return Estimate(td, se, f"{len(runs)} run(s), tan(phi) by Jenike's rule, relative residuals"
+    which = " and ".join(PRESSURE_NAMES[p] for p in pressures)
+    return Estimate(td, se, f"{len(runs)} run(s), fitted to {which}, tan(phi) by Jenike's rule, relative residuals"
                     + (f"; AT THE BOUND {bounds}: Walters cannot fit these pressures" if at_bound else ""))
+
+
+# ------------------------------------------------------------------------------ steadiness of the flow
+#: series refusal criteria (``flow_steadiness``, used by ``analysis.report``): the plateau window
+#: is cut into the largest number of equal consecutive blocks of at least BLOCK_S seconds.
+BLOCK_S = 0.05
+MAX_BLOCK_CV = 0.4             # intermittent: coefficient of variation of the block flow rates above this
+MIN_BLOCK_OVER_MEDIAN = 0.25   # intermittent: a block flowing at less than this times the median block
+MIN_BLOCKS = 4                 # too short: fewer blocks of BLOCK_S in the plateau window
+MAX_RELATIVE_SE = 0.10         # too short: the plateau Q's standard error above this fraction of Q
+
+
+@dataclass
+class Steadiness:
+    """The block flow rates of a window and the reasons, if any, to keep the run out of a series fit."""
+
+    block_s: float                # duration of one block [s] (>= BLOCK_S)
+    flow_rates: np.ndarray        # Q of each block [kg/s] (slope of M(t) in the block)
+    cv: float                     # sample std / mean of the block flow rates (NaN with < 2 blocks)
+    min_over_median: float        # smallest block Q / median block Q
+    intermittent: list            # reasons (text) the flow is intermittent
+    too_short: list               # reasons (text) the window is too short
+
+    def as_dict(self) -> dict:
+        return {"block_s": self.block_s, "blocks": int(len(self.flow_rates)), "cv": self.cv,
+                "min_over_median": self.min_over_median, "intermittent": self.intermittent,
+                "too_short": self.too_short}
+
+
+def block_flow_rates(t, discharged, block_s: float = BLOCK_S):
+    """(block duration, Q per block): the window [t0, t_end] in n = floor(T / block_s) equal blocks.
+
+    Each block's Q is the slope of a straight line through its samples (3 or more; the end
+    points' difference quotient with 2).  No blocks when the window is shorter than block_s.
+    """
+    t, discharged = np.asarray(t, float), np.asarray(discharged, float)
+    if len(t) < 2:
+        return block_s, np.array([])
+    span = float(t[-1] - t[0])
+    n = int(math.floor(span / block_s + 1e-9))
+    if n < 1:
+        return block_s, np.array([])
+    width = span / n
+    edges = t[0] + width * np.arange(n + 1)
+    edges[-1] = t[-1]
+    q = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        sel = (t >= a - 1e-12) & (t <= b + 1e-12)
+        ti, mi = t[sel], discharged[sel]
+        if len(ti) >= 3:
+            q.append(float(np.polyfit(ti, mi, 1)[0]))
+        elif len(ti) == 2:
+            q.append(float((mi[1] - mi[0]) / (ti[1] - ti[0])))
+        else:
+            q.append(float("nan"))
+    return width, np.array(q)
+
+
+def flow_steadiness(t, discharged, q: Estimate | None = None, block_s: float = BLOCK_S,
+                    max_cv: float = MAX_BLOCK_CV, min_over_median: float = MIN_BLOCK_OVER_MEDIAN,
+                    min_blocks: int = MIN_BLOCKS, max_relative_se: float = MAX_RELATIVE_SE) -> Steadiness:
+    """Is the flow over this window steady and long enough for a series fit?
+
+    Intermittent when the coefficient of variation (sample std / mean) of the block flow
+    rates exceeds ``max_cv`` or a block flows at less than ``min_over_median`` times the
+    median block; too short when the window holds fewer than ``min_blocks`` blocks of
+    ``block_s`` or when ``q`` (the plateau fit) has a relative standard error above
+    ``max_relative_se`` (or none).
+    """
+    width, qb = block_flow_rates(t, discharged, block_s)
+    ok = qb[np.isfinite(qb)]
+    cv = float(np.std(ok, ddof=1) / np.mean(ok)) if len(ok) >= 2 and np.mean(ok) > 0 else float("nan")
+    med = float(np.median(ok)) if len(ok) else float("nan")
+    ratio = float(np.min(ok) / med) if len(ok) and med > 0 else float("nan")
+    intermittent, short = [], []
+    if len(ok) >= 2 and not (math.isfinite(cv) and cv <= max_cv):
+        intermittent.append(f"flow intermittent: the block flow rates ({len(ok)} blocks of {width:.3g} s) vary "
+                            f"with a coefficient of variation of {cv:.2f} (limit {max_cv:g})")
+    if len(ok) >= 2 and not (math.isfinite(ratio) and ratio >= min_over_median):
+        k = int(np.argmin(ok)) if math.isfinite(ratio) else 0
+        intermittent.append(f"flow intermittent: block {k + 1} of {len(ok)} flowed at {ratio:.2f} x the median "
+                            f"block flow rate (limit {min_over_median:g})")
+    if len(ok) < min_blocks:
+        span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
+        short.append(f"steady window too short: {span:.3g} s holds {len(ok)} blocks of {block_s:g} s "
+                     f"(need {min_blocks})")
+    if q is not None:
+        rel = abs(q.stderr / q.value) if q.value and math.isfinite(q.stderr) else float("nan")
+        if not (math.isfinite(rel) and rel <= max_relative_se):
+            short.append(f"steady window too short: the relative standard error of Q is "
+                         + (f"{100 * rel:.1f} %" if math.isfinite(rel) else "undefined")
+                         + f" (limit {100 * max_relative_se:g} %)")
+    return Steadiness(width, qb, cv, ratio, intermittent, short)
+
+
+def run_steadiness(run: Run, window=None, q: Estimate | None = None) -> Steadiness:
+    """``flow_steadiness`` of a run over its plateau window (``plateau_window`` when not given)."""
+    ts = run.timeseries
+    window = plateau_window(run) if window is None else window
+    frac = 1.0 - ts["mass_inside_kg"].to_numpy() / run.initial_mass
+    sel = (frac >= window[0]) & (frac <= window[1])
+    return flow_steadiness(ts["time_s"].to_numpy()[sel], (run.initial_mass - ts["mass_inside_kg"]).to_numpy()[sel], q)
 
 
 # ------------------------------------------------------------------------------ dissipation

@@ -6,6 +6,11 @@ names, the column groups and the status values are those of
 ``SiloParams``.  Columns are read by name; a run that is incomplete, of a schema version
 this reader does not know, or whose files are missing or corrupt, is refused with a
 ``RunError`` that names the file and the reason.
+
+Schema 3 only: the system of the mass and energy columns is the grains whose centre is
+above the orifice plane z = 0 (the paper's); ``crossings.csv`` (one row per crossing of that
+plane) and ``removals.csv`` (grains removed below z = -removal_depth) replace schema 2's
+``exits.csv``.  A table file that is absent comes back as ``None``.
 """
 from __future__ import annotations
 
@@ -29,11 +34,13 @@ SUPPORTED_SCHEMA = (schema.SCHEMA_VERSION,)
 #: time-series column groups (names from the schema; a group is there when its switch is on)
 MASS_COLUMNS = schema.TIMESERIES.group("mass")
 ENERGY_COLUMNS = schema.TIMESERIES.group("energy")
+ENERGY_ALL_COLUMNS = schema.TIMESERIES.group("energy_all")
 PRESSURE_COLUMNS = schema.TIMESERIES.group("pressure")
 CONTACT_DISSIPATION_COLUMNS = schema.TIMESERIES.group("contact_dissipation")
 
 #: the optional tables: Run attribute -> schema table
-OPTIONAL_TABLES = {"exits": schema.EXITS, "wall_bands": schema.WALL_BANDS, "orifice_profile": schema.ORIFICE_PROFILE}
+OPTIONAL_TABLES = {"crossings": schema.CROSSINGS, "removals": schema.REMOVALS, "wall_bands": schema.WALL_BANDS,
+                   "orifice_profile": schema.ORIFICE_PROFILE}
 
 
 class RunError(ValueError):
@@ -46,7 +53,8 @@ class Run:
     meta: dict
     params: SiloParams
     timeseries: pd.DataFrame
-    exits: Optional[pd.DataFrame] = None
+    crossings: Optional[pd.DataFrame] = None      # crossings.csv: one row per crossing of the orifice plane
+    removals: Optional[pd.DataFrame] = None       # removals.csv: grains removed below z = -removal_depth
     wall_bands: Optional[pd.DataFrame] = None
     orifice_profile: Optional[pd.DataFrame] = None
     snapshots: dict = field(default_factory=dict)
@@ -62,7 +70,13 @@ class Run:
 
     @property
     def bulk_density(self) -> float:
+        """The paper's rho_b = M0 / (As x free surface height) (what Beverloo and the ODE use)."""
         return float(self.measured["bulk_density_kg_per_m3"])
+
+    @property
+    def initial_column_height(self) -> float:
+        """z0 = M0 / (rho_b As) [m]."""
+        return self.initial_mass / (self.bulk_density * self.params.silo_area)
 
     @property
     def initial_mass(self) -> float:

@@ -2,7 +2,14 @@
 
 Across runs, every study of ``analysis.studies.STUDIES`` contributes its largest series
 and the fits the registry names (``STUDY_FITS``: each computes numbers for the
-summary and renders its lines of the report).
+summary and renders its lines of the report).  A series fit uses only the runs that pass
+``series_refusal`` (clogged, intermittent, or with too short a steady window: the criteria
+are ``fits.flow_steadiness``'s); the refused runs are listed by name with their reasons.
+
+Which measured pressure is which (``analysis.pressure``): the tan(delta) fits compare the
+base force / As with eq-szzo (like with like: the base value); the ODE "with measured
+pressures" uses the grains' mean sigma_zz over the bottom Rs (the paper's definition of
+sigma_zz^o in the dissipation term) and the wall's <s_rr>.
 """
 from __future__ import annotations
 
@@ -12,8 +19,8 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from . import fits, studies, theory
-from .energy import approach_comparison
+from . import fits, pressure, studies, theory
+from .energy import approach_comparison, work_fractions
 from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
 
 PAPER = theory.PAPER
@@ -31,6 +38,30 @@ def is_clogged(run: Run) -> bool:
     tail = ts[ts["time_s"] >= 0.5 * ts["time_s"].iloc[-1]]
     return bool(len(tail) > 10 and tail["discharged_mass_kg"].iloc[-1] == tail["discharged_mass_kg"].iloc[0]
                 and final < run.params.stop_discharged_fraction)
+
+
+#: the three tan(delta) fits of each run and series: name -> pressures of ``fits.fit_tan_delta``
+TAN_DELTA_FITS = {"joint": ("wall", "base"), "wall": ("wall",), "base": ("base",)}
+TAN_DELTA_LABELS = {"joint": "⟨σrr⟩ and base σzz together", "wall": "⟨σrr⟩ alone",
+                    "base": "base σzz (base force/As) alone"}
+
+
+def series_refusal(summary: dict) -> list:
+    """Why a run is kept out of every series fit ([] when it is not), from its ``run_summary``.
+
+    (a) it clogged (``is_clogged``), or has no plateau flow rate; (b) its flow is
+    intermittent and (c) its steady window is too short, both by ``fits.flow_steadiness``
+    over the plateau window: blocks of at least ``fits.BLOCK_S`` = 0.05 s, intermittent when
+    the blocks' coefficient of variation exceeds ``fits.MAX_BLOCK_CV`` = 0.4 or a block flows
+    below ``fits.MIN_BLOCK_OVER_MEDIAN`` = 0.25 x the median block; too short with fewer
+    than ``fits.MIN_BLOCKS`` = 4 blocks or SE(Q)/Q above ``fits.MAX_RELATIVE_SE`` = 10 %.
+    """
+    if summary.get("clogged"):
+        return ["clogged: no grain left over the second half of the run, which ended short of its stop fraction"]
+    if "Q_kg_per_s" not in summary:
+        return [f"no plateau flow rate: {summary.get('Q_error', 'unknown')}"]
+    st = summary.get("flow_steadiness") or {}
+    return list(st.get("intermittent", [])) + list(st.get("too_short", []))
 
 
 def run_summary(run: Run, window=None) -> dict:
@@ -59,28 +90,48 @@ def run_summary(run: Run, window=None) -> dict:
         qb = theory.beverloo(run.silo())
         out.update({"Q_kg_per_s": q.value, "Q_stderr_kg_per_s": _f(q.stderr), "Q_fit": q.note,
                     "Q_beverloo_kg_per_s": qb, "Q_over_Q_beverloo": q.value / qb})
+        out["flow_steadiness"] = fits.run_steadiness(run, window, q).as_dict()
     except ValueError as exc:
         out["Q_error"] = str(exc)
+    out["series_refusal"] = series_refusal(out)
     if run.has(PRESSURE_COLUMNS):
+        out["tan_delta_fits"] = {}
+        for key, which in TAN_DELTA_FITS.items():
+            try:
+                td = fits.fit_tan_delta([run], pressures=which)
+                out["tan_delta_fits"][key] = dict(td.as_dict(), at_bound="AT THE BOUND" in td.note)
+            except ValueError as exc:
+                out["tan_delta_fits"][key] = {"error": str(exc)}
+        joint = out["tan_delta_fits"]["joint"]
+        if "error" in joint:
+            out["tan_delta_error"] = joint["error"]
+        else:
+            out.update({"tan_delta_fit": joint["value"], "tan_delta_stderr": _f(joint["stderr"]),
+                        "tan_delta_note": joint["note"]})
         try:
-            td = fits.fit_tan_delta([run])
-            out["tan_delta_fit"] = td.value
-            out["tan_delta_stderr"] = _f(td.stderr)
-            out["tan_delta_note"] = td.note
+            out["base_stress"] = pressure.base_stress_comparison(run, window)
         except ValueError as exc:
-            out["tan_delta_error"] = str(exc)
+            out["base_stress_error"] = str(exc)
+        try:
+            out["pressure_ratio"] = pressure.pressure_ratio_summary(run, window)
+        except ValueError as exc:
+            out["pressure_ratio_error"] = str(exc)
     if "Q_kg_per_s" in out:
         out.update(ode_comparison(run, window))
     if run.has(ENERGY_COLUMNS):
-        wg = float(ts["gravity_work_cum_J"].iloc[-1])
-        out["gravity_work_J"] = wg
-        out["dissipated_J"] = float(ts["dissipated_cum_J"].iloc[-1])
-        out["kinetic_out_J"] = float(ts["kinetic_out_cum_J"].iloc[-1])
-        out["dissipated_fraction_of_gravity_work"] = out["dissipated_J"] / wg if wg else None
+        wf = work_fractions(run)
+        out.update({k: wf[k] for k in ("gravity_work_J", "dissipated_J", "kinetic_out_J")})
+        out["dissipated_fraction_of_gravity_work"] = wf["dissipated_over_gravity_work"]
+        out["kinetic_out_fraction_of_gravity_work"] = wf["kinetic_out_over_gravity_work"]
+        out["energy_system"] = "the grains whose centre is above the orifice plane z = 0 (the paper's)"
+        if "dissipated_all_J" in wf:
+            out.update({k: wf[k] for k in ("gravity_work_all_J", "dissipated_all_J", "kinetic_removed_J")})
+            out["dissipated_all_fraction_of_gravity_work_all"] = wf["dissipated_all_over_gravity_work_all"]
         cmp_ = approach_comparison(run)
         if cmp_:
             out["energy_residual"] = cmp_["relative_difference"]
-            out["energy_residual_note"] = "(Approach 1 - Approach 2)/Approach 2, cumulative dissipation"
+            out["energy_residual_note"] = ("(Approach 1 - Approach 2)/Approach 2, cumulative dissipation of every "
+                                           "grain of the simulation (YADE's counters see every contact)")
             out["approach1"] = cmp_
         else:
             out["energy_residual"] = None
@@ -103,7 +154,12 @@ def run_summary(run: Run, window=None) -> dict:
 
 
 def ode_comparison(run: Run, window=fits.DEFAULT_WINDOW) -> dict:
-    """Mean Q_ODE/Q_DEM over the plateau window, with Walters' and with the measured pressures."""
+    """Mean Q_ODE/Q_DEM over the plateau window, with Walters' and with the measured pressures.
+
+    "Measured pressures": the wall's <s_rr> (``wall_sigma_rr_mean_Pa``) and, for sigma_zz^o, the
+    grains' mean sigma_zz over the bottom Rs (``bottom_sigma_zz_grains_Pa``): the paper's
+    definition of sigma_zz^o in the dissipation term (not the base force).
+    """
     silo = run.silo()
     p = theory.ModelParams(mu_wall=run.params.friction_wall)
     m, q = fits.measured_flow_rate(run)
@@ -116,7 +172,8 @@ def ode_comparison(run: Run, window=fits.DEFAULT_WINDOW) -> dict:
         if run.has(PRESSURE_COLUMNS):
             ts = run.timeseries
             F = theory.bracket_measured(silo.column_height(ts["mass_inside_kg"].to_numpy()[sel]),
-                                        ts["wall_sigma_rr_mean_Pa"].to_numpy()[sel], ts["base_sigma_zz_Pa"].to_numpy()[sel],
+                                        ts["wall_sigma_rr_mean_Pa"].to_numpy()[sel],
+                                        ts["bottom_sigma_zz_grains_Pa"].to_numpy()[sel],
                                         silo, p)
             out["ode_measured_pressures_over_dem"] = float(np.mean(theory.flow_rate_from_bracket(F, silo, p)) / np.mean(q[sel]))
     return out
@@ -141,7 +198,7 @@ def _fit_k(group, per_run):
 def _render_k(o):
     k = o["k_with_C_fixed"]
     return [f"- k with C = π√2/8 fixed: **{k['value']:.3f} ± {k['stderr']:.3f}** "
-            f"(paper {PAPER.k:g} ± {PAPER.k_stderr:g}), from {len(o['runs'])} flowing runs (clogged runs excluded)"]
+            f"(paper {PAPER.k:g} ± {PAPER.k_stderr:g}), from {len(o['runs'])} runs (refused runs excluded)"]
 
 
 def _fit_C_k(group, per_run):
@@ -162,15 +219,34 @@ def _render_C_k(o):
 
 def _fit_tan_delta(group, per_run):
     press = [r for r in group if r.has(PRESSURE_COLUMNS)]
-    return {"tan_delta_all_runs": fits.fit_tan_delta(press).as_dict()} if press else {}
+    if not press:
+        return {}
+    out = {"tan_delta_all_runs": fits.fit_tan_delta(press).as_dict()}
+    for key in ("wall", "base"):
+        try:
+            out[f"tan_delta_all_runs_{key}"] = fits.fit_tan_delta(press, pressures=TAN_DELTA_FITS[key]).as_dict()
+        except ValueError as exc:
+            out[f"tan_delta_all_runs_{key}"] = {"error": str(exc)}
+    return out
+
+
+def _td_text(t) -> str:
+    if "value" not in t:
+        return f"not fitted ({t.get('error')})"
+    se = t["stderr"]
+    return (f"{t['value']:.3f} ± {'–' if se is None or not math.isfinite(se) else f'{se:.3f}'}"
+            + (" — AT THE FIT'S BOUND: Walters does not describe this pressure" if "AT THE BOUND" in t["note"] else ""))
 
 
 def _render_tan_delta(o):
     if "tan_delta_all_runs" not in o:
         return []
-    t = o["tan_delta_all_runs"]
-    return [f"- tanδ from ⟨σrr⟩ and σzz: {t['value']:.3f} ± {t['stderr']:.3f} (paper {PAPER.tan_delta:g})"
-            + (" — at the fit's bound: Walters does not describe these pressures" if "AT THE BOUND" in t["note"] else "")]
+    lines = [f"- tanδ from ⟨σrr⟩ and base σzz (base force/As) together: {_td_text(o['tan_delta_all_runs'])} "
+             f"(paper {PAPER.tan_delta:g})"]
+    for key in ("wall", "base"):
+        if f"tan_delta_all_runs_{key}" in o:
+            lines.append(f"- tanδ from {TAN_DELTA_LABELS[key]}: {_td_text(o[f'tan_delta_all_runs_{key}'])}")
+    return lines
 
 
 def _fit_dissipation(group, per_run):
@@ -240,16 +316,26 @@ def series_key(study: studies.Study) -> str:
 
 
 def across_runs(runs, per_run: dict) -> dict:
-    """For each study with a series among the flowing runs: its largest series and its fits."""
+    """For each study with a series: its largest series, the runs refused from it and the fits.
+
+    The series is the study's largest among every run; its fits use only the runs that
+    ``series_refusal`` accepts (``runs``), and need two distinct values of what the study
+    varies among them.  ``refused``: {run name: [reasons]}.
+    """
     out = {}
-    flowing = [r for r in runs if "Q_kg_per_s" in per_run[r.name]]
     for study in studies.STUDIES:
-        group = study.main_series(flowing)
+        group = study.main_series(runs)
         if not group:
             continue
-        o = {"runs": [r.name for r in group]}
-        for name in study.fits:
-            o.update(STUDY_FITS[name][0](group, per_run))
+        accepted = [r for r in group if not per_run[r.name]["series_refusal"]]
+        o = {"runs": [r.name for r in accepted],
+             "refused": {r.name: per_run[r.name]["series_refusal"] for r in group if per_run[r.name]["series_refusal"]}}
+        if len({study.value(r.params) for r in accepted}) < 2:
+            o["fits_skipped"] = (f"fewer than two values of {', '.join(study.varies)} among the "
+                                 f"{len(accepted)} accepted run(s)")
+        else:
+            for name in study.fits:
+                o.update(STUDY_FITS[name][0](accepted, per_run))
         out[series_key(study)] = o
     return out
 
@@ -261,48 +347,143 @@ def build_summary(runs) -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             per_run[r.name] = run_summary(r)
-    return {"paper": PAPER.as_dict(), "runs": per_run, "across_runs": across_runs(runs, per_run)}
+    refused = {name: s["series_refusal"] for name, s in per_run.items() if s["series_refusal"]}
+    return {"paper": PAPER.as_dict(), "runs": per_run, "across_runs": across_runs(runs, per_run),
+            "refused_runs": refused, "series_refusal_criteria": REFUSAL_CRITERIA}
+
+
+#: the criteria of ``series_refusal`` (summary.json and the report state them)
+REFUSAL_CRITERIA = {
+    "clogged": "no grain left over the second half of the run (more than 10 samples), ended short of its stop fraction",
+    "block_s": fits.BLOCK_S, "max_block_cv": fits.MAX_BLOCK_CV, "min_block_over_median": fits.MIN_BLOCK_OVER_MEDIAN,
+    "min_blocks": fits.MIN_BLOCKS, "max_relative_se": fits.MAX_RELATIVE_SE,
+    "text": (f"the plateau window is cut into equal blocks of at least {fits.BLOCK_S:g} s; a run is refused as "
+             f"intermittent when the coefficient of variation of the block flow rates exceeds {fits.MAX_BLOCK_CV:g} "
+             f"or a block flows below {fits.MIN_BLOCK_OVER_MEDIAN:g} x the median block, and as too short with "
+             f"fewer than {fits.MIN_BLOCKS} blocks or a relative standard error of Q above "
+             f"{100 * fits.MAX_RELATIVE_SE:g} %"),
+}
+
+
+def _cell(r: dict, k, fmt="{:.3g}", scale=1.0):
+    v = r.get(k) if isinstance(k, str) else k
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    return fmt.format(v * scale) if ok else "–"
+
+
+def _td_cell(r: dict, key: str) -> str:
+    t = (r.get("tan_delta_fits") or {}).get(key) or {}
+    if "value" not in t:
+        return "–"
+    return "at bound" if t.get("at_bound") else f"{t['value']:.3f}"
 
 
 def markdown(summary: dict, skipped) -> str:
+    g = _cell
     lines = ["# silo-dem analysis report", "",
              "Generated by `make analyse` from the complete runs in `results/runs`. Paper values from Darias, "
              f"Madrid & Pugnaloni (Ds = {PAPER.silo_diameter * 1e3:g} mm, z0 = 10 Ds, LIGGGHTS).", ""]
-    lines += ["## Runs", "", "| run | grains | ρb [kg/m³] | Q [g/s] | ±SE | Q/Q_Bev | ρo/ρb | tanδ fit | W_d/W_g | "
-              "W_d/Q ÷ (wd) | Q_ODE/Q (Walters) | Q_ODE/Q (measured σ) | energy residual |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines += ["## Runs", "", "| run | grains | ρb [kg/m³] | Q [g/s] | ±SE | Q/Q_Bev | ρo/ρb | tanδ fit | "
+              "W_d/W_g (plane) | W_out/W_g (plane) | W_d/W_g (all grains) | "
+              "W_d/Q ÷ (wd) | Q_ODE/Q (Walters) | Q_ODE/Q (measured σ) | energy residual (all grains) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in summary["runs"].items():
-        def g(k, fmt="{:.3g}", scale=1.0):
-            v = r.get(k)
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            return fmt.format(v * scale) if ok else "–"
-        qcell = "clogged" if r.get("clogged") else g('Q_kg_per_s', '{:.4f}', 1e3)
-        tdcell = "at bound" if "AT THE BOUND" in r.get("tan_delta_note", "") else g('tan_delta_fit', '{:.3f}')
-        lines.append(f"| {name} | {r.get('grains')} | {g('bulk_density_kg_per_m3', '{:.0f}')} | "
-                     f"{qcell} | {g('Q_stderr_kg_per_s', '{:.4f}', 1e3)} | "
-                     f"{g('Q_over_Q_beverloo', '{:.3f}')} | {g('orifice_density_ratio', '{:.3f}')} | "
-                     f"{tdcell} | {g('dissipated_fraction_of_gravity_work', '{:.3f}')} | "
-                     f"{g('dissipation_model_paper_mean_ratio', '{:.3f}')} | {g('ode_walters_over_dem', '{:.3f}')} | "
-                     f"{g('ode_measured_pressures_over_dem', '{:.3f}')} | {g('energy_residual', '{:+.4f}')} |")
-    lines += ["", "Q: linear fit of M(t) over the discharged fraction 0.15–0.75 (shrunk to 0.25–0.95 of what a "
-              "shorter run discharged), SE from 5 blocks. "
-              f"W_d/Q ÷ (wd): measured dissipated power per flow rate over the paper's model with μ(I) = {PAPER.mu_I:g}, "
-              f"α = {PAPER.alpha:g} (Walters pressures, tanδ = {PAPER.tan_delta:g}). ρo/ρb: Q over the profile window "
-              "/ (mean orifice velocity × Ao) / ρb. Q_ODE/Q: the ODE (diff) closed by Walters or by the pressures "
-              "this run measured, over the DEM's Q, in the same window. Energy residual: (Approach 1 − Approach 2)/"
-              "Approach 2 where Approach 1 was tracked.", "",
+        qcell = "clogged" if r.get("clogged") else g(r, 'Q_kg_per_s', '{:.4f}', 1e3)
+        tdcell = "at bound" if "AT THE BOUND" in r.get("tan_delta_note", "") else g(r, 'tan_delta_fit', '{:.3f}')
+        lines.append(f"| {name} | {r.get('grains')} | {g(r, 'bulk_density_kg_per_m3', '{:.0f}')} | "
+                     f"{qcell} | {g(r, 'Q_stderr_kg_per_s', '{:.4f}', 1e3)} | "
+                     f"{g(r, 'Q_over_Q_beverloo', '{:.3f}')} | {g(r, 'orifice_density_ratio', '{:.3f}')} | "
+                     f"{tdcell} | {g(r, 'dissipated_fraction_of_gravity_work', '{:.3f}')} | "
+                     f"{g(r, 'kinetic_out_fraction_of_gravity_work', '{:.3f}')} | "
+                     f"{g(r, 'dissipated_all_fraction_of_gravity_work_all', '{:.3f}')} | "
+                     f"{g(r, 'dissipation_model_paper_mean_ratio', '{:.3f}')} | {g(r, 'ode_walters_over_dem', '{:.3f}')} | "
+                     f"{g(r, 'ode_measured_pressures_over_dem', '{:.3f}')} | {g(r, 'energy_residual', '{:+.4f}')} |")
+    lines += ["", "ρb: the paper's bulk density M0/(As × free-surface height), the free surface from the packing-"
+              "fraction profile (what Beverloo and the ODE use). "
+              "Q: linear fit of M(t) over the discharged fraction 0.15–0.75 (shrunk to 0.25–0.95 of what a "
+              "shorter run discharged), SE from 5 blocks. tanδ fit: ⟨σrr⟩ and base σzz (base force/As) together. "
+              "Energy: the system is the paper's, the grains whose centre is above the orifice plane z = 0: W_g is the "
+              "gravity work on them while above the plane, W_out the kinetic energy carried across it (net of grains "
+              "that came back), W_d the balance (Approach 2); W_d/W_g (all grains) is the same balance over every grain "
+              "of the simulation down to the removal plane. "
+              f"W_d/Q ÷ (wd): measured dissipated power per flow rate (plane system) over the paper's model with "
+              f"μ(I) = {PAPER.mu_I:g}, α = {PAPER.alpha:g} (Walters pressures, tanδ = {PAPER.tan_delta:g}). ρo/ρb: Q "
+              "over the profile window / (mean orifice velocity × Ao) / ρb. Q_ODE/Q: the ODE (diff) closed by Walters "
+              "or by the pressures this run measured (⟨σrr⟩ of the wall and, for σzz^o, the grains' mean σzz over the "
+              "bottom Rs, the paper's definition), over the DEM's Q, in the same window. Energy residual: (Approach 1 − "
+              "Approach 2)/Approach 2 where Approach 1 was tracked; YADE's counters see every contact, so Approach 2 "
+              "here is the all-grains balance.", "",
               f"Paper: ρo/ρb = {PAPER.rho_ratio:g}, tanδ = {PAPER.tan_delta:g}, Q(Do = 6 mm) = "
               f"{PAPER.Q_6mm_kg_per_s * 1e3:g} g/s, Q/Q_Bev ≈ 1 on the plateau, W_d/Q follows (wd) "
               f"with μ(I) = {PAPER.mu_I:g} and α = {PAPER.alpha:g}.", ""]
+    lines += _base_stress_lines(summary) + _pressure_ratio_lines(summary)
     a = summary["across_runs"]
     for study in studies.STUDIES:
         o = a.get(series_key(study))
         if o is None:
             continue
         lines += [f"## {study.title}", ""]
-        for name in study.fits:
-            lines += STUDY_FITS[name][1](o)
+        if o.get("refused"):
+            lines.append("Refused from this series' fits: " + "; ".join(
+                f"`{n}` ({', '.join(why)})" for n, why in o["refused"].items()))
+            lines.append("")
+        if o.get("fits_skipped"):
+            lines.append(f"- no fits: {o['fits_skipped']}")
+        else:
+            for name in study.fits:
+                lines += STUDY_FITS[name][1](o)
         lines.append("")
+    lines += ["## Runs refused by the series fits", "",
+              f"Criteria: clogged ({REFUSAL_CRITERIA['clogged']}); {REFUSAL_CRITERIA['text']}.", ""]
+    refused = summary.get("refused_runs") or {}
+    lines += ([f"- `{n}`: " + "; ".join(why) for n, why in refused.items()] if refused else ["None."]) + [""]
     if skipped:
         lines += ["## Skipped runs", ""] + [f"- `{p}`: {why}" for p, why in skipped] + [""]
     return "\n".join(lines)
+
+
+def _base_stress_lines(summary: dict) -> list:
+    rows = [(n, r) for n, r in summary["runs"].items() if "base_stress" in r]
+    if not rows:
+        return []
+    lines = ["## Base stress", "",
+             f"Mean ratio measured/Walters over the plateau window (tanδ = {PAPER.tan_delta:g}, tanφ by Jenike's rule). "
+             "Two measured stresses stand for σzz at the bottom: the base force / As, a cross-section mean at the base, "
+             "compared with eq-szzo (Walters at ζ = z); and the grains' mean σzz from the base to Rs, compared with "
+             "Walters' σzz averaged over the same layer (the whole column when z < Rs). The tanδ fits use the first "
+             "(like with like: the base value); the ODE with measured pressures uses the second (the paper's "
+             "definition of σzz^o in the dissipation term).", "",
+             "| run | base force/As ÷ eq-szzo | σzz grains 0–Rs ÷ Walters mean 0–Rs | ⟨σrr⟩ ÷ eq-walters2 | samples |",
+             "|---|---|---|---|---|"]
+    for name, r in rows:
+        b = r["base_stress"]
+        lines.append(f"| {name} | {_cell({}, b['base_force_per_silo_area_Pa']['mean_ratio'], '{:.3f}')} | "
+                     f"{_cell({}, b['bottom_sigma_zz_grains_Pa']['mean_ratio'], '{:.3f}')} | "
+                     f"{_cell({}, b['wall_sigma_rr_mean_Pa']['mean_ratio'], '{:.3f}')} | "
+                     f"{b['base_force_per_silo_area_Pa']['samples']} |")
+    return lines + [""]
+
+
+def _pressure_ratio_lines(summary: dict) -> list:
+    rows = [(n, r) for n, r in summary["runs"].items() if "tan_delta_fits" in r]
+    if not rows:
+        return []
+    lines = ["## Pressure ratio", "",
+             "K = σrr/σzz per band of wall facets (the band's wall stress over the mean σzz of the grains whose "
+             "centres are in its height range), mean(σrr)/mean(σzz) over the plateau window for the bands wholly "
+             "below the free surface, averaged over the bands (weighted by samples); Walters' K = B/tanφ is the same "
+             f"at every depth (tanδ = {PAPER.tan_delta:g}, tanφ by Jenike's rule). tanδ fitted to each pressure "
+             "alone and to both (“at bound”: the optimum sits at a bound of the fit's range, Walters cannot "
+             "fit that pressure). Figure `fig_pressure_ratio`: K(z) of the run with the tallest column.", "",
+             "| run | K (bands) | K Walters | K/K_W | bands | tanδ ⟨σrr⟩ and base | tanδ ⟨σrr⟩ alone | tanδ base alone |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, r in rows:
+        k = r.get("pressure_ratio") or {}
+        nb = len(k.get("bands", {}).get("K", [])) if k else 0
+        lines.append(f"| {name} | {_cell(k, 'K_mean', '{:.3f}')} | {_cell(k, 'K_walters', '{:.3f}')} | "
+                     f"{_cell(k, 'K_mean_over_walters', '{:.3f}')} | {nb or '–'} | {_td_cell(r, 'joint')} | "
+                     f"{_td_cell(r, 'wall')} | {_td_cell(r, 'base')} |")
+    bound = [f"`{n}` ({', '.join(TAN_DELTA_LABELS[k] for k, v in r['tan_delta_fits'].items() if v.get('at_bound'))})"
+             for n, r in rows if any(v.get("at_bound") for v in r["tan_delta_fits"].values())]
+    lines += ["", "At the fit's bound: " + ("; ".join(bound) if bound else "none.")]
+    return lines + [""]

@@ -165,6 +165,32 @@ def _one_plus_expm1_over_x(x):
     return out
 
 
+def layer_mean_sigma_zz(height, silo: Silo, B: float, layer: Optional[float] = None):
+    """Walters' sigma_zz averaged over the bottom ``layer`` of the column (default Rs = Ds/2).
+
+    The mean of sigma_zz(zeta) [eq-walters] over the depths zeta from max(z - layer, 0) to z,
+    i.e. over the grains from the base up to a height ``layer`` (the whole column when
+    z < layer): what the DEM's ``bottom_sigma_zz_grains_Pa`` measures, and the paper's words
+    for sigma_zz^o ("averaged over the bottom part of the silo, from the base to a height Rs").
+    Closed form, with A = g rho_b Ds/(4B), k = 4B/Ds, zeta_1 = max(z - layer, 0), L = z - zeta_1:
+
+        mean = A [(1 - e^{-k zeta_1}) + e^{-k zeta_1} (1 + (e^{-kL} - 1)/(kL))],
+
+    each bracket written with ``expm1`` so that it keeps full precision at small z.  It lies
+    below the base value (eq-szzo) by 5 % at z = 2 Ds and 17 % at z = Ds (theory notes).
+    """
+    z = np.asarray(height, dtype=float)
+    lay = 0.5 * silo.silo_diameter if layer is None else float(layer)
+    if not lay > 0:
+        raise ValueError(f"layer = {layer!r} must be a positive height [m]")
+    k = 4.0 * B / silo.silo_diameter
+    z1 = np.clip(z - lay, 0.0, None)
+    y = k * (z - z1)
+    a = silo.gravity * silo.bulk_density * silo.silo_diameter / (4.0 * B)
+    h = _one_plus_expm1_over_x(np.atleast_1d(y)).reshape(np.shape(y))
+    return a * (-np.expm1(-k * z1) + np.exp(-k * z1) * h)
+
+
 def mean_sigma_rr(height, silo: Silo, B: float, tan_phi: float):
     """Column average <sigma_rr>(z) [eq-walters2]: g rho_b Ds/(4 tan phi) [1 + (e^{-x} - 1)/x], x = 4Bz/Ds."""
     x = 4.0 * B * np.asarray(height, dtype=float) / silo.silo_diameter

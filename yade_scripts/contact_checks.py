@@ -34,7 +34,7 @@ def _scene(p, dt, gravity):
     O.reset()
     O.dt = dt
     g, w = scene.make_materials(p)
-    O.engines = scene.make_engines(p, g, w, damping=0.0, floor=False)
+    O.engines = scene.make_engines(p, g, w, damping=0.0)
     if not gravity:
         scene.engine("newton").gravity = (0, 0, 0)
     return g, w

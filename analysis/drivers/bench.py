@@ -29,7 +29,7 @@ from yade_scripts.contract.params import ParameterError, SiloParams
 from yade_scripts.contract.words import to_words
 
 from .. import fits
-from ..io import CONTACT_DISSIPATION_COLUMNS, ENERGY_COLUMNS, RunError, load_run
+from ..io import CONTACT_DISSIPATION_COLUMNS, ENERGY_ALL_COLUMNS, ENERGY_COLUMNS, RunError, load_run
 from .study import SILO_RUN, yade_env
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -88,16 +88,22 @@ def run_case(name, results, params, threads=1, timeout=1800):
                 "python_sampling_s": meta.get("python_sampling_time_s"),
                 "Q_kg_per_s": q.value, "Q_stderr_kg_per_s": q.stderr,
                 "discharged_mass_kg": float(ts["discharged_mass_kg"].iloc[-1])})
-    for col, key in (("wall_sigma_rr_mean_Pa", "wall_sigma_rr_Pa"), ("base_sigma_zz_Pa", "base_sigma_zz_Pa")):
+    for col, key in (("wall_sigma_rr_mean_Pa", "wall_sigma_rr_Pa"), ("base_force_per_silo_area_Pa", "base_force_per_As_Pa"),
+                     ("bottom_sigma_zz_grains_Pa", "bottom_sigma_zz_grains_Pa")):
         if run.has([col]):
             row[key] = float(ts.loc[sel, col].mean())
     if run.has(ENERGY_COLUMNS):
         row["max_overlap_over_d"] = float(ts["max_overlap_m"].max() / run.params.grain_diameter)
         wg = float(ts["gravity_work_cum_J"].iloc[-1])
         row["dissipation_over_gravity_work"] = float(ts["dissipated_cum_J"].iloc[-1]) / wg if wg else float("nan")
-        if run.has(CONTACT_DISSIPATION_COLUMNS):
+        if run.has(ENERGY_ALL_COLUMNS):
+            wga = float(ts["gravity_work_all_cum_J"].iloc[-1])
+            row["dissipation_all_over_gravity_work_all"] = (float(ts["dissipated_all_cum_J"].iloc[-1]) / wga
+                                                            if wga else float("nan"))
+        if run.has(CONTACT_DISSIPATION_COLUMNS) and run.has(ENERGY_ALL_COLUMNS):
+            # YADE's counters see every contact: compare with the balance of every grain
             a1 = sum(float(ts[c].iloc[-1]) for c in CONTACT_DISSIPATION_COLUMNS)
-            a2 = float(ts["dissipated_cum_J"].iloc[-1])
+            a2 = float(ts["dissipated_all_cum_J"].iloc[-1])
             row["approach1_minus_2_over_2"] = (a1 - a2) / a2 if a2 else float("nan")
     for k, v in (meta.get("engine_times_s") or {}).items():
         row[f"engine_{k}_s"] = v
@@ -151,7 +157,7 @@ def main(argv=None):
     if "energy" in groups:                        # frictionless, elastic: any dissipation is integration error
         for f in (0.1, 0.3, 0.5):
             case(f"elastic_dt{f:g}", group="energy", timestep_fraction=f, friction_grain=0.0, friction_wall=0.0,
-                 restitution=1.0, stop_time=0.05)
+                 restitution=1.0, pour_damping=0.3, stop_time=0.05)
     if "choices" in groups:
         case("straightforward", group="choices", wall_band_height=20e-3, verlet_fraction=0.5, contact_dissipation=True)
         case("bands_full_height", group="choices", wall_band_height=20e-3)
@@ -172,7 +178,7 @@ def main(argv=None):
         case("stress_orifice_large", group="stress", orifice_diameter=8e-3)
         case("stress_high_pour", group="stress", fill_overshoot=2.5)
         case("stress_e1_mu0_dt0.5", group="stress", restitution=1.0, friction_grain=0.0, friction_wall=0.0,
-             timestep_fraction=0.5, stop_time=0.05)
+             pour_damping=0.3, timestep_fraction=0.5, stop_time=0.05)
     summarize(res, rows, args.note)
 
 
@@ -220,15 +226,17 @@ def summarize(res, rows, note=""):
     ref_q = by.get(f"dt{REF_AND_DT[0]:g}", {}).get("Q_kg_per_s")
     lines += [f"## Time step (reference: {REF_AND_DT[0]:g} t_R)", ""] + table(
         "dt", ["timestep_fraction", "discharge_wall_s", "grain_steps_per_s", "Q_kg_per_s", "dQ_vs_ref",
-               "max_overlap_over_d", "approach1_minus_2_over_2", "wall_sigma_rr_Pa", "base_sigma_zz_Pa"])
+               "max_overlap_over_d", "approach1_minus_2_over_2", "wall_sigma_rr_Pa", "base_force_per_As_Pa",
+               "bottom_sigma_zz_grains_Pa"])
     lines += ["## Energy drift of frictionless elastic grains (mu = 0, e = 1: W_d should be 0)", ""] + table(
-        "energy", ["timestep_fraction", "discharge_wall_s", "dissipation_over_gravity_work", "max_overlap_over_d"])
+        "energy", ["timestep_fraction", "discharge_wall_s", "dissipation_over_gravity_work",
+                   "dissipation_all_over_gravity_work_all", "max_overlap_over_d"])
     lines += ["## Scene choices", ""] + table(
         "choices", ["threads", "discharge_wall_s", "ratio", "grain_steps_per_s", "python_sampling_s", "Q_kg_per_s",
                     "engine_InteractionLoop_s", "engine_collider_s", "engine_newton_s"])
     lines += ["## Grain stiffness", ""] + table(
         "stiffness", ["young_modulus", "timestep_s", "discharge_wall_s", "ratio", "Q_kg_per_s", "wall_sigma_rr_Pa",
-                      "base_sigma_zz_Pa", "max_overlap_over_d"])
+                      "base_force_per_As_Pa", "max_overlap_over_d"])
     lines += ["## Stability stress test", "", "Each case either completes (and its numbers are in the row) or stops "
               "with the guard's message.", ""]
     for r in rows:
@@ -250,7 +258,7 @@ def summarize(res, rows, note=""):
             axes[0].plot([r["discharge_wall_s"] for r in dts], [abs(r["Q_kg_per_s"] / ref_q - 1) * 100 for r in dts], "o-",
                          label="|Q/Q_ref - 1| (single packing)")
             axes[0].plot([r["discharge_wall_s"] for r in dts], [abs(r.get("approach1_minus_2_over_2", np.nan)) * 100 for r in dts],
-                         "s--", label="|A1 - A2|/A2 dissipation")
+                         "s--", label="|A1 - A2|/A2 dissipation (all grains)")
             for r in dts:
                 axes[0].annotate(f"{r['timestep_fraction']:g} t_R", (r["discharge_wall_s"], abs(r["Q_kg_per_s"] / ref_q - 1) * 100),
                                  fontsize=7)

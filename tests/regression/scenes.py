@@ -1,6 +1,6 @@
 """The short discharges of the regression tier and a helper that runs them under YADE.
 
-One small scene (about 1000 grains, Ds = 10 mm = 2.5 Do, Do = 4 mm, z0 = 14 mm) serves
+One small scene (about 1600 grains, Ds = 12.5 mm = 2.5 Do, Do = 5 mm, z0 = 12.5 mm) serves
 every regression test; tests vary only what they check (friction, restitution,
 duration, Approach 1 tracking).  Packings are cached per test session.
 """
@@ -18,10 +18,10 @@ from yade_scripts.contract import SiloParams  # noqa: E402
 from yade_scripts.contract.words import to_words  # noqa: E402
 
 TEST_SCENE = {
-    "silo_diameter": 10.0e-3,
-    "orifice_diameter": 4.0e-3,
-    "fill_height": 14.0e-3,
-    "stop_time": 0.2,
+    "silo_diameter": 12.5e-3,
+    "orifice_diameter": 5.0e-3,
+    "fill_height": 12.5e-3,
+    "stop_time": 0.15,
     "stop_discharged_fraction": 1.0,
     "sample_interval": 2.5e-3,
     "profile_window": [0.02, 0.5],

@@ -1,4 +1,4 @@
-"""Regression tier: short discharges of the test scene in YADE (about 1000 grains each).
+"""Regression tier: short discharges of the test scene in YADE (about 1600 grains each).
 
 Tolerances: the flow-rate band is mean +- 4 sd of Q/Q_Beverloo measured over 4 seeds
 (1.558 +- 0.162; with 4 seeds, +- 4 sd is about a 96 % prediction interval)
@@ -22,16 +22,6 @@ pytestmark = pytest.mark.yade
 GOLDEN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "golden", "flow_spread.json")
 
 
-@pytest.fixture(scope="session")
-def workdir(tmp_path_factory):
-    return str(tmp_path_factory.mktemp("silo"))
-
-
-@pytest.fixture(scope="session")
-def baseline(workdir):
-    return load_run(discharge(os.path.join(workdir, "runs"), "baseline", fill_seed=1), snapshots=True)
-
-
 def test_baseline_is_complete_and_grains_stay_inside(baseline):
     run = baseline
     assert run.meta["status"] == "complete"
@@ -49,8 +39,10 @@ def test_baseline_is_complete_and_grains_stay_inside(baseline):
     # before the plug opened nothing had left, and grains did leave afterwards
     ts = run.timeseries
     assert ts["discharged_mass_kg"].iloc[0] == 0
-    assert ts["discharged_mass_kg"].iloc[-1] > 0.05 * run.initial_mass   # about 13 % leave in 0.2 s
-    assert len(run.exits) == run.measured["grains"] - ts["grains_inside"].iloc[-1]
+    assert ts["discharged_mass_kg"].iloc[-1] > 0.05 * run.initial_mass   # about 12 % leave in 0.15 s
+    n0 = run.measured["grains"]
+    assert int(run.crossings["direction"].sum()) == n0 - ts["grains_inside"].iloc[-1]
+    assert len(run.removals) == n0 - ts["grains_inside"].iloc[-1] - ts["grains_in_flight"].iloc[-1]
 
 
 def test_flow_rate_lies_in_the_measured_band_around_beverloo(baseline):
@@ -93,19 +85,25 @@ def test_energy_balance_mu0_approach2_equals_yade_damping(workdir):
 
 
 def test_elastic_frictionless_grains_dissipate_nearly_nothing(workdir):
-    """mu = 0 and e = 1: no dissipative force remains, so the balance must close to ~0.
+    """mu = 0 and e = 1: no dissipative force remains, so both balances must close to ~0.
 
-    Tolerance: |W_d| < 0.2 % of the gravity work; measured 0.026 % at dt = 0.3 t_R (the
-    leapfrog scheme's error).  A missing or double-counted term (kinetic energy carried
-    out, the exit height in the gravity work) exceeds it; the elastic energy itself is
-    only ~0.05 % of W_g here, too small for this test to see.
+    Every grain of the simulation: |W_d| < 0.2 % of the gravity work (measured 0.027 % and
+    0.012 % at dt = 0.3 t_R, the leapfrog scheme's error).  The system above the orifice
+    plane also exchanges work with the grains just below it through contacts across the
+    plane, which its balance (the paper's) counts in W_d: measured 5.5 % of its W_g with
+    2.5 ms samples and 8.2 % with 0.5 ms samples (so not the reconstruction of the
+    crossings); its tolerance is 15 %, far below W_out (43 % of W_g here), whose omission it
+    must catch.  A missing or double-counted term exceeds either tolerance.
     """
     run = load_run(discharge(os.path.join(workdir, "runs"), "elastic", friction_grain=0.0, friction_wall=0.0,
-                             restitution=1.0, stop_time=0.1))
+                             restitution=1.0, pour_damping=0.3, stop_time=0.1))
     ts = run.timeseries
-    wg, wd = ts["gravity_work_cum_J"].iloc[-1], ts["dissipated_cum_J"].iloc[-1]
+    wg, wd = ts["gravity_work_all_cum_J"].iloc[-1], ts["dissipated_all_cum_J"].iloc[-1]
     assert wg > 0
     assert abs(wd) < 0.002 * wg, (wd, wg)
+    wg, wd, wout = ts["gravity_work_cum_J"].iloc[-1], ts["dissipated_cum_J"].iloc[-1], ts["kinetic_out_cum_J"].iloc[-1]
+    assert wout > 0.1 * wg                  # grains did cross the plane, carrying energy out
+    assert abs(wd) < 0.15 * wg, (wd, wg)
 
 
 def test_contact_model_is_the_papers():
@@ -166,9 +164,9 @@ def test_an_interrupted_run_is_never_marked_complete(baseline, workdir):
 def test_square_orifice_and_vtk_output(baseline, workdir):
     """The square orifice option discharges from the same packing; VTK files come when asked."""
     run = load_run(discharge(os.path.join(workdir, "runs"), "square", fill_seed=1, orifice_shape="square",
-                             orifice_diameter=3.5e-3, stop_time=0.1, vtk_interval=0.05))
+                             orifice_diameter=4.5e-3, stop_time=0.1, vtk_interval=0.05))
     assert run.meta["packing_reused"] is True
-    assert run.meta["derived"]["orifice_area_m2"] == pytest.approx(3.5e-3 ** 2)
-    assert len(run.exits) > 10
+    assert run.meta["derived"]["orifice_area_m2"] == pytest.approx(4.5e-3 ** 2)
+    assert int(run.crossings["direction"].sum()) > 10
     vtk = os.listdir(os.path.join(run.path, "vtk"))
     assert any(f.endswith(".vtu") or f.endswith(".vtk") for f in vtk), vtk

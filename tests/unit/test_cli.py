@@ -26,10 +26,17 @@ def test_analyse_writes_summary_report_and_figures(tmp_path):
     for name in ("fig4_pressures.png", "fig6_beverloo.png", "fig7_flow_rate.png", "fig4_pressures.pdf"):
         assert (out / name).stat().st_size > 1000, name
     stems = [f.rsplit(".", 1)[0] for f in saved["figures"]]
-    assert stems == sorted(stems) == ["fig4_pressures"] * 2 + ["fig6_beverloo"] * 2 + ["fig7_flow_rate"] * 2
-    assert "k with C = π√2/8 fixed" in (out / "report.md").read_text()
-    td = saved["across_runs"]["orifice_series"]["tan_delta_all_runs"]["value"]
-    assert abs(td - 0.25) < 0.02
+    assert stems == sorted(stems) == (["fig4_pressures"] * 2 + ["fig6_beverloo"] * 2 + ["fig7_flow_rate"] * 2
+                                      + ["fig_pressure_ratio"] * 2)
+    text = (out / "report.md").read_text()
+    for section in ("k with C = π√2/8 fixed", "## Base stress", "## Pressure ratio", "## Runs refused by the series fits",
+                    "W_d/W_g (plane)", "W_d/W_g (all grains)", "tanδ from ⟨σrr⟩ alone", "blocks of at least 0.05 s"):
+        assert section in text, section
+    series = saved["across_runs"]["orifice_series"]
+    for key in ("tan_delta_all_runs", "tan_delta_all_runs_wall", "tan_delta_all_runs_base"):
+        assert abs(series[key]["value"] - 0.25) < 0.02, key
+    assert series["refused"] == {} and saved["refused_runs"] == {}
+    assert saved["series_refusal_criteria"]["max_block_cv"] == 0.4
     assert saved["paper"]["k"] == [theory.PAPER.k, theory.PAPER.k_stderr]
 
 

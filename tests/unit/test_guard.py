@@ -42,3 +42,6 @@ def test_energy_from_nowhere_stops_the_run():
     with pytest.raises(SimulationUnstable, match="energy grows without a source"):
         check_energy(-1e-6, 2e-5, 0.3, DT, tolerance=1e-3)
     check_energy(-1e-8, 2e-5, 0.3, DT, tolerance=1e-3)   # within tolerance: integration noise
+    check_energy(-5e-9, 2e-6, 0.3, DT, tolerance=1e-3, stored=1e-7)      # a fluctuation of the elastic energy
+    with pytest.raises(SimulationUnstable, match="energy grows without a source"):
+        check_energy(-2e-8, 2e-6, 0.3, DT, tolerance=1e-3, stored=1e-7)

@@ -31,7 +31,10 @@ def test_incomplete_runs_are_refused(tmp_path, status):
 
 def test_other_schema_versions_are_refused_by_name(tmp_path):
     path = write_run(str(tmp_path / "a"), meta={"schema_version": 1})
-    with pytest.raises(RunError, match=r"meta.json: schema_version 1 not in \(2,\)"):
+    with pytest.raises(RunError, match=r"meta.json: schema_version 1 not in \(3,\)"):
+        load_run(path)
+    path = write_run(str(tmp_path / "b"), meta={"schema_version": 2})      # schema 2 had exits.csv, base_sigma_zz_Pa
+    with pytest.raises(RunError, match=r"meta.json: schema_version 2 not in \(3,\)"):
         load_run(path)
 
 
@@ -85,10 +88,10 @@ def test_a_switched_on_group_must_be_complete(tmp_path):
     with open(ts) as fh:
         lines = fh.read().splitlines()
     cols = lines[0].split(",")
-    drop = cols.index("base_sigma_zz_Pa")
+    drop = cols.index("base_force_per_silo_area_Pa")
     with open(ts, "w") as fh:
         fh.write("\n".join(",".join(c for i, c in enumerate(line.split(",")) if i != drop) for line in lines) + "\n")
-    with pytest.raises(RunError, match=r"timeseries.csv: missing column\(s\) \['base_sigma_zz_Pa'\]"):
+    with pytest.raises(RunError, match=r"timeseries.csv: missing column\(s\) \['base_force_per_silo_area_Pa'\]"):
         load_run(path)
 
 

@@ -6,7 +6,7 @@ import pytest
 
 from yade_scripts.measure.column import bulk_density
 from yade_scripts.measure.energy import EnergyBalance, grain_energies
-from yade_scripts.measure.exits import ExitLedger, leaving
+from yade_scripts.measure.removals import RemovalLedger, leaving
 from yade_scripts.measure.pressure import (band_normal_forces, band_stresses, base_force, bottom_sigma_zz,
                                            pressure_row)
 from yade_scripts.measure.profile import OrificeProfile
@@ -36,7 +36,7 @@ def test_energy_balance_closes_with_what_left_and_what_is_stored():
 
 
 def test_exit_ledger_keeps_every_grain_once_and_its_totals():
-    led = ExitLedger(M, I, G)
+    led = RemovalLedger(M, I, G)
     pos = np.array([[0, 0, -3.1e-3], [1e-4, 0, -3.5e-3]])
     vel = np.array([[0, 0, -0.5], [0.1, 0, -0.6]])
     ang = np.array([[10.0, 0, 0], [0, 0, 0]])
@@ -59,10 +59,20 @@ def test_wall_band_forces_and_stresses():
     s = band_stresses(f, [0.0, 2e-3, 4e-3], 5e-3)
     assert s == pytest.approx([3.0 / (2 * math.pi * 5e-3 * 2e-3), 7.0 / (2 * math.pi * 5e-3 * 2e-3)])
     assert base_force([-1.0, -2.0, 0.5]) == pytest.approx(2.5)
-    row = pressure_row(f, 2.5, 100.0, column_height=4e-3, silo_radius=5e-3, base_area=7e-5, grain_diameter=1e-3)
+    row = pressure_row(f, 2.5, 100.0, column_height=4e-3, silo_radius=5e-3, base_area=7e-5, silo_area=7.85e-5,
+                       grain_diameter=1e-3)
     assert row["wall_sigma_rr_mean_Pa"] == pytest.approx(10.0 / (2 * math.pi * 5e-3 * 4e-3))
-    assert row["base_sigma_zz_Pa"] == pytest.approx(2.5 / 7e-5)
-    assert row["bottom_sigma_zz_grains_Pa"] == 100.0
+    assert row["base_sigma_zz_annulus_Pa"] == pytest.approx(2.5 / 7e-5)
+    assert row["base_force_per_silo_area_Pa"] == pytest.approx(2.5 / 7.85e-5)
+    assert row["bottom_sigma_zz_grains_Pa"] == 100.0 and row["base_force_N"] == 2.5
+
+
+def test_band_grain_stress_counts_each_grain_in_its_own_band():
+    from yade_scripts.measure.pressure import band_grain_stresses
+    z = np.array([0.5e-3, 1.5e-3, 2.5e-3, 2.6e-3, 5e-3])
+    szz = np.array([-1.0, -2.0, -3.0, -4.0, -9.0])
+    s = band_grain_stresses(z, szz, [0.0, 2e-3, 4e-3], grain_volume=1e-9, silo_area=1e-4)
+    assert s == pytest.approx([3e-9 / (1e-4 * 2e-3), 7e-9 / (1e-4 * 2e-3)])
 
 
 def test_bottom_stress_counts_only_the_grains_between_the_base_and_rs():
@@ -105,3 +115,21 @@ def test_bulk_density_of_a_known_stack():
     z = np.repeat(np.arange(0.5e-3, 20e-3, 1e-3), 10)
     rho = bulk_density(z, top=20e-3, grain_diameter=1e-3, grain_mass=M, silo_area=1e-4)
     assert rho == pytest.approx(10 * M / (1e-4 * 1e-3), rel=1e-9)
+
+
+def test_packing_fraction_profile_conserves_volume_and_finds_the_surface():
+    from yade_scripts.measure.column import core_packing_fraction, free_surface_height, packing_fraction_profile
+    rng = np.random.default_rng(4)
+    r, area = 0.5e-3, 1e-4
+    # a random "column": 600 grains uniform in z over [r, 12 mm - r]: phi = 600 V / (A 11 mm + ...)
+    z = rng.uniform(r, 12e-3 - r, 600)
+    c, phi = packing_fraction_profile(z, grain_radius=r, silo_area=area, top=12e-3, dz=0.25e-3)
+    vol = 600 * 4 / 3 * math.pi * r ** 3
+    assert np.sum(phi) * area * 0.25e-3 == pytest.approx(vol, rel=1e-9)       # every grain's volume, once
+    zs, pb = free_surface_height(c, phi, grain_diameter=2 * r)
+    assert pb == pytest.approx(vol / (area * 11e-3), rel=0.08)
+    assert zs == pytest.approx(12e-3, abs=0.5e-3)
+    pos = np.column_stack([np.zeros(600), np.zeros(600), z])
+    core = core_packing_fraction(pos, grain_radius=r, silo_radius=6e-3, surface=zs, grain_diameter=2 * r)
+    assert core == pytest.approx(np.sum((z > 2e-3) & (z < zs - 2e-3)) * 4 / 3 * math.pi * r ** 3
+                                 / (math.pi * 4e-3 ** 2 * (zs - 4e-3)), rel=1e-9)     # r < Rs - 2d = 4 mm

@@ -7,16 +7,18 @@ import pytest
 from yade_scripts.contract.params import ParameterError, SiloParams, damping_ratio_from_restitution, rayleigh_time
 
 #: what defines a settled packing, decided here independently of ``SiloParams.PACKING_FIELDS``:
-#: the material, gravity, the silo that holds the packing and how it was poured and settled
+#: the material, gravity, the silo that holds the packing (its side wall and bands are kept
+#: into the discharge) and how it was poured and settled
 DEFINES_THE_PACKING = {
     "grain_diameter", "grain_density", "young_modulus", "poisson_ratio", "restitution", "friction_grain",
-    "friction_wall", "gravity", "silo_diameter", "fill_height", "wall_segments", "fill_seed", "fill_overshoot",
-    "settle_damping", "settle_kinetic_energy", "settle_max_time", "settle_timestep_fraction",
+    "friction_wall", "gravity", "silo_diameter", "fill_height", "wall_segments", "wall_band_height", "fill_seed",
+    "fill_overshoot", "pour_damping", "structure_kinetic_energy", "settle_damping", "settle_kinetic_energy",
+    "settle_max_time", "settle_timestep_fraction",
 }
 #: what does not: the orifice (cut into the base after settling), the discharge's numerics,
 #: stop criteria, logging, the stability guard and bookkeeping
 LEAVES_THE_PACKING = {
-    "orifice_diameter", "orifice_shape", "wall_band_height", "removal_depth", "timestep_fraction",
+    "orifice_diameter", "orifice_shape", "removal_depth", "timestep_fraction",
     "verlet_fraction", "stop_discharged_fraction", "stop_time", "sample_interval", "log_energy", "log_pressure",
     "log_orifice_profile", "contact_dissipation", "profile_window", "snapshot_times", "vtk_interval",
     "max_overlap_fraction", "energy_growth_tolerance", "run_name",
@@ -37,6 +39,9 @@ LEAVES_THE_PACKING = {
     ({"fill_height": float("nan")}, r"fill_height = nan is not allowed"),
     ({"orifice_shape": "hexagon"}, r"orifice_shape = 'hexagon' is not allowed"),
     ({"wall_segments": 50}, r"wall_segments = 50 is not allowed: must be a multiple of 8"),
+    ({"restitution": 1.0, "friction_grain": 0.0, "friction_wall": 0.0},
+     r"pour_damping = 0.0 is not allowed: grains with restitution = 1 and no friction dissipate nothing"),
+    ({"structure_kinetic_energy": 1e-12}, r"structure_kinetic_energy = 1e-12 is not allowed: must be >= settle_kinetic_energy"),
     ({"profile_window": (0.8, 0.2)}, r"profile_window = \(0.8, 0.2\) is not allowed"),
 ])
 def test_bad_parameters_are_refused(changes, message):

@@ -49,3 +49,32 @@ def test_run_summary_takes_rho_o_from_the_analysis(tmp_path):
     assert s["orifice_density_ratio"] == pytest.approx(0.6, rel=1e-6)
     s = report.run_summary(load_run(write_run(str(tmp_path / "n"))))
     assert s["orifice_density_ratio"] is None and "no orifice profile" in s["orifice_density_error"]
+
+
+def test_run_summary_reports_the_plane_system_and_all_grains_and_the_base_stress(tmp_path):
+    from analysis import figures
+    run = load_run(write_run(str(tmp_path / "r"), noise=1e-7, log_energy=True, contact_dissipation=True,
+                             pressures=theory.PAPER.tan_delta, pressure_noise=0.0))
+    s = report.run_summary(run)
+    ts = run.timeseries
+    assert s["dissipated_fraction_of_gravity_work"] == pytest.approx(
+        ts["dissipated_cum_J"].iloc[-1] / ts["gravity_work_cum_J"].iloc[-1])
+    assert s["kinetic_out_fraction_of_gravity_work"] == pytest.approx(
+        ts["kinetic_out_cum_J"].iloc[-1] / ts["gravity_work_cum_J"].iloc[-1])
+    assert s["dissipated_all_fraction_of_gravity_work_all"] == pytest.approx(
+        ts["dissipated_all_cum_J"].iloc[-1] / ts["gravity_work_all_cum_J"].iloc[-1])
+    assert s["energy_residual"] == pytest.approx(0.0, abs=1e-6)          # A1 = the all-grains balance here
+    assert s["base_stress"]["base_force_per_silo_area_Pa"]["mean_ratio"] == pytest.approx(1.0, rel=1e-6)
+    assert s["base_stress"]["bottom_sigma_zz_grains_Pa"]["mean_ratio"] == pytest.approx(1.0, rel=1e-6)
+    assert s["pressure_ratio"]["K_mean_over_walters"] == pytest.approx(1.0, rel=1e-6)
+    assert s["tan_delta_fits"]["base"]["value"] == pytest.approx(theory.PAPER.tan_delta, abs=1e-3)
+    text = report.markdown({"runs": {"r": s}, "across_runs": {}, "refused_runs": {}}, [])
+    assert "| run | base force/As ÷ eq-szzo | σzz grains 0–Rs ÷ Walters mean 0–Rs |" in text
+    assert "the grains whose centre is above the orifice plane z = 0" in text
+    fig = figures.fig_energy_budget(run)
+    assert "above the orifice plane" in fig.axes[0].get_title()
+    fig = figures.fig_pressure_ratio(run)
+    assert "Walters B/tanφ" in " ".join(t.get_text() for t in fig.axes[0].get_legend().get_texts())
+    fig = figures.fig_pressures([run])
+    labels = " ".join(t.get_text() for t in fig.axes[1].get_legend().get_texts())
+    assert "base force / As" in labels and "grains' σzz, base to Rs" in labels

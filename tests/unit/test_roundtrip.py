@@ -25,7 +25,7 @@ def test_a_run_with_every_switch_on_reads_back_what_was_written(tmp_path):
     ts["mass_inside_kg"] = np.linspace(5e-3, 2e-3, n)
     ts["discharged_mass_kg"] = 5e-3 - ts["mass_inside_kg"]
     ts["grains_inside"] = np.round(ts["mass_inside_kg"] / params.grain_mass)
-    mass_cols = set(schema.TIMESERIES.group("mass"))
+    mass_cols = {"time_s", "mass_inside_kg"}
     tables = {}
     for table in OPTIONAL_TABLES.values():
         cols = _values(table.columns(params), 12, rng)

@@ -204,3 +204,35 @@ def test_silo_from_params_takes_geometry_from_the_run_and_the_measured_bulk_dens
     s = Silo.from_params(p, 1500.0)
     assert (s.silo_diameter, s.orifice_diameter, s.grain_diameter, s.gravity, s.orifice_shape, s.bulk_density) == (
         p.silo_diameter, 4e-3, p.grain_diameter, p.gravity, "square", 1500.0)
+
+
+@pytest.mark.parametrize("height", [1e-9, 1e-6, 1e-3, 0.01, 0.015, 0.02, 0.03, 0.06, 0.3, 3.0])
+def test_layer_mean_sigma_zz_equals_quadrature_over_the_bottom_Rs(height):
+    """Mean of Walters' sigma_zz over depths max(z - Rs, 0)..z (Rs = 15 mm: the whole column below it)."""
+    silo = Silo(orifice_diameter=6e-3, **PAPER_SILO)
+    B = 0.2510
+    lo = max(height - 0.015, 0.0)
+    integral = quad(lambda zz: float(theory.walters_sigma_zz(zz, silo, B)), lo, height, epsabs=0, epsrel=1e-12)[0]
+    assert float(theory.layer_mean_sigma_zz(height, silo, B)) == pytest.approx(integral / (height - lo), rel=1e-9)
+
+
+def test_layer_mean_sigma_zz_limits_and_the_notes_numbers():
+    silo = Silo(orifice_diameter=6e-3, **PAPER_SILO)
+    B, tphi = 0.2510, 0.1999
+    z = np.array([1e-12, 1e-10, 1e-3, 0.01])
+    # below Rs it is the column mean: <s_rr> tan(phi)/B (both are Walters' shape averaged over 0..z)
+    np.testing.assert_allclose(theory.layer_mean_sigma_zz(z, silo, B),
+                               theory.mean_sigma_rr(z, silo, B, tphi) * tphi / B, rtol=1e-12)
+    np.testing.assert_allclose(theory.layer_mean_sigma_zz(z[:2], silo, B), 9.81 * 1475 * z[:2] / 2, rtol=1e-8)
+    # theory notes: below the base value by 17 % at z = Ds and 5 % at z = 2 Ds
+    ds = silo.silo_diameter
+    r1 = float(theory.layer_mean_sigma_zz(ds, silo, B) / theory.base_pressure(ds, silo, B))
+    r2 = float(theory.layer_mean_sigma_zz(2 * ds, silo, B) / theory.base_pressure(2 * ds, silo, B))
+    assert r1 == pytest.approx(0.83, abs=0.005) and r2 == pytest.approx(0.95, abs=0.005)
+    # a tall column: the layer sits where sigma_zz has saturated
+    assert float(theory.layer_mean_sigma_zz(100 * ds, silo, B)) == pytest.approx(9.81 * 1475 * ds / (4 * B), rel=1e-12)
+    # a thinner layer tends to the base value
+    assert float(theory.layer_mean_sigma_zz(ds, silo, B, layer=1e-7)) == pytest.approx(
+        float(theory.base_pressure(ds, silo, B)), rel=1e-5)
+    with pytest.raises(ValueError, match="layer"):
+        theory.layer_mean_sigma_zz(ds, silo, B, layer=0.0)

@@ -93,7 +93,9 @@ class SiloParams:
     # --- fill and settle ---
     fill_seed: int = 1                      # random cloud seed (defines the packing)
     fill_overshoot: float = 1.12            # grains poured / grains needed for fill_height
-    settle_damping: float = 0.3             # NewtonIntegrator damping while settling only
+    pour_damping: float = 0.0               # NewtonIntegrator damping while the grains pour (paper: none)
+    structure_kinetic_energy: float = 1.0e-9  # KE per grain below which the structure is set [J]
+    settle_damping: float = 0.3             # damping from then on, to reach settle_kinetic_energy
     settle_kinetic_energy: float = 1.0e-10  # KE per grain to call the packing settled [J]
     settle_max_time: float = 2.0            # give up settling after this simulated time [s]
     settle_timestep_fraction: float = 0.3   # dt / t_R while filling and settling
@@ -124,7 +126,7 @@ class SiloParams:
         positive = ["grain_diameter", "grain_density", "young_modulus", "gravity",
                     "silo_diameter", "orifice_diameter", "fill_height", "wall_band_height",
                     "removal_depth", "timestep_fraction", "settle_timestep_fraction", "verlet_fraction",
-                    "settle_kinetic_energy", "settle_max_time", "stop_time",
+                    "settle_kinetic_energy", "structure_kinetic_energy", "settle_max_time", "stop_time",
                     "sample_interval", "max_overlap_fraction", "energy_growth_tolerance",
                     "fill_overshoot"]
         for name in positive:
@@ -170,8 +172,17 @@ class SiloParams:
             raise _range_error("removal_depth", self.removal_depth, f"must be at least one grain diameter ({d:g} m)")
         if not 0.0 < self.stop_discharged_fraction <= 1.0:
             raise _range_error("stop_discharged_fraction", self.stop_discharged_fraction, "allowed range is (0, 1]")
-        if not 0.0 <= self.settle_damping < 1.0:
-            raise _range_error("settle_damping", self.settle_damping, "allowed range is [0, 1)")
+        for name in ("settle_damping", "pour_damping"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise _range_error(name, getattr(self, name), "allowed range is [0, 1)")
+        if self.restitution == 1.0 and self.friction_grain == 0 and self.friction_wall == 0 and self.pour_damping == 0:
+            raise _range_error("pour_damping", self.pour_damping,
+                               "grains with restitution = 1 and no friction dissipate nothing: the pour can only "
+                               "come to rest with pour_damping > 0 (e.g. 0.3)")
+        if self.structure_kinetic_energy < self.settle_kinetic_energy:
+            raise _range_error("structure_kinetic_energy", self.structure_kinetic_energy,
+                               f"must be >= settle_kinetic_energy = {self.settle_kinetic_energy:g} J "
+                               "(damping may start only once the structure is set)")
         if self.fill_overshoot < 1.0:
             raise _range_error("fill_overshoot", self.fill_overshoot, "must be >= 1 (pour at least the grains needed)")
         lo, hi = self.profile_window
@@ -257,19 +268,20 @@ class SiloParams:
     #: what defines a settled packing (``tests/unit/test_params.py`` classifies every field
     #: independently, so a field dropped from here fails a test).  The orifice is absent: the packing settles on a
     #: flat floor that is replaced by the holed base and its plug (flush with it) only
-    #: when the run starts, so every orifice reuses one packing.  The discharge time step,
-    #: the Verlet distance and the facet banding are absent too (settling uses its own
-    #: fixed time step), so benchmarks of those knobs all start from one packing.
+    #: when the run starts, so every orifice reuses one packing.  The side wall (its bands
+    #: and the contacts on it) is built with the packing and kept into the discharge, so the
+    #: band height is part of it; the discharge time step and the Verlet distance are not.
     PACKING_FIELDS = ("grain_diameter", "grain_density", "young_modulus", "poisson_ratio",
                       "restitution", "friction_grain", "friction_wall", "gravity",
                       "silo_diameter", "fill_height", "wall_segments", "fill_seed",
-                      "fill_overshoot", "settle_damping", "settle_kinetic_energy",
-                      "settle_max_time", "settle_timestep_fraction")
+                      "fill_overshoot", "pour_damping", "structure_kinetic_energy", "settle_damping",
+                      "settle_kinetic_energy", "settle_max_time", "settle_timestep_fraction",
+                      "wall_band_height")
 
     def packing_key(self) -> str:
         """Hash of everything that defines the settled packing (see PACKING_FIELDS)."""
         data = {k: getattr(self, k) for k in self.PACKING_FIELDS}
-        data["schema"] = 2
+        data["schema"] = 4      # 4: poured without damping on a floor of facets, side wall kept
         blob = json.dumps(data, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 

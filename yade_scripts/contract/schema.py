@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterable, Optional
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 # ----------------------------------------------------------------------------- status
 RUNNING = "running"
@@ -78,28 +78,44 @@ VTK_DIR = "vtk"
 TIMESERIES = Table("timeseries.csv", None, (
     Group("mass", None, _cols(
         ("time_s", "time since the plug was removed"),
-        ("mass_inside_kg", "mass of the grains still in the system"),
-        ("grains_inside", "number of grains still in the system"),
-        ("discharged_mass_kg", "mass of the grains removed so far"))),
+        ("mass_inside_kg", "mass of the system: the grains whose centre is above the orifice plane z = 0"),
+        ("grains_inside", "number of grains in the system"),
+        ("discharged_mass_kg", "mass carried across the orifice plane, net of grains that came back"),
+        ("grains_in_flight", "grains below the orifice plane, not yet removed"))),
     Group("energy", "log_energy", _cols(
-        ("potential_energy_J", "sum of m g z of the grains inside (z = 0 at the base)"),
-        ("kinetic_translational_J", "translational kinetic energy of the grains inside"),
-        ("kinetic_rotational_J", "rotational kinetic energy of the grains inside"),
-        ("elastic_normal_J", "Hertz elastic energy stored in all contacts"),
-        ("elastic_tangential_J", "tangential spring energy stored in all contacts"),
-        ("gravity_work_cum_J", "work of gravity on the grains while inside, since the start"),
-        ("kinetic_out_cum_J", "kinetic energy carried out by the removed grains, since the start"),
-        ("dissipated_cum_J", "dissipation by the balance (the paper's Approach 2), since the start"),
+        ("potential_energy_J", "sum of m g z of the system's grains (z = 0 on the orifice plane)"),
+        ("kinetic_translational_J", "translational kinetic energy of the system"),
+        ("kinetic_rotational_J", "rotational kinetic energy of the system"),
+        ("elastic_normal_J", "Hertz energy of the system's contacts (a contact with a grain below the plane: half)"),
+        ("elastic_tangential_J", "tangential spring energy |F_s,elastic|^2 / (2 k_s) of the same contacts"),
+        ("gravity_work_cum_J", "work of gravity on the system's grains while in the system, since the start"),
+        ("kinetic_out_cum_J", "kinetic energy carried across the orifice plane (net of re-entries), since the start"),
+        ("dissipated_cum_J", "dissipation by the system's balance (the paper's Approach 2), since the start"),
         ("max_overlap_m", "largest contact overlap"))),
+    Group("energy_all", "log_energy", _cols(
+        ("gravity_work_all_cum_J", "work of gravity on every grain of the simulation (down to the removal plane)"),
+        ("kinetic_removed_cum_J", "kinetic energy of the grains removed below the removal plane"),
+        ("dissipated_all_cum_J", "dissipation by the balance of every grain of the simulation: what YADE's own "
+                                 "counters (Approach 1) see"))),
     Group("pressure", "log_pressure", _cols(
-        ("column_height_m", "z = M / (rho_b As)"),
+        ("column_height_m", "z = M / (rho_b As), rho_b of meta.measured (the paper's definition)"),
         ("wall_sigma_rr_mean_Pa", "lateral wall force / (circumference x column height)"),
-        ("base_sigma_zz_Pa", "vertical force on the base and plug / their area"),
-        ("bottom_sigma_zz_grains_Pa", "mean vertical stress in the grains from the base to Rs"))),
+        ("base_sigma_zz_annulus_Pa", "vertical force on the base (and plug) / the area it covers (As - Ao once open)"),
+        ("base_force_per_silo_area_Pa", "vertical force on the base (and plug) / As: the cross-section mean "
+                                        "that Walters' base value (eq-szzo) stands for"),
+        ("bottom_sigma_zz_grains_Pa", "mean vertical stress in the grains from the base to Rs: the paper's sigma_zz^o"),
+        ("base_force_N", "downward force of the grains on the base and plug"),
+        ("wall_force_z_N", "upward (friction) force of the side wall on the grains"),
+        ("momentum_z_inside_kg_m_per_s", "sum of m v_z of the system's grains"),
+        ("momentum_z_out_cum_kg_m_per_s", "sum of m v_z carried across the orifice plane (net), since the start"),
+        ("base_contacts", "grain-base contacts (base and plug facets)"),
+        ("base_seam_doubles", "extra contacts of grains touching two coplanar base facets at once (a seam)"),
+        ("wall_contacts", "grain-side-wall contacts"),
+        ("wall_seam_doubles", "extra contacts of grains touching both triangles of one wall panel"))),
     Group("contact_dissipation", "contact_dissipation", _cols(
-        ("dissipation_normal_damping_yade_J", "YADE's normal dashpot work (Approach 1)"),
-        ("dissipation_shear_damping_yade_J", "YADE's tangential dashpot work (Approach 1)"),
-        ("dissipation_friction_yade_J", "YADE's friction work (Approach 1)"))),
+        ("dissipation_normal_damping_yade_J", "YADE's normal dashpot work, every contact (Approach 1)"),
+        ("dissipation_shear_damping_yade_J", "YADE's tangential dashpot work, every contact (Approach 1)"),
+        ("dissipation_friction_yade_J", "YADE's friction work, every contact (Approach 1)"))),
 ))
 
 WALL_BANDS = Table("wall_bands.csv", "log_pressure", (
@@ -107,12 +123,29 @@ WALL_BANDS = Table("wall_bands.csv", "log_pressure", (
         ("time_s", "time of the sample"),
         ("band_z_low_m", "bottom of the band of side-wall facets"),
         ("band_z_high_m", "top of the band"),
-        ("wall_sigma_rr_Pa", "normal force on the band / its area"))),
+        ("wall_sigma_rr_Pa", "normal force on the band / its area"),
+        ("grains_sigma_zz_Pa", "mean vertical stress in the grains whose centre is in the band's height range"))),
 ))
 
-EXITS = Table("exits.csv", None, (
-    Group("exit", None, _cols(
-        ("time_s", "sample time at which the grain was removed"),
+CROSSINGS = Table("crossings.csv", None, (
+    Group("crossing", None, _cols(
+        ("time_s", "time of the crossing of the orifice plane (reconstructed, see measure/crossings.py)"),
+        ("grain_id", "the grain's body id"),
+        ("direction", "+1 out of the system (downwards), -1 back in"),
+        ("mass_kg", "its mass"),
+        ("kinetic_translational_J", "its translational kinetic energy at the crossing"),
+        ("kinetic_rotational_J", "its rotational kinetic energy at the crossing"),
+        ("vx_m_per_s", "velocity at the crossing, x"),
+        ("vy_m_per_s", "velocity at the crossing, y"),
+        ("vz_m_per_s", "velocity at the crossing, z"),
+        ("x_m", "where it crossed, x"),
+        ("y_m", "where it crossed, y"),
+        ("ballistic", "1: free-flight reconstruction from the next sample; 0: linear interpolation"))),
+))
+
+REMOVALS = Table("removals.csv", None, (
+    Group("removal", None, _cols(
+        ("time_s", "sample time at which the grain was removed (below z = -removal_depth)"),
         ("mass_kg", "its mass"),
         ("kinetic_translational_J", "its translational kinetic energy when removed"),
         ("kinetic_rotational_J", "its rotational kinetic energy when removed"),
@@ -128,7 +161,7 @@ ORIFICE_PROFILE = Table("orifice_profile.csv", "log_orifice_profile", (
         ("grain_samples", "grain centres counted over all samples"))),
 ))
 
-TABLES = (TIMESERIES, WALL_BANDS, EXITS, ORIFICE_PROFILE)
+TABLES = (TIMESERIES, WALL_BANDS, CROSSINGS, REMOVALS, ORIFICE_PROFILE)
 
 # ----------------------------------------------------------------------------- meta.json
 #: keys of ``meta.json`` every run has from its start
@@ -139,11 +172,19 @@ META_KEYS = ("schema_version", "status", "run_name", "parameters", "derived", "y
 #: (measurements only: every fitted number is the analysis package's)
 MEASURED = (
     ("grains", "grains in the silo when the plug opened"),
-    ("initial_mass_kg", "their mass"),
-    ("bulk_density_kg_per_m3", "grain mass with centres in [2d, top - 2d] / that slab's volume"),
-    ("fill_height_m", "initial_mass / (bulk_density As)"),
+    ("initial_mass_kg", "their mass M0"),
+    ("free_surface_height_m", "height where the packing fraction profile phi(z) falls to half its bulk value"),
+    ("bulk_density_kg_per_m3", "the paper's rho_b: M0 / (As x free_surface_height) (eq. equiv)"),
+    ("bulk_density_slab_kg_per_m3", "grain mass with centres in [2d, top - 2d] / that slab's volume"),
+    ("bulk_packing_fraction", "bulk_density / grain density"),
+    ("core_packing_fraction", "solid fraction of the core r < Rs - 2d, 2d < z < free surface - 2d"),
+    ("fill_height_m", "M0 / (rho_b As) (= free_surface_height)"),
     ("column_top_m", "highest grain top when the plug opened"),
     ("reseat_ke_per_grain_J", "kinetic energy per grain when re-seating on the holed base ended"),
+    ("weight_N", "M0 g"),
+    ("settled_base_force_N", "force on the base and plug in the settled packing, plug in"),
+    ("settled_wall_force_z_N", "upward force of the side wall on the settled packing"),
+    ("wall_contacts_kept", "1 when the side wall and its contacts (shear history) carried over from the fill"),
 )
 MEASURED_KEYS = tuple(k for k, _ in MEASURED)
 

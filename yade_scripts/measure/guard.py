@@ -45,9 +45,15 @@ def check_overlap(max_overlap: float, t: float, dt_text: str, *, grain_diameter:
                                  f"{max_fraction} at t = {t:.4f} s; {dt_text}")
 
 
-def check_energy(dissipated: float, gravity_work: float, t: float, dt_text: str, *, tolerance: float) -> None:
-    """Dissipation by the balance (Approach 2) must not be negative: energy appeared from nowhere."""
-    floor = -tolerance * abs(gravity_work) - 1e-9
+def check_energy(dissipated: float, gravity_work: float, t: float, dt_text: str, *, tolerance: float,
+                 stored: float = 0.0) -> None:
+    """Dissipation by the balance (Approach 2) must not be negative: energy appeared from nowhere.
+
+    Allowed: ``tolerance`` of the gravity work, a tenth of the elastic energy ``stored`` in
+    the contacts (sampled between steps, it fluctuates by a fraction of itself: measured
+    up to 5 % with e = 1, mu = 0) and 1e-9 J.
+    """
+    floor = -tolerance * abs(gravity_work) - 0.1 * abs(stored) - 1e-9
     if not math.isfinite(dissipated) or dissipated < floor:
         raise SimulationUnstable(f"energy grows without a source: dissipation {dissipated:.3e} J < {floor:.3e} J "
                                  f"(gravity work {gravity_work:.3e} J) at t = {t:.4f} s; {dt_text}")

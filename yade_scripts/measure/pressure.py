@@ -2,8 +2,9 @@
 
 * Wall: the normal force on each band of side facets over the band's area, and the
   column average: the whole lateral force over circumference x column height.
-* Base: the vertical force on the base and the plug over their area (the annulus
-  As - Ao once the plug is out).
+* Base: the vertical force on the base and the plug, over the area they cover (the
+  annulus As - Ao once the plug is out: the stress on the base) and over As (the
+  cross-section mean that Walters' base value stands for).
 * Bottom grains: the mean vertical stress in the grains whose centre lies between the
   base and Rs (Love-Weber: sum of the grains' stress x volume over the layer's volume).
 
@@ -51,11 +52,23 @@ def bottom_sigma_zz(z, szz, *, grain_volume: float, silo_radius: float, silo_are
     return -total * grain_volume / (silo_area * height)
 
 
+def band_grain_stresses(z, szz, band_edges, *, grain_volume: float, silo_area: float) -> list:
+    """Compressive mean sigma_zz [Pa] of the grains whose centre is in each band [lo, hi)."""
+    z, szz = np.asarray(z, float), np.asarray(szz, float)
+    out = []
+    for lo, hi in zip(band_edges[:-1], band_edges[1:]):
+        sel = (z >= lo) & (z < hi)
+        out.append(float(-szz[sel].sum() * grain_volume / (silo_area * (hi - lo))))
+    return out
+
+
 def pressure_row(band_force, base_fz: float, bottom_szz: float, *, column_height: float, silo_radius: float,
-                 base_area: float, grain_diameter: float) -> dict:
-    """One time-series row of the pressure group (the schema's column names)."""
+                 base_area: float, silo_area: float, grain_diameter: float) -> dict:
+    """The stresses of one time-series row of the pressure group (the schema's column names)."""
     circ = 2 * math.pi * silo_radius
     return {"column_height_m": column_height,
             "wall_sigma_rr_mean_Pa": sum(band_force) / (circ * max(column_height, grain_diameter)),
-            "base_sigma_zz_Pa": base_fz / base_area,
-            "bottom_sigma_zz_grains_Pa": bottom_szz}
+            "base_sigma_zz_annulus_Pa": base_fz / base_area,
+            "base_force_per_silo_area_Pa": base_fz / silo_area,
+            "bottom_sigma_zz_grains_Pa": bottom_szz,
+            "base_force_N": base_fz}

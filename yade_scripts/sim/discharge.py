@@ -19,14 +19,16 @@ from yade.wrapper import Omega, VTKRecorder
 from ..contract import schema
 from ..contract.runfiles import atomic_write_bytes, write_meta, write_table
 from ..measure import guard
-from ..measure.column import bulk_density
+from ..measure.column import bulk_density, core_packing_fraction, free_surface_height, packing_fraction_profile
+from ..measure.crossings import PlaneLedger
 from ..measure.energy import EnergyBalance, grain_energies
-from ..measure.exits import ExitLedger, leaving
+from ..measure.removals import RemovalLedger, leaving
 from ..measure.guard import SimulationUnstable
-from ..measure.pressure import band_normal_forces, band_stresses, base_force, bottom_sigma_zz, pressure_row
+from ..measure.pressure import (band_grain_stresses, band_normal_forces, band_stresses, base_force, bottom_sigma_zz,
+                                pressure_row)
 from ..measure.profile import OrificeProfile
 from . import scene, sidecar
-from .packing import load_or_build_packing, settle
+from .packing import load_or_build_packing, packing_note, settle
 
 O = Omega()
 
@@ -34,23 +36,32 @@ O = Omega()
 class DischargeRun:
     """The scene of one discharge, from the cached packing, and the records it produces.
 
-    The constructor loads the packing, replaces its floor by the holed base and plug,
-    re-seats the grains and measures the settled column; ``run`` opens the plug and
-    discharges; ``write`` writes the run folder.
+    The constructor loads the packing, replaces its floor by the holed base and plug
+    (the side wall and its contacts carry over), re-seats the grains and measures the
+    settled column; ``run`` opens the plug and discharges; ``write`` writes the run
+    folder.  The system of the energy balance is the grains above the orifice plane
+    (``measure.crossings``); the grains below it fall until they are removed at
+    z = -removal_depth, and a second balance over every grain of the simulation is kept
+    for comparison with YADE's own counters.
     """
 
     def __init__(self, p, out_dir: str, packing: str, timing: bool = False):
         self.p, self.out_dir, self.packing, self.timing = p, out_dir, packing, timing
         r, m = p.grain_radius, p.grain_mass
         self.inertia = 0.4 * m * r * r
+        self.chunk = max(1, int(round(p.sample_interval / p.timestep)))
         # records
         self.rows: list[dict] = []
         self.band_rows: list[dict] = []
         self.snapshots: dict[str, np.ndarray] = {}
-        self.exits = ExitLedger(m, self.inertia, p.gravity)
+        self.removals = RemovalLedger(m, self.inertia, p.gravity)
         self.profile = OrificeProfile(p.orifice_diameter, p.orifice_shape, p.grain_diameter)
-        self.energy: EnergyBalance | None = None         # set when the plug opens
-        self.base_dissipation = (0.0, 0.0, 0.0)          # YADE's accumulators when the plug opens
+        self.plane: PlaneLedger | None = None            # set when the plug opens
+        self.energy: EnergyBalance | None = None          # the system above the orifice plane
+        self.energy_all: EnergyBalance | None = None      # every grain of the simulation
+        self.base_dissipation = (0.0, 0.0, 0.0)           # YADE's accumulators when the plug opens
+        self.last_t = 0.0
+        self.settled_forces: dict = {}                    # weight and its supports, plug in
         # timing
         self.engine_times: dict | None = None
         self.python_time = 0.0
@@ -60,6 +71,7 @@ class DischargeRun:
         self.geo = scene.SiloGeometry(p)
         self.ids: list[int] = []
         self.top0 = 0.0
+        self.wall_contacts_kept = False
         self._build_scene()
         self.reseat_ke = settle(p, self.ids, p.settle_damping, p.settle_max_time, "re-seat on base", progress=False)
         scene.engine("newton").damping = 0.0
@@ -68,22 +80,22 @@ class DischargeRun:
             raise RuntimeError("grains crossed the plug before discharge: the plug leaks")
         self.n0 = len(self.ids)
         self.mass0 = self.n0 * m
-        self.bulk_density = bulk_density(pos[:, 2], top=self.top0, grain_diameter=p.grain_diameter,
-                                         grain_mass=m, silo_area=p.silo_area)
-        self.fill_height = self.mass0 / (self.bulk_density * p.silo_area)
+        self.column = self._measure_column(pos)
+        self.bulk_density = self.column["bulk_density_kg_per_m3"]
 
     # -------------------------------------------------------------- scene
     def _build_scene(self) -> None:
-        """The packing's floor becomes the holed base plus its plug; side rings as asked."""
+        """The packing's floor becomes the holed base plus its plug; its side wall stays."""
         p, geo = self.p, self.geo
         O.load(self.packing)
         O.dt = p.timestep
         grain_mat, wall_mat = scene.material_id(scene.GRAIN_MATERIAL), scene.material_id(scene.WALL_MATERIAL)
-        scene.erase_walls()
         self.ids = scene.grain_ids()
         pos, _, _ = scene.grain_state(self.ids)
         self.top0 = float(pos[:, 2].max() + p.grain_radius)
-        geo.add_side_wall(self.top0 + 2 * p.grain_diameter, wall_mat)
+        note = packing_note(self.packing)
+        kept = geo.adopt_side_wall(note["side_band_edges_m"], keep_below=self.top0 + 2 * p.grain_diameter)
+        self.wall_contacts_kept = kept > 0
         geo.add_base_and_plug(wall_mat)
         extra = []
         if p.vtk_interval > 0:
@@ -91,31 +103,55 @@ class DischargeRun:
             os.makedirs(vtk_dir, exist_ok=True)
             extra.append(VTKRecorder(fileName=os.path.join(vtk_dir, "silo-"), recorders=["spheres", "velocity", "facets"],
                                      iterPeriod=max(1, int(round(p.vtk_interval / p.timestep)))))
-        # re-seat on the new base (stiffness R* = r instead of the floor's) with the settling
-        # damping; numerical damping is then off for the discharge
-        O.engines = scene.make_engines(p, grain_mat, wall_mat, damping=0.0, floor=False,
+        # re-seat on the new base (the floor's stiffness: a grain hardly moves) with the settling
+        # damping; numerical damping is then off for the discharge.  New engines keep the
+        # interactions (O.interactions belongs to the scene, not to the engines).
+        O.engines = scene.make_engines(p, grain_mat, wall_mat, damping=0.0,
                                        contact_dissipation=p.contact_dissipation, extra=extra)
+
+    def _measure_column(self, pos) -> dict:
+        """The settled column: the paper's rho_b from the free surface, the slab rho_b, phi."""
+        p = self.p
+        centres, phi = packing_fraction_profile(pos[:, 2], grain_radius=p.grain_radius, silo_area=p.silo_area,
+                                                top=self.top0, dz=0.25 * p.grain_diameter)
+        surface, _ = free_surface_height(centres, phi, grain_diameter=p.grain_diameter)
+        rho_b = self.mass0 / (p.silo_area * surface)
+        try:
+            core = core_packing_fraction(pos, grain_radius=p.grain_radius, silo_radius=p.silo_radius, surface=surface,
+                                         grain_diameter=p.grain_diameter)
+        except ValueError:
+            core = float("nan")
+        return {"free_surface_height_m": surface, "bulk_density_kg_per_m3": rho_b,
+                "bulk_density_slab_kg_per_m3": bulk_density(pos[:, 2], top=self.top0, grain_diameter=p.grain_diameter,
+                                                            grain_mass=p.grain_mass, silo_area=p.silo_area),
+                "bulk_packing_fraction": rho_b / p.grain_density, "core_packing_fraction": core,
+                "fill_height_m": surface}
 
     # -------------------------------------------------------------- sampling
     def sample(self, t: float) -> None:
-        """Remove grains that left, record one row of every time series, run the guard."""
+        """Record crossings and removals, one row of every time series, run the guard."""
         p, m = self.p, self.p.grain_mass
         pos, vel, ang = scene.grain_state(self.ids)
+        inside = self.plane.update(t, t - self.last_t, self.ids, pos, vel, ang)
+        self.last_t = t
         gone = leaving(pos, p.removal_depth)
         if gone.any():
-            self.exits.record(t, pos[gone], vel[gone], ang[gone])
+            self.removals.record(t, pos[gone], vel[gone], ang[gone])
+            self.plane.forget([self.ids[k] for k in np.nonzero(gone)[0]])
             for k in np.nonzero(gone)[0]:
                 O.bodies.erase(self.ids[k])
             keep = ~gone
             self.ids = [i for i, kp in zip(self.ids, keep) if kp]
-            pos, vel, ang = pos[keep], vel[keep], ang[keep]
-        n_in = len(self.ids)
+            pos, vel, ang, inside = pos[keep], vel[keep], ang[keep], inside[keep]
+        n_in = int(inside.sum())
         row = {"time_s": t, "mass_inside_kg": n_in * m, "grains_inside": n_in,
-               "discharged_mass_kg": (self.n0 - n_in) * m}
+               "discharged_mass_kg": (self.n0 - n_in) * m, "grains_in_flight": len(self.ids) - n_in}
+        if p.log_energy or p.log_pressure:
+            contacts = self._contacts(inside)
         if p.log_energy:
-            row.update(self._energy_row(pos, vel, ang))
+            row.update(self._energy_rows(pos, vel, ang, inside, contacts))
         if p.log_pressure:
-            row.update(self._pressure_row(t, pos, n_in * m))
+            row.update(self._pressure_row(t, pos, vel, inside, n_in * m, contacts))
         if p.contact_dissipation:
             now = scene.contact_dissipation()
             row.update({"dissipation_normal_damping_yade_J": now[0] - self.base_dissipation[0],
@@ -132,29 +168,51 @@ class DischargeRun:
         self._guard(t, pos, row)
         self.rows.append(row)
 
-    def _energy_row(self, pos, vel, ang) -> dict:
-        p = self.p
-        u, k_trans, k_rot = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
-        e_norm, e_shear, max_overlap = scene.contact_energies()
-        return self.energy.row(u, k_trans, k_rot, e_norm, e_shear, max_overlap,
-                               self.exits.kinetic_out, self.exits.potential_at_exit)
+    def _contacts(self, inside) -> dict:
+        """Contact energies (system and all) and base/wall contact counts, one pass over contacts."""
+        share = {i: (1.0 if ins else 0.0) for i, ins in zip(self.ids, inside.tolist())}
+        return scene.contact_energies(share, self.geo.plane_of if self.p.log_pressure else None)
 
-    def _pressure_row(self, t, pos, mass_inside) -> dict:
+    def _energy_rows(self, pos, vel, ang, inside, c) -> dict:
+        """The energy group (the system above the plane) and the energy_all group."""
+        p = self.p
+        u, k_trans, k_rot = grain_energies(pos[inside], vel[inside], ang[inside], p.grain_mass, self.inertia, p.gravity)
+        row = self.energy.row(u, k_trans, k_rot, c["normal"], c["shear"], c["max_overlap"],
+                              self.plane.kinetic_out, 0.0)      # crossings are at z = 0: no potential leaves
+        u_a, kt_a, kr_a = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
+        all_ = self.energy_all.row(u_a, kt_a, kr_a, c["normal_all"], c["shear_all"], c["max_overlap"],
+                                   self.removals.kinetic_out, self.removals.potential_at_exit)
+        row.update({"gravity_work_all_cum_J": all_["gravity_work_cum_J"],
+                    "kinetic_removed_cum_J": all_["kinetic_out_cum_J"],
+                    "dissipated_all_cum_J": all_["dissipated_cum_J"]})
+        return row
+
+    def _pressure_row(self, t, pos, vel, inside, mass_inside, contacts) -> dict:
         p, geo = self.p, self.geo
         nb = len(geo.band_edges) - 1
-        band_force = band_normal_forces(scene.facet_forces(geo.side_ids), geo.side_normals, geo.side_band, nb)
+        side = scene.facet_forces(geo.side_ids)
+        band_force = band_normal_forces(side, geo.side_normals, geo.side_band, nb)
         base_fz = base_force(scene.facet_forces(geo.base_ids + geo.plug_ids)[:, 2])
+        wall_fz = base_force(side[:, 2])            # the grains push the wall down: it holds them up
+        szz = scene.body_stresses_zz(self.ids)
+        vol = 4.0 / 3.0 * math.pi * p.grain_radius ** 3
+        grains_band = band_grain_stresses(pos[:, 2], szz, geo.band_edges, grain_volume=vol, silo_area=p.silo_area)
         for b, s in enumerate(band_stresses(band_force, geo.band_edges, p.silo_radius)):
             self.band_rows.append({"time_s": t, "band_z_low_m": geo.band_edges[b],
-                                   "band_z_high_m": geo.band_edges[b + 1], "wall_sigma_rr_Pa": s})
+                                   "band_z_high_m": geo.band_edges[b + 1], "wall_sigma_rr_Pa": s,
+                                   "grains_sigma_zz_Pa": grains_band[b]})
         z_col = mass_inside / (self.bulk_density * p.silo_area)
-        stresses = scene.body_stresses_zz(self.ids)
-        szz = bottom_sigma_zz(pos[:, 2], stresses, grain_volume=4.0 / 3.0 * math.pi * p.grain_radius ** 3,
-                              silo_radius=p.silo_radius, silo_area=p.silo_area, column_height=z_col,
-                              grain_diameter=p.grain_diameter)
+        bottom = bottom_sigma_zz(pos[:, 2], szz, grain_volume=vol, silo_radius=p.silo_radius, silo_area=p.silo_area,
+                                 column_height=z_col, grain_diameter=p.grain_diameter)
         base_area = p.silo_area - (0.0 if geo.plug_ids else p.orifice_area)
-        return pressure_row(band_force, base_fz, szz, column_height=z_col, silo_radius=p.silo_radius,
-                            base_area=base_area, grain_diameter=p.grain_diameter)
+        row = pressure_row(band_force, base_fz, bottom, column_height=z_col, silo_radius=p.silo_radius,
+                           base_area=base_area, silo_area=p.silo_area, grain_diameter=p.grain_diameter)
+        row.update({k: contacts[k] for k in ("base_contacts", "base_seam_doubles", "wall_contacts",
+                                             "wall_seam_doubles")})
+        row.update({"wall_force_z_N": wall_fz,
+                    "momentum_z_inside_kg_m_per_s": float(p.grain_mass * vel[inside, 2].sum()),
+                    "momentum_z_out_cum_kg_m_per_s": self.plane.momentum_z_out})
+        return row
 
     def _guard(self, t, pos, row) -> None:
         """Stop with a clear error instead of producing silent garbage (measure.guard)."""
@@ -166,8 +224,9 @@ class DischargeRun:
         if p.log_energy:
             guard.check_overlap(row["max_overlap_m"], t, dt, grain_diameter=p.grain_diameter,
                                 max_fraction=p.max_overlap_fraction)
-            guard.check_energy(row["dissipated_cum_J"], row["gravity_work_cum_J"], t, dt,
-                               tolerance=p.energy_growth_tolerance)
+            guard.check_energy(row["dissipated_all_cum_J"], row["gravity_work_all_cum_J"], t, dt,
+                               tolerance=p.energy_growth_tolerance,
+                               stored=row["elastic_normal_J"] + row["elastic_tangential_J"])
 
     # -------------------------------------------------------------- run
     def run(self, progress_every: float = 10.0) -> str:
@@ -175,9 +234,16 @@ class DischargeRun:
         p = self.p
         pos, vel, ang = scene.grain_state(self.ids)
         u0, _, _ = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
-        self.energy = EnergyBalance(u0)
+        self.plane = PlaneLedger(self.ids, pos[:, 2], p.grain_mass, self.inertia, p.gravity)
+        self.energy, self.energy_all = EnergyBalance(u0), EnergyBalance(u0)
         if p.log_energy:
-            self.energy.set_reference(self._energy_row(pos, vel, ang))
+            inside = pos[:, 2] > 0.0
+            first = self._energy_rows(pos, vel, ang, inside, self._contacts(inside))
+            self.energy.set_reference(first)
+            self.energy_all.set_reference(first)    # the same grains and contacts at the start
+        self.settled_forces = {"weight_N": self.mass0 * p.gravity,
+                               "settled_base_force_N": base_force(scene.facet_forces(self.geo.base_ids + self.geo.plug_ids)[:, 2]),
+                               "settled_wall_force_z_N": base_force(scene.facet_forces(self.geo.side_ids)[:, 2])}
         self.base_dissipation = scene.contact_dissipation()
         self.geo.open_plug()
         print(f"[discharge] plug open: {self.n0} grains, rho_b = {self.bulk_density:.1f} kg/m^3", flush=True)
@@ -186,23 +252,22 @@ class DischargeRun:
             for e in O.engines:
                 e.execTime, e.execCount = 0, 0
         t_open, it_open = O.time, O.iter
-        chunk = max(1, int(round(p.sample_interval / O.dt)))
         self.sample(0.0)
         w0 = last = time.time()
         while True:
-            O.run(chunk, True)
+            O.run(self.chunk, True)
             t = O.time - t_open
             ps = time.time()
             self.sample(t)
             self.python_time += time.time() - ps
-            frac = 1.0 - len(self.ids) / self.n0
+            frac = 1.0 - self.rows[-1]["grains_inside"] / self.n0
             now = time.time()
             if now - last > progress_every:
                 last = now
                 eta = (now - w0) * max(0.0, min((p.stop_discharged_fraction - frac) / max(frac, 1e-9),
                                                 (p.stop_time - t) / max(t, 1e-9)))
                 print(f"[discharge] t = {t:.3f} s  discharged {100 * frac:5.1f} %  "
-                      f"{self._grain_steps() * chunk / (now - w0):.2e} grain-steps/s  "
+                      f"{self._grain_steps() * self.chunk / (now - w0):.2e} grain-steps/s  "
                       f"{(O.iter - it_open) / (now - w0):.0f} steps/s  ETA {eta / 60:.1f} min", flush=True)
             if frac >= p.stop_discharged_fraction - 1e-12:
                 reason = "discharged_fraction"
@@ -221,25 +286,27 @@ class DischargeRun:
         return reason
 
     def _grain_steps(self) -> int:
-        """Grains inside summed over the samples since the plug opened (x steps per sample)."""
-        return sum(row["grains_inside"] for row in self.rows)
+        """Grains in the simulation summed over the samples since the plug opened (x steps per sample)."""
+        return sum(row["grains_inside"] + row["grains_in_flight"] for row in self.rows)
 
     def grain_steps_per_second(self) -> float:
-        chunk = max(1, int(round(self.p.sample_interval / O.dt)))
-        return sum(r["grains_inside"] for r in self.rows[1:]) * chunk / max(self.wall_time, 1e-9)
+        return sum(r["grains_inside"] + r["grains_in_flight"] for r in self.rows[1:]) * self.chunk / max(self.wall_time, 1e-9)
 
     # -------------------------------------------------------------- outputs
     def measured(self) -> dict:
         """The settled column's measurements for ``meta["measured"]`` (schema.MEASURED)."""
-        return {"grains": self.n0, "initial_mass_kg": self.mass0, "bulk_density_kg_per_m3": self.bulk_density,
-                "fill_height_m": self.fill_height, "column_top_m": self.top0, "reseat_ke_per_grain_J": self.reseat_ke}
+        out = {"grains": self.n0, "initial_mass_kg": self.mass0, **self.column, "column_top_m": self.top0,
+               "reseat_ke_per_grain_J": self.reseat_ke, "wall_contacts_kept": int(self.wall_contacts_kept)}
+        out.update(self.settled_forces)
+        return out
 
     def write(self, status: str, meta: dict) -> None:
         p, out = self.p, self.out_dir
         write_table(out, schema.TIMESERIES, p, self.rows)
         if schema.WALL_BANDS.present(p):
             write_table(out, schema.WALL_BANDS, p, self.band_rows)
-        write_table(out, schema.EXITS, p, (dict(zip(schema.EXITS.columns(), r)) for r in self.exits.rows))
+        write_table(out, schema.CROSSINGS, p, self.plane.rows if self.plane else [])
+        write_table(out, schema.REMOVALS, p, (dict(zip(schema.REMOVALS.columns(), r)) for r in self.removals.rows))
         if schema.ORIFICE_PROFILE.present(p) and self.profile.samples:
             write_table(out, schema.ORIFICE_PROFILE, p, self.profile.rows())
         if self.snapshots:

@@ -21,8 +21,11 @@ from . import scene
 O = Omega()
 
 
-def settle(p, ids, damping: float, max_time: float, label: str, progress: bool = True) -> float:
-    """Run until the kinetic energy per grain is below ``settle_kinetic_energy``; return it."""
+def settle(p, ids, damping: float, max_time: float, label: str, progress: bool = True,
+           target: float | None = None) -> float:
+    """Run until the kinetic energy per grain is below ``target`` (default
+    ``settle_kinetic_energy``); return it."""
+    target = p.settle_kinetic_energy if target is None else target
     scene.engine("newton").damping = damping
     chunk = max(50, int(round(0.005 / O.dt)))
     t0, w0 = O.time, time.time()
@@ -31,16 +34,22 @@ def settle(p, ids, damping: float, max_time: float, label: str, progress: bool =
         ke = utils.kineticEnergy() / max(1, len(ids))
         if progress:
             print(f"[settle:{label}] t = {O.time - t0:.3f} s  KE/grain = {ke:.2e} J  "
-                  f"(target {p.settle_kinetic_energy:.1e})  wall {time.time() - w0:.0f} s", flush=True)
-        if ke < p.settle_kinetic_energy and O.time - t0 > 0.01:
+                  f"(target {target:.1e})  damping {damping:g}  wall {time.time() - w0:.0f} s", flush=True)
+        if ke < target and O.time - t0 > 0.01:
             return ke
         if O.time - t0 > max_time:
-            raise RuntimeError(f"settling ({label}) did not reach KE/grain < {p.settle_kinetic_energy:g} J within "
+            raise RuntimeError(f"settling ({label}) did not reach KE/grain < {target:g} J within "
                                f"settle_max_time = {max_time:g} s (KE/grain = {ke:.3e} J)")
 
 
 def build_packing(p, path: str) -> dict:
-    """Pour a random cloud on a flat floor, settle, cut the column at fill_height, settle again."""
+    """Pour a random cloud on a flat floor, settle, cut the column at fill_height, settle again.
+
+    As in the paper, the grains pour without numerical damping (``pour_damping`` = 0):
+    the packing's structure forms under the contact law alone.  Only once the kinetic
+    energy per grain is below ``structure_kinetic_energy`` may ``settle_damping`` speed
+    up the last approach to rest (``settle_kinetic_energy``).
+    """
     O.reset()
     O.dt = p.settle_timestep_fraction * p.rayleigh_time
     grain_mat, wall_mat = scene.make_materials(p)
@@ -63,11 +72,15 @@ def build_packing(p, path: str) -> dict:
         if centre[0] ** 2 + centre[1] ** 2 <= r_in ** 2 and placed < n_pour:
             scene.add_grain(p, centre, grain_mat)
             placed += 1
-    O.engines = scene.make_engines(p, grain_mat, wall_mat, damping=p.settle_damping, floor=True)
+    O.engines = scene.make_engines(p, grain_mat, wall_mat, damping=p.pour_damping)
     ids = scene.grain_ids()
     print(f"[fill] poured {len(ids)} grains (cloud {cloud_height * 1e3:.1f} mm tall), target "
           f"column {p.fill_height * 1e3:.1f} mm", flush=True)
-    settle(p, ids, p.settle_damping, p.settle_max_time, "pour")
+    t_pour = O.time
+    settle(p, ids, p.pour_damping, p.settle_max_time, "pour", target=p.structure_kinetic_energy)
+    t_structure = O.time
+    settle(p, ids, p.settle_damping, p.settle_max_time, "settle")
+    wall_before_cut = _wall_support(geo)
     # cut the column flat at fill_height (centres above z0 - r go)
     for i in [i for i in ids if O.bodies[i].state.pos[2] > p.fill_height - r]:
         O.bodies.erase(i)
@@ -86,13 +99,27 @@ def build_packing(p, path: str) -> dict:
     O.save(tmp)
     os.replace(tmp, path)
     info = {"packing_key": p.packing_key(), "grains": len(ids), "poured": placed,
-            "settled_time_s": O.time, "parameters": {k: getattr(p, k) for k in p.PACKING_FIELDS}}
+            "pour_time_s": t_structure - t_pour, "settled_time_s": O.time,
+            "side_band_edges_m": list(geo.band_edges),
+            "wall_support_before_cut_N": wall_before_cut, "wall_support_N": _wall_support(geo),
+            "parameters": {k: getattr(p, k) for k in p.PACKING_FIELDS}}
     atomic_write_text(path.replace(".yade.gz", ".json"), json.dumps(info, indent=1))
     return info
 
 
+def _wall_support(geo) -> float:
+    """Upward force of the side wall on the grains [N] (friction; from the last step's forces)."""
+    return -float(sum(O.forces.f(i, sync=True)[2] for i in geo.side_ids))
+
+
 def packing_path(p, cache_dir: str) -> str:
     return os.path.join(cache_dir, f"packing-{p.packing_key()}.yade.gz")
+
+
+def packing_note(path: str) -> dict:
+    """The JSON note written beside a packing file."""
+    with open(path.replace(".yade.gz", ".json")) as fh:
+        return json.load(fh)
 
 
 def load_or_build_packing(p, cache_dir: str) -> tuple[str, bool]:

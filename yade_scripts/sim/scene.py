@@ -29,10 +29,10 @@ import math
 import numpy as np
 from yade import utils  # YADE's Python only
 from yade.minieigenHP import Vector3
-from yade.wrapper import (Bo1_Facet_Aabb, Bo1_Sphere_Aabb, Bo1_Wall_Aabb, ForceResetter, FrictMat,
-                          Ig2_Facet_Sphere_ScGeom, Ig2_Sphere_Sphere_ScGeom, Ig2_Wall_Sphere_ScGeom,
+from yade.wrapper import (Bo1_Facet_Aabb, Bo1_Sphere_Aabb, ForceResetter, FrictMat,
+                          Ig2_Facet_Sphere_ScGeom, Ig2_Sphere_Sphere_ScGeom,
                           InsertionSortCollider, InteractionLoop, Ip2_FrictMat_FrictMat_MindlinPhys,
-                          Law2_ScGeom_MindlinPhys_Mindlin, MatchMaker, NewtonIntegrator, Omega, Sphere)
+                          Law2_ScGeom_MindlinPhys_Mindlin, MatchMaker, NewtonIntegrator, Omega, Sphere, Facet)
 
 O = Omega()
 
@@ -62,6 +62,7 @@ class SiloGeometry:
         self.band_edges: list[float] = []
         self.base_ids: list[int] = []
         self.plug_ids: list[int] = []
+        self.plane_of: dict = {}    # facet id -> its plane ("base", or ("side", band, segment))
 
     # ---------------------------------------------------------------- outlines
     def _ring(self, radius: float, z: float):
@@ -97,9 +98,48 @@ class SiloGeometry:
                     self.side_normals.append((math.cos(mid), math.sin(mid)))
                     self.side_band.append(k)
 
-    def add_floor(self, material) -> None:
-        """Orifice-independent flat floor used while filling and settling."""
-        O.bodies.append(utils.wall((0, 0, 0), axis=2, sense=1, material=material, mask=WALL_MASK))
+    def adopt_side_wall(self, band_edges, keep_below: float) -> int:
+        """Take over the side wall of a loaded packing; erase its rings above ``keep_below``.
+
+        The wall and its contacts (with their shear history) carry over from the fill into
+        the discharge; only rings no grain can reach go, and the fill's floor facets.  ``band_edges`` are the ring
+        heights the packing was built with.  Returns the number of facets kept.
+        """
+        edges = list(band_edges)
+        top_band = max(0, next((k for k, z in enumerate(edges) if z > keep_below), len(edges) - 1) - 1)
+        self.band_edges = edges[:top_band + 2]
+        for b in list(O.bodies):
+            if not isinstance(b.shape, Facet):
+                continue
+            verts = [b.state.pos + b.state.ori * v for v in b.shape.vertices]
+            if max(abs(v[2]) for v in verts) < 1e-12:        # the fill's floor: the base replaces it
+                O.bodies.erase(b.id)
+                continue
+            zlo = min(v[2] for v in verts)
+            band = min(range(len(edges) - 1), key=lambda k: abs(edges[k] - zlo))
+            if band > top_band:
+                O.bodies.erase(b.id)
+                continue
+            nx, ny = b.shape.normal[0], b.shape.normal[1]
+            cx, cy = sum(v[0] for v in verts), sum(v[1] for v in verts)
+            sign = 1.0 if nx * cx + ny * cy > 0 else -1.0        # outward
+            norm = math.hypot(nx, ny)
+            self.side_ids.append(b.id)
+            self.side_normals.append((sign * nx / norm, sign * ny / norm))
+            self.side_band.append(band)
+            ang = math.atan2(cy, cx) % (2 * math.pi)
+            self.plane_of[b.id] = ("side", band, int(ang / (2 * math.pi) * self.p.wall_segments))
+        return len(self.side_ids)
+
+    def add_floor(self, material) -> list:
+        """Flat floor of facets used while filling and settling (a fan of triangles, no hole).
+
+        Its contacts have the stiffness of the base that replaces it (facets, R* = r), so
+        the grains do not move when the floor becomes the holed base and its plug.
+        """
+        outer, centre, n = self._ring(self.wall_circumradius, 0.0), Vector3(0, 0, 0), self.p.wall_segments
+        return [O.bodies.append(utils.facet((centre, outer[i], outer[(i + 1) % n]), material=material, wire=True,
+                                            mask=WALL_MASK)) for i in range(n)]
 
     def add_base_and_plug(self, material) -> None:
         """Annular base with the orifice, and a plug of facets flush with it."""
@@ -109,14 +149,17 @@ class SiloGeometry:
             j = (i + 1) % n
             for verts in ((hole[i], outer[i], outer[j]), (hole[i], outer[j], hole[j])):
                 self.base_ids.append(O.bodies.append(utils.facet(verts, material=material, wire=True, mask=WALL_MASK)))
+                self.plane_of[self.base_ids[-1]] = "base"
         centre = Vector3(0, 0, 0)
         for i in range(n):
             j = (i + 1) % n
             self.plug_ids.append(O.bodies.append(utils.facet((centre, hole[i], hole[j]), material=material, wire=True, mask=WALL_MASK)))
+            self.plane_of[self.plug_ids[-1]] = "base"
 
     def open_plug(self) -> None:
         for fid in self.plug_ids:
             O.bodies.erase(fid)
+            self.plane_of.pop(fid, None)
         self.plug_ids = []
 
 
@@ -129,15 +172,14 @@ def make_materials(p):
     return grain, wall
 
 
-def make_engines(p, grain_mat: int, wall_mat: int, *, damping: float, floor: bool,
-                 contact_dissipation: bool = False, extra=()):
-    """Engines for one phase; only what the phase needs (no Wall functors without a floor)."""
+def make_engines(p, grain_mat: int, wall_mat: int, *, damping: float, contact_dissipation: bool = False, extra=()):
+    """Engines of every phase (fill, settle, discharge): spheres and facets only."""
     b = p.damping_ratio
     friction = MatchMaker(matches=((grain_mat, grain_mat, math.atan(p.friction_grain)),
                                    (grain_mat, wall_mat, math.atan(p.friction_wall)),
                                    (wall_mat, wall_mat, 0.0)))
-    bounders = [Bo1_Sphere_Aabb(), Bo1_Facet_Aabb()] + ([Bo1_Wall_Aabb()] if floor else [])
-    geoms = [Ig2_Sphere_Sphere_ScGeom(), Ig2_Facet_Sphere_ScGeom(hertzian=True)] + ([Ig2_Wall_Sphere_ScGeom()] if floor else [])
+    bounders = [Bo1_Sphere_Aabb(), Bo1_Facet_Aabb()]
+    geoms = [Ig2_Sphere_Sphere_ScGeom(), Ig2_Facet_Sphere_ScGeom(hertzian=True)]
     return [
         ForceResetter(),
         InsertionSortCollider(bounders, verletDist=p.verlet_fraction * p.grain_radius,
@@ -174,13 +216,6 @@ def material_id(label: str) -> int:
     raise KeyError(f"no material labelled {label!r} in the scene")
 
 
-def erase_walls() -> None:
-    """Erase every body that is not a grain (floor, facets)."""
-    for b in list(O.bodies):
-        if not isinstance(b.shape, Sphere):
-            O.bodies.erase(b.id)
-
-
 def body_stresses_zz(ids) -> list:
     """sigma_zz of each grain ``ids`` (YADE's Love-Weber stress in the solid, tension positive)."""
     stresses = utils.bodyStressTensors()
@@ -210,24 +245,51 @@ def facet_forces(ids):
 
 
 # ---------------------------------------------------------------------------- contact law accessors
-def contact_energies() -> tuple[float, float, float]:
-    """(Hertz normal elastic energy, tangential spring energy, largest overlap) over real contacts.
+def contact_energies(share: dict, plane_of: dict | None = None) -> dict:
+    """Elastic energies and the largest overlap over the real contacts [J, m].
 
-    The normal part is the law's own sum 0.4 kn delta^{5/2}; the tangential part is
-    |F_s|^2 / (2 k_s) per contact, with the shear force YADE stores for Mindlin.
+    ``share`` maps a grain id to 1.0 when the grain belongs to the system and 0.0 when
+    not; a grain-grain contact counts for the mean of its two grains' shares, a
+    grain-wall contact for its grain's.  Returns the totals over every contact
+    (``normal_all``, ``shear_all``) and the system's (``normal``, ``shear``).  With
+    ``plane_of`` (facet id -> plane) it also counts the grain-base and grain-side-wall
+    contacts and the seam doubles among them: the extra contacts of a grain that touches
+    two facets of one plane at once (across the shared edge of coplanar triangles).  The
+    normal energy of a Hertz contact is 0.4 kn0 delta^{5/2} (as the law's own
+    ``normElastEnergy``), the tangential one |F_s,elastic|^2 / (2 k_s), with the elastic
+    part of the shear force (the viscous part stores nothing).
     """
-    law = engine("law")
-    e_norm = float(law.normElastEnergy()) if O.interactions.countReal() else 0.0
-    e_shear, max_overlap = 0.0, 0.0
+    out = {"normal_all": 0.0, "shear_all": 0.0, "normal": 0.0, "shear": 0.0, "max_overlap": 0.0}
+    per_plane: dict = {}                  # (grain, plane) -> contacts
     for i in O.interactions:
         if not i.isReal:
             continue
-        ph = i.phys
+        if plane_of is not None:
+            for f, g in ((i.id1, i.id2), (i.id2, i.id1)):
+                pl = plane_of.get(f)
+                if pl is not None:
+                    per_plane[(g, pl)] = per_plane.get((g, pl), 0) + 1
+        ph, delta = i.phys, i.geom.penetrationDepth
+        en = 0.4 * ph.kno * delta ** 2.5 if delta > 0 else 0.0
+        es = 0.0
         if ph.ks > 0:
-            fs = ph.shearForce
-            e_shear += (fs[0] ** 2 + fs[1] ** 2 + fs[2] ** 2) / (2.0 * ph.ks)
-        max_overlap = max(max_overlap, i.geom.penetrationDepth)
-    return e_norm, e_shear, max_overlap
+            fs = ph.shearElastic
+            es = (fs[0] ** 2 + fs[1] ** 2 + fs[2] ** 2) / (2.0 * ph.ks)
+        a, b = share.get(i.id1), share.get(i.id2)
+        w = (a + b) / 2 if a is not None and b is not None else (a if a is not None else (b or 0.0))
+        out["normal_all"] += en
+        out["shear_all"] += es
+        out["normal"] += w * en
+        out["shear"] += w * es
+        if delta > out["max_overlap"]:
+            out["max_overlap"] = delta
+    if plane_of is not None:
+        out.update({"base_contacts": 0, "base_seam_doubles": 0, "wall_contacts": 0, "wall_seam_doubles": 0})
+        for (_, pl), n in per_plane.items():
+            kind = "base" if pl == "base" else "wall"
+            out[f"{kind}_contacts"] += n
+            out[f"{kind}_seam_doubles"] += n - 1          # a grain on one plane should touch it once
+    return out
 
 
 def contact_dissipation() -> tuple[float, float, float]:

@@ -1,11 +1,11 @@
-"""The ledger of grains that left the silo: rows of ``exits.csv`` and running totals."""
+"""The ledger of grains removed below the removal plane: rows of ``removals.csv`` and running totals."""
 from __future__ import annotations
 
 import numpy as np
 
 
-class ExitLedger:
-    """Every removed grain once, with the energies it carried out.
+class RemovalLedger:
+    """Every removed grain once, with the energies it took out of the simulation.
 
     Running totals are kept as grains are recorded, so a sample never re-sums the
     whole ledger (the cost stays linear in the run length).
