@@ -70,6 +70,12 @@ def _fig_friction(group, result, summary):
 STUDY_FIGURES = {"fig6_beverloo": _fig_beverloo, "fig8_friction": _fig_friction}
 
 
+def _is_default_scene(run) -> bool:
+    """The run's parameters are SiloParams' defaults (but for its name)."""
+    from yade_scripts.contract.params import SiloParams
+    return run.params.replace(run_name="") == SiloParams()
+
+
 def analyse(runs_dir: str, out_dir: str) -> dict:
     from . import figures, report, studies
     from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, find_runs
@@ -83,8 +89,8 @@ def analyse(runs_dir: str, out_dir: str) -> dict:
         raise SystemExit(f"no complete run under {runs_dir}: run `make run-yade` first")
     summary = report.build_summary(runs)
     across = summary["across_runs"]
-    # one representative run: the default scene if present, else the longest
-    rep = max(runs, key=lambda r: (r.params.friction_grain == 0.5, r.measured.get("grains", 0)))
+    # one representative run: the default scene (make run-yade's) if present, else the one with most grains
+    rep = max(runs, key=lambda r: (_is_default_scene(r), r.params.friction_grain == 0.5, r.measured.get("grains", 0)))
     # figures 4, 5 and 7 show the largest series of the overview study (and the representative run)
     overview = next((s for s in studies.STUDIES if s.overview), None)
     main_runs = list(overview.main_series(runs)) if overview else []

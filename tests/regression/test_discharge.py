@@ -1,7 +1,7 @@
 """Regression tier: short discharges of the test scene in YADE (about 1600 grains each).
 
 Tolerances: the flow-rate band is mean +- 4 sd of Q/Q_Beverloo measured over 4 seeds
-(1.558 +- 0.162; with 4 seeds, +- 4 sd is about a 96 % prediction interval)
+(1.221 +- 0.072 with the paper's fill; with 4 seeds, +- 4 sd is about a 96 % prediction interval)
 (golden/flow_spread.json, regenerated only by `make golden`).  Energy tolerances are
 stated beside each test with where they come from.
 """

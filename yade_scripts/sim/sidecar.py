@@ -23,7 +23,8 @@ def git_state() -> dict:
         return subprocess.run(["git", "-C", REPO_ROOT, *args], capture_output=True, text=True, timeout=10)
     try:
         head = run("rev-parse", "HEAD")
-        dirty = run("status", "--porcelain", "--untracked-files=no")
+        # the code's state: outputs under results/ (a run's own files among them) do not count
+        dirty = run("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)results")
         if head.returncode != 0:
             return {"commit": None, "dirty": None}
         return {"commit": head.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
