@@ -112,7 +112,8 @@ def analyse(runs_dir: str, out_dir: str) -> dict:
         mf = (allfit["mu_I"]["value"], allfit["alpha"]["value"]) if allfit else (
             (fit["mu_I"], fit["alpha"]) if fit else None)
         jobs.append(("fig5_dissipation", lambda: figures.fig_dissipation(en, mf)))
-    jobs.append(("fig7_flow_rate", lambda: figures.fig_flow_rate(main_runs)))
+    flowing = [r for r in main_runs if not summary["runs"][r.name].get("clogged")] or main_runs
+    jobs.append(("fig7_flow_rate", lambda: figures.fig_flow_rate(flowing)))
     for study in studies.STUDIES:
         result = across.get(report.series_key(study))
         if result and not result.get("fits_skipped"):

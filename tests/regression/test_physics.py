@@ -63,3 +63,18 @@ def test_momentum_balance_during_the_discharge(baseline):
     balance = resid.mean() - dp - dpi
     assert abs(balance) < 4 * se, (balance / mg, se / mg)
     assert se < 0.03 * mg        # the test can see a 12 % error in the force balance
+
+
+def test_seam_doubles_are_counted_and_do_not_inflate_the_force_totals(baseline):
+    """Grains on the shared edge of two coplanar facets touch both: counted every sample.
+
+    Whatever their share, the base and wall forces must still add up to the weight when
+    the grains are at rest (the static balance above): a double contact shares the load, it
+    does not add to it.
+    """
+    ts = baseline.timeseries[baseline.timeseries["time_s"] > 0]
+    base, dbl = ts["base_contacts"].to_numpy(), ts["base_seam_doubles"].to_numpy()
+    wall, wdbl = ts["wall_contacts"].to_numpy(), ts["wall_seam_doubles"].to_numpy()
+    assert np.all(base > 0) and np.all(wall > 0)
+    assert np.all((dbl >= 0) & (dbl < base)) and np.all((wdbl >= 0) & (wdbl < wall))
+    assert dbl.sum() > 0            # a triangulated base has seams, and grains rest on them
