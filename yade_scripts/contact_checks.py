@@ -84,6 +84,31 @@ def wall_drop(p, dt, speed=0.5):
     return O.bodies[a].state.vel[2] / speed, kno
 
 
+def shear_energy_of_a_sheared_contact(p, speed=0.01, steps=10):
+    """Two grains pressed together and sheared at a constant rate, both moving as prescribed.
+
+    While the contact sticks, YADE's shear force is the elastic spring plus the viscous
+    dashpot; the stored energy is the spring's alone.  Returns the accessor's tangential
+    energy, |F_s,elastic|^2 / (2 k_s) and |F_s|^2 / (2 k_s).
+    """
+    _scene(p, p.timestep, gravity=False)
+    g = scene.material_id(scene.GRAIN_MATERIAL)
+    r = p.grain_radius
+    a = scene.add_grain(p, (0, 0, 0), g)
+    b = scene.add_grain(p, (2 * r - 0.005 * r, 0, 0), g)
+    for i in (a, b):
+        O.bodies[i].state.blockedDOFs = "xyzXYZ"
+    O.bodies[b].state.vel = Vector3(0, speed, 0)
+    O.run(steps, True)
+    inter = [i for i in O.interactions if i.isReal][0]
+    ph = inter.phys
+    if ph.isSliding:
+        raise RuntimeError("the sheared contact slid: shorten the shear or raise the overlap")
+    elastic = ph.shearElastic.squaredNorm() / (2 * ph.ks)
+    total = ph.shearForce.squaredNorm() / (2 * ph.ks)
+    return scene.contact_energies({a: 1.0, b: 1.0})["shear_all"], elastic, total
+
+
 def resting_overlap(p):
     g, w = _scene(p, p.timestep, gravity=True)
     scene.engine("newton").damping = 0.5
@@ -116,6 +141,8 @@ def main(argv):
     out["kn_grain_yade"] = kno_gg
     out["kn_wall_expected"] = 4.0 / 3.0 * e_star * math.sqrt(p.grain_radius)
     out["kn_wall_yade"] = kno_gw
+    out["shear_energy_accessor_J"], out["shear_energy_elastic_J"], out["shear_energy_total_force_J"] = \
+        shear_energy_of_a_sheared_contact(p.replace(friction_grain=1.0, friction_wall=1.0))
     print("CONTACT_CHECKS " + json.dumps(out), flush=True)
 
 

@@ -121,6 +121,9 @@ def test_contact_model_is_the_papers():
     assert c["resting_contacts"] == 1
     assert c["resting_overlap_m"] == pytest.approx(c["resting_overlap_hertz_Rstar_r_m"], rel=0.01)
     assert abs(c["resting_overlap_m"] / c["resting_overlap_hertz_Rstar_2r3_m"] - 1) > 0.05
+    # the stored tangential energy is the spring's: the viscous part of the shear force stores none
+    assert c["shear_energy_accessor_J"] == pytest.approx(c["shear_energy_elastic_J"], rel=1e-9)
+    assert abs(c["shear_energy_total_force_J"] / c["shear_energy_elastic_J"] - 1) > 1e-3, c
 
 
 def test_bad_parameters_stop_yade_before_it_runs(workdir):
