@@ -117,3 +117,13 @@ def test_from_dict_round_trip_and_typos():
     with pytest.raises(ParameterError, match=r"unknown parameter\(s\) \['orifice_diamter'\]"):
         SiloParams.from_dict({"orifice_diamter": 4e-3})
     assert SiloParams.from_dict({"log_energy": "false"}).log_energy is False
+
+
+def test_packing_key_holds_the_fill_code(monkeypatch):
+    """A change to the code that pours the packing changes the key (no stale cached packing)."""
+    from yade_scripts.contract import params as mod
+    p = SiloParams()
+    before = p.packing_key()
+    assert len(mod.fill_code_digest()) == 16
+    monkeypatch.setattr(mod, "fill_code_digest", lambda: "0" * 16)
+    assert p.packing_key() != before

@@ -13,9 +13,11 @@ properties, so there is one place where each is computed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
+import os
 import warnings
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
@@ -279,9 +281,14 @@ class SiloParams:
                       "wall_band_height")
 
     def packing_key(self) -> str:
-        """Hash of everything that defines the settled packing (see PACKING_FIELDS)."""
+        """Hash of everything that defines the settled packing: PACKING_FIELDS and the fill code.
+
+        The text of the code that pours and builds the scene (``FILL_CODE``) is part of it, so
+        a packing built by older code is never reused after that code changed.
+        """
         data = {k: getattr(self, k) for k in self.PACKING_FIELDS}
         data["schema"] = 4      # 4: poured without damping on a floor of facets, side wall kept
+        data["fill_code"] = fill_code_digest()
         blob = json.dumps(data, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
@@ -294,6 +301,21 @@ class SiloParams:
     @property
     def name(self) -> str:
         return self.run_name or self.default_run_name()
+
+
+#: the files (relative to the repository) whose text defines how a packing is built
+FILL_CODE = ("yade_scripts/sim/packing.py", "yade_scripts/sim/scene.py")
+_REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+@functools.lru_cache(maxsize=None)
+def fill_code_digest() -> str:
+    """SHA-256 (16 hex digits) of the files of ``FILL_CODE``."""
+    h = hashlib.sha256()
+    for rel in FILL_CODE:
+        with open(os.path.join(_REPO, rel), "rb") as fh:
+            h.update(rel.encode() + b"\0" + fh.read())
+    return h.hexdigest()[:16]
 
 
 def _as_bool(name: str, value: Any) -> bool:
