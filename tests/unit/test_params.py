@@ -18,7 +18,7 @@ DEFINES_THE_PACKING = {
 #: what does not: the orifice (cut into the base after settling), the discharge's numerics,
 #: stop criteria, logging, the stability guard and bookkeeping
 LEAVES_THE_PACKING = {
-    "orifice_diameter", "orifice_shape", "removal_depth", "timestep_fraction",
+    "orifice_diameter", "orifice_shape", "base_triangles_per_quad", "removal_depth", "timestep_fraction",
     "verlet_fraction", "stop_discharged_fraction", "stop_time", "sample_interval", "log_energy", "log_pressure",
     "log_orifice_profile", "contact_dissipation", "profile_window", "snapshot_times", "vtk_interval",
     "max_overlap_fraction", "energy_growth_tolerance", "run_name",
@@ -42,6 +42,7 @@ LEAVES_THE_PACKING = {
     ({"restitution": 1.0, "friction_grain": 0.0, "friction_wall": 0.0},
      r"pour_damping = 0.0 is not allowed: grains with restitution = 1 and no friction dissipate nothing"),
     ({"structure_kinetic_energy": 1e-12}, r"structure_kinetic_energy = 1e-12 is not allowed: must be >= settle_kinetic_energy"),
+    ({"base_triangles_per_quad": 3}, r"base_triangles_per_quad = 3 is not allowed: use 2 or 4"),
     ({"profile_window": (0.8, 0.2)}, r"profile_window = \(0.8, 0.2\) is not allowed"),
 ])
 def test_bad_parameters_are_refused(changes, message):
@@ -80,7 +81,7 @@ def _changed(p: SiloParams, name: str) -> SiloParams:
     if isinstance(v, bool):
         candidates = [not v]
     elif isinstance(v, int):
-        candidates = [v + 8]
+        candidates = [v + 8, 4]
     elif isinstance(v, float):
         candidates = [v * 0.9, v * 1.1, 0.01, 1.0]
     elif isinstance(v, str):

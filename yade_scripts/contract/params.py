@@ -86,6 +86,7 @@ class SiloParams:
     fill_height: float = 16.0e-3            # z0 [m], settled column height
     wall_segments: int = 48                 # polygon sides of the cylinder and the orifice
     wall_band_height: float = 2.0e-3        # height of one ring of side facets [m]
+    base_triangles_per_quad: int = 2        # base facets per annulus quad: 2 (a diagonal) or 4 (more seams)
     removal_depth: float = 3.0e-3           # grains this far below the base leave [m]
 
     # --- time integration ---
@@ -162,6 +163,8 @@ class SiloParams:
         if not isinstance(self.wall_segments, int) or self.wall_segments < 16 or self.wall_segments % 8:
             raise _range_error("wall_segments", self.wall_segments,
                                "must be a multiple of 8 and >= 16 (48 or more keeps the hole area error small)")
+        if self.base_triangles_per_quad not in (2, 4):
+            raise _range_error("base_triangles_per_quad", self.base_triangles_per_quad, "use 2 or 4")
         if self.timestep_fraction > 1.0:
             raise _range_error("timestep_fraction", self.timestep_fraction,
                                f"dt = {self.timestep:.3e} s exceeds the stable limit, the Rayleigh time "

@@ -142,12 +142,23 @@ class SiloGeometry:
                                             mask=WALL_MASK)) for i in range(n)]
 
     def add_base_and_plug(self, material) -> None:
-        """Annular base with the orifice, and a plug of facets flush with it."""
+        """Annular base with the orifice, and a plug of facets flush with it.
+
+        Each quad of the annulus (between two orifice and two wall vertices) is cut into
+        ``base_triangles_per_quad`` triangles: 2 along a diagonal, or 4 around its centre
+        (twice the seam length, to measure what seams do).
+        """
         outer, hole = self._ring(self.wall_circumradius, 0.0), self.hole_outline(0.0)
         n = self.p.wall_segments
         for i in range(n):
             j = (i + 1) % n
-            for verts in ((hole[i], outer[i], outer[j]), (hole[i], outer[j], hole[j])):
+            if self.p.base_triangles_per_quad == 4:
+                mid = (hole[i] + outer[i] + outer[j] + hole[j]) / 4.0
+                tris = ((hole[i], outer[i], mid), (outer[i], outer[j], mid), (outer[j], hole[j], mid),
+                        (hole[j], hole[i], mid))
+            else:
+                tris = ((hole[i], outer[i], outer[j]), (hole[i], outer[j], hole[j]))
+            for verts in tris:
                 self.base_ids.append(O.bodies.append(utils.facet(verts, material=material, wire=True, mask=WALL_MASK)))
                 self.plane_of[self.base_ids[-1]] = "base"
         centre = Vector3(0, 0, 0)
