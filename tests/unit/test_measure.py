@@ -7,7 +7,7 @@ import pytest
 from yade_scripts.measure.column import bulk_density
 from yade_scripts.measure.energy import EnergyBalance, grain_energies
 from yade_scripts.measure.removals import RemovalLedger, leaving
-from yade_scripts.measure.pressure import (band_normal_forces, band_stresses, base_force, bottom_sigma_zz,
+from yade_scripts.measure.pressure import (band_normal_forces, band_stresses, downward_force, bottom_sigma_zz,
                                            pressure_row)
 from yade_scripts.measure.profile import OrificeProfile
 
@@ -58,7 +58,7 @@ def test_wall_band_forces_and_stresses():
     assert f == pytest.approx([3.0, 7.0])
     s = band_stresses(f, [0.0, 2e-3, 4e-3], 5e-3)
     assert s == pytest.approx([3.0 / (2 * math.pi * 5e-3 * 2e-3), 7.0 / (2 * math.pi * 5e-3 * 2e-3)])
-    assert base_force([-1.0, -2.0, 0.5]) == pytest.approx(2.5)
+    assert downward_force([-1.0, -2.0, 0.5]) == pytest.approx(2.5)
     row = pressure_row(f, 2.5, 100.0, column_height=4e-3, silo_radius=5e-3, base_area=7e-5, silo_area=7.85e-5,
                        grain_diameter=1e-3)
     assert row["wall_sigma_rr_mean_Pa"] == pytest.approx(10.0 / (2 * math.pi * 5e-3 * 4e-3))

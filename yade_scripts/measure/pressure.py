@@ -27,8 +27,12 @@ def band_normal_forces(forces, normals, band, nbands: int) -> list:
     return out
 
 
-def base_force(fz) -> float:
-    """Downward force of the grains on the base [N] from the facets' z forces."""
+def downward_force(fz) -> float:
+    """Downward force of the grains on facets [N] from the facets' z forces (minus their sum).
+
+    On the base it is the load the base carries; on the side wall, the friction that holds the
+    grains up (a negative value: the wall pulls them down).
+    """
     total = 0.0
     for v in fz:
         total -= float(v)

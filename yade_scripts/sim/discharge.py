@@ -24,8 +24,8 @@ from ..measure.crossings import PlaneLedger
 from ..measure.energy import EnergyBalance, grain_energies
 from ..measure.removals import RemovalLedger, leaving
 from ..measure.guard import SimulationUnstable
-from ..measure.pressure import (band_grain_stresses, band_normal_forces, band_stresses, base_force, bottom_sigma_zz,
-                                pressure_row)
+from ..measure.pressure import (band_grain_stresses, band_normal_forces, band_stresses, bottom_sigma_zz,
+                                downward_force, pressure_row)
 from ..measure.profile import OrificeProfile
 from . import scene, sidecar
 from .packing import load_or_build_packing, packing_note, settle
@@ -192,8 +192,8 @@ class DischargeRun:
         nb = len(geo.band_edges) - 1
         side = scene.facet_forces(geo.side_ids)
         band_force = band_normal_forces(side, geo.side_normals, geo.side_band, nb)
-        base_fz = base_force(scene.facet_forces(geo.base_ids + geo.plug_ids)[:, 2])
-        wall_fz = base_force(side[:, 2])            # the grains push the wall down: it holds them up
+        base_fz = downward_force(scene.facet_forces(geo.base_ids + geo.plug_ids)[:, 2])
+        wall_fz = downward_force(side[:, 2])        # the grains push the wall down: it holds them up
         szz = scene.body_stresses_zz(self.ids)
         vol = 4.0 / 3.0 * math.pi * p.grain_radius ** 3
         grains_band = band_grain_stresses(pos[:, 2], szz, geo.band_edges, grain_volume=vol, silo_area=p.silo_area)
@@ -242,8 +242,8 @@ class DischargeRun:
             self.energy.set_reference(first)
             self.energy_all.set_reference(first)    # the same grains and contacts at the start
         self.settled_forces = {"weight_N": self.mass0 * p.gravity,
-                               "settled_base_force_N": base_force(scene.facet_forces(self.geo.base_ids + self.geo.plug_ids)[:, 2]),
-                               "settled_wall_force_z_N": base_force(scene.facet_forces(self.geo.side_ids)[:, 2])}
+                               "settled_base_force_N": downward_force(scene.facet_forces(self.geo.base_ids + self.geo.plug_ids)[:, 2]),
+                               "settled_wall_force_z_N": downward_force(scene.facet_forces(self.geo.side_ids)[:, 2])}
         self.base_dissipation = scene.contact_dissipation()
         self.geo.open_plug()
         print(f"[discharge] plug open: {self.n0} grains, rho_b = {self.bulk_density:.1f} kg/m^3", flush=True)

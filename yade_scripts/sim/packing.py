@@ -16,6 +16,7 @@ from yade import pack, utils
 from yade.wrapper import Omega
 
 from ..contract.runfiles import atomic_write_text
+from ..measure.pressure import downward_force
 from . import scene
 
 O = Omega()
@@ -109,7 +110,7 @@ def build_packing(p, path: str) -> dict:
 
 def _wall_support(geo) -> float:
     """Upward force of the side wall on the grains [N] (friction; from the last step's forces)."""
-    return -float(sum(O.forces.f(i, sync=True)[2] for i in geo.side_ids))
+    return downward_force(scene.facet_forces(geo.side_ids)[:, 2])
 
 
 def packing_path(p, cache_dir: str) -> str:
