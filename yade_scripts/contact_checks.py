@@ -25,7 +25,7 @@ from yade.wrapper import Omega  # noqa: E402
 
 from yade_scripts.contract import SiloParams  # noqa: E402
 from yade_scripts.contract.words import split_words  # noqa: E402
-from yade_scripts.sim import scene  # noqa: E402
+from yade_scripts.sim import probes, scene  # noqa: E402
 
 O = Omega()
 
@@ -106,7 +106,7 @@ def shear_energy_of_a_sheared_contact(p, speed=0.01, steps=10):
         raise RuntimeError("the sheared contact slid: shorten the shear or raise the overlap")
     elastic = ph.shearElastic.squaredNorm() / (2 * ph.ks)
     total = ph.shearForce.squaredNorm() / (2 * ph.ks)
-    return scene.contact_energies({a: 1.0, b: 1.0})["shear_all"], elastic, total
+    return probes.contact_energies({a: 1.0, b: 1.0})["shear_all"], elastic, total
 
 
 def resting_overlap(p):

@@ -133,3 +133,15 @@ def test_packing_fraction_profile_conserves_volume_and_finds_the_surface():
     core = core_packing_fraction(pos, grain_radius=r, silo_radius=6e-3, surface=zs, grain_diameter=2 * r)
     assert core == pytest.approx(np.sum((z > 2e-3) & (z < zs - 2e-3)) * 4 / 3 * math.pi * r ** 3
                                  / (math.pi * 4e-3 ** 2 * (zs - 4e-3)), rel=1e-9)     # r < Rs - 2d = 4 mm
+
+
+def test_orifice_region_packing_fraction_counts_centres_in_the_cylinder_above_the_orifice():
+    from yade_scripts.measure.column import orifice_region_packing_fraction
+    r, do = 0.5e-3, 4e-3
+    # a cubic lattice of spacing 1 mm fills r < Do, z < Do with about pi Do^3 / (1 mm)^3 centres
+    g = np.arange(-10, 11) * 1e-3 + 0.5e-3
+    x, y, z = np.meshgrid(g, g, np.arange(0, 10) * 1e-3 + 0.5e-3, indexing="ij")
+    pos = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
+    phi = orifice_region_packing_fraction(pos, grain_radius=r, orifice_diameter=do)
+    assert phi == pytest.approx(np.pi / 6, rel=0.05)          # simple cubic: pi/6
+    assert orifice_region_packing_fraction(pos[pos[:, 2] > do], grain_radius=r, orifice_diameter=do) == 0.0

@@ -12,7 +12,7 @@ from yade_scripts.contract.params import ParameterError, SiloParams, damping_rat
 DEFINES_THE_PACKING = {
     "grain_diameter", "grain_density", "young_modulus", "poisson_ratio", "restitution", "friction_grain",
     "friction_wall", "gravity", "silo_diameter", "fill_height", "wall_segments", "wall_band_height", "fill_seed",
-    "fill_overshoot", "pour_damping", "structure_kinetic_energy", "settle_damping", "settle_kinetic_energy",
+    "fill_overshoot", "pour_cloud_fraction", "pour_damping", "structure_kinetic_energy", "settle_damping", "settle_kinetic_energy",
     "settle_max_time", "settle_timestep_fraction",
 }
 #: what does not: the orifice (cut into the base after settling), the discharge's numerics,
@@ -38,6 +38,7 @@ LEAVES_THE_PACKING = {
     ({"grain_diameter": -1e-3}, r"grain_diameter = -0.001 is not allowed"),
     ({"fill_height": float("nan")}, r"fill_height = nan is not allowed"),
     ({"orifice_shape": "hexagon"}, r"orifice_shape = 'hexagon' is not allowed"),
+    ({"pour_cloud_fraction": 0.5}, r"pour_cloud_fraction = 0.5 is not allowed: allowed range is \(0, 0.35\]"),
     ({"wall_segments": 50}, r"wall_segments = 50 is not allowed: must be a multiple of 8"),
     ({"restitution": 1.0, "friction_grain": 0.0, "friction_wall": 0.0},
      r"pour_damping = 0.0 is not allowed: grains with restitution = 1 and no friction dissipate nothing"),

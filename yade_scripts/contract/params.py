@@ -96,6 +96,7 @@ class SiloParams:
     # --- fill and settle ---
     fill_seed: int = 1                      # random cloud seed (defines the packing)
     fill_overshoot: float = 1.12            # grains poured / grains needed for fill_height
+    pour_cloud_fraction: float = 0.25       # solid fraction of the random cloud the grains fall from
     pour_damping: float = 0.0               # NewtonIntegrator damping while the grains pour (paper: none)
     structure_kinetic_energy: float = 1.0e-9  # KE per grain below which the structure is set [J]
     settle_damping: float = 0.3             # damping from then on, to reach settle_kinetic_energy
@@ -131,7 +132,7 @@ class SiloParams:
                     "removal_depth", "timestep_fraction", "settle_timestep_fraction", "verlet_fraction",
                     "settle_kinetic_energy", "structure_kinetic_energy", "settle_max_time", "stop_time",
                     "sample_interval", "max_overlap_fraction", "energy_growth_tolerance",
-                    "fill_overshoot"]
+                    "fill_overshoot", "pour_cloud_fraction"]
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
@@ -188,6 +189,9 @@ class SiloParams:
             raise _range_error("structure_kinetic_energy", self.structure_kinetic_energy,
                                f"must be >= settle_kinetic_energy = {self.settle_kinetic_energy:g} J "
                                "(damping may start only once the structure is set)")
+        if self.pour_cloud_fraction > 0.35:
+            raise _range_error("pour_cloud_fraction", self.pour_cloud_fraction,
+                               "allowed range is (0, 0.35]: a denser random cloud cannot be placed without overlaps")
         if self.fill_overshoot < 1.0:
             raise _range_error("fill_overshoot", self.fill_overshoot, "must be >= 1 (pour at least the grains needed)")
         lo, hi = self.profile_window
@@ -279,7 +283,7 @@ class SiloParams:
     PACKING_FIELDS = ("grain_diameter", "grain_density", "young_modulus", "poisson_ratio",
                       "restitution", "friction_grain", "friction_wall", "gravity",
                       "silo_diameter", "fill_height", "wall_segments", "fill_seed",
-                      "fill_overshoot", "pour_damping", "structure_kinetic_energy", "settle_damping",
+                      "fill_overshoot", "pour_cloud_fraction", "pour_damping", "structure_kinetic_energy", "settle_damping",
                       "settle_kinetic_energy", "settle_max_time", "settle_timestep_fraction",
                       "wall_band_height")
 

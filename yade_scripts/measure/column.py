@@ -72,3 +72,15 @@ def core_packing_fraction(pos, *, grain_radius: float, silo_radius: float, surfa
     r = np.hypot(pos[:, 0], pos[:, 1])
     n = np.sum((r < rc) & (pos[:, 2] > lo) & (pos[:, 2] < hi))
     return float(n * 4.0 / 3.0 * np.pi * grain_radius ** 3 / (np.pi * rc * rc * (hi - lo)))
+
+
+def orifice_region_packing_fraction(pos, *, grain_radius: float, orifice_diameter: float) -> float:
+    """Solid fraction above the orifice: centres with r < Do and z < Do (the region the flow drains first).
+
+    The base's own ordered first layer is in it, as it is in what the orifice sees.
+    """
+    do = orifice_diameter
+    pos = np.asarray(pos, float)
+    r = np.hypot(pos[:, 0], pos[:, 1])
+    n = np.sum((r < do) & (pos[:, 2] < do))
+    return float(n * 4.0 / 3.0 * np.pi * grain_radius ** 3 / (np.pi * do * do * do))

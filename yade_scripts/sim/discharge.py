@@ -27,7 +27,7 @@ from ..measure.guard import SimulationUnstable
 from ..measure.pressure import (band_grain_stresses, band_normal_forces, band_stresses, bottom_sigma_zz,
                                 downward_force, pressure_row)
 from ..measure.profile import OrificeProfile
-from . import scene, sidecar
+from . import probes, scene, sidecar
 from .packing import load_or_build_packing, packing_note, settle
 
 O = Omega()
@@ -75,7 +75,7 @@ class DischargeRun:
         self._build_scene()
         self.reseat_ke = settle(p, self.ids, p.settle_damping, p.settle_max_time, "re-seat on base", progress=False)
         scene.engine("newton").damping = 0.0
-        pos, _, _ = scene.grain_state(self.ids)
+        pos, _, _ = probes.grain_state(self.ids)
         if np.any(pos[:, 2] < -0.1 * r):
             raise RuntimeError("grains crossed the plug before discharge: the plug leaks")
         self.n0 = len(self.ids)
@@ -90,8 +90,8 @@ class DischargeRun:
         O.load(self.packing)
         O.dt = p.timestep
         grain_mat, wall_mat = scene.material_id(scene.GRAIN_MATERIAL), scene.material_id(scene.WALL_MATERIAL)
-        self.ids = scene.grain_ids()
-        pos, _, _ = scene.grain_state(self.ids)
+        self.ids = probes.grain_ids()
+        pos, _, _ = probes.grain_state(self.ids)
         self.top0 = float(pos[:, 2].max() + p.grain_radius)
         note = packing_note(self.packing)
         kept = geo.adopt_side_wall(note["side_band_edges_m"], keep_below=self.top0 + 2 * p.grain_diameter)
@@ -131,7 +131,7 @@ class DischargeRun:
     def sample(self, t: float) -> None:
         """Record crossings and removals, one row of every time series, run the guard."""
         p, m = self.p, self.p.grain_mass
-        pos, vel, ang = scene.grain_state(self.ids)
+        pos, vel, ang = probes.grain_state(self.ids)
         inside = self.plane.update(t, t - self.last_t, self.ids, pos, vel, ang)
         self.last_t = t
         gone = leaving(pos, p.removal_depth)
@@ -153,7 +153,7 @@ class DischargeRun:
         if p.log_pressure:
             row.update(self._pressure_row(t, pos, vel, inside, n_in * m, contacts))
         if p.contact_dissipation:
-            now = scene.contact_dissipation()
+            now = probes.contact_dissipation()
             row.update({"dissipation_normal_damping_yade_J": now[0] - self.base_dissipation[0],
                         "dissipation_shear_damping_yade_J": now[1] - self.base_dissipation[1],
                         "dissipation_friction_yade_J": now[2] - self.base_dissipation[2]})
@@ -171,7 +171,7 @@ class DischargeRun:
     def _contacts(self, inside) -> dict:
         """Contact energies (system and all) and base/wall contact counts, one pass over contacts."""
         share = {i: (1.0 if ins else 0.0) for i, ins in zip(self.ids, inside.tolist())}
-        return scene.contact_energies(share, self.geo.plane_of if self.p.log_pressure else None)
+        return probes.contact_energies(share, self.geo.plane_of if self.p.log_pressure else None)
 
     def _energy_rows(self, pos, vel, ang, inside, c) -> dict:
         """The energy group (the system above the plane) and the energy_all group."""
@@ -190,11 +190,11 @@ class DischargeRun:
     def _pressure_row(self, t, pos, vel, inside, mass_inside, contacts) -> dict:
         p, geo = self.p, self.geo
         nb = len(geo.band_edges) - 1
-        side = scene.facet_forces(geo.side_ids)
+        side = probes.facet_forces(geo.side_ids)
         band_force = band_normal_forces(side, geo.side_normals, geo.side_band, nb)
-        base_fz = downward_force(scene.facet_forces(geo.base_ids + geo.plug_ids)[:, 2])
+        base_fz = downward_force(probes.facet_forces(geo.base_ids + geo.plug_ids)[:, 2])
         wall_fz = downward_force(side[:, 2])        # the grains push the wall down: it holds them up
-        szz = scene.body_stresses_zz(self.ids)
+        szz = probes.body_stresses_zz(self.ids)
         vol = 4.0 / 3.0 * math.pi * p.grain_radius ** 3
         grains_band = band_grain_stresses(pos[:, 2], szz, geo.band_edges, grain_volume=vol, silo_area=p.silo_area)
         for b, s in enumerate(band_stresses(band_force, geo.band_edges, p.silo_radius)):
@@ -232,7 +232,7 @@ class DischargeRun:
     def run(self, progress_every: float = 10.0) -> str:
         """Open the plug and discharge to a stop criterion; return the schema's stop reason."""
         p = self.p
-        pos, vel, ang = scene.grain_state(self.ids)
+        pos, vel, ang = probes.grain_state(self.ids)
         u0, _, _ = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
         self.plane = PlaneLedger(self.ids, pos[:, 2], p.grain_mass, self.inertia, p.gravity)
         self.energy, self.energy_all = EnergyBalance(u0), EnergyBalance(u0)
@@ -242,9 +242,9 @@ class DischargeRun:
             self.energy.set_reference(first)
             self.energy_all.set_reference(first)    # the same grains and contacts at the start
         self.settled_forces = {"weight_N": self.mass0 * p.gravity,
-                               "settled_base_force_N": downward_force(scene.facet_forces(self.geo.base_ids + self.geo.plug_ids)[:, 2]),
-                               "settled_wall_force_z_N": downward_force(scene.facet_forces(self.geo.side_ids)[:, 2])}
-        self.base_dissipation = scene.contact_dissipation()
+                               "settled_base_force_N": downward_force(probes.facet_forces(self.geo.base_ids + self.geo.plug_ids)[:, 2]),
+                               "settled_wall_force_z_N": downward_force(probes.facet_forces(self.geo.side_ids)[:, 2])}
+        self.base_dissipation = probes.contact_dissipation()
         self.geo.open_plug()
         print(f"[discharge] plug open: {self.n0} grains, rho_b = {self.bulk_density:.1f} kg/m^3", flush=True)
         if self.timing:

@@ -17,7 +17,7 @@ from yade.wrapper import Omega
 
 from ..contract.runfiles import atomic_write_text
 from ..measure.pressure import downward_force
-from . import scene
+from . import probes, scene
 
 O = Omega()
 
@@ -51,6 +51,7 @@ def build_packing(p, path: str) -> dict:
     energy per grain is below ``structure_kinetic_energy`` may ``settle_damping`` speed
     up the last approach to rest (``settle_kinetic_energy``).
     """
+    w_place = time.time()
     O.reset()
     O.dt = p.settle_timestep_fraction * p.rayleigh_time
     grain_mat, wall_mat = scene.make_materials(p)
@@ -60,7 +61,7 @@ def build_packing(p, path: str) -> dict:
     v_grain = math.pi / 6 * p.grain_diameter ** 3
     n_needed = 0.60 * p.silo_area * p.fill_height / v_grain
     n_pour = int(math.ceil(p.fill_overshoot * n_needed))
-    cloud_fraction = 0.25                                 # loose, so placement is easy
+    cloud_fraction = p.pour_cloud_fraction                # loose, so placement is easy
     r_in = geo.wall_inradius - r * 1.02
     cloud_height = n_pour * v_grain / (cloud_fraction * math.pi * r_in ** 2)
     geo.add_side_wall(cloud_height + 4 * p.grain_diameter, wall_mat)
@@ -73,25 +74,30 @@ def build_packing(p, path: str) -> dict:
         if centre[0] ** 2 + centre[1] ** 2 <= r_in ** 2 and placed < n_pour:
             scene.add_grain(p, centre, grain_mat)
             placed += 1
+    if placed < n_pour:
+        raise RuntimeError(f"the random cloud holds {placed} of the {n_pour} grains to pour: lower "
+                           f"pour_cloud_fraction (now {p.pour_cloud_fraction:g})")
     O.engines = scene.make_engines(p, grain_mat, wall_mat, damping=p.pour_damping)
-    ids = scene.grain_ids()
+    ids = probes.grain_ids()
     print(f"[fill] poured {len(ids)} grains (cloud {cloud_height * 1e3:.1f} mm tall), target "
           f"column {p.fill_height * 1e3:.1f} mm", flush=True)
-    t_pour = O.time
+    t_pour, w_pour, it_pour = O.time, time.time(), O.iter
     settle(p, ids, p.pour_damping, p.settle_max_time, "pour", target=p.structure_kinetic_energy)
-    t_structure = O.time
+    t_structure, w_structure, it_structure = O.time, time.time(), O.iter
     settle(p, ids, p.settle_damping, p.settle_max_time, "settle")
+    w_settled, it_settled = time.time(), O.iter
     wall_before_cut = _wall_support(geo)
     # cut the column flat at fill_height (centres above z0 - r go)
     for i in [i for i in ids if O.bodies[i].state.pos[2] > p.fill_height - r]:
         O.bodies.erase(i)
-    ids = scene.grain_ids()
+    ids = probes.grain_ids()
     top = max(O.bodies[i].state.pos[2] for i in ids) + r
     if top < p.fill_height - 2 * p.grain_diameter:
         raise RuntimeError(f"the poured grains settled to {top * 1e3:.2f} mm, below fill_height = "
                            f"{p.fill_height * 1e3:.2f} mm: raise fill_overshoot (now {p.fill_overshoot})")
     settle(p, ids, p.settle_damping, p.settle_max_time, "after cut")
-    pos, _, _ = scene.grain_state(ids)
+    w_cut, it_cut = time.time(), O.iter
+    pos, _, _ = probes.grain_state(ids)
     leak = int(np.sum(pos[:, 2] < -0.1 * r))
     if leak:
         raise RuntimeError(f"{leak} grains are below the floor after settling: the container leaks")
@@ -102,6 +108,10 @@ def build_packing(p, path: str) -> dict:
     info = {"packing_key": p.packing_key(), "grains": len(ids), "poured": placed,
             "pour_time_s": t_structure - t_pour, "settled_time_s": O.time,
             "side_band_edges_m": list(geo.band_edges),
+            "phase_wall_time_s": {"place": w_pour - w_place, "pour": w_structure - w_pour,
+                                  "settle": w_settled - w_structure, "after_cut": w_cut - w_settled},
+            "phase_steps": {"pour": it_structure - it_pour, "settle": it_settled - it_structure,
+                            "after_cut": it_cut - it_settled},
             "wall_support_before_cut_N": wall_before_cut, "wall_support_N": _wall_support(geo),
             "parameters": {k: getattr(p, k) for k in p.PACKING_FIELDS}}
     atomic_write_text(path.replace(".yade.gz", ".json"), json.dumps(info, indent=1))
@@ -110,7 +120,7 @@ def build_packing(p, path: str) -> dict:
 
 def _wall_support(geo) -> float:
     """Upward force of the side wall on the grains [N] (friction; from the last step's forces)."""
-    return downward_force(scene.facet_forces(geo.side_ids)[:, 2])
+    return downward_force(probes.facet_forces(geo.side_ids)[:, 2])
 
 
 def packing_path(p, cache_dir: str) -> str:

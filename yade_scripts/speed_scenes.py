@@ -1,0 +1,177 @@
+"""Reference scenes of the speed bench: YADE's own ceiling and the bare flowing silo.
+
+    yade -n -j N -x yade_scripts/speed_scenes.py scene=box|bare|lever [name=value ...] out=FILE.json
+
+* ``box``: ``grains`` spheres settled in a box of six ``Wall`` bodies, Hertz-Mindlin with
+  the paper's material and damping, dt = ``timestep_fraction`` t_R, no facets, no Python in
+  the loop: what YADE 2023.02a can do with this contact law at best (a settled packing
+  seldom runs the collider, so it is an upper bound for a flowing silo).
+* ``bare``: the project's silo (``SiloParams`` words, its cached packing, its scene builder)
+  discharging with YADE's engines only: no sampling, no logging, no energy accumulators.
+  Grains that fall out are not removed during the timed window (they fly free, a small
+  cost), so the number is, if anything, slightly high.
+* ``column``: no stepping; the settled packing of ``SiloParams`` (from the cache, built when
+  missing) measured: bulk (the paper's rho_b), core and orifice-region packing fractions,
+  and the fill's wall time per phase from its note (the fill-cost levers).
+* ``lever``: the bare silo with one change of the side wall (``wall_rows``: that many rows of
+  tall facets in place of the packing's rings) or of the collider (``verlet``).
+
+Each scene steps ``warm`` steps, then times ``steps`` steps with YADE's engine timing on and
+writes one JSON object: grain-steps per second, real contacts, contact candidates,
+collider runs, engine times.  Nothing here is used by a discharge run.
+"""
+import json
+import math
+import os
+import sys
+import time
+
+REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(sys.argv[0] if sys.argv and sys.argv[0].endswith(".py")
+                                                             else __file__)))
+try:
+    import yade_scripts  # noqa: F401
+except ImportError:
+    sys.path.insert(0, REPO_ROOT)
+
+from yade import utils  # noqa: E402
+from yade.wrapper import (Bo1_Sphere_Aabb, Bo1_Wall_Aabb, Facet, ForceResetter, FrictMat,  # noqa: E402
+                          Ig2_Sphere_Sphere_ScGeom, Ig2_Wall_Sphere_ScGeom, InsertionSortCollider, InteractionLoop,
+                          Ip2_FrictMat_FrictMat_MindlinPhys, Law2_ScGeom_MindlinPhys_Mindlin, NewtonIntegrator,
+                          Omega, Sphere)
+
+from yade_scripts.contract import SiloParams  # noqa: E402
+from yade_scripts.contract.words import split_words  # noqa: E402
+
+O = Omega()
+OPTIONS = {"scene": "bare", "grains": "2000", "steps": "4000", "warm": "2000", "out": "", "wall_rows": "0",
+           "verlet": "", "cache_dir": os.path.join(REPO_ROOT, "results", "cache")}
+
+
+def box(p, n: int, verlet: float) -> None:
+    """n grains poured into a square box of six walls and settled with numerical damping."""
+    r = p.grain_radius
+    side = 12 * p.grain_diameter * math.sqrt(n / 2000.0) ** (2 / 3)   # keeps the column about 14 d tall at 2000
+    height = n * math.pi / 6 * p.grain_diameter ** 3 / (0.3 * side * side)
+    mat = O.materials.append(FrictMat(young=p.young_modulus, poisson=p.poisson_ratio, density=p.grain_density,
+                                      frictionAngle=math.atan(p.friction_grain)))
+    for axis in range(3):
+        for pos in (0.0, side if axis < 2 else 4 * height):
+            O.bodies.append(utils.wall(pos, axis=axis, material=mat))
+    from yade import pack
+    sp = pack.SpherePack()
+    sp.makeCloud((r, r, r), (side - r, side - r, height), rMean=r, rRelFuzz=0, num=n, seed=1)
+    for c, _ in sp:
+        O.bodies.append(utils.sphere(c, r, material=mat))
+    b = p.damping_ratio
+    O.engines = [ForceResetter(),
+                 InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Wall_Aabb()], verletDist=verlet * r, label="collider"),
+                 InteractionLoop([Ig2_Sphere_Sphere_ScGeom(), Ig2_Wall_Sphere_ScGeom()],
+                                 [Ip2_FrictMat_FrictMat_MindlinPhys(betan=b, betas=b)],
+                                 [Law2_ScGeom_MindlinPhys_Mindlin()]),
+                 NewtonIntegrator(damping=0.5, gravity=(0, 0, -p.gravity), label="newton")]
+    O.dt = p.timestep
+    while True:
+        O.run(2000, True)
+        if utils.kineticEnergy() / n < 1e-10:
+            break
+    O.engines[-1].damping = 0.0
+
+
+def bare_silo(p, cache_dir: str, wall_rows: int, verlet) -> None:
+    """The project's discharge scene, plug open, with YADE's engines only."""
+    from yade_scripts.sim import scene
+    from yade_scripts.sim.discharge import DischargeRun
+    from yade_scripts.sim.packing import load_or_build_packing
+    packing, _ = load_or_build_packing(p, cache_dir)
+    run = DischargeRun(p, os.devnull, packing)
+    geo = run.geo
+    if wall_rows > 0:                            # replace the side wall by rows of tall facets
+        for fid in geo.side_ids:
+            O.bodies.erase(fid)
+        h, n = geo.band_edges[-1], p.wall_segments
+        mat = scene.material_id(scene.WALL_MATERIAL)
+        for k in range(wall_rows):
+            lo, hi = geo._ring(geo.wall_circumradius, k * h / wall_rows), geo._ring(geo.wall_circumradius, (k + 1) * h / wall_rows)
+            for i in range(n):
+                j = (i + 1) % n
+                for verts in ((lo[i], lo[j], hi[j]), (lo[i], hi[j], hi[i])):
+                    O.bodies.append(utils.facet(verts, material=mat, wire=True, mask=scene.WALL_MASK))
+    if verlet is not None:
+        scene.engine("collider").verletDist = verlet * p.grain_radius
+    geo.open_plug()
+
+
+def column(p, cache_dir: str) -> dict:
+    from yade_scripts.measure.column import (core_packing_fraction, free_surface_height,
+                                             orifice_region_packing_fraction, packing_fraction_profile)
+    from yade_scripts.sim import probes
+    from yade_scripts.sim.packing import load_or_build_packing, packing_note
+    w0 = time.time()
+    packing, cached = load_or_build_packing(p, cache_dir)
+    fill_wall = time.time() - w0
+    O.load(packing)
+    pos, _, _ = probes.grain_state(probes.grain_ids())
+    top = float(pos[:, 2].max() + p.grain_radius)
+    centres, phi = packing_fraction_profile(pos[:, 2], grain_radius=p.grain_radius, silo_area=p.silo_area, top=top,
+                                            dz=0.25 * p.grain_diameter)
+    surface, _ = free_surface_height(centres, phi, grain_diameter=p.grain_diameter)
+    note = packing_note(packing)
+    return {"scene": "column", "packing_key": p.packing_key(), "cached": cached, "fill_wall_s": fill_wall,
+            "grains": len(pos), "poured": note["poured"], "phase_wall_time_s": note.get("phase_wall_time_s"),
+            "phase_steps": note.get("phase_steps"), "pour_time_s": note["pour_time_s"],
+            "bulk_packing_fraction": len(pos) * p.grain_mass / (p.silo_area * surface) / p.grain_density,
+            "core_packing_fraction": core_packing_fraction(pos, grain_radius=p.grain_radius, silo_radius=p.silo_radius,
+                                                           surface=surface, grain_diameter=p.grain_diameter),
+            "orifice_region_packing_fraction": orifice_region_packing_fraction(pos, grain_radius=p.grain_radius,
+                                                                               orifice_diameter=p.orifice_diameter)}
+
+
+def grains() -> int:
+    return sum(1 for b in O.bodies if isinstance(b.shape, Sphere))
+
+
+def main(argv) -> int:
+    values, opt = split_words(argv, OPTIONS)
+    p = SiloParams.from_dict(values)
+    verlet = float(opt["verlet"]) if opt["verlet"] else None
+    w0 = time.time()
+    if opt["scene"] == "column":
+        out = column(p, opt["cache_dir"])
+        print("SPEED", json.dumps(out), flush=True)
+        if opt["out"]:
+            with open(opt["out"], "w") as fh:
+                json.dump(out, fh)
+        return 0
+    if opt["scene"] == "box":
+        box(p, int(opt["grains"]), verlet if verlet is not None else p.verlet_fraction)
+    elif opt["scene"] in ("bare", "lever"):
+        bare_silo(p, opt["cache_dir"], int(opt["wall_rows"]), verlet)
+    else:
+        raise SystemExit(f"scene = {opt['scene']!r}: use box, bare or lever")
+    setup = time.time() - w0
+    O.run(int(opt["warm"]), True)
+    O.timingEnabled = True
+    for e in O.engines:
+        e.execTime, e.execCount = 0, 0
+    col = [e for e in O.engines if e.label == "collider"][0]
+    runs0 = col.numAction
+    n0, steps = grains(), int(opt["steps"])
+    t0 = time.time()
+    O.run(steps, True)
+    wall = time.time() - t0
+    n1 = grains()
+    out = {"scene": opt["scene"], "threads": O.numThreads, "grains_start": n0, "grains_end": n1, "steps": steps,
+           "wall_s": wall, "setup_s": setup, "grain_steps_per_s": 0.5 * (n0 + n1) * steps / wall,
+           "real_contacts": sum(1 for i in O.interactions if i.isReal), "candidates": len(O.interactions),
+           "facets": sum(1 for b in O.bodies if isinstance(b.shape, Facet)), "collider_runs": col.numAction - runs0,
+           "verlet_fraction": col.verletDist / p.grain_radius, "wall_rows": int(opt["wall_rows"]),
+           "engine_s": {(e.label or type(e).__name__): e.execTime * 1e-9 for e in O.engines}}
+    print("SPEED", json.dumps(out), flush=True)
+    if opt["out"]:
+        with open(opt["out"], "w") as fh:
+            json.dump(out, fh)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
