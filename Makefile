@@ -15,13 +15,13 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: all run-yade analyse analyze test test-unit test-regression bench stress golden studies clean deps yade python-env help
+.PHONY: all run-yade analyse analyze test test-unit test-regression bench bench-speed bench-accuracy stress golden studies clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
 	@echo "make analyse    figures and fitted numbers from the runs in $(RESULTS)/"
 	@echo "make test       unit tests and regression tests on short discharges"
-	@echo "make bench      run-time-against-error benchmarks -> $(RESULTS)/benchmarks/"
+	@echo "make bench      speed (bench-speed) and run-time-against-error (bench-accuracy) -> $(RESULTS)/benchmarks/"
 	@echo "make study-NAME run a study of analysis/studies.py (STUDY_SIZE=mini|pilot|full); make studies lists them"
 	@echo "make clean      remove caches and the virtual environment"
 
@@ -74,7 +74,13 @@ test-regression: deps
 golden: deps
 	$(VPY) tests/regression/make_golden.py
 
-bench: deps
+# speed (ratios to the bare silo and YADE's ceiling, levers, threads, fill) and accuracy (time step, stress)
+bench: bench-speed bench-accuracy
+
+bench-speed: deps
+	$(VPY) -m analysis.drivers.speed --results $(RESULTS)/benchmarks/speed
+
+bench-accuracy: deps
 	$(VPY) -m analysis.drivers.bench --results $(RESULTS)/benchmarks
 
 # --- studies (analysis/studies.py: a table per size + what varies, fits, figures) ---

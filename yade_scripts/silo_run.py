@@ -10,11 +10,14 @@ Under ``yade-batch`` the same script reads its row through YADE's table idiom
 
 Run options (not physics): ``results_dir`` (default results/runs), ``cache_dir`` (default
 ``<results_dir>/../cache``, where packings are kept), ``timing=1`` (YADE's per-engine
-timing into meta.json), ``fill_only=1`` (build the cached packing and stop).
+timing into meta.json), ``fill_only=1`` (build the cached packing and stop), ``resume=0``
+(discard a run folder's checkpoint and start afresh; by default an unfinished run with a
+checkpoint continues from it).
 
 The files of a run folder are those of ``yade_scripts/contract/schema.py``; a run is
 ``complete`` only when it reached its stop criterion.  Exit status: 0 done, 2 bad
-parameters, 3 stopped by the stability guard.
+parameters or a refused checkpoint, 3 stopped by the stability guard, 4 interrupted by
+SIGTERM (a checkpoint was written: run the same command again to resume).
 """
 import json
 import os
@@ -34,11 +37,13 @@ from yade.wrapper import Omega  # noqa: E402
 from yade_scripts.contract import ParameterError, SiloParams  # noqa: E402
 from yade_scripts.contract.words import split_words  # noqa: E402
 from yade_scripts.measure.guard import SimulationUnstable  # noqa: E402
-from yade_scripts.sim.discharge import print_result, run_from_params  # noqa: E402
+from yade_scripts.sim.checkpoint import CheckpointMismatch  # noqa: E402
+from yade_scripts.sim.discharge import STOP, print_result, run_from_params  # noqa: E402
 from yade_scripts.sim.packing import load_or_build_packing  # noqa: E402
 
 O = Omega()
-OPTIONS = {"results_dir": os.path.join(REPO_ROOT, "results", "runs"), "cache_dir": "", "timing": "0", "fill_only": "0"}
+OPTIONS = {"results_dir": os.path.join(REPO_ROOT, "results", "runs"), "cache_dir": "", "timing": "0", "fill_only": "0",
+           "resume": "1"}
 
 
 def params_from_command_line(argv: list) -> tuple:
@@ -64,7 +69,14 @@ def params_from_command_line(argv: list) -> tuple:
 
 
 def _terminate(signum, frame):
-    raise KeyboardInterrupt(f"signal {signum}")
+    """SIGTERM (a batch queue's time limit): the discharge checkpoints at its next sample and stops.
+
+    Before the discharge (while filling) the run stops at once, marked interrupted: fills are
+    not checkpointed yet, a resumed run fills again (or reuses the packing once it is cached).
+    """
+    if not STOP["discharging"]:
+        raise KeyboardInterrupt(f"signal {signum}")
+    STOP["signal"] = signum
 
 
 def main(argv: list) -> int:
@@ -91,8 +103,11 @@ def main(argv: list) -> int:
     except SimulationUnstable as exc:
         print(f"[guard] run stopped: {exc}", file=sys.stderr, flush=True)
         return 3
+    except CheckpointMismatch as exc:
+        print(f"[resume] error: {exc}", file=sys.stderr, flush=True)
+        return 2
     print_result(meta, out_dir)
-    return 0
+    return 4 if meta["status"] == "interrupted" else 0
 
 
 if __name__ == "__main__":

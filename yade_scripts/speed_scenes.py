@@ -51,7 +51,7 @@ def box(p, n: int, verlet: float) -> None:
     """n grains poured into a square box of six walls and settled with numerical damping."""
     r = p.grain_radius
     side = 12 * p.grain_diameter * math.sqrt(n / 2000.0) ** (2 / 3)   # keeps the column about 14 d tall at 2000
-    height = n * math.pi / 6 * p.grain_diameter ** 3 / (0.3 * side * side)
+    height = n * math.pi / 6 * p.grain_diameter ** 3 / (0.2 * side * side)   # a cloud makeCloud can fill
     mat = O.materials.append(FrictMat(young=p.young_modulus, poisson=p.poisson_ratio, density=p.grain_density,
                                       frictionAngle=math.atan(p.friction_grain)))
     for axis in range(3):

@@ -20,7 +20,7 @@ DEFINES_THE_PACKING = {
 LEAVES_THE_PACKING = {
     "orifice_diameter", "orifice_shape", "base_triangles_per_quad", "removal_depth", "timestep_fraction",
     "verlet_fraction", "stop_discharged_fraction", "stop_time", "sample_interval", "log_energy", "log_pressure",
-    "log_orifice_profile", "contact_dissipation", "profile_window", "snapshot_times", "vtk_interval",
+    "log_orifice_profile", "contact_dissipation", "profile_window", "snapshot_times", "vtk_interval", "checkpoint_interval",
     "max_overlap_fraction", "energy_growth_tolerance", "run_name",
 }
 
@@ -38,6 +38,8 @@ LEAVES_THE_PACKING = {
     ({"grain_diameter": -1e-3}, r"grain_diameter = -0.001 is not allowed"),
     ({"fill_height": float("nan")}, r"fill_height = nan is not allowed"),
     ({"orifice_shape": "hexagon"}, r"orifice_shape = 'hexagon' is not allowed"),
+    ({"checkpoint_interval": 1e-3}, r"checkpoint_interval = 0.001 is not allowed: must be 0 or at least one sample_interval"),
+    ({"checkpoint_interval": -1.0}, r"checkpoint_interval = -1.0 is not allowed"),
     ({"pour_cloud_fraction": 0.5}, r"pour_cloud_fraction = 0.5 is not allowed: allowed range is \(0, 0.35\]"),
     ({"wall_segments": 50}, r"wall_segments = 50 is not allowed: must be a multiple of 8"),
     ({"restitution": 1.0, "friction_grain": 0.0, "friction_wall": 0.0},

@@ -117,6 +117,7 @@ class SiloParams:
     profile_window: tuple = (0.15, 0.75)    # discharged fractions averaged for profiles
     snapshot_times: tuple = (0.0, 0.5, 1.0)  # discharge times of grain snapshots [s]
     vtk_interval: float = 0.0               # VTK output period [s]; 0 = off
+    checkpoint_interval: float = 0.0        # simulated time between checkpoints [s]; 0 = only on SIGTERM
 
     # --- stability guard ---
     max_overlap_fraction: float = 0.05      # stop if an overlap exceeds this * d
@@ -200,6 +201,13 @@ class SiloParams:
         if self.sample_interval < 10 * self.timestep:
             raise _range_error("sample_interval", self.sample_interval,
                                f"must span at least 10 time steps ({10 * self.timestep:.3e} s)")
+        if not math.isfinite(self.checkpoint_interval) or self.checkpoint_interval < 0:
+            raise _range_error("checkpoint_interval", self.checkpoint_interval,
+                               "must be >= 0 s of simulated time (0: checkpoint only on SIGTERM)")
+        if 0 < self.checkpoint_interval < self.sample_interval:
+            raise _range_error("checkpoint_interval", self.checkpoint_interval,
+                               f"must be 0 or at least one sample_interval ({self.sample_interval:g} s): "
+                               "checkpoints are written between samples")
         if self.vtk_interval < 0:
             raise _range_error("vtk_interval", self.vtk_interval, "must be >= 0 (0 turns VTK off)")
 

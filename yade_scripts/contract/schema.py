@@ -74,6 +74,8 @@ META = "meta.json"
 SNAPSHOTS = "snapshots.npz"
 SNAPSHOT_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_per_s", "vy_m_per_s", "vz_m_per_s")
 VTK_DIR = "vtk"
+CHECKPOINT_DIR = "checkpoint"   # ignored by git: the scene and state of an unfinished run (sim.checkpoint)
+PROGRESS = "progress.json"      # the last progress line of a running discharge (wall clock, time, step)
 
 TIMESERIES = Table("timeseries.csv", None, (
     Group("mass", None, _cols(

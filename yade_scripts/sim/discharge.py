@@ -8,6 +8,7 @@ schema of ``yade_scripts.contract.schema``.  It fits nothing: every fitted numbe
 from __future__ import annotations
 
 import io
+import json
 import math
 import os
 import sys
@@ -17,7 +18,7 @@ import numpy as np
 from yade.wrapper import Omega, VTKRecorder
 
 from ..contract import schema
-from ..contract.runfiles import atomic_write_bytes, write_meta, write_table
+from ..contract.runfiles import atomic_write_bytes, atomic_write_text, write_meta, write_table
 from ..measure import guard
 from ..measure.column import bulk_density, core_packing_fraction, free_surface_height, packing_fraction_profile
 from ..measure.crossings import PlaneLedger
@@ -28,9 +29,12 @@ from ..measure.pressure import (band_grain_stresses, band_normal_forces, band_st
                                 downward_force, pressure_row)
 from ..measure.profile import OrificeProfile
 from . import probes, scene, sidecar
+from .checkpoint import Checkpointer, make_key
 from .packing import load_or_build_packing, packing_note, settle
 
 O = Omega()
+#: set by the run script's SIGTERM handler; the discharge checkpoints and stops at the next sample
+STOP = {"signal": None, "discharging": False}
 
 
 class DischargeRun:
@@ -60,6 +64,7 @@ class DischargeRun:
         self.energy: EnergyBalance | None = None          # the system above the orifice plane
         self.energy_all: EnergyBalance | None = None      # every grain of the simulation
         self.base_dissipation = (0.0, 0.0, 0.0)           # YADE's accumulators when the plug opens
+        self.dissipation_offset = (0.0, 0.0, 0.0)         # their values before the last checkpoint reload
         self.last_t = 0.0
         self.settled_forces: dict = {}                    # weight and its supports, plug in
         # timing
@@ -67,6 +72,9 @@ class DischargeRun:
         self.python_time = 0.0
         self.wall_time = 0.0
         self.steps = 0
+        self.t_open = self.it_open = 0
+        self.checkpoint_count, self.checkpoint_time, self.checkpoint_bytes = 0, 0.0, 0
+        self.resumes: list = []                           # one entry per resume from a checkpoint
         # the scene and the settled column
         self.geo = scene.SiloGeometry(p)
         self.ids: list[int] = []
@@ -153,7 +161,7 @@ class DischargeRun:
         if p.log_pressure:
             row.update(self._pressure_row(t, pos, vel, inside, n_in * m, contacts))
         if p.contact_dissipation:
-            now = probes.contact_dissipation()
+            now = self._yade_dissipation()
             row.update({"dissipation_normal_damping_yade_J": now[0] - self.base_dissipation[0],
                         "dissipation_shear_damping_yade_J": now[1] - self.base_dissipation[1],
                         "dissipation_friction_yade_J": now[2] - self.base_dissipation[2]})
@@ -229,8 +237,13 @@ class DischargeRun:
                                stored=row["elastic_normal_J"] + row["elastic_tangential_J"])
 
     # -------------------------------------------------------------- run
-    def run(self, progress_every: float = 10.0) -> str:
+    def run(self, progress_every: float = 10.0, checkpointer=None) -> str:
         """Open the plug and discharge to a stop criterion; return the schema's stop reason."""
+        self.open_plug()
+        return self.advance(progress_every, checkpointer)
+
+    def open_plug(self) -> None:
+        """Start the ledgers and balances on the settled column, open the plug, take sample 0."""
         p = self.p
         pos, vel, ang = probes.grain_state(self.ids)
         u0, _, _ = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
@@ -244,19 +257,58 @@ class DischargeRun:
         self.settled_forces = {"weight_N": self.mass0 * p.gravity,
                                "settled_base_force_N": downward_force(probes.facet_forces(self.geo.base_ids + self.geo.plug_ids)[:, 2]),
                                "settled_wall_force_z_N": downward_force(probes.facet_forces(self.geo.side_ids)[:, 2])}
-        self.base_dissipation = probes.contact_dissipation()
+        self.base_dissipation = self._yade_dissipation()
         self.geo.open_plug()
         print(f"[discharge] plug open: {self.n0} grains, rho_b = {self.bulk_density:.1f} kg/m^3", flush=True)
+        self.t_open, self.it_open = O.time, O.iter
+        self.sample(0.0)
+
+    def _yade_dissipation(self) -> tuple:
+        """YADE's Approach-1 accumulators, continued across checkpoint reloads (O.load resets them)."""
+        now = probes.contact_dissipation()
+        return tuple(a + b for a, b in zip(self.dissipation_offset, now))
+
+    def _start_timing(self) -> None:
         if self.timing:
             O.timingEnabled = True
             for e in O.engines:
                 e.execTime, e.execCount = 0, 0
-        t_open, it_open = O.time, O.iter
-        self.sample(0.0)
-        w0 = last = time.time()
+
+    def _stop_timing(self) -> None:
+        """Add the engines' times since ``_start_timing`` (a reload restarts YADE's counters)."""
+        if self.timing:
+            times = self.engine_times or {}
+            for e in O.engines:
+                k = e.label or type(e).__name__
+                times[k] = times.get(k, 0.0) + e.execTime * 1e-9
+            self.engine_times = times
+
+    def checkpoint(self, checkpointer, reason: str = "interval") -> None:
+        """Write the scene and this run's state; carry on from what was written (see sim.checkpoint)."""
+        c0 = time.time()
+        self._stop_timing()
+        before = probes.contact_dissipation()
+        self.wall_time += c0 - self._w_segment
+        self._w_segment = c0
+        state, cur = checkpointer.save(self.state(), {"phase": "discharge", "reason": reason,
+                                                      "samples": len(self.rows)})
+        self.dissipation_offset = tuple(a + b for a, b in zip(self.dissipation_offset, before))
+        self.checkpoint_count += 1
+        self.checkpoint_time += time.time() - c0
+        self.checkpoint_bytes = checkpointer.size_bytes()
+        self._start_timing()
+
+    def advance(self, progress_every: float = 10.0, checkpointer=None) -> str:
+        """Step and sample from where the run stands (the plug open) to a stop criterion or a signal."""
+        p = self.p
+        every = int(round(p.checkpoint_interval / p.sample_interval)) if p.checkpoint_interval > 0 else 0
+        self._start_timing()
+        STOP["discharging"] = True
+        self._w_segment = w0 = last = time.time()
+        steps0 = O.iter
         while True:
             O.run(self.chunk, True)
-            t = O.time - t_open
+            t = O.time - self.t_open
             ps = time.time()
             self.sample(t)
             self.python_time += time.time() - ps
@@ -266,9 +318,12 @@ class DischargeRun:
                 last = now
                 eta = (now - w0) * max(0.0, min((p.stop_discharged_fraction - frac) / max(frac, 1e-9),
                                                 (p.stop_time - t) / max(t, 1e-9)))
+                rate = (O.iter - steps0) / max(now - w0, 1e-9)
+                atomic_write_text(os.path.join(self.out_dir, schema.PROGRESS),
+                                  json.dumps({"wall_clock": now, "time_s": t, "iter": O.iter, "discharged": frac}))
                 print(f"[discharge] t = {t:.3f} s  discharged {100 * frac:5.1f} %  "
-                      f"{self._grain_steps() * self.chunk / (now - w0):.2e} grain-steps/s  "
-                      f"{(O.iter - it_open) / (now - w0):.0f} steps/s  ETA {eta / 60:.1f} min", flush=True)
+                      f"{self.grain_steps_per_second(now - w0 + self.wall_time, partial=True):.2e} grain-steps/s  "
+                      f"{rate:.0f} steps/s  ETA {eta / 60:.1f} min", flush=True)
             if frac >= p.stop_discharged_fraction - 1e-12:
                 reason = "discharged_fraction"
                 break
@@ -278,19 +333,46 @@ class DischargeRun:
             if not self.ids:
                 reason = "empty"
                 break
-        self.wall_time = time.time() - w0
-        self.steps = O.iter - it_open
-        if self.timing:
-            self.engine_times = {(e.label or type(e).__name__): e.execTime * 1e-9 for e in O.engines}
-            O.timingEnabled = False
+            if STOP["signal"] is not None:
+                reason = "signal"
+                if checkpointer is not None:
+                    self.checkpoint(checkpointer, reason=f"signal {STOP['signal']}")
+                break
+            if every and checkpointer is not None and (len(self.rows) - 1) % every == 0:
+                self.checkpoint(checkpointer)
+        STOP["discharging"] = False
+        self.wall_time += time.time() - self._w_segment
+        self.steps = O.iter - self.it_open
+        self._stop_timing()
+        O.timingEnabled = False
         return reason
 
-    def _grain_steps(self) -> int:
-        """Grains in the simulation summed over the samples since the plug opened (x steps per sample)."""
-        return sum(row["grains_inside"] + row["grains_in_flight"] for row in self.rows)
+    # -------------------------------------------------------------- state
+    #: what the DischargeRun keeps between samples; everything a resumed run needs
+    STATE = ("rows", "band_rows", "snapshots", "removals", "profile", "plane", "energy", "energy_all",
+             "base_dissipation", "dissipation_offset", "last_t", "settled_forces", "engine_times", "python_time",
+             "wall_time", "steps", "ids", "top0", "wall_contacts_kept", "n0", "mass0", "column", "bulk_density",
+             "reseat_ke", "t_open", "it_open", "geo", "checkpoint_count", "checkpoint_time", "resumes")
 
-    def grain_steps_per_second(self) -> float:
-        return sum(r["grains_inside"] + r["grains_in_flight"] for r in self.rows[1:]) * self.chunk / max(self.wall_time, 1e-9)
+    def state(self) -> dict:
+        return {k: getattr(self, k) for k in self.STATE}
+
+    @classmethod
+    def resume(cls, p, out_dir: str, checkpointer, cur: dict, timing: bool = False) -> "DischargeRun":
+        """The run as it stood at the checkpoint ``cur`` (its scene loaded into O)."""
+        self = cls.__new__(cls)
+        self.p, self.out_dir, self.packing, self.timing = p, out_dir, None, timing
+        self.inertia = 0.4 * p.grain_mass * p.grain_radius ** 2
+        self.chunk = max(1, int(round(p.sample_interval / p.timestep)))
+        for k, v in checkpointer.load(cur).items():
+            setattr(self, k, v)
+        self.checkpoint_bytes = checkpointer.size_bytes()
+        return self
+
+    def grain_steps_per_second(self, wall: float | None = None, partial: bool = False) -> float:
+        """Grain-steps since the plug opened over the discharge's wall time (of every segment of a resumed run)."""
+        wall = self.wall_time if wall is None else wall
+        return sum(r["grains_inside"] + r["grains_in_flight"] for r in self.rows[1:]) * self.chunk / max(wall, 1e-9)
 
     # -------------------------------------------------------------- outputs
     def measured(self) -> dict:
@@ -318,26 +400,71 @@ class DischargeRun:
 
 
 # ---------------------------------------------------------------------------- one run
+def _read_json(path: str) -> dict:
+    try:
+        with open(path) as fh:
+            out = json.load(fh)
+        return out if isinstance(out, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def checkpointer_for(p, out_dir: str) -> Checkpointer:
+    return Checkpointer(os.path.join(out_dir, schema.CHECKPOINT_DIR), make_key(p.to_dict()))
+
+
 def run_from_params(p, options: dict) -> tuple[str, dict]:
-    """Fill (or reuse the cached packing), discharge and write ``<results_dir>/<p.name>``."""
+    """Fill (or reuse the cached packing), discharge and write ``<results_dir>/<p.name>``.
+
+    A run folder that holds a checkpoint and is not complete resumes from it (``resume=0``
+    discards the checkpoint instead); a complete run's checkpoint is removed.
+    """
     out_dir = os.path.join(options["results_dir"], p.name)
     os.makedirs(out_dir, exist_ok=True)
+    ck = checkpointer_for(p, out_dir)
+    old_meta = _read_json(os.path.join(out_dir, schema.META))
+    cur = ck.current()
+    if cur is not None and (old_meta.get("status") == schema.COMPLETE or str(options.get("resume", "1")) == "0"):
+        ck.remove()
+        cur = None
+    if cur is not None:
+        ck.check(cur)                    # refuses a checkpoint of another scene definition
     meta = sidecar.initial_meta(p)
-    write_meta(out_dir, meta)
     w0 = time.time()
+    timing = str(options.get("timing", "0")).lower() in ("1", "true", "yes")
     run = None
     status = schema.FAILED
+    STOP["signal"] = None
     try:
-        packing, cached = load_or_build_packing(p, options["cache_dir"])
-        meta.update({"packing_file": os.path.relpath(packing, sidecar.REPO_ROOT), "packing_reused": cached,
-                     "fill_wall_time_s": time.time() - w0})
-        run = DischargeRun(p, out_dir, packing, timing=str(options.get("timing", "0")).lower() in ("1", "true", "yes"))
-        meta["grains"] = run.n0
-        reason = run.run()
+        if cur is not None:
+            progress = _read_json(os.path.join(out_dir, schema.PROGRESS))
+            lost = max(0.0, progress.get("wall_clock", cur["wall_clock"]) - cur["wall_clock"])
+            for k in ("start_time", "packing_file", "packing_reused", "fill_wall_time_s", "grains"):
+                if k in old_meta:
+                    meta[k] = old_meta[k]
+            run = DischargeRun.resume(p, out_dir, ck, cur, timing=timing)
+            run.resumes.append({"time": sidecar.iso_now(), "checkpoint": cur["dir"], "simulated_time_s": cur["time_s"],
+                                "wall_time_lost_s": lost, "commit": meta["git"].get("commit")})
+            print(f"[resume] from {cur['dir']} (t = {cur['time_s']:.4f} s, written {cur['written']}; about "
+                  f"{lost:.0f} s of wall time since it was lost)", flush=True)
+            write_meta(out_dir, dict(meta, resumes=run.resumes))
+            reason = run.advance(checkpointer=ck)
+        else:
+            write_meta(out_dir, meta)
+            packing, cached = load_or_build_packing(p, options["cache_dir"])
+            meta.update({"packing_file": os.path.relpath(packing, sidecar.REPO_ROOT), "packing_reused": cached,
+                         "fill_wall_time_s": time.time() - w0})
+            run = DischargeRun(p, out_dir, packing, timing=timing)
+            meta["grains"] = run.n0
+            reason = run.run(checkpointer=ck)
         meta.update({"stop_reason": reason, "steps": run.steps, "discharge_wall_time_s": run.wall_time,
                      "python_sampling_time_s": run.python_time, "engine_times_s": run.engine_times,
-                     "grain_steps_per_s": run.grain_steps_per_second()})
+                     "grain_steps_per_s": run.grain_steps_per_second(), "resumes": run.resumes,
+                     "checkpoints": {"written": run.checkpoint_count, "wall_time_s": run.checkpoint_time,
+                                     "bytes": run.checkpoint_bytes}})
         status = schema.COMPLETE if reason in schema.STOP_REASONS else schema.INTERRUPTED
+        if status == schema.INTERRUPTED:
+            meta["error"] = f"interrupted by signal {STOP['signal']}; resume by running the same command again"
     except KeyboardInterrupt:
         status = schema.INTERRUPTED
         meta["error"] = "interrupted by a signal"
@@ -350,12 +477,14 @@ def run_from_params(p, options: dict) -> tuple[str, dict]:
         meta["error"] = f"{type(exc).__name__}: {exc}"
         raise
     finally:
-        meta["wall_time_s"] = time.time() - w0
+        meta["wall_time_s"] = time.time() - w0 + old_meta.get("wall_time_s", 0.0) * (cur is not None)
         if run is not None:
             run.write(status, meta)
         else:
             meta.update({"status": status, "end_time": sidecar.iso_now()})
             write_meta(out_dir, meta)
+        if status == schema.COMPLETE:
+            ck.remove()
     return out_dir, meta
 
 

@@ -1,0 +1,389 @@
+"""Speed bench: the default discharge against the bare silo and YADE's own ceiling, each lever, threads, fill.
+
+    make bench-speed      (python -m analysis.drivers.speed --results results/benchmarks/speed)
+
+Groups (``--only``, comma list; all by default):
+
+* ``scenes``: the box ceiling (``speed_scenes.py scene=box``), the bare flowing silo
+  (``scene=bare``) and the default discharge (``silo_run.py``, a short window of the
+  default run with its sampling and logging), interleaved, ``--repeats`` times.
+* ``levers``: one change at a time against the bare silo (side-wall facet rows, Verlet
+  distance) or against the default discharge (logging groups, Approach 1, the sample
+  interval), interleaved with the case they are compared with.
+* ``threads``: the bare silo at about 2k, 10k and 40k grains, ``-j1`` against ``-j2``, and
+  two one-thread runs side by side (their summed throughput).  Needs both cores free.
+* ``fill``: the fill's cost per phase (steps, wall time) and the packing it makes (bulk,
+  core and orifice-region packing fractions) for the default fill and each fill lever,
+  over several seeds.
+
+Every case is one YADE process, run one after another (the pair of the ``threads`` group
+runs two at once, on purpose).  Ratios are taken between cases of the same repeat and
+quoted as medians over the repeats; absolute numbers of other invocations are never used.
+Outputs in ``--results``: ``speed.csv`` (one row per case and repeat), ``README.md`` (the
+tables) and ``speed.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+
+import numpy as np
+
+from yade_scripts.contract.params import SiloParams
+from yade_scripts.contract.words import to_words
+
+from .study import SILO_RUN, yade_env
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SPEED_SCENES = os.path.join(REPO, "yade_scripts", "speed_scenes.py")
+CACHE = os.path.join(REPO, "results", "cache")
+#: the window of the default discharge that every silo case times: WARM steps after the plug
+#: opens, then STEPS steps (about 0.01 s and 0.03 s of flow at dt = 0.3 t_R)
+WARM, STEPS = 2000, 6000
+#: silos of the threads table (Ds, z0): about 2k (the default), 10k and 40k grains
+SIZES = {"2k": {}, "10k": {"silo_diameter": 0.02, "fill_height": 0.03, "orifice_diameter": 0.006},
+         "40k": {"silo_diameter": 0.03, "fill_height": 0.045, "orifice_diameter": 0.006}}
+SIZE_STEPS = {"2k": (WARM, STEPS), "10k": (1000, 2000), "40k": (500, 1000)}
+FILL_LEVERS = {"fill_default": {}, "fill_cloud0.35": {"pour_cloud_fraction": 0.35},
+               "fill_settle_damping0.6": {"settle_damping": 0.6}, "fill_overshoot1.05": {"fill_overshoot": 1.05}}
+DISCHARGE_LEVERS = {"no_energy_log": {"log_energy": False},
+                    "no_pressure_log": {"log_pressure": False},
+                    "no_logging": {"log_energy": False, "log_pressure": False, "log_orifice_profile": False},
+                    "approach1_on": {"contact_dissipation": True},
+                    "sample_interval_x2": {"sample_interval": 5e-3}}
+SCENE_LEVERS = {"wall_rows1": {"wall_rows": "1"}, "wall_rows2": {"wall_rows": "2"}, "wall_rows4": {"wall_rows": "4"},
+                "verlet0.1": {"verlet": "0.1"}, "verlet0.2": {"verlet": "0.2"}, "verlet0.5": {"verlet": "0.5"},
+                "verlet0.8": {"verlet": "0.8"}}
+
+
+def _yade(script, words, threads, cpu=None, timeout=3600):
+    cmd = ["yade", "-n", "-j", str(threads), "-x", script] + list(words)
+    if cpu is not None:
+        cmd = ["taskset", "-c", str(cpu)] + cmd
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=yade_env(OMP_NUM_THREADS=str(threads)))
+
+
+def _finish(proc, out_json, timeout=3600) -> dict:
+    try:
+        log, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        log, _ = proc.communicate()
+    try:
+        with open(out_json) as fh:
+            row = json.load(fh)
+    except (OSError, ValueError):
+        row = {"status": "failed", "error": (log or "").strip().splitlines()[-1:] or ["no output"]}
+        row["error"] = str(row["error"][0])[:300]
+        return row
+    row["status"] = "ok"
+    return row
+
+
+def scene_case(scene, params=None, threads=1, cpu=None, warm=WARM, steps=STEPS, **opts) -> subprocess.Popen:
+    """Start one speed_scenes.py case; returns (process, json path)."""
+    fd, out = tempfile.mkstemp(suffix=".json", prefix="speed-")
+    os.close(fd)
+    os.unlink(out)
+    words = to_words(SiloParams.from_dict(params or {}), only_changed=True)
+    words += [f"scene={scene}", f"warm={warm}", f"steps={steps}", f"out={out}", f"cache_dir={CACHE}"]
+    words += [f"{k}={v}" for k, v in opts.items()]
+    return _yade(SPEED_SCENES, words, threads, cpu), out
+
+
+def discharge_case(params, threads=1, workdir=None) -> dict:
+    """The default discharge (sampling and logging as configured) over the bench's window."""
+    dt = SiloParams().timestep
+    base = {"stop_time": (WARM + STEPS) * dt, "stop_discharged_fraction": 1.0, "snapshot_times": [],
+            "run_name": "speed-discharge"}
+    p = SiloParams.from_dict(dict(base, **params))
+    words = to_words(p, only_changed=True) + [f"results_dir={workdir}", f"cache_dir={CACHE}", "timing=1"]
+    proc = _yade(SILO_RUN, words, threads)
+    log, _ = proc.communicate(timeout=3600)
+    try:
+        with open(os.path.join(workdir, p.name, "meta.json")) as fh:
+            meta = json.load(fh)
+    except (OSError, ValueError):
+        return {"status": "failed", "error": (log.strip().splitlines() or ["no output"])[-1][:300]}
+    wall = meta.get("discharge_wall_time_s") or float("nan")
+    return {"status": "ok" if meta.get("status") == "complete" else meta.get("status"), "threads": threads,
+            "grain_steps_per_s": meta.get("grain_steps_per_s"), "wall_s": wall, "steps": meta.get("steps"),
+            "python_share": (meta.get("python_sampling_time_s") or 0.0) / wall,
+            "engine_s": meta.get("engine_times_s") or {}, "grains_start": meta.get("grains")}
+
+
+class Bench:
+    def __init__(self, results):
+        self.results, self.rows = results, []
+        self.work = tempfile.mkdtemp(prefix="speed-runs-")
+
+    def add(self, case, group, repeat, row, **extra):
+        row = dict(row, case=case, group=group, repeat=repeat, **extra)
+        for k, v in (row.pop("engine_s", None) or {}).items():
+            row[f"engine_{k}_s"] = v
+        for name in ("phase_wall_time_s", "phase_steps"):
+            for k, v in (row.pop(name, None) or {}).items():
+                row[f"{name[:-2] if name.endswith('_s') else name}_{k}"] = v
+        print(f"[speed] {group}/{case} #{repeat}: {row.get('status')} "
+              f"{row.get('grain_steps_per_s') or float('nan'):.3e} grain-steps/s {row.get('error', '')}", flush=True)
+        self.rows.append(row)
+        write_csv(os.path.join(self.results, "speed.csv"), self.rows)
+
+    def scene(self, case, group, repeat, scene, params=None, threads=1, **kw):
+        proc, out = scene_case(scene, params, threads, **kw)
+        self.add(case, group, repeat, _finish(proc, out), threads=threads, **{"params": json.dumps(params or {})})
+
+    def discharge(self, case, group, repeat, params, threads=1):
+        shutil.rmtree(self.work, ignore_errors=True)
+        os.makedirs(self.work)
+        self.add(case, group, repeat, discharge_case(params, threads, self.work), threads=threads,
+                 params=json.dumps(params))
+
+
+def write_csv(path, rows):
+    keys = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def read_csv(path):
+    rows = []
+    with open(path) as fh:
+        for r in csv.DictReader(fh):
+            out = {}
+            for k, v in r.items():
+                if v in ("", None):
+                    continue
+                try:
+                    out[k] = float(v) if k not in ("case", "group", "status", "params", "error", "scene") else v
+                except ValueError:
+                    out[k] = v
+            rows.append(out)
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--results", default=os.path.join(REPO, "results", "benchmarks", "speed"))
+    ap.add_argument("--only", default="", help="comma list: scenes,levers,threads,fill")
+    ap.add_argument("--repeats", type=int, default=3, help="repeats of the scenes group")
+    ap.add_argument("--lever-repeats", type=int, default=2, help="repeats of the levers and threads groups")
+    ap.add_argument("--seeds", type=int, default=3, help="fill seeds of the default fill (levers get 2)")
+    ap.add_argument("--summarize", action="store_true", help="only rebuild README.md and speed.png from speed.csv")
+    args = ap.parse_args(argv)
+    res = args.results
+    os.makedirs(res, exist_ok=True)
+    if args.summarize:
+        summarize(res, read_csv(os.path.join(res, "speed.csv")))
+        return
+    groups = set(filter(None, args.only.split(","))) or {"scenes", "levers", "threads", "fill"}
+    b = Bench(res)
+    old = os.path.join(res, "speed.csv")
+    if os.path.exists(old):                      # keep the rows of the groups not rerun now
+        b.rows = [r for r in read_csv(old) if r.get("group") not in groups]
+    if "fill" in groups:                         # first: it builds the default packing the others reuse
+        for name, params in FILL_LEVERS.items():
+            for seed in range(1, (args.seeds if name == "fill_default" else 2) + 1):
+                b.scene(name, "fill", seed, "column", dict(params, fill_seed=seed), steps=0, warm=0)
+    for rep in range(args.repeats if "scenes" in groups else 0):
+        b.scene("box", "scenes", rep, "box", grains=2000)
+        b.scene("bare", "scenes", rep, "bare")
+        b.discharge("default", "scenes", rep, {})
+    for rep in range(args.lever_repeats):
+        if "levers" in groups:
+            b.scene("bare", "levers", rep, "bare")
+            for name, opts in SCENE_LEVERS.items():
+                b.scene(name, "levers", rep, "lever", **opts)
+            b.discharge("default", "levers", rep, {})
+            for name, params in DISCHARGE_LEVERS.items():
+                b.discharge(name, "levers", rep, params)
+    if "threads" in groups:
+        for rep in range(args.lever_repeats):
+            for size, params in SIZES.items():
+                warm, steps = SIZE_STEPS[size]
+                for j in (1, 2):
+                    b.scene(f"bare_{size}_j{j}", "threads", rep, "bare", params, threads=j, warm=warm, steps=steps)
+                pair = [scene_case("bare", params, 1, cpu=c, warm=warm, steps=steps) for c in (0, 1)]
+                for k, (proc, out) in enumerate(pair):
+                    b.add(f"bare_{size}_pair{k}", "threads", rep, _finish(proc, out), threads=1,
+                          params=json.dumps(params))
+    shutil.rmtree(b.work, ignore_errors=True)
+    summarize(res, b.rows)
+
+
+# ---------------------------------------------------------------------------- tables
+def _median(rows, case, group, key="grain_steps_per_s"):
+    v = [r[key] for r in rows if r.get("case") == case and r.get("group") == group and isinstance(r.get(key), float)]
+    return float(np.median(v)) if v else float("nan")
+
+
+def paired_ratio(rows, case, ref, group, key="grain_steps_per_s"):
+    """Median over repeats of case/ref, each ratio within one repeat; (median, min, max, n)."""
+    by = {}
+    for r in rows:
+        if r.get("group") == group and isinstance(r.get(key), float):
+            by.setdefault(r.get("repeat"), {})[r["case"]] = r[key]
+    ratios = [d[case] / d[ref] for d in by.values() if case in d and ref in d and d[ref] > 0]
+    if not ratios:
+        return float("nan"), float("nan"), float("nan"), 0
+    return float(np.median(ratios)), float(min(ratios)), float(max(ratios)), len(ratios)
+
+
+def _fmt(v, digits=3):
+    return f"{v:.{digits}g}" if isinstance(v, float) and np.isfinite(v) else "-"
+
+
+def summarize(res, rows):
+    lines = ["# Speed bench (make bench-speed)", "",
+             "One YADE process per case on this 2-core machine, run one after another; ratios are taken within one "
+             "repeat (cases interleaved) and quoted as the median over repeats, with the range. "
+             "grain-steps/s = grains in the scene x steps / wall time of the timed window. "
+             f"Silo cases time {STEPS} steps after {WARM} steps of flow from the default packing "
+             "(Ds 12.5 mm, Do 5 mm, z0 16 mm, about 2.1k grains).", ""]
+    sc = [r for r in rows if r.get("group") == "scenes"]
+    if sc:
+        lines += ["## Default discharge against the bare silo and the box ceiling (one thread)", "",
+                  "| case | median grain-steps/s | default / case (median, range, n) | real contacts | candidates | "
+                  "candidates / real | Python share |", "|---|---|---|---|---|---|---|"]
+        for case in ("box", "bare", "default"):
+            m, lo, hi, n = paired_ratio(rows, "default", case, "scenes")
+            sel = [r for r in sc if r["case"] == case]
+            real = np.median([r["real_contacts"] for r in sel if "real_contacts" in r]) if any("real_contacts" in r for r in sel) else float("nan")
+            cand = np.median([r["candidates"] for r in sel if "candidates" in r]) if any("candidates" in r for r in sel) else float("nan")
+            py = np.median([r["python_share"] for r in sel if "python_share" in r]) if any("python_share" in r for r in sel) else float("nan")
+            lines.append(f"| {case} | {_fmt(_median(rows, case, 'scenes'))} | {_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | "
+                         f"{_fmt(float(real))} | {_fmt(float(cand))} | {_fmt(float(cand / real) if real else float('nan'))} | "
+                         f"{_fmt(float(py), 2)} |")
+        lines.append("")
+    lv = [r for r in rows if r.get("group") == "levers"]
+    if lv:
+        lines += ["## Levers, one at a time (one thread)", "",
+                  "Scene levers are compared with the bare silo, discharge levers with the default discharge, in the "
+                  "same repeat. A ratio above 1 is faster.", "",
+                  "| lever | against | case / reference (median, range, n) | candidates | collider runs |",
+                  "|---|---|---|---|---|"]
+        for case in list(SCENE_LEVERS) + list(DISCHARGE_LEVERS):
+            ref = "bare" if case in SCENE_LEVERS else "default"
+            m, lo, hi, n = paired_ratio(rows, case, ref, "levers")
+            sel = [r for r in lv if r["case"] == case]
+            cand = [r["candidates"] for r in sel if "candidates" in r]
+            runs = [r["collider_runs"] for r in sel if "collider_runs" in r]
+            lines.append(f"| {case} | {ref} | {_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | "
+                         f"{_fmt(float(np.median(cand))) if cand else '-'} | {_fmt(float(np.median(runs))) if runs else '-'} |")
+        lines.append("")
+    th = [r for r in rows if r.get("group") == "threads"]
+    if th:
+        lines += ["## Threads by size (bare silo)", "",
+                  "`pair` is two one-thread runs at once, one per core, summed: what a study of one-thread rows gets.", "",
+                  "| size | grains | -j1 grain-steps/s | -j2 / -j1 (median, range, n) | pair sum / -j1 | choice |",
+                  "|---|---|---|---|---|---|"]
+        for size in SIZES:
+            j1 = _median(rows, f"bare_{size}_j1", "threads")
+            m, lo, hi, n = paired_ratio(rows, f"bare_{size}_j2", f"bare_{size}_j1", "threads")
+            by = {}
+            for r in th:
+                if r["case"].startswith(f"bare_{size}_pair") and isinstance(r.get("grain_steps_per_s"), float):
+                    by.setdefault(r["repeat"], []).append(r["grain_steps_per_s"])
+            pair = float(np.median([sum(v) for v in by.values() if len(v) == 2])) if by else float("nan")
+            grains = [r["grains_start"] for r in th if r["case"] == f"bare_{size}_j1" and "grains_start" in r]
+            choice = "-j2" if np.isfinite(m) and m > 1.1 else "-j1"
+            lines.append(f"| {size} | {_fmt(float(np.median(grains))) if grains else '-'} | {_fmt(j1)} | "
+                         f"{_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | {_fmt(pair / j1 if j1 else float('nan'))} | {choice} |")
+        lines.append("")
+    fl = [r for r in rows if r.get("group") == "fill"]
+    if fl:
+        lines += ["## The fill: cost per phase and the packing it makes", "",
+                  "Steps are exact (deterministic); wall times are of this machine. Packing fractions: the paper's bulk "
+                  "value (mass over As x free-surface height), the core (2 d from walls, base and surface) and the "
+                  "region above the orifice (r < Do, z < Do).", "",
+                  "| fill | seeds | grain-steps (pour, settle, after cut) | fill wall s | phi bulk | phi core | "
+                  "phi orifice region |", "|---|---|---|---|---|---|---|"]
+        for case in FILL_LEVERS:
+            sel = [r for r in fl if r["case"] == case and r.get("status") == "ok"]
+            if not sel:
+                continue
+
+            def ms(key):
+                v = np.array([r[key] for r in sel if isinstance(r.get(key), float)])
+                if not len(v):
+                    return "-"
+                return f"{v.mean():.4f} ± {v.std(ddof=1):.4f}" if len(v) > 1 else f"{v[0]:.4f}"
+            gs = [np.median([r.get(f"phase_steps_{ph}", np.nan) * r.get("poured", np.nan) for r in sel])
+                  for ph in ("pour", "settle", "after_cut")]
+            wall = np.median([sum(r.get(f"phase_wall_time_{ph}", 0.0) for ph in ("place", "pour", "settle", "after_cut"))
+                              for r in sel])
+            lines.append(f"| {case} | {len(sel)} | {', '.join(_fmt(float(g), 3) for g in gs)} | {_fmt(float(wall))} | "
+                         f"{ms('bulk_packing_fraction')} | {ms('core_packing_fraction')} | "
+                         f"{ms('orifice_region_packing_fraction')} |")
+        lines.append("")
+    with open(os.path.join(res, "README.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    _plot(res, rows)
+
+
+def _plot(res, rows):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    ax = axes[0]
+    cases = [("scenes", c) for c in ("box", "bare", "default")] + \
+            [("levers", c) for c in list(SCENE_LEVERS) + list(DISCHARGE_LEVERS)]
+    labels = []
+    for k, (g, c) in enumerate(cases):
+        v = [r["grain_steps_per_s"] for r in rows if r.get("group") == g and r.get("case") == c
+             and isinstance(r.get("grain_steps_per_s"), float)]
+        if v:
+            ax.bar(k, np.median(v), color="C0" if g == "scenes" else "C1", alpha=0.6)
+            ax.plot([k] * len(v), v, "k.", ms=4)
+        labels.append(c)
+    ax.set_xticks(range(len(labels)))
+    ax.set_xticklabels(labels, rotation=70, fontsize=7)
+    ax.set_ylabel("grain-steps / s (one thread)")
+    ax.set_title("scenes (blue) and levers (orange); dots: repeats")
+    ax = axes[1]
+    for j, mk in ((1, "o"), (2, "s")):
+        xs, ys = [], []
+        for size in SIZES:
+            for r in rows:
+                if r.get("case") == f"bare_{size}_j{j}" and isinstance(r.get("grain_steps_per_s"), float):
+                    xs.append(r.get("grains_start", np.nan)); ys.append(r["grain_steps_per_s"])
+        ax.plot(xs, ys, mk, label=f"-j{j}")
+    ax.set_xscale("log")
+    ax.set_xlabel("grains")
+    ax.set_ylabel("grain-steps / s")
+    ax.set_title("threads by size (bare silo)")
+    ax.legend()
+    ax = axes[2]
+    for k, case in enumerate(FILL_LEVERS):
+        sel = [r for r in rows if r.get("group") == "fill" and r.get("case") == case and r.get("status") == "ok"]
+        for key, mk, col in (("bulk_packing_fraction", "o", "C0"), ("core_packing_fraction", "s", "C1"),
+                             ("orifice_region_packing_fraction", "^", "C2")):
+            v = [r[key] for r in sel if isinstance(r.get(key), float)]
+            ax.plot([k] * len(v), v, mk, color=col, label=key.replace("_packing_fraction", "") if k == 0 else None)
+    ax.set_xticks(range(len(FILL_LEVERS)))
+    ax.set_xticklabels(list(FILL_LEVERS), rotation=30, fontsize=7)
+    ax.set_ylabel("packing fraction")
+    ax.set_title("fill levers: the packing each makes (seeds)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(res, "speed.png"), dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

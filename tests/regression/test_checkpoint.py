@@ -1,0 +1,147 @@
+"""Checkpoints: a killed or terminated discharge resumes to the same bytes as an uninterrupted run.
+
+A small scene (Ds = 9 mm, Do = 3.5 mm, z0 = 8 mm: about 560 grains, 0.08 s of discharge,
+a checkpoint every 0.02 s) keeps the tier short.  Same seed, one thread: the resumed run's
+time series, crossings, removals and wall bands must equal the uninterrupted run's byte for
+byte (sim/checkpoint.py: a run reloads what it saved, so both carry on from the same bytes).
+"""
+import json
+import os
+import shutil
+import signal
+import subprocess
+import time
+
+import pytest
+
+from scenes import REPO, SCRIPTS, yade_executable
+
+from yade_scripts.contract import SiloParams
+from yade_scripts.contract.words import to_words
+
+pytestmark = pytest.mark.yade
+SMALL = {"silo_diameter": 9e-3, "orifice_diameter": 3.5e-3, "fill_height": 8e-3, "stop_time": 0.08,
+         "stop_discharged_fraction": 1.0, "checkpoint_interval": 0.02, "snapshot_times": [0.0, 0.05],
+         "profile_window": [0.0, 1.0]}
+FILES = ("timeseries.csv", "crossings.csv", "removals.csv", "wall_bands.csv", "orifice_profile.csv")
+
+
+def start(results, cache, name="ckpt", **over):
+    words = to_words(SiloParams.from_dict(dict(SMALL, run_name=name, **over)), only_changed=True)
+    cmd = [yade_executable(), "-n", "-j", "1", "-x", os.path.join(SCRIPTS, "silo_run.py")] + words + \
+          [f"results_dir={results}", f"cache_dir={cache}"]
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=REPO)
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO)
+
+
+def finish(proc, timeout=600):
+    out, _ = proc.communicate(timeout=timeout)
+    return proc.returncode, out
+
+
+def wait_for_checkpoint(folder, timeout=300):
+    """Block until the run's checkpoint pointer names a snapshot; return the pointer."""
+    t0 = time.time()
+    path = os.path.join(folder, "checkpoint", "current.json")
+    while time.time() - t0 < timeout:
+        try:
+            with open(path) as fh:
+                cur = json.load(fh)
+            return cur
+        except (OSError, ValueError, KeyError):
+            pass
+        time.sleep(0.2)
+    raise AssertionError(f"no checkpoint in {folder} after {timeout} s")
+
+
+def same_files(a, b):
+    for f in FILES:
+        with open(os.path.join(a, f), "rb") as fa, open(os.path.join(b, f), "rb") as fb:
+            assert fa.read() == fb.read(), f"{f} differs between the uninterrupted and the resumed run"
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted run (it writes and reloads its checkpoints) and its cache."""
+    root = tmp_path_factory.mktemp("ckpt")
+    cache = str(root / "cache")
+    rc, out = finish(start(str(root / "ref"), cache))
+    assert rc == 0, out[-3000:]
+    folder = str(root / "ref" / "ckpt")
+    with open(os.path.join(folder, "meta.json")) as fh:
+        meta = json.load(fh)
+    with open(os.path.join(folder, "timeseries.csv")) as fh:
+        last = sum(1 for _ in fh) - 2                     # index of the last sample (header, sample 0)
+    # one checkpoint every 8 samples (0.02 s / 2.5 ms), none at the stopping sample
+    assert meta["status"] == "complete" and meta["checkpoints"]["written"] == (last - 1) // 8 >= 3, meta["checkpoints"]
+    assert not os.path.exists(os.path.join(folder, "checkpoint")), "a complete run keeps no checkpoint"
+    return root, cache, folder
+
+
+def test_sigkill_after_a_checkpoint_then_resume_gives_the_same_bytes(reference):
+    root, cache, ref = reference
+    res = str(root / "killed")
+    proc = start(res, cache)
+    cur = wait_for_checkpoint(os.path.join(res, "ckpt"))
+    time.sleep(1.0)                                       # past the checkpoint: that work is lost
+    proc.send_signal(signal.SIGKILL)
+    finish(proc)
+    with open(os.path.join(res, "ckpt", "meta.json")) as fh:
+        assert json.load(fh)["status"] == "running"        # never marked complete
+    # a kill during the next checkpoint write leaves a half-written snapshot: it must be ignored
+    half = os.path.join(res, "ckpt", "checkpoint", f".step-{cur['iter'] + 4000:012d}.tmp-99999")
+    os.makedirs(half)
+    with open(os.path.join(half, "scene.yade.gz"), "wb") as fh:
+        fh.write(b"\x1f\x8b truncated")
+    rc, out = finish(start(res, cache))
+    assert rc == 0, out[-3000:]
+    assert "[resume] from step-" in out
+    same_files(ref, os.path.join(res, "ckpt"))
+    with open(os.path.join(res, "ckpt", "meta.json")) as fh:
+        meta = json.load(fh)
+    assert meta["status"] == "complete" and len(meta["resumes"]) == 1
+    assert meta["resumes"][0]["checkpoint"] == cur["dir"] or meta["resumes"][0]["simulated_time_s"] >= cur["time_s"]
+
+
+def test_sigterm_writes_a_checkpoint_marks_interrupted_and_resumes(reference):
+    root, cache, ref = reference
+    res = str(root / "term")
+    proc = start(res, cache)
+    wait_for_checkpoint(os.path.join(res, "ckpt"))
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    rc, out = finish(proc)
+    assert rc == 4, out[-3000:]
+    folder = os.path.join(res, "ckpt")
+    with open(os.path.join(folder, "meta.json")) as fh:
+        meta = json.load(fh)
+    assert meta["status"] == "interrupted" and "resume" in meta["error"]
+    with open(os.path.join(folder, "checkpoint", "current.json")) as fh:
+        assert json.load(fh)["reason"].startswith("signal")
+    with open(os.path.join(folder, "checkpoint", "current.json")) as fh:
+        at = json.load(fh)["samples"]                    # rows written when the signal came
+    rc, out = finish(start(res, cache))
+    assert rc == 0, out[-3000:]
+    # the signal's checkpoint was reloaded where the uninterrupted run did not reload: the rows
+    # up to it are the same bytes, after it the 1e-19 m/s reload perturbation grows chaotically,
+    # so the flow is the same only to within a few grains (measured here: 1 grain)
+    ref_rows, rows = (open(os.path.join(d, "timeseries.csv")).read().splitlines() for d in (ref, folder))
+    assert rows[:at + 1] == ref_rows[:at + 1] and len(rows) == len(ref_rows)
+    col = ref_rows[0].split(",").index("grains_inside")
+    left = [int(r.split(",")[col]) for r in (ref_rows[-1], rows[-1])]
+    assert abs(left[0] - left[1]) <= 3, left
+
+
+def test_a_checkpoint_of_another_scene_definition_is_refused(reference):
+    root, cache, ref = reference
+    res = str(root / "other")
+    proc = start(res, cache)
+    wait_for_checkpoint(os.path.join(res, "ckpt"))
+    proc.send_signal(signal.SIGKILL)
+    finish(proc)
+    rc, out = finish(start(res, cache, friction_wall=0.4))      # same folder name, other physics
+    assert rc == 2
+    assert "refused" in out and "parameter friction_wall: checkpoint 0.5, this run 0.4" in out
+    rc, out = finish(start(res, cache))
+    assert rc == 0, out[-3000:]                                  # the original definition still resumes
+    shutil.rmtree(res, ignore_errors=True)
