@@ -40,7 +40,7 @@ CONTACT_DISSIPATION_COLUMNS = schema.TIMESERIES.group("contact_dissipation")
 
 #: the optional tables: Run attribute -> schema table
 OPTIONAL_TABLES = {"crossings": schema.CROSSINGS, "removals": schema.REMOVALS, "wall_bands": schema.WALL_BANDS,
-                   "orifice_profile": schema.ORIFICE_PROFILE}
+                   "orifice_profile": schema.ORIFICE_PROFILE, "insertions": schema.INSERTIONS}
 
 
 class RunError(ValueError):
@@ -57,6 +57,7 @@ class Run:
     removals: Optional[pd.DataFrame] = None       # removals.csv: grains removed below z = -removal_depth
     wall_bands: Optional[pd.DataFrame] = None
     orifice_profile: Optional[pd.DataFrame] = None
+    insertions: Optional[pd.DataFrame] = None     # insertions.csv (steady flow): grains put back on the surface
     snapshots: dict = field(default_factory=dict)
 
     @property

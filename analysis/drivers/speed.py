@@ -50,7 +50,7 @@ WARM, STEPS = 2000, 6000
 SIZES = {"2k": {}, "10k": {"silo_diameter": 0.02, "fill_height": 0.03, "orifice_diameter": 0.006},
          "40k": {"silo_diameter": 0.03, "fill_height": 0.045, "orifice_diameter": 0.006}}
 SIZE_STEPS = {"2k": (WARM, STEPS), "10k": (1000, 2000), "40k": (500, 1000)}
-FILL_LEVERS = {"fill_default": {}, "fill_cloud0.35": {"pour_cloud_fraction": 0.35},
+FILL_LEVERS = {"fill_default": {}, "fill_cloud0.28": {"pour_cloud_fraction": 0.28},
                "fill_settle_damping0.6": {"settle_damping": 0.6}, "fill_overshoot1.05": {"fill_overshoot": 1.05}}
 DISCHARGE_LEVERS = {"no_energy_log": {"log_energy": False},
                     "no_pressure_log": {"log_pressure": False},

@@ -7,7 +7,8 @@
 The study name is looked up in ``analysis.studies.STUDIES`` (which table each size
 uses); a path to a table file is accepted too.  A row's run folder is
 ``<results>/<SiloParams.name>`` (the name is derived from its parameters), so a complete
-run is never run again and an interrupted one is rerun.  Packings are built first, one at
+run is never run again and an unfinished one is rerun: it resumes from its checkpoint when it
+has one (``silo_run.py`` does that by itself), and ``--status`` shows how far it got.  Packings are built first, one at
 a time (``yade_scripts/silo_run.py ... fill_only=1``), so parallel jobs never fill the same
 packing twice.  YADE is launched with the repository root on ``PYTHONPATH`` so that its
 scripts import ``yade_scripts.contract``.  yade-batch shows its status page on
@@ -65,6 +66,15 @@ def resolve_table(study: str, size: str = "pilot") -> str:
         raise SystemExit(f"{study!r} is neither a study nor a table file: {exc.args[0]}") from None
 
 
+def _json(path) -> dict:
+    try:
+        with open(path) as fh:
+            out = json.load(fh)
+        return out if isinstance(out, dict) else {}
+    except (OSError, json.JSONDecodeError):
+        return {}
+
+
 def status(results_dir, p: SiloParams) -> str:
     meta = os.path.join(results_dir, p.name, schema.META)
     try:
@@ -72,6 +82,24 @@ def status(results_dir, p: SiloParams) -> str:
             return json.load(fh).get("status", "unknown")
     except (OSError, json.JSONDecodeError):
         return "missing"
+
+
+def progress(results_dir, p: SiloParams) -> str:
+    """How far an unfinished row got: its checkpoint and its last progress line ('' when neither)."""
+    folder = os.path.join(results_dir, p.name)
+    cur = _json(os.path.join(folder, schema.CHECKPOINT_DIR, "current.json"))
+    prog = _json(os.path.join(folder, schema.PROGRESS))
+    resumes = len(_json(os.path.join(folder, schema.META)).get("resumes") or [])
+    out = []
+    if cur:
+        out.append(f"checkpoint at discharge t = {cur.get('discharge_time_s', float('nan')):.4g} s "
+                   f"(step {cur.get('iter')}, written {cur.get('written')}): resumes from there")
+    if prog:
+        out.append(f"last seen at discharge t = {prog.get('time_s', float('nan')):.4g} s, "
+                   f"{100 * prog.get('discharged', 0.0):.1f} % discharged")
+    if resumes:
+        out.append(f"resumed {resumes} time(s)")
+    return "; ".join(out)
 
 
 def yade_env(**extra) -> dict:
@@ -100,7 +128,8 @@ def main(argv=None):
     for row in rows:
         p = row_params(row)
         st = status(results, p)
-        print(f"[study] {row.get('description', p.name)}: {p.name} is {st}")
+        more = progress(results, p) if st != schema.COMPLETE else ""
+        print(f"[study] {row.get('description', p.name)}: {p.name} is {st}" + (f" ({more})" if more else ""))
         if st != schema.COMPLETE:
             pending.append((row, p))
     if args.status:

@@ -1,7 +1,8 @@
 """Checkpoints: a killed or terminated discharge resumes to the same bytes as an uninterrupted run.
 
 A small scene (Ds = 9 mm, Do = 3.5 mm, z0 = 8 mm: about 560 grains, 0.08 s of discharge,
-a checkpoint every 0.02 s) keeps the tier short.  Same seed, one thread: the resumed run's
+a checkpoint every 0.02 s) keeps the tier short.  It runs in steady flow (``feed``), so the
+grains put back and the random generator that places them go through the checkpoints too.  Same seed, one thread: the resumed run's
 time series, crossings, removals and wall bands must equal the uninterrupted run's byte for
 byte (sim/checkpoint.py: a run reloads what it saved, so both carry on from the same bytes).
 """
@@ -22,8 +23,8 @@ from yade_scripts.contract.words import to_words
 pytestmark = pytest.mark.yade
 SMALL = {"silo_diameter": 9e-3, "orifice_diameter": 3.5e-3, "fill_height": 8e-3, "stop_time": 0.08,
          "stop_discharged_fraction": 1.0, "checkpoint_interval": 0.02, "snapshot_times": [0.0, 0.05],
-         "profile_window": [0.0, 1.0]}
-FILES = ("timeseries.csv", "crossings.csv", "removals.csv", "wall_bands.csv", "orifice_profile.csv")
+         "profile_window": [0.0, 1.0], "feed": True}
+FILES = ("timeseries.csv", "crossings.csv", "removals.csv", "insertions.csv", "wall_bands.csv", "orifice_profile.csv")
 
 
 def start(results, cache, name="ckpt", **over):
@@ -100,7 +101,7 @@ def test_sigkill_after_a_checkpoint_then_resume_gives_the_same_bytes(reference):
     with open(os.path.join(res, "ckpt", "meta.json")) as fh:
         meta = json.load(fh)
     assert meta["status"] == "complete" and len(meta["resumes"]) == 1
-    assert meta["resumes"][0]["checkpoint"] == cur["dir"] or meta["resumes"][0]["simulated_time_s"] >= cur["time_s"]
+    assert meta["resumes"][0]["checkpoint"] == cur["dir"] or meta["resumes"][0]["discharge_time_s"] >= cur["discharge_time_s"]
 
 
 def test_sigterm_writes_a_checkpoint_marks_interrupted_and_resumes(reference):
@@ -127,9 +128,9 @@ def test_sigterm_writes_a_checkpoint_marks_interrupted_and_resumes(reference):
     # so the flow is the same only to within a few grains (measured here: 1 grain)
     ref_rows, rows = (open(os.path.join(d, "timeseries.csv")).read().splitlines() for d in (ref, folder))
     assert rows[:at + 1] == ref_rows[:at + 1] and len(rows) == len(ref_rows)
-    col = ref_rows[0].split(",").index("grains_inside")
-    left = [int(r.split(",")[col]) for r in (ref_rows[-1], rows[-1])]
-    assert abs(left[0] - left[1]) <= 3, left
+    col = ref_rows[0].split(",").index("discharged_mass_kg")
+    out = [float(r.split(",")[col]) / SiloParams().grain_mass for r in (ref_rows[-1], rows[-1])]
+    assert abs(out[0] - out[1]) <= 3.01, out
 
 
 def test_a_checkpoint_of_another_scene_definition_is_refused(reference):

@@ -21,6 +21,7 @@ LEAVES_THE_PACKING = {
     "orifice_diameter", "orifice_shape", "base_triangles_per_quad", "removal_depth", "timestep_fraction",
     "verlet_fraction", "stop_discharged_fraction", "stop_time", "sample_interval", "log_energy", "log_pressure",
     "log_orifice_profile", "contact_dissipation", "profile_window", "snapshot_times", "vtk_interval", "checkpoint_interval",
+    "feed", "feed_gap", "stop_relative_error",
     "max_overlap_fraction", "energy_growth_tolerance", "run_name",
 }
 
@@ -39,8 +40,10 @@ LEAVES_THE_PACKING = {
     ({"fill_height": float("nan")}, r"fill_height = nan is not allowed"),
     ({"orifice_shape": "hexagon"}, r"orifice_shape = 'hexagon' is not allowed"),
     ({"checkpoint_interval": 1e-3}, r"checkpoint_interval = 0.001 is not allowed: must be 0 or at least one sample_interval"),
+    ({"feed_gap": 5e-3}, r"feed_gap = 0.005 is not allowed: allowed range is \(0, 0.002\] m"),
+    ({"stop_relative_error": 0.01}, r"stop_relative_error = 0.01 is not allowed: applies to steady flow only"),
     ({"checkpoint_interval": -1.0}, r"checkpoint_interval = -1.0 is not allowed"),
-    ({"pour_cloud_fraction": 0.5}, r"pour_cloud_fraction = 0.5 is not allowed: allowed range is \(0, 0.35\]"),
+    ({"pour_cloud_fraction": 0.5}, r"pour_cloud_fraction = 0.5 is not allowed: allowed range is \(0, 0.3\]"),
     ({"wall_segments": 50}, r"wall_segments = 50 is not allowed: must be a multiple of 8"),
     ({"restitution": 1.0, "friction_grain": 0.0, "friction_wall": 0.0},
      r"pour_damping = 0.0 is not allowed: grains with restitution = 1 and no friction dissipate nothing"),
@@ -91,13 +94,14 @@ def _changed(p: SiloParams, name: str) -> SiloParams:
         candidates = {"orifice_shape": ["square"], "run_name": ["another_name"]}[name]
     else:       # tuples
         candidates = {"profile_window": [(0.2, 0.7)], "snapshot_times": [(0.0, 0.25)]}[name]
+    needs = {"stop_relative_error": {"feed": True}}.get(name, {})     # fields valid only beside another
     for c in candidates:
         if c == v:
             continue
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                return p.replace(**{name: c})
+                return p.replace(**{name: c}, **needs)
         except ParameterError:
             continue
     raise AssertionError(f"no valid other value for {name} = {v!r}: extend _changed")

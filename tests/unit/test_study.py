@@ -115,6 +115,23 @@ def test_status_flag_lists_every_row_and_runs_nothing(tmp_path, monkeypatch, cap
     assert not os.path.exists(tmp_path / "scratch")
 
 
+def test_status_shows_how_far_an_interrupted_row_got(tmp_path, capsys):
+    results = str(tmp_path / "runs")
+    rows = study.read_table(studies.get("orifice").table_path("pilot"))[1]
+    p = study.row_params(rows[1])
+    _mark(results, p, "interrupted")
+    folder = os.path.join(results, p.name)
+    os.makedirs(os.path.join(folder, "checkpoint"))
+    with open(os.path.join(folder, "checkpoint", "current.json"), "w") as fh:
+        json.dump({"discharge_time_s": 0.4375, "time_s": 0.61, "iter": 90125, "written": "2026-12-14T22:00:00+0000"}, fh)
+    with open(os.path.join(folder, "progress.json"), "w") as fh:
+        json.dump({"time_s": 0.31, "discharged": 0.256}, fh)
+    assert study.main(["orifice", "--size", "pilot", "--results", results, "--status"]) == 0
+    out = capsys.readouterr().out
+    assert (f"{p.name} is interrupted (checkpoint at discharge t = 0.4375 s (step 90125, written "
+            "2026-12-14T22:00:00+0000): resumes from there; last seen at discharge t = 0.31 s, 25.6 % discharged)") in out
+
+
 def test_the_driver_builds_each_packing_once_then_batches_the_incomplete_rows(tmp_path, monkeypatch):
     results = str(tmp_path / "runs")
     rows = study.read_table(studies.get("orifice").table_path("pilot"))[1]

@@ -109,6 +109,11 @@ class SiloParams:
     stop_time: float = 20.0                 # or after this simulated discharge time [s]
     sample_interval: float = 2.5e-3         # time-series sampling [s] of simulated time
 
+    # --- steady flow at constant head (measure/feed.py) ---
+    feed: bool = False                      # put every removed grain back at rest on the free surface
+    feed_gap: float = 0.25e-3               # height above the grains under it where it is put [m]
+    stop_relative_error: float = 0.0        # with feed: stop once the steady Q has this relative SE (0: off)
+
     # --- what to log (lean scenes carry only what is asked) ---
     log_energy: bool = True                 # Approach 2 energy terms (Python, per sample)
     log_pressure: bool = True               # wall, base and bottom-grain stresses
@@ -190,9 +195,9 @@ class SiloParams:
             raise _range_error("structure_kinetic_energy", self.structure_kinetic_energy,
                                f"must be >= settle_kinetic_energy = {self.settle_kinetic_energy:g} J "
                                "(damping may start only once the structure is set)")
-        if self.pour_cloud_fraction > 0.35:
+        if self.pour_cloud_fraction > 0.3:
             raise _range_error("pour_cloud_fraction", self.pour_cloud_fraction,
-                               "allowed range is (0, 0.35]: a denser random cloud cannot be placed without overlaps")
+                               "allowed range is (0, 0.3]: YADE's makeCloud places about 0.29 at most in the silo")
         if self.fill_overshoot < 1.0:
             raise _range_error("fill_overshoot", self.fill_overshoot, "must be >= 1 (pour at least the grains needed)")
         lo, hi = self.profile_window
@@ -201,6 +206,13 @@ class SiloParams:
         if self.sample_interval < 10 * self.timestep:
             raise _range_error("sample_interval", self.sample_interval,
                                f"must span at least 10 time steps ({10 * self.timestep:.3e} s)")
+        if not math.isfinite(self.feed_gap) or not 0.0 < self.feed_gap <= 2.0 * d:
+            raise _range_error("feed_gap", self.feed_gap, f"allowed range is (0, {2 * d:g}] m (up to 2 grain diameters)")
+        if not math.isfinite(self.stop_relative_error) or not 0.0 <= self.stop_relative_error < 1.0:
+            raise _range_error("stop_relative_error", self.stop_relative_error, "allowed range is [0, 1) (0: off)")
+        if self.stop_relative_error > 0 and not self.feed:
+            raise _range_error("stop_relative_error", self.stop_relative_error,
+                               "applies to steady flow only: set feed = true (a free discharge has no steady Q)")
         if not math.isfinite(self.checkpoint_interval) or self.checkpoint_interval < 0:
             raise _range_error("checkpoint_interval", self.checkpoint_interval,
                                "must be >= 0 s of simulated time (0: checkpoint only on SIGTERM)")

@@ -24,7 +24,7 @@ UNSTABLE = "unstable"          # the stability guard stopped it (the message nam
 STATUSES = (RUNNING, COMPLETE, INTERRUPTED, FAILED, UNSTABLE)
 
 #: why a complete discharge stopped (``meta.json`` ``stop_reason``)
-STOP_REASONS = ("discharged_fraction", "stop_time", "empty")
+STOP_REASONS = ("discharged_fraction", "stop_time", "empty", "relative_error")
 
 
 @dataclass(frozen=True)
@@ -94,6 +94,11 @@ TIMESERIES = Table("timeseries.csv", None, (
         ("kinetic_out_cum_J", "kinetic energy carried across the orifice plane (net of re-entries), since the start"),
         ("dissipated_cum_J", "dissipation by the system's balance (the paper's Approach 2), since the start"),
         ("max_overlap_m", "largest contact overlap"))),
+    Group("feed", "feed", _cols(
+        ("potential_in_cum_J", "W_in: potential energy m g z of the grains put back on the surface (at rest), "
+                               "since the start; gravity did not do this work, so it enters both balances"),
+        ("grains_put_back", "grains put back on the surface since the start"),
+        ("surface_height_m", "height of the highest grain top in the silo"))),
     Group("energy_all", "log_energy", _cols(
         ("gravity_work_all_cum_J", "work of gravity on every grain of the simulation (down to the removal plane)"),
         ("kinetic_removed_cum_J", "kinetic energy of the grains removed below the removal plane"),
@@ -154,6 +159,17 @@ REMOVALS = Table("removals.csv", None, (
         ("z_m", "its height when removed"))),
 ))
 
+INSERTIONS = Table("insertions.csv", "feed", (
+    Group("insertion", None, _cols(
+        ("time_s", "sample time at which the grain was put back (the same sample that removed it)"),
+        ("grain_id", "the grain's body id (the body is reused)"),
+        ("mass_kg", "its mass"),
+        ("x_m", "where it was put, x"),
+        ("y_m", "where it was put, y"),
+        ("z_m", "where it was put, z (gap above the grains under it)"),
+        ("potential_energy_J", "m g z where it was put (it starts at rest)"))),
+))
+
 ORIFICE_PROFILE = Table("orifice_profile.csv", "log_orifice_profile", (
     Group("bin", None, _cols(
         ("r_low_m", "inner radius of the ring"),
@@ -163,7 +179,7 @@ ORIFICE_PROFILE = Table("orifice_profile.csv", "log_orifice_profile", (
         ("grain_samples", "grain centres counted over all samples"))),
 ))
 
-TABLES = (TIMESERIES, WALL_BANDS, CROSSINGS, REMOVALS, ORIFICE_PROFILE)
+TABLES = (TIMESERIES, WALL_BANDS, CROSSINGS, REMOVALS, INSERTIONS, ORIFICE_PROFILE)
 
 # ----------------------------------------------------------------------------- meta.json
 #: keys of ``meta.json`` every run has from its start

@@ -81,6 +81,13 @@ class PlaneLedger:
             self.z_prev[i] = z
         return now
 
+    def enter(self, i: int, z: float) -> None:
+        """A grain put back above the plane (steady flow): inside from now on, no crossing recorded."""
+        if z <= 0.0:
+            raise ValueError(f"grain {i} put back at z = {z:g} m, not above the orifice plane")
+        self.inside[int(i)] = True
+        self.z_prev[int(i)] = float(z)
+
     def forget(self, ids) -> None:
         """Grains removed from the simulation (they are outside the system already)."""
         for i in ids:

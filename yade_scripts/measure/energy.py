@@ -4,7 +4,8 @@
 
 W_g is the work of gravity on the grains while they are inside: U(0) minus the potential
 energy of the grains inside now minus that of the removed grains where they were removed.
-W_out is the kinetic energy the removed grains carried out.  Sums run in grain order, so
+W_out is the kinetic energy the removed grains carried out.  In steady flow the grains put
+back bring their potential energy W_in (at rest): W_g = U(0) + W_in - U(t) - U_exit.  Sums run in grain order, so
 a run repeats bit for bit.
 """
 from __future__ import annotations
@@ -28,9 +29,13 @@ class EnergyBalance:
         self.stored0 = None              # E_in at the start, set by the first ``row`` [J]
 
     def row(self, potential: float, k_trans: float, k_rot: float, e_normal: float, e_shear: float,
-            max_overlap: float, kinetic_out: float, potential_at_exit: float) -> dict:
-        """One time-series row of the energy group (the schema's column names)."""
-        w_grav = self.potential0 - potential - potential_at_exit
+            max_overlap: float, kinetic_out: float, potential_at_exit: float, potential_in: float = 0.0) -> dict:
+        """One time-series row of the energy group (the schema's column names).
+
+        ``potential_in``: the potential energy of grains put back (steady flow): it is in
+        ``potential`` but gravity did not do it, so it is taken out of the gravity work.
+        """
+        w_grav = self.potential0 - potential - potential_at_exit + potential_in
         stored = k_trans + k_rot + e_normal + e_shear
         if self.stored0 is None:
             w_diss = 0.0

@@ -15,11 +15,13 @@ import sys
 import time
 
 import numpy as np
+from yade.minieigenHP import Vector3
 from yade.wrapper import Omega, VTKRecorder
 
 from ..contract import schema
 from ..contract.runfiles import atomic_write_bytes, atomic_write_text, write_meta, write_table
-from ..measure import guard
+from ..measure import feed, guard
+from ..measure.steady import steady_flow_rate
 from ..measure.column import bulk_density, core_packing_fraction, free_surface_height, packing_fraction_profile
 from ..measure.crossings import PlaneLedger
 from ..measure.energy import EnergyBalance, grain_energies
@@ -75,6 +77,9 @@ class DischargeRun:
         self.t_open = self.it_open = 0
         self.checkpoint_count, self.checkpoint_time, self.checkpoint_bytes = 0, 0.0, 0
         self.resumes: list = []                           # one entry per resume from a checkpoint
+        self.insertions: list[dict] = []                  # steady flow: grains put back
+        self.potential_in = 0.0                           # their potential energy (W_in) [J]
+        self.rng = np.random.default_rng([p.fill_seed, 12])   # where they are put
         # the scene and the settled column
         self.geo = scene.SiloGeometry(p)
         self.ids: list[int] = []
@@ -144,16 +149,23 @@ class DischargeRun:
         self.last_t = t
         gone = leaving(pos, p.removal_depth)
         if gone.any():
+            idx = np.nonzero(gone)[0]
             self.removals.record(t, pos[gone], vel[gone], ang[gone])
-            self.plane.forget([self.ids[k] for k in np.nonzero(gone)[0]])
-            for k in np.nonzero(gone)[0]:
-                O.bodies.erase(self.ids[k])
-            keep = ~gone
-            self.ids = [i for i, kp in zip(self.ids, keep) if kp]
-            pos, vel, ang, inside = pos[keep], vel[keep], ang[keep], inside[keep]
+            self.plane.forget([self.ids[k] for k in idx])
+            if p.feed:
+                pos, vel, ang, inside = self._put_back(t, idx, pos, vel, ang, inside)
+            else:
+                for k in idx:
+                    O.bodies.erase(self.ids[k])
+                keep = ~gone
+                self.ids = [i for i, kp in zip(self.ids, keep) if kp]
+                pos, vel, ang, inside = pos[keep], vel[keep], ang[keep], inside[keep]
         n_in = int(inside.sum())
         row = {"time_s": t, "mass_inside_kg": n_in * m, "grains_inside": n_in,
-               "discharged_mass_kg": (self.n0 - n_in) * m, "grains_in_flight": len(self.ids) - n_in}
+               "discharged_mass_kg": self.plane.net_out * m, "grains_in_flight": len(self.ids) - n_in}
+        if p.feed:
+            row.update({"potential_in_cum_J": self.potential_in, "grains_put_back": len(self.insertions),
+                        "surface_height_m": float(pos[inside, 2].max() + p.grain_radius) if n_in else 0.0})
         if p.log_energy or p.log_pressure:
             contacts = self._contacts(inside)
         if p.log_energy:
@@ -165,9 +177,9 @@ class DischargeRun:
             row.update({"dissipation_normal_damping_yade_J": now[0] - self.base_dissipation[0],
                         "dissipation_shear_damping_yade_J": now[1] - self.base_dissipation[1],
                         "dissipation_friction_yade_J": now[2] - self.base_dissipation[2]})
-        frac = 1.0 - n_in / self.n0
+        frac = self.plane.net_out / self.n0           # discharged fraction (past 1 in steady flow)
         lo, hi = p.profile_window
-        if p.log_orifice_profile and lo <= frac <= hi:
+        if p.log_orifice_profile and lo <= frac and (frac <= hi or p.feed):   # steady flow: every sample past lo
             self.profile.add(pos, vel)
         for ts in p.snapshot_times:
             key = f"t{ts:.4f}"
@@ -175,6 +187,33 @@ class DischargeRun:
                 self.snapshots[key] = np.hstack([pos, vel]).astype(np.float32)
         self._guard(t, pos, row)
         self.rows.append(row)
+
+    def _put_back(self, t, idx, pos, vel, ang, inside):
+        """Steady flow: the removed grains ``idx`` go back at rest onto the surface (measure.feed).
+
+        The body is reused: its contacts are erased, then it is moved and stopped.  Returns
+        the sample's arrays with those grains where they now are (inside the system).
+        """
+        p, m, r = self.p, self.p.grain_mass, self.p.grain_radius
+        keep = np.ones(len(pos), bool)
+        keep[idx] = False
+        new = feed.place(self.rng, pos[keep & inside], len(idx), radius=r,
+                         inner_radius=self.geo.wall_inradius - 1.02 * r, gap=p.feed_gap,
+                         ceiling=self.geo.band_edges[-1])
+        pos, vel, ang, inside = pos.copy(), vel.copy(), ang.copy(), inside.copy()
+        for k, xyz in zip(idx, new):
+            i = self.ids[k]
+            for inter in O.interactions.withBody(i):
+                O.interactions.erase(inter.id1, inter.id2)
+            st = O.bodies[i].state
+            st.pos, st.vel, st.angVel = Vector3(*xyz), Vector3(0, 0, 0), Vector3(0, 0, 0)
+            self.plane.enter(i, float(xyz[2]))
+            u = m * p.gravity * float(xyz[2])
+            self.potential_in += u
+            self.insertions.append({"time_s": t, "grain_id": i, "mass_kg": m, "x_m": float(xyz[0]),
+                                    "y_m": float(xyz[1]), "z_m": float(xyz[2]), "potential_energy_J": u})
+            pos[k], vel[k], ang[k], inside[k] = xyz, 0.0, 0.0, True
+        return pos, vel, ang, inside
 
     def _contacts(self, inside) -> dict:
         """Contact energies (system and all) and base/wall contact counts, one pass over contacts."""
@@ -186,10 +225,12 @@ class DischargeRun:
         p = self.p
         u, k_trans, k_rot = grain_energies(pos[inside], vel[inside], ang[inside], p.grain_mass, self.inertia, p.gravity)
         row = self.energy.row(u, k_trans, k_rot, c["normal"], c["shear"], c["max_overlap"],
-                              self.plane.kinetic_out, 0.0)      # crossings are at z = 0: no potential leaves
+                              self.plane.kinetic_out, 0.0,      # crossings are at z = 0: no potential leaves
+                              potential_in=self.potential_in)
         u_a, kt_a, kr_a = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
         all_ = self.energy_all.row(u_a, kt_a, kr_a, c["normal_all"], c["shear_all"], c["max_overlap"],
-                                   self.removals.kinetic_out, self.removals.potential_at_exit)
+                                   self.removals.kinetic_out, self.removals.potential_at_exit,
+                                   potential_in=self.potential_in)
         row.update({"gravity_work_all_cum_J": all_["gravity_work_cum_J"],
                     "kinetic_removed_cum_J": all_["kinetic_out_cum_J"],
                     "dissipated_all_cum_J": all_["dissipated_cum_J"]})
@@ -291,7 +332,8 @@ class DischargeRun:
         self.wall_time += c0 - self._w_segment
         self._w_segment = c0
         state, cur = checkpointer.save(self.state(), {"phase": "discharge", "reason": reason,
-                                                      "samples": len(self.rows)})
+                                                      "samples": len(self.rows),
+                                                      "discharge_time_s": O.time - self.t_open})
         self.dissipation_offset = tuple(a + b for a, b in zip(self.dissipation_offset, before))
         self.checkpoint_count += 1
         self.checkpoint_time += time.time() - c0
@@ -333,6 +375,9 @@ class DischargeRun:
             if not self.ids:
                 reason = "empty"
                 break
+            if p.stop_relative_error > 0 and len(self.rows) % 20 == 0 and self._steady_error() <= p.stop_relative_error:
+                reason = "relative_error"
+                break
             if STOP["signal"] is not None:
                 reason = "signal"
                 if checkpointer is not None:
@@ -347,12 +392,20 @@ class DischargeRun:
         O.timingEnabled = False
         return reason
 
+    def _steady_error(self) -> float:
+        """Relative standard error of the steady Q so far (inf until it can be quoted)."""
+        if len(self.rows) < 40:
+            return float("inf")
+        est = steady_flow_rate([r["time_s"] for r in self.rows], [r["discharged_mass_kg"] for r in self.rows])
+        return est.relative_error if est.enough else float("inf")
+
     # -------------------------------------------------------------- state
     #: what the DischargeRun keeps between samples; everything a resumed run needs
     STATE = ("rows", "band_rows", "snapshots", "removals", "profile", "plane", "energy", "energy_all",
              "base_dissipation", "dissipation_offset", "last_t", "settled_forces", "engine_times", "python_time",
              "wall_time", "steps", "ids", "top0", "wall_contacts_kept", "n0", "mass0", "column", "bulk_density",
-             "reseat_ke", "t_open", "it_open", "geo", "checkpoint_count", "checkpoint_time", "resumes")
+             "reseat_ke", "t_open", "it_open", "geo", "checkpoint_count", "checkpoint_time", "resumes",
+             "insertions", "potential_in", "rng")
 
     def state(self) -> dict:
         return {k: getattr(self, k) for k in self.STATE}
@@ -389,6 +442,8 @@ class DischargeRun:
             write_table(out, schema.WALL_BANDS, p, self.band_rows)
         write_table(out, schema.CROSSINGS, p, self.plane.rows if self.plane else [])
         write_table(out, schema.REMOVALS, p, (dict(zip(schema.REMOVALS.columns(), r)) for r in self.removals.rows))
+        if schema.INSERTIONS.present(p):
+            write_table(out, schema.INSERTIONS, p, self.insertions)
         if schema.ORIFICE_PROFILE.present(p) and self.profile.samples:
             write_table(out, schema.ORIFICE_PROFILE, p, self.profile.rows())
         if self.snapshots:
@@ -443,9 +498,10 @@ def run_from_params(p, options: dict) -> tuple[str, dict]:
                 if k in old_meta:
                     meta[k] = old_meta[k]
             run = DischargeRun.resume(p, out_dir, ck, cur, timing=timing)
-            run.resumes.append({"time": sidecar.iso_now(), "checkpoint": cur["dir"], "simulated_time_s": cur["time_s"],
+            run.resumes.append({"time": sidecar.iso_now(), "checkpoint": cur["dir"],
+                                "discharge_time_s": cur["discharge_time_s"],
                                 "wall_time_lost_s": lost, "commit": meta["git"].get("commit")})
-            print(f"[resume] from {cur['dir']} (t = {cur['time_s']:.4f} s, written {cur['written']}; about "
+            print(f"[resume] from {cur['dir']} (discharge t = {cur['discharge_time_s']:.4f} s, written {cur['written']}; about "
                   f"{lost:.0f} s of wall time since it was lost)", flush=True)
             write_meta(out_dir, dict(meta, resumes=run.resumes))
             reason = run.advance(checkpointer=ck)

@@ -1,0 +1,102 @@
+"""Steady flow: where grains are put back (never overlapping) and the steady mean's error."""
+import math
+
+import numpy as np
+import pytest
+
+from yade_scripts.measure import feed
+from yade_scripts.measure.steady import autocorrelation_time, mser_start, steady_flow_rate, steady_mean
+
+R = 0.5e-3
+
+
+def packed_bed(rng, n=250, radius=5e-3, height=6e-3):
+    """Random non-overlapping grains in a cylinder (rejection sampling), a rough 'surface'."""
+    pos = []
+    while len(pos) < n:
+        rr, th = radius * math.sqrt(rng.random()), 2 * math.pi * rng.random()
+        p = np.array([rr * math.cos(th), rr * math.sin(th), R + (height - 2 * R) * rng.random()])
+        if not pos or np.min(np.linalg.norm(np.array(pos) - p, axis=1)) >= 2 * R:
+            pos.append(p)
+    return np.array(pos)
+
+
+def test_grains_put_back_touch_nothing_and_sit_just_above_the_grains_under_them():
+    rng = np.random.default_rng(3)
+    bed = packed_bed(rng)
+    new = feed.place(np.random.default_rng(5), bed, 25, radius=R, inner_radius=5e-3, gap=0.25e-3, ceiling=0.05)
+    assert feed.overlaps(new, bed, R) == 0.0                          # zero overlap, also among themselves
+    for x, y, z in new:
+        assert z == pytest.approx(feed.free_height(x, y, np.vstack([bed, new[new[:, 2] < z]]), R) + 0.25e-3, abs=1e-12) \
+            or z > feed.free_height(x, y, bed, R)                     # on the bed or on an earlier new grain
+        assert math.hypot(x, y) <= 5e-3 + 1e-12
+    # lowered by a tenth of the gap more than allowed, each would overlap something under it
+    for k, (x, y, z) in enumerate(new):
+        others = np.vstack([bed, np.delete(new, k, axis=0)])
+        under = np.hypot(others[:, 0] - x, others[:, 1] - y) < 2 * R
+        if under.any() and np.max(others[under, 2]) < z:
+            assert feed.overlaps([[x, y, z - 0.25e-3 - 0.025e-3]], others, R) > 0
+
+
+def test_free_height_is_exact_for_a_grain_straight_under():
+    bed = np.array([[0.0, 0.0, 2e-3]])
+    assert feed.free_height(0.0, 0.0, bed, R) == pytest.approx(3e-3)          # one diameter above
+    assert feed.free_height(0.6e-3, 0.0, bed, R) == pytest.approx(2e-3 + 0.8e-3)   # 3-4-5 triangle
+    assert feed.free_height(2e-3, 0.0, bed, R) == R                          # nothing under it: the floor
+
+
+def test_no_room_under_the_ceiling_is_an_error_that_names_the_heights():
+    bed = packed_bed(np.random.default_rng(1), n=200, height=6e-3)
+    with pytest.raises(feed.FeedError, match=r"no room to put a grain back under the top of the side wall at 0.001 m"):
+        feed.place(np.random.default_rng(2), bed, 1, radius=R, inner_radius=5e-3, gap=0.25e-3, ceiling=1e-3)
+
+
+def ar1(rng, n, phi, mean=1.0, sd=0.1):
+    e = rng.normal(0, sd, n)
+    y = np.empty(n)
+    y[0] = e[0]
+    for k in range(1, n):
+        y[k] = phi * y[k - 1] + e[k]
+    return mean + y
+
+
+def test_autocorrelation_time_of_an_ar1_series():
+    # tau_int = (1 + phi) / (1 - phi): 1 for white noise, 9 for phi = 0.8
+    rng = np.random.default_rng(0)
+    assert autocorrelation_time(rng.normal(size=20000)) == pytest.approx(1.0, abs=0.1)
+    assert autocorrelation_time(ar1(rng, 50000, 0.8)) == pytest.approx(9.0, rel=0.12)
+
+
+def test_steady_error_covers_the_true_mean_as_often_as_it_says():
+    # 400 AR(1) series (tau = 4): |mean - 1| < 1 SE should hold ~68 % (t with >= 10 blocks: >= 0.66)
+    rng = np.random.default_rng(1)
+    hits, blocks = 0, []
+    for _ in range(400):
+        est = steady_mean(ar1(rng, 3000, 0.6), start=0)
+        hits += abs(est.mean - 1.0) < est.stderr
+        blocks.append(est.blocks)
+        assert est.block >= 5 * est.tau
+    assert 0.60 < hits / 400 < 0.76, hits / 400
+    assert min(blocks) >= 10
+
+
+def test_mser_cuts_a_start_up_transient():
+    rng = np.random.default_rng(2)
+    y = np.concatenate([np.linspace(0.2, 1.0, 100), np.ones(900)]) + rng.normal(0, 0.05, 1000)
+    start = mser_start(y)
+    assert 80 <= start <= 160
+    est = steady_mean(y)
+    assert est.mean == pytest.approx(1.0, abs=3 * est.stderr) and est.enough
+
+
+def test_steady_flow_rate_from_a_cumulative_mass():
+    rng = np.random.default_rng(4)
+    t = np.arange(0, 2.0, 2.5e-3)
+    exits = rng.poisson(3.0, len(t) - 1)            # about 3 grains per sample
+    m = np.concatenate([[0.0], np.cumsum(exits)]) * 1.3e-6
+    est = steady_flow_rate(t, m)
+    q_true = 3.0 * 1.3e-6 / 2.5e-3
+    assert est.mean == pytest.approx(q_true, abs=4 * est.stderr)
+    assert est.relative_error == pytest.approx(1 / math.sqrt(3.0 * len(exits)), rel=0.35)   # Poisson counting
+    with pytest.raises(ValueError, match="sample times must increase"):
+        steady_flow_rate([0, 1, 1], [0, 1, 2])
