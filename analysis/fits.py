@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import curve_fit, least_squares, minimize_scalar
 
+from yade_scripts.measure.steady import steady_flow_rate
+
 from . import theory
 from .energy import DEFAULT_WINDOW_S, powers, smoothed_derivative
 from .io import PRESSURE_COLUMNS, Run
@@ -100,7 +102,7 @@ def orifice_density(run: Run) -> OrificeDensity:
     t, dm = ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy()
     frac = dm / run.initial_mass
     lo, hi = p.profile_window
-    sel = (frac >= lo) & (frac <= hi)
+    sel = (frac >= lo) & ((frac <= hi) | p.feed)      # steady flow: every sample past lo (as the run)
     if sel.sum() < 3:
         raise ValueError(f"{run.path}: only {int(sel.sum())} samples in the profile window {p.profile_window}")
     q_w = flow_rate_fit(t[sel], dm[sel]).value
@@ -125,7 +127,26 @@ def plateau_window(run: Run, window=DEFAULT_WINDOW) -> tuple[float, float]:
     return (min(lo, 0.25 * f), min(hi, 0.95 * f))
 
 
+def steady_flow(run: Run) -> Estimate:
+    """Q of a steady-flow run (``feed``): the steady mean of the exits per sample (measure.steady).
+
+    The start-up transient is cut by MSER-5; the error is that of block means with blocks of
+    at least 5 autocorrelation times.  Raises ValueError when fewer than 10 blocks fit.
+    """
+    ts = run.timeseries
+    est = steady_flow_rate(ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy())
+    t0 = float(ts["time_s"].iloc[est.start])
+    if not est.enough:
+        raise ValueError(f"{run.path}: only {est.blocks} blocks of {est.block} samples (5 tau, tau = "
+                         f"{est.tau:.1f} samples) after the transient (t > {t0:.3f} s): run longer for an error")
+    return Estimate(est.mean, est.stderr, f"steady flow from t = {t0:.3f} s, {est.blocks} blocks of "
+                                          f"{est.block} samples (tau = {est.tau:.1f} samples)")
+
+
 def run_plateau(run: Run, window=None) -> Estimate:
+    """Q of a run: the plateau of a free discharge, the steady mean of a steady-flow run."""
+    if run.params.feed:
+        return steady_flow(run)
     ts = run.timeseries
     window = plateau_window(run) if window is None else window
     return plateau_flow_rate(ts["time_s"], ts["mass_inside_kg"], run.initial_mass, window)

@@ -43,13 +43,15 @@ from .study import SILO_RUN, yade_env
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SPEED_SCENES = os.path.join(REPO, "yade_scripts", "speed_scenes.py")
 CACHE = os.path.join(REPO, "results", "cache")
-#: the window of the default discharge that every silo case times: WARM steps after the plug
-#: opens, then STEPS steps (about 0.01 s and 0.03 s of flow at dt = 0.3 t_R)
-WARM, STEPS = 2000, 6000
+#: the window every silo case times: from the plug opening, 16 samples of the default run
+#: (16 x 515 steps = 0.04 s of flow at dt = 0.3 t_R), so the bare silo and the default
+#: discharge step through the same part of the flow
+_CHUNK = max(1, int(round(SiloParams().sample_interval / SiloParams().timestep)))
+WARM, STEPS = 0, 16 * _CHUNK
 #: silos of the threads table (Ds, z0): about 2k (the default), 10k and 40k grains
 SIZES = {"2k": {}, "10k": {"silo_diameter": 0.02, "fill_height": 0.03, "orifice_diameter": 0.006},
          "40k": {"silo_diameter": 0.03, "fill_height": 0.045, "orifice_diameter": 0.006}}
-SIZE_STEPS = {"2k": (WARM, STEPS), "10k": (1000, 2000), "40k": (500, 1000)}
+SIZE_STEPS = {"2k": (1000, 4000), "10k": (1000, 2000), "40k": (500, 1000)}
 FILL_LEVERS = {"fill_default": {}, "fill_cloud0.28": {"pour_cloud_fraction": 0.28},
                "fill_settle_damping0.6": {"settle_damping": 0.6}, "fill_overshoot1.05": {"fill_overshoot": 1.05}}
 DISCHARGE_LEVERS = {"no_energy_log": {"log_energy": False},
@@ -101,7 +103,7 @@ def scene_case(scene, params=None, threads=1, cpu=None, warm=WARM, steps=STEPS, 
 def discharge_case(params, threads=1, workdir=None) -> dict:
     """The default discharge (sampling and logging as configured) over the bench's window."""
     dt = SiloParams().timestep
-    base = {"stop_time": (WARM + STEPS) * dt, "stop_discharged_fraction": 1.0, "snapshot_times": [],
+    base = {"stop_time": (WARM + STEPS) * dt * (1 - 1e-9), "stop_discharged_fraction": 1.0, "snapshot_times": [],
             "run_name": "speed-discharge"}
     p = SiloParams.from_dict(dict(base, **params))
     words = to_words(p, only_changed=True) + [f"results_dir={workdir}", f"cache_dir={CACHE}", "timing=1"]
@@ -180,6 +182,7 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3, help="repeats of the scenes group")
     ap.add_argument("--lever-repeats", type=int, default=2, help="repeats of the levers and threads groups")
     ap.add_argument("--seeds", type=int, default=3, help="fill seeds of the default fill (levers get 2)")
+    ap.add_argument("--fill-cases", default="", help="comma list of FILL_LEVERS to (re)run; the other fill rows stay")
     ap.add_argument("--summarize", action="store_true", help="only rebuild README.md and speed.png from speed.csv")
     args = ap.parse_args(argv)
     res = args.results
@@ -190,14 +193,18 @@ def main(argv=None):
     groups = set(filter(None, args.only.split(","))) or {"scenes", "levers", "threads", "fill"}
     b = Bench(res)
     old = os.path.join(res, "speed.csv")
-    if os.path.exists(old):                      # keep the rows of the groups not rerun now
-        b.rows = [r for r in read_csv(old) if r.get("group") not in groups]
+    fill_cases = [c for c in args.fill_cases.split(",") if c] or list(FILL_LEVERS)
+    if os.path.exists(old):                      # keep the rows of the groups (and fill cases) not rerun now
+        b.rows = [r for r in read_csv(old) if r.get("group") not in groups
+                  or (r.get("group") == "fill" and r.get("case") not in fill_cases)]
     if "fill" in groups:                         # first: it builds the default packing the others reuse
         for name, params in FILL_LEVERS.items():
+            if name not in fill_cases:
+                continue
             for seed in range(1, (args.seeds if name == "fill_default" else 2) + 1):
                 b.scene(name, "fill", seed, "column", dict(params, fill_seed=seed), steps=0, warm=0)
     for rep in range(args.repeats if "scenes" in groups else 0):
-        b.scene("box", "scenes", rep, "box", grains=2000)
+        b.scene("box", "scenes", rep, "box", grains=2000, warm=1000)
         b.scene("bare", "scenes", rep, "bare")
         b.discharge("default", "scenes", rep, {})
     for rep in range(args.lever_repeats):
@@ -249,7 +256,7 @@ def summarize(res, rows):
              "One YADE process per case on this 2-core machine, run one after another; ratios are taken within one "
              "repeat (cases interleaved) and quoted as the median over repeats, with the range. "
              "grain-steps/s = grains in the scene x steps / wall time of the timed window. "
-             f"Silo cases time {STEPS} steps after {WARM} steps of flow from the default packing "
+             f"Silo cases time the first {STEPS} steps after the plug opens, from the default packing "
              "(Ds 12.5 mm, Do 5 mm, z0 16 mm, about 2.1k grains).", ""]
     sc = [r for r in rows if r.get("group") == "scenes"]
     if sc:

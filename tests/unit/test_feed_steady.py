@@ -100,3 +100,24 @@ def test_steady_flow_rate_from_a_cumulative_mass():
     assert est.relative_error == pytest.approx(1 / math.sqrt(3.0 * len(exits)), rel=0.35)   # Poisson counting
     with pytest.raises(ValueError, match="sample times must increase"):
         steady_flow_rate([0, 1, 1], [0, 1, 2])
+
+
+def test_the_flow_rate_of_a_steady_run_is_its_steady_mean_not_the_slope_of_a_constant_mass(tmp_path):
+    from synthetic import write_run
+    from analysis import fits
+    from analysis.io import load_run
+    rng = np.random.default_rng(7)
+    t = np.arange(0, 1.5, 2.5e-3)
+    m = 1.3e-6
+    exits = np.concatenate([[0], rng.poisson(np.where(t[1:] < 0.05, 0.5, 2.0))])   # a start-up, then 2 per sample
+    cum = np.cumsum(exits) * m
+    inside = 5e-3 - m * rng.integers(0, 4, len(t))                                   # constant up to grains in flight
+    path = write_run(str(tmp_path / "steady"), t=t, mass=inside, feed=True,
+                     columns={"discharged_mass_kg": cum, "potential_in_cum_J": cum * 9.81 * 0.01,
+                              "grains_put_back": np.cumsum(exits), "surface_height_m": np.full(len(t), 0.012)})
+    q = fits.run_plateau(load_run(path))
+    assert q.value == pytest.approx(2.0 * m / 2.5e-3, abs=4 * q.stderr) and "steady flow from t = " in q.note
+    short = load_run(path)
+    short.timeseries = short.timeseries.iloc[:30]            # 0.07 s: too short for 10 blocks
+    with pytest.raises(ValueError, match="blocks of .* after the transient .*: run longer for an error"):
+        fits.run_plateau(short)
