@@ -65,9 +65,28 @@ def _fig_friction(group, result, summary):
     return figures.fig_friction(group, mu_fits, rule)
 
 
+def _fig_q_of_head(group, result, summary):
+    """Steady Q against the head: Q / Q(tallest head) with errors, beside the ODE's Q / Q_inf."""
+    import matplotlib.pyplot as plt
+    rows = result.get("q_of_head") or []
+    if not rows:
+        return None
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    h = [r["head_over_Ds"] for r in rows]
+    ax.errorbar(h, [r["Q_over_Q_tallest"] for r in rows], yerr=[r["Q_over_Q_tallest_stderr"] for r in rows],
+                fmt="o", capsize=3, label="DEM, steady flow: Q / Q(tallest head)")
+    ax.plot(h, [r["ode_Q_over_Q_inf"] for r in rows], "s--", label="ODE (Walters): Q / Q_inf")
+    ax.set_xlabel("head H / Ds")
+    ax.set_ylabel("relative flow rate")
+    ax.set_title("Q against the head (feed = true)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
 #: figure name (as in ``studies.Study.figures``, also the file name) -> builder(series runs, the study's
 #: across-run results, the whole summary) -> Figure or None
-STUDY_FIGURES = {"fig6_beverloo": _fig_beverloo, "fig8_friction": _fig_friction}
+STUDY_FIGURES = {"fig6_beverloo": _fig_beverloo, "fig8_friction": _fig_friction, "fig_q_of_head": _fig_q_of_head}
 
 
 def _is_default_scene(run) -> bool:

@@ -300,6 +300,38 @@ def _render_mu_I(f):
     return lines
 
 
+def _fit_q_of_head(group, per_run):
+    """Steady Q at each head against the tallest head's, beside the ODE's Q(H)/Q_inf (Walters closure)."""
+    rows = []
+    for r in sorted(group, key=lambda r: r.params.fill_height):
+        s = per_run[r.name]
+        if "Q_kg_per_s" not in s:
+            continue
+        silo = r.silo()
+        mass = r.initial_mass
+        q_ode = float(theory.flow_rate(np.array([mass]), silo, theory.ModelParams(), warn=False)[0])
+        q_inf = float(theory.asymptotic_flow_rate(np.array([mass]), silo, theory.ModelParams())[0])  # eq-q-asint
+        rows.append({"run": r.name, "head_m": r.measured["free_surface_height_m"],
+                     "head_over_Ds": r.measured["free_surface_height_m"] / r.params.silo_diameter,
+                     "Q_kg_per_s": s["Q_kg_per_s"], "Q_stderr_kg_per_s": s["Q_stderr_kg_per_s"],
+                     "ode_Q_over_Q_inf": q_ode / q_inf})
+    if rows:
+        top = rows[-1]
+        for row in rows:
+            row["Q_over_Q_tallest"] = row["Q_kg_per_s"] / top["Q_kg_per_s"]
+            row["Q_over_Q_tallest_stderr"] = row["Q_over_Q_tallest"] * math.hypot(
+                row["Q_stderr_kg_per_s"] / row["Q_kg_per_s"], top["Q_stderr_kg_per_s"] / top["Q_kg_per_s"])
+    return {"q_of_head": rows}
+
+
+def _render_q_of_head(o):
+    lines = ["| run | H / Ds | Q [kg/s] | Q / Q(tallest) | ODE Q / Q_inf |", "|---|---|---|---|---|"]
+    for r in o.get("q_of_head", []):
+        lines.append(f"| {r['run']} | {r['head_over_Ds']:.2f} | {r['Q_kg_per_s']:.4e} ± {r['Q_stderr_kg_per_s']:.1e} | "
+                     f"{r['Q_over_Q_tallest']:.3f} ± {r['Q_over_Q_tallest_stderr']:.3f} | {r['ode_Q_over_Q_inf']:.3f} |")
+    return lines
+
+
 #: fit name (as in ``studies.Study.fits``) -> (compute(series, per_run) -> dict, render(result) -> lines)
 STUDY_FITS = {
     "k_with_C_fixed": (_fit_k, _render_k),
@@ -307,6 +339,7 @@ STUDY_FITS = {
     "tan_delta": (_fit_tan_delta, _render_tan_delta),
     "dissipation": (_fit_dissipation, _render_dissipation),
     "mu_I_per_rule": (_fit_mu_I, _render_mu_I),
+    "q_of_head": (_fit_q_of_head, _render_q_of_head),
 }
 
 

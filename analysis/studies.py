@@ -106,6 +106,8 @@ STUDIES = (
     Study(name="friction", title="Friction series", varies=("friction_grain", "friction_wall"),
           tables=(("pilot", "friction-pilot.table"), ("full", "friction.table")),
           fits=("mu_I_per_rule",), figures=("fig8_friction",), together=True),
+    Study(name="head", title="Steady flow against the head", varies=("fill_height",),
+          tables=(("pilot", "head.table"),), fits=("q_of_head",), figures=("fig_q_of_head",), where=(("feed", True),)),
 )
 
 

@@ -16,7 +16,8 @@
 * ``lever``: the bare silo with one change of the side wall (``wall_rows``: that many rows of
   tall facets in place of the packing's rings) or of the collider (``verlet``).
 
-Each scene steps ``warm`` steps, then times ``steps`` steps with YADE's engine timing on and
+``checkpoint=1`` (bare silo): after the window, the time and size of one checkpoint of the
+scene (``sim.checkpoint``: write, then reload).  Each scene steps ``warm`` steps, then times ``steps`` steps with YADE's engine timing on and
 writes one JSON object: grain-steps per second, real contacts, contact candidates,
 collider runs, engine times.  Nothing here is used by a discharge run.
 """
@@ -43,7 +44,7 @@ from yade_scripts.contract import SiloParams  # noqa: E402
 from yade_scripts.contract.words import split_words  # noqa: E402
 
 O = Omega()
-OPTIONS = {"scene": "bare", "grains": "2000", "steps": "4000", "warm": "2000", "out": "", "wall_rows": "0",
+OPTIONS = {"scene": "bare", "grains": "2000", "steps": "4000", "warm": "2000", "out": "", "wall_rows": "0", "checkpoint": "0",
            "verlet": "", "cache_dir": os.path.join(REPO_ROOT, "results", "cache")}
 
 
@@ -99,6 +100,7 @@ def bare_silo(p, cache_dir: str, wall_rows: int, verlet) -> None:
     if verlet is not None:
         scene.engine("collider").verletDist = verlet * p.grain_radius
     geo.open_plug()
+    return run
 
 
 def column(p, cache_dir: str) -> dict:
@@ -145,7 +147,7 @@ def main(argv) -> int:
     if opt["scene"] == "box":
         box(p, int(opt["grains"]), verlet if verlet is not None else p.verlet_fraction)
     elif opt["scene"] in ("bare", "lever"):
-        bare_silo(p, opt["cache_dir"], int(opt["wall_rows"]), verlet)
+        run = bare_silo(p, opt["cache_dir"], int(opt["wall_rows"]), verlet)
     else:
         raise SystemExit(f"scene = {opt['scene']!r}: use box, bare or lever")
     setup = time.time() - w0
@@ -166,6 +168,14 @@ def main(argv) -> int:
            "facets": sum(1 for b in O.bodies if isinstance(b.shape, Facet)), "collider_runs": col.numAction - runs0,
            "verlet_fraction": col.verletDist / p.grain_radius, "wall_rows": int(opt["wall_rows"]),
            "engine_s": {(e.label or type(e).__name__): e.execTime * 1e-9 for e in O.engines}}
+    if opt["checkpoint"] == "1" and opt["scene"] != "box":     # the cost of one checkpoint (write + reload)
+        import tempfile
+        from yade_scripts.sim.checkpoint import Checkpointer, make_key
+        with tempfile.TemporaryDirectory() as tmp:
+            ck = Checkpointer(tmp, make_key(p.to_dict()))
+            c0 = time.time()
+            ck.save(run.state())
+            out.update({"checkpoint_s": time.time() - c0, "checkpoint_bytes": ck.size_bytes()})
     print("SPEED", json.dumps(out), flush=True)
     if opt["out"]:
         with open(opt["out"], "w") as fh:

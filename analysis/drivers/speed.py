@@ -220,7 +220,8 @@ def main(argv=None):
             for size, params in SIZES.items():
                 warm, steps = SIZE_STEPS[size]
                 for j in (1, 2):
-                    b.scene(f"bare_{size}_j{j}", "threads", rep, "bare", params, threads=j, warm=warm, steps=steps)
+                    b.scene(f"bare_{size}_j{j}", "threads", rep, "bare", params, threads=j, warm=warm, steps=steps,
+                            checkpoint="1" if j == 1 else "0")
                 pair = [scene_case("bare", params, 1, cpu=c, warm=warm, steps=steps) for c in (0, 1)]
                 for k, (proc, out) in enumerate(pair):
                     b.add(f"bare_{size}_pair{k}", "threads", rep, _finish(proc, out), threads=1,
@@ -293,8 +294,9 @@ def summarize(res, rows):
     if th:
         lines += ["## Threads by size (bare silo)", "",
                   "`pair` is two one-thread runs at once, one per core, summed: what a study of one-thread rows gets.", "",
-                  "| size | grains | -j1 grain-steps/s | -j2 / -j1 (median, range, n) | pair sum / -j1 | choice |",
-                  "|---|---|---|---|---|---|"]
+                  "| size | grains | -j1 grain-steps/s | -j2 / -j1 (median, range, n) | pair sum / -j1 | choice | "
+                  "one checkpoint: s, MB |",
+                  "|---|---|---|---|---|---|---|"]
         for size in SIZES:
             j1 = _median(rows, f"bare_{size}_j1", "threads")
             m, lo, hi, n = paired_ratio(rows, f"bare_{size}_j2", f"bare_{size}_j1", "threads")
@@ -305,8 +307,12 @@ def summarize(res, rows):
             pair = float(np.median([sum(v) for v in by.values() if len(v) == 2])) if by else float("nan")
             grains = [r["grains_start"] for r in th if r["case"] == f"bare_{size}_j1" and "grains_start" in r]
             choice = "-j2" if np.isfinite(m) and m > 1.1 else "-j1"
+            ck = [(r["checkpoint_s"], r.get("checkpoint_bytes", np.nan) / 1e6) for r in th
+                  if r["case"] == f"bare_{size}_j1" and isinstance(r.get("checkpoint_s"), float)]
+            ck_txt = f"{np.median([c[0] for c in ck]):.2g}, {np.median([c[1] for c in ck]):.3g}" if ck else "-"
             lines.append(f"| {size} | {_fmt(float(np.median(grains))) if grains else '-'} | {_fmt(j1)} | "
-                         f"{_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | {_fmt(pair / j1 if j1 else float('nan'))} | {choice} |")
+                         f"{_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | {_fmt(pair / j1 if j1 else float('nan'))} | {choice} | "
+                         f"{ck_txt} |")
         lines.append("")
     fl = [r for r in rows if r.get("group") == "fill"]
     if fl:

@@ -6,7 +6,7 @@ from analysis.io import OPTIONAL_TABLES, load_run
 from synthetic import run_params, write_run
 from yade_scripts.contract import schema
 
-ALL_ON = dict(log_energy=True, log_pressure=True, log_orifice_profile=True, contact_dissipation=True)
+ALL_ON = dict(log_energy=True, log_pressure=True, log_orifice_profile=True, contact_dissipation=True, feed=True)
 
 
 def _values(names, n, rng):

@@ -41,7 +41,7 @@ def test_summary_tables_carry_the_measured_ratios(tmp_path):
     assert f"| box | 1.25e+06 | {ratio_box:.3g} (" in text
     assert "| verlet0.1 | bare | 1.05 (1-1.1, 2) |" in text
     assert "| no_logging | default | 1.1 (1.1-1.1, 2) |" in text
-    assert "| 2k | 2.09e+03 | 8e+05 | 1.25 (1.25-1.25, 1) | 1.75 | -j2 |" in text
+    assert "| 2k | 2.09e+03 | 8e+05 | 1.25 (1.25-1.25, 1) | 1.75 | -j2 | - |" in text
     assert "| fill_default | 3 | 4.5e+07, 1.25e+07, 7.5e+06 |" in text and "0.5750 ± 0.0050" in text
     assert os.path.exists(os.path.join(tmp_path, "speed.png"))
 
