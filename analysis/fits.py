@@ -366,6 +366,10 @@ def flow_steadiness(t, discharged, q: Estimate | None = None, block_s: float = B
 def run_steadiness(run: Run, window=None, q: Estimate | None = None) -> Steadiness:
     """``flow_steadiness`` of a run over its plateau window (``plateau_window`` when not given)."""
     ts = run.timeseries
+    if run.params.feed:            # steady flow: the exits after the start-up transient
+        t, out = ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy()
+        start = steady_flow_rate(t, out).start
+        return flow_steadiness(t[start:], out[start:], q)
     window = plateau_window(run) if window is None else window
     frac = 1.0 - ts["mass_inside_kg"].to_numpy() / run.initial_mass
     sel = (frac >= window[0]) & (frac <= window[1])

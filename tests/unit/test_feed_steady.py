@@ -121,3 +121,31 @@ def test_the_flow_rate_of_a_steady_run_is_its_steady_mean_not_the_slope_of_a_con
     short.timeseries = short.timeseries.iloc[:30]            # 0.07 s: too short for 10 blocks
     with pytest.raises(ValueError, match="blocks of .* after the transient .*: run longer for an error"):
         fits.run_plateau(short)
+
+
+def test_the_head_study_compares_steady_q_with_the_tallest_head_and_the_ode(tmp_path):
+    from synthetic import write_run
+    from analysis import report, studies
+    from analysis.io import load_run
+    rng = np.random.default_rng(11)
+    t = np.arange(0, 1.5, 2.5e-3)
+    m = 1.3e-6
+    runs = []
+    for h, rate in ((10e-3, 1.6), (20e-3, 1.9), (30e-3, 2.0)):          # exits per sample grow with the head
+        exits = np.concatenate([[0], rng.poisson(rate, len(t) - 1)])
+        cum = np.cumsum(exits) * m
+        path = write_run(str(tmp_path / f"h{h * 1e3:g}"), t=t, mass=np.full(len(t), 4e-3), feed=True, fill_height=h,
+                         silo_diameter=10e-3, orifice=4e-3,
+                         columns={"discharged_mass_kg": cum, "potential_in_cum_J": cum, "grains_put_back": np.cumsum(exits),
+                                  "surface_height_m": np.full(len(t), h)},
+                         measured={"free_surface_height_m": h, "bulk_density_kg_per_m3": 1475.0,
+                                   "initial_mass_kg": 1475.0 * math.pi * 0.25 * 10e-3 ** 2 * h})
+        runs.append(load_run(path))
+    summary = report.build_summary(runs)
+    head = summary["across_runs"][report.series_key(studies.get("head"))]
+    rows = head["q_of_head"]
+    assert [r["head_over_Ds"] for r in rows] == pytest.approx([1.0, 2.0, 3.0])
+    assert rows[-1]["Q_over_Q_tallest"] == 1.0
+    assert rows[0]["Q_over_Q_tallest"] == pytest.approx(1.6 / 2.0, abs=4 * rows[0]["Q_over_Q_tallest_stderr"])
+    assert [r["ode_Q_over_Q_inf"] for r in rows] == pytest.approx([0.795, 0.930, 0.975], abs=0.003)   # the issue's
+    assert "| H / Ds |" in "\n".join(report.STUDY_FITS["q_of_head"][1](head))
