@@ -151,7 +151,8 @@ def main(argv) -> int:
     else:
         raise SystemExit(f"scene = {opt['scene']!r}: use box, bare or lever")
     setup = time.time() - w0
-    O.run(int(opt["warm"]), True)
+    if int(opt["warm"]) > 0:              # O.run(0) would run for ever
+        O.run(int(opt["warm"]), True)
     O.timingEnabled = True
     for e in O.engines:
         e.execTime, e.execCount = 0, 0

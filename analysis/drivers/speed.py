@@ -52,8 +52,14 @@ WARM, STEPS = 0, 16 * _CHUNK
 SIZES = {"2k": {}, "10k": {"silo_diameter": 0.02, "fill_height": 0.03, "orifice_diameter": 0.006},
          "40k": {"silo_diameter": 0.03, "fill_height": 0.045, "orifice_diameter": 0.006}}
 SIZE_STEPS = {"2k": (1000, 4000), "10k": (1000, 2000), "40k": (500, 1000)}
-FILL_LEVERS = {"fill_default": {}, "fill_cloud0.28": {"pour_cloud_fraction": 0.28},
-               "fill_settle_damping0.6": {"settle_damping": 0.6}, "fill_overshoot1.05": {"fill_overshoot": 1.05}}
+#: the fill of session 2 (12 % more grains poured than needed, settle damping 0.3) and each lever on its
+#: own; the defaults since combine the two that leave the packing as it was (overshoot 1.05, damping 0.6)
+_FILL_BASE = {"fill_overshoot": 1.12, "settle_damping": 0.3}
+FILL_LEVERS = {"fill_overshoot1.12_damping0.3": dict(_FILL_BASE),
+               "fill_cloud0.28": dict(_FILL_BASE, pour_cloud_fraction=0.28),
+               "fill_settle_damping0.6": dict(_FILL_BASE, settle_damping=0.6),
+               "fill_overshoot1.05": dict(_FILL_BASE, fill_overshoot=1.05)}
+FILL_REFERENCE = "fill_overshoot1.12_damping0.3"
 DISCHARGE_LEVERS = {"no_energy_log": {"log_energy": False},
                     "no_pressure_log": {"log_pressure": False},
                     "no_logging": {"log_energy": False, "log_pressure": False, "log_orifice_profile": False},
@@ -201,7 +207,7 @@ def main(argv=None):
         for name, params in FILL_LEVERS.items():
             if name not in fill_cases:
                 continue
-            for seed in range(1, (args.seeds if name == "fill_default" else 2) + 1):
+            for seed in range(1, (args.seeds if name == FILL_REFERENCE else 2) + 1):
                 b.scene(name, "fill", seed, "column", dict(params, fill_seed=seed), steps=0, warm=0)
     for rep in range(args.repeats if "scenes" in groups else 0):
         b.scene("box", "scenes", rep, "box", grains=2000, warm=1000)

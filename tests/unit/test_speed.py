@@ -31,7 +31,7 @@ def test_summary_tables_carry_the_measured_ratios(tmp_path):
              {"case": "bare_2k_j2", "group": "threads", "repeat": 0.0, "grain_steps_per_s": 1.0e6, "grains_start": 2086.0},
              {"case": "bare_2k_pair0", "group": "threads", "repeat": 0.0, "grain_steps_per_s": 7e5},
              {"case": "bare_2k_pair1", "group": "threads", "repeat": 0.0, "grain_steps_per_s": 7e5}]
-    rows += [{"case": "fill_default", "group": "fill", "repeat": float(s), "status": "ok", "poured": 2500.0,
+    rows += [{"case": "fill_overshoot1.12_damping0.3", "group": "fill", "repeat": float(s), "status": "ok", "poured": 2500.0,
               "phase_steps_pour": 18000.0, "phase_steps_settle": 5000.0, "phase_steps_after_cut": 3000.0,
               "bulk_packing_fraction": phi, "core_packing_fraction": phi + 0.02, "orifice_region_packing_fraction": 0.55}
              for s, phi in ((1, 0.57), (2, 0.58), (3, 0.575))]
@@ -42,7 +42,7 @@ def test_summary_tables_carry_the_measured_ratios(tmp_path):
     assert "| verlet0.1 | bare | 1.05 (1-1.1, 2) |" in text
     assert "| no_logging | default | 1.1 (1.1-1.1, 2) |" in text
     assert "| 2k | 2.09e+03 | 8e+05 | 1.25 (1.25-1.25, 1) | 1.75 | -j2 | - |" in text
-    assert "| fill_default | 3 | 4.5e+07, 1.25e+07, 7.5e+06 |" in text and "0.5750 ± 0.0050" in text
+    assert "| fill_overshoot1.12_damping0.3 | 3 | 4.5e+07, 1.25e+07, 7.5e+06 |" in text and "0.5750 ± 0.0050" in text
     assert os.path.exists(os.path.join(tmp_path, "speed.png"))
 
 

@@ -95,11 +95,11 @@ class SiloParams:
 
     # --- fill and settle ---
     fill_seed: int = 1                      # random cloud seed (defines the packing)
-    fill_overshoot: float = 1.12            # grains poured / grains needed for fill_height
+    fill_overshoot: float = 1.05            # grains poured / grains needed for fill_height (bench: 1.05 packs as 1.12)
     pour_cloud_fraction: float = 0.25       # solid fraction of the random cloud the grains fall from
     pour_damping: float = 0.0               # NewtonIntegrator damping while the grains pour (paper: none)
     structure_kinetic_energy: float = 1.0e-9  # KE per grain below which the structure is set [J]
-    settle_damping: float = 0.3             # damping from then on, to reach settle_kinetic_energy
+    settle_damping: float = 0.6             # damping from then on, to reach settle_kinetic_energy (bench: as 0.3)
     settle_kinetic_energy: float = 1.0e-10  # KE per grain to call the packing settled [J]
     settle_max_time: float = 2.0            # give up settling after this simulated time [s]
     settle_timestep_fraction: float = 0.3   # dt / t_R while filling and settling

@@ -286,6 +286,7 @@ class DischargeRun:
     def open_plug(self) -> None:
         """Start the ledgers and balances on the settled column, open the plug, take sample 0."""
         p = self.p
+        STOP["discharging"] = True         # from here a SIGTERM checkpoints at the next sample
         pos, vel, ang = probes.grain_state(self.ids)
         u0, _, _ = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
         self.plane = PlaneLedger(self.ids, pos[:, 2], p.grain_mass, self.inertia, p.gravity)
