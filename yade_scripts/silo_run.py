@@ -39,7 +39,7 @@ from yade_scripts.contract.words import split_words  # noqa: E402
 from yade_scripts.measure.guard import SimulationUnstable  # noqa: E402
 from yade_scripts.sim.checkpoint import CheckpointMismatch  # noqa: E402
 from yade_scripts.sim.discharge import STOP, print_result, run_from_params  # noqa: E402
-from yade_scripts.sim.packing import load_or_build_packing  # noqa: E402
+from yade_scripts.sim.packing import FILL_STOP, FillInterrupted, load_or_build_packing  # noqa: E402
 
 O = Omega()
 OPTIONS = {"results_dir": os.path.join(REPO_ROOT, "results", "runs"), "cache_dir": "", "timing": "0", "fill_only": "0",
@@ -69,14 +69,8 @@ def params_from_command_line(argv: list) -> tuple:
 
 
 def _terminate(signum, frame):
-    """SIGTERM (a batch queue's time limit): the discharge checkpoints at its next sample and stops.
-
-    Before the discharge (while filling) the run stops at once, marked interrupted: fills are
-    not checkpointed yet, a resumed run fills again (or reuses the packing once it is cached).
-    """
-    if not STOP["discharging"]:
-        raise KeyboardInterrupt(f"signal {signum}")
-    STOP["signal"] = signum
+    """SIGTERM (a batch queue's time limit): the fill or the discharge checkpoints at its next check and stops."""
+    STOP["signal"] = FILL_STOP["signal"] = signum
 
 
 def main(argv: list) -> int:
@@ -94,12 +88,15 @@ def main(argv: list) -> int:
     print(f"[params] run {p.name}: Ds = {p.silo_diameter * 1e3:g} mm, Do = {p.orifice_diameter * 1e3:g} mm "
           f"({p.orifice_shape}), z0 = {p.fill_height * 1e3:g} mm, dt = {p.timestep:.3e} s "
           f"({p.timestep_fraction:g} t_R), threads = {O.numThreads}", flush=True)
-    if str(options["fill_only"]) == "1":
-        path, cached = load_or_build_packing(p, options["cache_dir"])
-        print(f"[fill] packing {'reused' if cached else 'built'}: {path}", flush=True)
-        return 0
     try:
+        if str(options["fill_only"]) == "1":
+            path, cached = load_or_build_packing(p, options["cache_dir"])
+            print(f"[fill] packing {'reused' if cached else 'built'}: {path}", flush=True)
+            return 0
         out_dir, meta = run_from_params(p, options)
+    except FillInterrupted as exc:
+        print(f"[fill] interrupted: {exc}; run the same command again to resume", file=sys.stderr, flush=True)
+        return 4
     except SimulationUnstable as exc:
         print(f"[guard] run stopped: {exc}", file=sys.stderr, flush=True)
         return 3

@@ -119,18 +119,9 @@ def test_sigterm_writes_a_checkpoint_marks_interrupted_and_resumes(reference):
     assert meta["status"] == "interrupted" and "resume" in meta["error"]
     with open(os.path.join(folder, "checkpoint", "current.json")) as fh:
         assert json.load(fh)["reason"].startswith("signal")
-    with open(os.path.join(folder, "checkpoint", "current.json")) as fh:
-        at = json.load(fh)["samples"]                    # rows written when the signal came
     rc, out = finish(start(res, cache))
     assert rc == 0, out[-3000:]
-    # the signal's checkpoint was reloaded where the uninterrupted run did not reload: the rows
-    # up to it are the same bytes, after it the 1e-19 m/s reload perturbation grows chaotically,
-    # so the flow is the same only to within a few grains (measured here: 1 grain)
-    ref_rows, rows = (open(os.path.join(d, "timeseries.csv")).read().splitlines() for d in (ref, folder))
-    assert rows[:at + 1] == ref_rows[:at + 1] and len(rows) == len(ref_rows)
-    col = ref_rows[0].split(",").index("discharged_mass_kg")
-    out = [float(r.split(",")[col]) / SiloParams().grain_mass for r in (ref_rows[-1], rows[-1])]
-    assert abs(out[0] - out[1]) <= 3.01, out
+    same_files(ref, folder)          # it stopped at its next scheduled checkpoint: the same computation
 
 
 def test_a_checkpoint_of_another_scene_definition_is_refused(reference):
@@ -146,3 +137,44 @@ def test_a_checkpoint_of_another_scene_definition_is_refused(reference):
     rc, out = finish(start(res, cache))
     assert rc == 0, out[-3000:]                                  # the original definition still resumes
     shutil.rmtree(res, ignore_errors=True)
+
+
+def fill_only(cache, sig=None, **over):
+    words = to_words(SiloParams.from_dict(dict(SMALL, run_name="fill", fill_checkpoint_interval=0.02, **over)),
+                     only_changed=True)
+    cmd = [yade_executable(), "-n", "-j", "1", "-x", os.path.join(SCRIPTS, "silo_run.py")] + words + \
+          [f"cache_dir={cache}", "fill_only=1", f"results_dir={cache}/runs"]
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=REPO)
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO)
+
+
+def packing_note(cache):
+    notes = [f for f in os.listdir(cache) if f.startswith("packing-") and f.endswith(".json")]
+    assert len(notes) == 1, notes
+    with open(os.path.join(cache, notes[0])) as fh:
+        return json.load(fh)
+
+
+def test_a_fill_killed_after_its_checkpoint_and_one_stopped_by_sigterm_resume_to_the_same_packing(tmp_path):
+    ref = str(tmp_path / "ref")
+    rc, out = finish(fill_only(ref))
+    assert rc == 0, out[-3000:]
+    want = packing_note(ref)
+    for sig in (signal.SIGKILL, signal.SIGTERM):
+        cache = str(tmp_path / f"cache-{int(sig)}")
+        proc = fill_only(cache)
+        t0 = time.time()
+        while not any(f.endswith(".partial") and os.path.exists(os.path.join(cache, f, "current.json"))
+                      for f in (os.listdir(cache) if os.path.isdir(cache) else [])):
+            assert time.time() - t0 < 300 and proc.poll() is None, "no fill checkpoint"
+            time.sleep(0.2)
+        proc.send_signal(sig)
+        rc, out = finish(proc)
+        assert rc == (4 if sig == signal.SIGTERM else -9), out[-2000:]      # SIGTERM: at the next scheduled one
+        rc, out = finish(fill_only(cache))
+        assert rc == 0 and "[fill] resume from step-" in out, out[-3000:]
+        got = packing_note(cache)
+        # the wall's support force sums every wall contact force: equal to the last bit only if the scene is
+        assert (got["grains"], got["wall_support_N"], got["settled_time_s"]) == \
+            (want["grains"], want["wall_support_N"], want["settled_time_s"]), sig
+        assert len(got["resumes"]) == 1 and not any(f.endswith(".partial") for f in os.listdir(cache))

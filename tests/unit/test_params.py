@@ -13,7 +13,7 @@ DEFINES_THE_PACKING = {
     "grain_diameter", "grain_density", "young_modulus", "poisson_ratio", "restitution", "friction_grain",
     "friction_wall", "gravity", "silo_diameter", "fill_height", "wall_segments", "wall_band_height", "fill_seed",
     "fill_overshoot", "pour_cloud_fraction", "pour_damping", "structure_kinetic_energy", "settle_damping", "settle_kinetic_energy",
-    "settle_max_time", "settle_timestep_fraction",
+    "settle_max_time", "settle_timestep_fraction", "fill_checkpoint_interval",
 }
 #: what does not: the orifice (cut into the base after settling), the discharge's numerics,
 #: stop criteria, logging, the stability guard and bookkeeping

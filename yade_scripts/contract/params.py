@@ -103,6 +103,7 @@ class SiloParams:
     settle_kinetic_energy: float = 1.0e-10  # KE per grain to call the packing settled [J]
     settle_max_time: float = 2.0            # give up settling after this simulated time [s]
     settle_timestep_fraction: float = 0.3   # dt / t_R while filling and settling
+    fill_checkpoint_interval: float = 0.05  # simulated time between the fill's checkpoints [s]; 0 = none
 
     # --- discharge ---
     stop_discharged_fraction: float = 0.75  # stop when this fraction of the mass has left
@@ -213,6 +214,9 @@ class SiloParams:
         if self.stop_relative_error > 0 and not self.feed:
             raise _range_error("stop_relative_error", self.stop_relative_error,
                                "applies to steady flow only: set feed = true (a free discharge has no steady Q)")
+        if not math.isfinite(self.fill_checkpoint_interval) or self.fill_checkpoint_interval < 0:
+            raise _range_error("fill_checkpoint_interval", self.fill_checkpoint_interval,
+                               "must be >= 0 s of simulated time (0: the fill writes no checkpoints)")
         if not math.isfinite(self.checkpoint_interval) or self.checkpoint_interval < 0:
             raise _range_error("checkpoint_interval", self.checkpoint_interval,
                                "must be >= 0 s of simulated time (0: checkpoint only on SIGTERM)")
@@ -305,7 +309,7 @@ class SiloParams:
                       "silo_diameter", "fill_height", "wall_segments", "fill_seed",
                       "fill_overshoot", "pour_cloud_fraction", "pour_damping", "structure_kinetic_energy", "settle_damping",
                       "settle_kinetic_energy", "settle_max_time", "settle_timestep_fraction",
-                      "wall_band_height")
+                      "wall_band_height", "fill_checkpoint_interval")
 
     def packing_key(self) -> str:
         """Hash of everything that defines the settled packing: PACKING_FIELDS and the fill code.
@@ -314,7 +318,7 @@ class SiloParams:
         a packing built by older code is never reused after that code changed.
         """
         data = {k: getattr(self, k) for k in self.PACKING_FIELDS}
-        data["schema"] = 4      # 4: poured without damping on a floor of facets, side wall kept
+        data["schema"] = 5      # 5: the fill reloads its checkpoints (4: poured undamped on facets, wall kept)
         data["fill_code"] = fill_code_digest()
         blob = json.dumps(data, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]

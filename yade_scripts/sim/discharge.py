@@ -379,13 +379,16 @@ class DischargeRun:
             if p.stop_relative_error > 0 and len(self.rows) % 20 == 0 and self._steady_error() <= p.stop_relative_error:
                 reason = "relative_error"
                 break
-            if STOP["signal"] is not None:
+            scheduled = bool(every) and checkpointer is not None and (len(self.rows) - 1) % every == 0
+            if scheduled:
+                self.checkpoint(checkpointer, reason="interval" if STOP["signal"] is None else f"signal {STOP['signal']}")
+            if STOP["signal"] is not None and (scheduled or not every):
+                # with a schedule the run stops at its next scheduled checkpoint, so the resumed run is the
+                # same computation as an uninterrupted one; without one it checkpoints at once
                 reason = "signal"
-                if checkpointer is not None:
+                if checkpointer is not None and not every:
                     self.checkpoint(checkpointer, reason=f"signal {STOP['signal']}")
                 break
-            if every and checkpointer is not None and (len(self.rows) - 1) % every == 0:
-                self.checkpoint(checkpointer)
         STOP["discharging"] = False
         self.wall_time += time.time() - self._w_segment
         self.steps = O.iter - self.it_open
