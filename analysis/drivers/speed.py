@@ -356,24 +356,26 @@ def _plot(res, rows):
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        import matplotlib.ticker  # noqa: F401
     except ImportError:
         return
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
     ax = axes[0]
-    cases = [("scenes", c) for c in ("box", "bare", "default")] + \
-            [("levers", c) for c in list(SCENE_LEVERS) + list(DISCHARGE_LEVERS)]
+    items = [("scenes", c, "default") for c in ("box", "bare")] + \
+            [("levers", c, "bare" if c in SCENE_LEVERS else "default") for c in list(SCENE_LEVERS) + list(DISCHARGE_LEVERS)]
     labels = []
-    for k, (g, c) in enumerate(cases):
-        v = [r["grain_steps_per_s"] for r in rows if r.get("group") == g and r.get("case") == c
-             and isinstance(r.get("grain_steps_per_s"), float)]
-        if v:
-            ax.bar(k, np.median(v), color="C0" if g == "scenes" else "C1", alpha=0.6)
-            ax.plot([k] * len(v), v, "k.", ms=4)
-        labels.append(c)
+    for k, (g, c, ref) in enumerate(items):
+        m, lo, hi, n = paired_ratio(rows, c, ref, g)
+        if n:
+            ax.bar(k, m, color="C0" if g == "scenes" else "C1", alpha=0.6)
+            ax.errorbar([k], [m], yerr=[[m - lo], [hi - m]], fmt="none", ecolor="k", capsize=3)
+        labels.append(f"{c} / {ref}")
+    ax.axhline(1.0, color="k", lw=0.8)
     ax.set_xticks(range(len(labels)))
     ax.set_xticklabels(labels, rotation=70, fontsize=7)
-    ax.set_ylabel("grain-steps / s (one thread)")
-    ax.set_title("scenes (blue) and levers (orange); dots: repeats")
+    ax.set_ylabel("speed ratio within a repeat (median, range)")
+    ax.set_title("the ceiling and the bare silo against the default (blue);\nlevers against their reference (orange)",
+                 fontsize=9)
     ax = axes[1]
     for j, mk in ((1, "o"), (2, "s")):
         xs, ys = [], []
@@ -383,6 +385,8 @@ def _plot(res, rows):
                     xs.append(r.get("grains_start", np.nan)); ys.append(r["grain_steps_per_s"])
         ax.plot(xs, ys, mk, label=f"-j{j}")
     ax.set_xscale("log")
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xlabel("grains")
     ax.set_ylabel("grain-steps / s")
     ax.set_title("threads by size (bare silo)")
