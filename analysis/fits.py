@@ -134,7 +134,12 @@ def steady_flow(run: Run) -> Estimate:
     at least 5 autocorrelation times.  Raises ValueError when fewer than 10 blocks fit.
     """
     ts = run.timeseries
-    est = steady_flow_rate(ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy())
+    t, out = ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy()
+    half = t >= 0.5 * t[-1]
+    if half.sum() > 10 and out[half][-1] == out[half][0]:
+        raise ValueError(f"{run.path}: no grain left after t = {t[half][0]:.3f} s: the orifice clogged "
+                         "(no steady flow rate)")
+    est = steady_flow_rate(t, out)
     t0 = float(ts["time_s"].iloc[est.start])
     if not est.enough:
         raise ValueError(f"{run.path}: only {est.blocks} blocks of {est.block} samples (5 tau, tau = "

@@ -117,6 +117,12 @@ def test_the_flow_rate_of_a_steady_run_is_its_steady_mean_not_the_slope_of_a_con
                               "grains_put_back": np.cumsum(exits), "surface_height_m": np.full(len(t), 0.012)})
     q = fits.run_plateau(load_run(path))
     assert q.value == pytest.approx(2.0 * m / 2.5e-3, abs=4 * q.stderr) and "steady flow from t = " in q.note
+    clogged = load_run(path)
+    frozen = clogged.timeseries["discharged_mass_kg"].to_numpy().copy()
+    frozen[100:] = frozen[100]                                # nothing leaves after 0.25 s
+    clogged.timeseries["discharged_mass_kg"] = frozen
+    with pytest.raises(ValueError, match=r"no grain left after t = 0.750 s: the orifice clogged"):
+        fits.run_plateau(clogged)
     short = load_run(path)
     short.timeseries = short.timeseries.iloc[:30]            # 0.07 s: too short for 10 blocks
     with pytest.raises(ValueError, match="blocks of .* after the transient .*: run longer for an error"):
