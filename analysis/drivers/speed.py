@@ -38,6 +38,7 @@ import numpy as np
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import to_words
 
+from .bench import write_csv
 from .study import SILO_RUN, yade_env
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -155,16 +156,6 @@ class Bench:
                  params=json.dumps(params))
 
 
-def write_csv(path, rows):
-    keys = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-
-
 def read_csv(path):
     rows = []
     with open(path) as fh:
@@ -254,6 +245,12 @@ def paired_ratio(rows, case, ref, group, key="grain_steps_per_s"):
     return float(np.median(ratios)), float(min(ratios)), float(max(ratios)), len(ratios)
 
 
+def _median_of(rows, key) -> float:
+    """Median of ``key`` over the rows that have it (NaN when none does)."""
+    v = [r[key] for r in rows if key in r]
+    return float(np.median(v)) if v else float("nan")
+
+
 def _fmt(v, digits=3):
     return f"{v:.{digits}g}" if isinstance(v, float) and np.isfinite(v) else "-"
 
@@ -273,9 +270,7 @@ def summarize(res, rows):
         for case in ("box", "bare", "default"):
             m, lo, hi, n = paired_ratio(rows, "default", case, "scenes")
             sel = [r for r in sc if r["case"] == case]
-            real = np.median([r["real_contacts"] for r in sel if "real_contacts" in r]) if any("real_contacts" in r for r in sel) else float("nan")
-            cand = np.median([r["candidates"] for r in sel if "candidates" in r]) if any("candidates" in r for r in sel) else float("nan")
-            py = np.median([r["python_share"] for r in sel if "python_share" in r]) if any("python_share" in r for r in sel) else float("nan")
+            real, cand, py = (_median_of(sel, k) for k in ("real_contacts", "candidates", "python_share"))
             lines.append(f"| {case} | {_fmt(_median(rows, case, 'scenes'))} | {_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | "
                          f"{_fmt(float(real))} | {_fmt(float(cand))} | {_fmt(float(cand / real) if real else float('nan'))} | "
                          f"{_fmt(float(py), 2)} |")
