@@ -89,14 +89,10 @@ def bare_silo(p, cache_dir: str, wall_rows: int, verlet) -> None:
     if wall_rows > 0:                            # replace the side wall by rows of tall facets
         for fid in geo.side_ids:
             O.bodies.erase(fid)
-        h, n = geo.band_edges[-1], p.wall_segments
-        mat = scene.material_id(scene.WALL_MATERIAL)
-        for k in range(wall_rows):
-            lo, hi = geo._ring(geo.wall_circumradius, k * h / wall_rows), geo._ring(geo.wall_circumradius, (k + 1) * h / wall_rows)
-            for i in range(n):
-                j = (i + 1) % n
-                for verts in ((lo[i], lo[j], hi[j]), (lo[i], hi[j], hi[i])):
-                    O.bodies.append(utils.facet(verts, material=mat, wire=True, mask=scene.WALL_MASK))
+        h = geo.band_edges[-1]
+        geo.side_ids, geo.side_normals, geo.side_band = [], [], []
+        geo.p = p.replace(wall_band_height=h / wall_rows)     # the scene builder's own rings, wall_rows of them
+        geo.add_side_wall(h, scene.material_id(scene.WALL_MATERIAL))
     if verlet is not None:
         scene.engine("collider").verletDist = verlet * p.grain_radius
     geo.open_plug()
