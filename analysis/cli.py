@@ -2,6 +2,7 @@
 
     silo-analysis analyse results/runs --out results/analysis
     silo-analysis quick results/runs --latest       (grains, rho_b, Q +- SE, Q/Q_Beverloo, rho_o/rho_b)
+    silo-analysis predict Ds=3m Do=30cm d=4mm z0=10m --out results/predict/big   (the theory, no DEM)
 """
 from __future__ import annotations
 
@@ -200,6 +201,30 @@ def quick(runs_dir: str, latest: bool = True) -> int:
     return rc
 
 
+def _predict_names():
+    from .predict import CLI_NAMES
+    return CLI_NAMES
+
+
+def predict_cmd(words, out_dir: str) -> int:
+    """``silo-analysis predict``: echo the inputs as read, print the numbers and warnings, write the files."""
+    from . import predict as P
+    from .units import UnitError
+    try:
+        inputs, echo = P.inputs_from_words(words)
+        pred = P.predict(inputs)
+    except (P.PredictError, UnitError) as exc:
+        print(f"silo-analysis predict: {exc}", file=sys.stderr)
+        return 2
+    print("inputs (SI):")
+    print("\n".join(echo))
+    print(P.title(inputs))
+    print("\n".join(P.report_lines(pred)))
+    for path in P.write(pred, out_dir):
+        print(f"wrote {path}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="silo-analysis", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -209,7 +234,14 @@ def main(argv=None) -> int:
     q = sub.add_parser("quick", help="print grains, rho_b, Q +- SE, Q_Beverloo, Q/Q_Beverloo, rho_o/rho_b of a run")
     q.add_argument("runs_dir")
     q.add_argument("--latest", action="store_true", help="only the most recent run")
+    pr = sub.add_parser("predict", help="Q(M), M(t), Beverloo and pressures from the theory alone (no DEM)",
+                        description="inputs as name=value with optional units: " + ", ".join(
+                            f"{k} ({v[0]})" for k, v in _predict_names().items()))
+    pr.add_argument("inputs", nargs="+", help="e.g. Ds=3m Do=30cm d=4mm z0=10m rho_b=1475kg/m3 mu=0.5")
+    pr.add_argument("--out", default="results/predict", help="folder for prediction.csv/.json/.png, pressures.csv")
     args = ap.parse_args(argv)
+    if args.cmd == "predict":
+        return predict_cmd(args.inputs, args.out)
     if args.cmd == "analyse":
         analyse(args.runs_dir, args.out)
         return 0

@@ -296,3 +296,46 @@ def fig_orifice_profile(run: Run):
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def fig_prediction(pred):
+    """A prediction without DEM (``analysis.predict``): Q(M), M(t) and the pressure profiles."""
+    inp, d = pred.inputs, pred.discharge
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(13.5, 4.3))
+    m_grid = np.linspace(max(d.mass_stop, 1e-9 * inp.mass0), inp.mass0, 300)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        q = theory.flow_rate(m_grid, inp.silo, inp.model, warn=False)
+        qa = theory.asymptotic_flow_rate(m_grid, inp.silo, inp.model)
+    a1.plot(m_grid, q, "k-", label="ODE [diff], Walters closure")
+    a1.plot(m_grid, qa, "k--", lw=1, label="tall-column asymptote")
+    a1.axhline(pred.beverloo, color="tab:orange", lw=1.2, label=f"Beverloo, k = {inp.k:g}")
+    if d.mass_stop > 0:
+        a1.axvline(d.mass_stop, color="tab:red", lw=1, ls=":", label=f"flow stops, {d.mass_stop:.3g} kg left")
+    a1.set_xlabel("mass inside M [kg]")
+    a1.set_ylabel("flow rate Q [kg/s]")
+    a1.set_ylim(bottom=0)
+    a1.legend(fontsize=7)
+    a2.plot(d.t, d.mass, "k-")
+    a2.set_xlabel("time t [s]")
+    a2.set_ylabel("mass inside M [kg]")
+    a2.set_title(f"discharge time {pred.discharge_time:.3g} s", fontsize=9)
+    pr = pred.pressures
+    h = pr["height_m"]
+    a3.plot(pr["janssen_wall_Pa"] / 1e3, h, "tab:blue", ls="--", label=f"wall, Janssen at rest (K = {inp.janssen_K_value:.2f})")
+    a3.plot(pr["walters_wall_Pa"] / 1e3, h, "tab:blue", label="wall σ_rr, Walters in discharge")
+    a3.plot(pr["janssen_vertical_Pa"] / 1e3, h, "tab:green", ls="--", label="vertical, Janssen at rest")
+    a3.plot(pr["walters_vertical_Pa"] / 1e3, h, "tab:green", label="vertical σ_zz, Walters in discharge")
+    a3.set_xlabel("pressure [kPa]")
+    a3.set_ylabel("height above the base [m]")
+    a3.legend(fontsize=7)
+    import textwrap
+    notes = [textwrap.shorten(w, 150) for w in pred.warnings if not w.startswith("spheres")]
+    fig.suptitle("\n".join([title_of(pred)] + [f"warning: {w}" for w in notes[:3]]), fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def title_of(pred) -> str:
+    from .predict import title
+    return title(pred.inputs)

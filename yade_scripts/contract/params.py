@@ -56,6 +56,18 @@ def damping_ratio_from_restitution(restitution: float) -> float:
     return math.sqrt(5.0 / 6.0) * -log_e / math.sqrt(log_e * log_e + math.pi * math.pi)
 
 
+def _as_tuple(name: str, value: Any) -> tuple:
+    """A list, one number or comma-separated numbers (``0.02,0.5`` on a command line) as a tuple."""
+    if isinstance(value, (list, tuple)):
+        return tuple(value)
+    if isinstance(value, str):
+        try:
+            return tuple(float(x) for x in value.replace("[", "").replace("]", "").split(",") if x.strip())
+        except ValueError:
+            raise ParameterError(f"{name} = {value!r} is not allowed: give numbers, e.g. [0.1, 0.5] or 0.1,0.5") from None
+    return (value,)
+
+
 def _range_error(name: str, value: Any, allowed: str) -> ParameterError:
     return ParameterError(f"{name} = {value!r} is not allowed: {allowed}")
 
@@ -201,6 +213,8 @@ class SiloParams:
                                "allowed range is (0, 0.3]: YADE's makeCloud places about 0.29 at most in the silo")
         if self.fill_overshoot < 1.0:
             raise _range_error("fill_overshoot", self.fill_overshoot, "must be >= 1 (pour at least the grains needed)")
+        if len(self.profile_window) != 2:
+            raise _range_error("profile_window", self.profile_window, "give two discharged fractions [start, end]")
         lo, hi = self.profile_window
         if not 0.0 <= lo < hi <= 1.0:
             raise _range_error("profile_window", self.profile_window, "need 0 <= start < end <= 1")
@@ -284,7 +298,7 @@ class SiloParams:
         for k, v in data.items():
             default = known[k].default
             if isinstance(default, tuple):
-                v = tuple(v)
+                v = _as_tuple(k, v)
             elif isinstance(default, bool):
                 v = _as_bool(k, v)
             elif isinstance(default, int):
