@@ -96,7 +96,7 @@ def _is_default_scene(run) -> bool:
     return run.params.replace(run_name="") == SiloParams()
 
 
-def analyse(runs_dir: str, out_dir: str) -> dict:
+def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60) -> dict:
     from . import figures, report, studies
     from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, find_runs
     os.makedirs(out_dir, exist_ok=True)
@@ -152,6 +152,9 @@ def analyse(runs_dir: str, out_dir: str) -> dict:
         fig = build()
         if fig is not None:
             written += _save(fig, out_dir, name)
+    if rep.snapshots and "slice_times" in rep.snapshots:     # the representative run's slice, moving
+        from .animation import animate
+        written += animate(rep, os.path.join(out_dir, "discharge_slice"), fps=fps, frames=frames)
     doc = _jsonable(dict(summary, skipped=[{"path": p, "reason": r} for p, r in skipped],
                          figures=[os.path.relpath(p, out_dir) for p in written]))
     _atomic_text(os.path.join(out_dir, "summary.json"), json.dumps(doc, indent=1))
@@ -231,6 +234,8 @@ def main(argv=None) -> int:
     a = sub.add_parser("analyse", help="figures, summary.json and report.md from every complete run")
     a.add_argument("runs_dir")
     a.add_argument("--out", default="results/analysis")
+    a.add_argument("--fps", type=float, default=10.0, help="frame rate of the slice animation")
+    a.add_argument("--frames", type=int, default=60, help="most frames of the slice animation")
     q = sub.add_parser("quick", help="print grains, rho_b, Q +- SE, Q_Beverloo, Q/Q_Beverloo, rho_o/rho_b of a run")
     q.add_argument("runs_dir")
     q.add_argument("--latest", action="store_true", help="only the most recent run")
@@ -243,7 +248,7 @@ def main(argv=None) -> int:
     if args.cmd == "predict":
         return predict_cmd(args.inputs, args.out)
     if args.cmd == "analyse":
-        analyse(args.runs_dir, args.out)
+        analyse(args.runs_dir, args.out, fps=args.fps, frames=args.frames)
         return 0
     return quick(args.runs_dir, args.latest)
 

@@ -31,8 +31,10 @@ def _f(x):
 
 
 def is_clogged(run: Run) -> bool:
-    """The flow stopped: over the second half of the run (more than 10 samples) no grain left,
-    and the run ended short of its stop fraction."""
+    """The flow stopped: the run ended on its clog stop (``clog_time`` without an exit), or over
+    the second half of the run (more than 10 samples) no grain left, short of its stop fraction."""
+    if run.meta.get("stop_reason") == "clogged":
+        return True
     ts = run.timeseries
     final = float(ts["discharged_mass_kg"].iloc[-1] / run.initial_mass)
     tail = ts[ts["time_s"] >= 0.5 * ts["time_s"].iloc[-1]]

@@ -52,7 +52,7 @@ def test_every_fit_and_figure_the_registry_names_exists():
 def test_series_group_by_every_physics_field_but_the_varied_ones():
     orifice, friction = studies.get("orifice"), studies.get("friction")
     base = SiloParams()
-    ps = [base.replace(orifice_diameter=do) for do in (4e-3, 4.5e-3, 5e-3)]
+    ps = [base.replace(orifice_diameter=do) for do in (4e-3, 5e-3, 6e-3)]
     other = [base.replace(orifice_diameter=do, restitution=0.9) for do in (4e-3, 5e-3)]
     lone = [base.replace(orifice_diameter=4e-3, grain_density=2600.0)]
     square = [base.replace(orifice_diameter=do, orifice_shape="square") for do in (4e-3, 5e-3)]

@@ -92,10 +92,10 @@ class SiloParams:
     gravity: float = 9.81                   # g [m/s^2]
 
     # --- geometry ---
-    silo_diameter: float = 12.5e-3          # Ds [m]
-    orifice_diameter: float = 5.0e-3        # Do [m] (circle) or side L [m] (square)
+    silo_diameter: float = 15.0e-3          # Ds [m]
+    orifice_diameter: float = 6.0e-3        # Do [m] (circle) or side L [m] (square); 6 d: 5 d clogs at times
     orifice_shape: str = "circle"           # "circle" or "square"
-    fill_height: float = 16.0e-3            # z0 [m], settled column height
+    fill_height: float = 15.0e-3            # z0 [m], settled column height
     wall_segments: int = 48                 # polygon sides of the cylinder and the orifice
     wall_band_height: float = 2.0e-3        # height of one ring of side facets [m]
     base_triangles_per_quad: int = 2        # base facets per annulus quad: 2 (a diagonal) or 4 (more seams)
@@ -121,6 +121,7 @@ class SiloParams:
     stop_discharged_fraction: float = 0.75  # stop when this fraction of the mass has left
     stop_time: float = 20.0                 # or after this simulated discharge time [s]
     sample_interval: float = 2.5e-3         # time-series sampling [s] of simulated time
+    clog_time: float = 0.2                  # stop as clogged when no grain has crossed the orifice for this long [s]; 0 = off
 
     # --- steady flow at constant head (measure/feed.py) ---
     feed: bool = False                      # put every removed grain back at rest on the free surface
@@ -134,6 +135,8 @@ class SiloParams:
     contact_dissipation: bool = False       # Approach 1: Mindlin calcEnergy accumulators
     profile_window: tuple = (0.15, 0.75)    # discharged fractions averaged for profiles
     snapshot_times: tuple = (0.0, 0.5, 1.0)  # discharge times of grain snapshots [s]
+    slice_interval: float = 0.02            # period of the axial-slice frames (animation) [s]; 0 = off
+    slice_half_width: float = 1.5e-3        # grains with |y| below this are in the slice [m]
     vtk_interval: float = 0.0               # VTK output period [s]; 0 = off
     checkpoint_interval: float = 0.0        # simulated time between checkpoints [s]; 0 = only on SIGTERM
 
@@ -238,6 +241,15 @@ class SiloParams:
             raise _range_error("checkpoint_interval", self.checkpoint_interval,
                                f"must be 0 or at least one sample_interval ({self.sample_interval:g} s): "
                                "checkpoints are written between samples")
+        if self.clog_time < 0:
+            raise _range_error("clog_time", self.clog_time, "must be >= 0 (0: never stop as clogged)")
+        if self.slice_interval < 0:
+            raise _range_error("slice_interval", self.slice_interval, "must be >= 0 (0 turns the slice frames off)")
+        if self.slice_interval and self.slice_interval < self.sample_interval:
+            raise _range_error("slice_interval", self.slice_interval,
+                               f"must be 0 or at least the sample interval {self.sample_interval:g} s (frames are taken at samples)")
+        if not 0 < self.slice_half_width <= self.silo_radius:
+            raise _range_error("slice_half_width", self.slice_half_width, f"allowed range is (0, Ds/2 = {self.silo_radius:g}] m")
         if self.vtk_interval < 0:
             raise _range_error("vtk_interval", self.vtk_interval, "must be >= 0 (0 turns VTK off)")
 

@@ -24,7 +24,7 @@ UNSTABLE = "unstable"          # the stability guard stopped it (the message nam
 STATUSES = (RUNNING, COMPLETE, INTERRUPTED, FAILED, UNSTABLE)
 
 #: why a complete discharge stopped (``meta.json`` ``stop_reason``)
-STOP_REASONS = ("discharged_fraction", "stop_time", "empty", "relative_error")
+STOP_REASONS = ("discharged_fraction", "stop_time", "empty", "relative_error", "clogged")
 
 
 @dataclass(frozen=True)
@@ -73,6 +73,10 @@ def _cols(*pairs) -> tuple:
 META = "meta.json"
 SNAPSHOTS = "snapshots.npz"
 SNAPSHOT_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_per_s", "vy_m_per_s", "vz_m_per_s")
+#: axial-slice frames in the same file: ``slice_0000``... (grains with |y| < slice_half_width) and
+#: ``slice_times`` (one row per frame: discharge time [s], mass inside [kg])
+SLICE_COLUMNS = ("x_m", "z_m", "speed_m_per_s")
+SLICE_TIME_COLUMNS = ("time_s", "mass_inside_kg")
 VTK_DIR = "vtk"
 CHECKPOINT_DIR = "checkpoint"   # ignored by git: the scene and state of an unfinished run (sim.checkpoint)
 PROGRESS = "progress.json"      # the last progress line of a running discharge (wall clock, time, step)

@@ -68,6 +68,7 @@ class DischargeRun:
         self.base_dissipation = (0.0, 0.0, 0.0)           # YADE's accumulators when the plug opens
         self.dissipation_offset = (0.0, 0.0, 0.0)         # their values before the last checkpoint reload
         self.last_t = 0.0
+        self.last_exit = (0.0, 0)           # (time, net exits) when the count last grew: the clog stop
         self.settled_forces: dict = {}                    # weight and its supports, plug in
         # timing
         self.engine_times: dict | None = None
@@ -161,6 +162,8 @@ class DischargeRun:
                 self.ids = [i for i, kp in zip(self.ids, keep) if kp]
                 pos, vel, ang, inside = pos[keep], vel[keep], ang[keep], inside[keep]
         n_in = int(inside.sum())
+        if self.plane.net_out > self.last_exit[1]:
+            self.last_exit = (t, self.plane.net_out)
         row = {"time_s": t, "mass_inside_kg": n_in * m, "grains_inside": n_in,
                "discharged_mass_kg": self.plane.net_out * m, "grains_in_flight": len(self.ids) - n_in}
         if p.feed:
@@ -185,6 +188,13 @@ class DischargeRun:
             key = f"t{ts:.4f}"
             if key not in self.snapshots and t >= ts - 0.5 * p.sample_interval:
                 self.snapshots[key] = np.hstack([pos, vel]).astype(np.float32)
+        if p.slice_interval > 0:
+            times = self.snapshots.get("slice_times", np.zeros((0, 2)))
+            if t >= len(times) * p.slice_interval - 0.5 * p.sample_interval:
+                sel = np.abs(pos[:, 1]) < p.slice_half_width
+                self.snapshots[f"slice_{len(times):04d}"] = np.column_stack(
+                    [pos[sel, 0], pos[sel, 2], np.linalg.norm(vel[sel], axis=1)]).astype(np.float32)
+                self.snapshots["slice_times"] = np.vstack([times, [t, n_in * m]])
         self._guard(t, pos, row)
         self.rows.append(row)
 
@@ -364,7 +374,14 @@ class DischargeRun:
                 rate = (O.iter - steps0) / max(now - w0, 1e-9)
                 atomic_write_text(os.path.join(self.out_dir, schema.PROGRESS),
                                   json.dumps({"wall_clock": now, "time_s": t, "iter": O.iter, "discharged": frac}))
-                print(f"[discharge] t = {t:.3f} s  discharged {100 * frac:5.1f} %  "
+                if p.feed:       # steady flow: the fraction means nothing; show the flow rate so far
+                    eta = (now - w0) * max(0.0, (p.stop_time - t) / max(t, 1e-9))
+                    q = self._steady_estimate()
+                    what = (f"exits {self.plane.net_out}  Q = {1e3 * q.mean:.3f} g/s +- {100 * q.relative_error:.1f} %"
+                            if q is not None and q.enough else f"exits {self.plane.net_out}  Q: transient")
+                else:
+                    what = f"discharged {100 * frac:5.1f} %"
+                print(f"[discharge] t = {t:.3f} s  {what}  "
                       f"{self.grain_steps_per_second(now - w0 + self.wall_time, partial=True):.2e} grain-steps/s  "
                       f"{rate:.0f} steps/s  ETA {eta / 60:.1f} min", flush=True)
             if frac >= p.stop_discharged_fraction - 1e-12:
@@ -375,6 +392,9 @@ class DischargeRun:
                 break
             if not self.ids:
                 reason = "empty"
+                break
+            if p.clog_time > 0 and t - self.last_exit[0] >= p.clog_time - 1e-12:
+                reason = "clogged"      # an arch: nothing crossed the orifice for clog_time
                 break
             if p.stop_relative_error > 0 and len(self.rows) % 20 == 0 and self._steady_error() <= p.stop_relative_error:
                 reason = "relative_error"
@@ -396,12 +416,16 @@ class DischargeRun:
         O.timingEnabled = False
         return reason
 
+    def _steady_estimate(self):
+        """The steady Q so far (measure.steady), None before 40 samples."""
+        if len(self.rows) < 40:
+            return None
+        return steady_flow_rate([r["time_s"] for r in self.rows], [r["discharged_mass_kg"] for r in self.rows])
+
     def _steady_error(self) -> float:
         """Relative standard error of the steady Q so far (inf until it can be quoted)."""
-        if len(self.rows) < 40:
-            return float("inf")
-        est = steady_flow_rate([r["time_s"] for r in self.rows], [r["discharged_mass_kg"] for r in self.rows])
-        return est.relative_error if est.enough else float("inf")
+        est = self._steady_estimate()
+        return est.relative_error if est is not None and est.enough else float("inf")
 
     # -------------------------------------------------------------- state
     #: what the DischargeRun keeps between samples; everything a resumed run needs
@@ -409,7 +433,7 @@ class DischargeRun:
              "base_dissipation", "dissipation_offset", "last_t", "settled_forces", "engine_times", "python_time",
              "wall_time", "steps", "ids", "top0", "wall_contacts_kept", "n0", "mass0", "column", "bulk_density",
              "reseat_ke", "t_open", "it_open", "geo", "checkpoint_count", "checkpoint_time", "resumes",
-             "insertions", "potential_in", "rng")
+             "insertions", "potential_in", "rng", "last_exit")
 
     def state(self) -> dict:
         return {k: getattr(self, k) for k in self.STATE}
@@ -452,7 +476,8 @@ class DischargeRun:
             write_table(out, schema.ORIFICE_PROFILE, p, self.profile.rows())
         if self.snapshots:
             buf = io.BytesIO()
-            np.savez_compressed(buf, **self.snapshots, columns=np.array(schema.SNAPSHOT_COLUMNS))
+            np.savez_compressed(buf, **self.snapshots, columns=np.array(schema.SNAPSHOT_COLUMNS),
+                                slice_columns=np.array(schema.SLICE_COLUMNS))
             atomic_write_bytes(os.path.join(out, schema.SNAPSHOTS), buf.getvalue())
         meta.update({"status": status, "measured": self.measured(), "end_time": sidecar.iso_now()})
         write_meta(out, meta)
