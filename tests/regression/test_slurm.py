@@ -1,0 +1,143 @@
+"""Studies through a real SLURM (a one-node cluster started here): array rows, fills first, resume.
+
+Starts munge, slurmctld and slurmd (slurm_local.py), submits a two-row tiny table (about
+350 grains, 0.04 and 0.06 s of discharge, one packing) with ``analysis.drivers.slurm``,
+and checks that both rows complete, that their fill ran once in the job they depended on,
+and that they equal the same rows run locally (same seed, one thread: the same exits to the
+bit).  Then a longer row is cancelled (``scancel``) after its first checkpoint, shows as
+interrupted, and a resubmission resumes it to completion.  If SLURM cannot start, the tests
+fail with the reason (they are never skipped when YADE is required).
+"""
+import json
+import os
+import subprocess
+import time
+
+import pandas as pd
+import pytest
+
+from scenes import REPO, yade_executable
+from slurm_local import LocalSlurm
+
+from analysis.drivers import slurm as S
+from yade_scripts.contract import SiloParams, schema
+from yade_scripts.contract.words import to_words
+
+pytestmark = [pytest.mark.yade, pytest.mark.cluster]
+
+TINY = {"silo_diameter": "0.008", "orifice_diameter": "0.0032", "fill_height": "0.006", "stop_discharged_fraction": "1.0",
+        "snapshot_times": "[]", "slice_interval": "0", "log_pressure": "false", "sample_interval": "0.0025"}
+
+
+def _table(path, rows):
+    cols = ["description"] + list(TINY) + sorted({k for r in rows for k in r} - {"description"})
+    with open(path, "w") as fh:
+        fh.write(" ".join(cols) + "\n")
+        for r in rows:
+            fh.write(" ".join(str(r.get(c, TINY.get(c))) for c in cols) + "\n")
+    return str(path)
+
+
+def _wait(pred, timeout, what):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if pred():
+            return time.time() - t0
+        time.sleep(1.0)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("slurm")
+    c = LocalSlurm(str(folder)).start()
+    old = os.environ.get("SLURM_CONF")
+    os.environ["SLURM_CONF"] = c.conf
+    yield c
+    subprocess.run(["scancel", "--user", "root"], env=c.env, capture_output=True)
+    c.stop()
+    if old is None:
+        os.environ.pop("SLURM_CONF", None)
+    else:
+        os.environ["SLURM_CONF"] = old
+
+
+@pytest.fixture(scope="module")
+def two_rows(cluster, tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    table = _table(root / "tiny.table", [{"description": "a", "stop_time": "0.04", "run_name": "tiny-a"},
+                                          {"description": "b", "stop_time": "0.06", "run_name": "tiny-b"}])
+    results = str(root / "runs")
+    assert S.main(["submit", table, "--results", results, "--time", "5"]) == 0
+    took = _wait(lambda: set(S.row_states(table, results).values()) == {"complete"}, 300, "both rows to complete")
+    return table, results, took
+
+
+def test_rows_that_would_share_a_folder_are_refused(tmp_path):
+    table = _table(tmp_path / "d.table", [{"description": "a", "stop_time": "0.04"},
+                                          {"description": "b", "stop_time": "0.06"}])
+    with pytest.raises(SystemExit, match="share the run folder"):
+        S.main(["submit", table, "--results", str(tmp_path / "runs"), "--dry-run"])
+
+
+def test_the_dry_run_writes_an_editable_script_with_the_options(tmp_path, capsys):
+    table = _table(tmp_path / "t.table", [{"description": "a", "stop_time": "0.04"}])
+    results = str(tmp_path / "runs")
+    assert S.main(["submit", table, "--results", results, "--dry-run", "--partition", "short", "--account", "proj42",
+                   "--module", "module load yade/2023.02"]) == 0
+    text = open(os.path.join(tmp_path, "scratch", "slurm", "t", "rows.sbatch")).read()
+    assert "#SBATCH --partition=short" in text and "#SBATCH --account=proj42" in text
+    assert "module load yade/2023.02" in text and "#SBATCH --array=0-0" in text
+    assert "#SBATCH --signal=B:TERM@120" in text and "--time=0:05:00" in text    # the cost model's minimum
+    assert os.path.exists(os.path.join(tmp_path, "scratch", "slurm", "t", "fill.sbatch"))   # packing not cached
+    assert not os.path.exists(os.path.join(tmp_path, "scratch", "slurm", "t", "submitted.json"))   # nothing sent
+
+
+def test_both_rows_complete_through_sbatch_with_one_fill(two_rows):
+    table, results, took = two_rows
+    sub = json.load(open(os.path.join(os.path.dirname(results), "scratch", "slurm", "tiny", "submitted.json")))
+    assert sub["fill_job"] and sub["rows_job"] and len(sub["tasks"]) == 2
+    logs = os.listdir(os.path.join(os.path.dirname(results), "scratch", "slurm", "tiny", "logs"))
+    assert len([f for f in logs if f.startswith("tiny-fill")]) == 1            # one packing, one fill task
+    for name in sub["tasks"]:
+        assert json.load(open(os.path.join(results, name, schema.META)))["status"] == schema.COMPLETE
+    # nothing to resubmit now
+    assert S.main(["submit", table, "--results", results, "--time", "5"]) == 0
+    assert json.load(open(os.path.join(os.path.dirname(results), "scratch", "slurm", "tiny",
+                                       "submitted.json")))["rows_job"] == sub["rows_job"]
+
+
+def test_rows_from_slurm_equal_the_same_rows_run_locally(two_rows, tmp_path):
+    table, results, _ = two_rows
+    cache = os.path.join(os.path.dirname(results), "cache")
+    for _, p, _ in S._rows(table, 1):
+        local = str(tmp_path / "local")
+        cmd = [yade_executable(), "-n", "-j", "1", "-x", os.path.join(REPO, "yade_scripts", "silo_run.py")] + \
+            to_words(p) + [f"results_dir={local}", f"cache_dir={cache}"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=REPO), cwd=REPO)
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+        a = pd.read_csv(os.path.join(results, p.name, "timeseries.csv"))
+        b = pd.read_csv(os.path.join(local, p.name, "timeseries.csv"))
+        assert a["discharged_mass_kg"].iloc[-1] > 0
+        pd.testing.assert_series_equal(a["discharged_mass_kg"], b["discharged_mass_kg"])
+        pd.testing.assert_series_equal(a["kinetic_translational_J"], b["kinetic_translational_J"])
+
+
+def test_a_cancelled_row_shows_interrupted_and_resumes_when_resubmitted(cluster, two_rows, tmp_path):
+    _, results, _ = two_rows                    # its cache holds the packing already
+    table = _table(tmp_path / "long.table", [{"description": "c", "stop_time": "0.4", "checkpoint_interval": "0.02",
+                                                        "run_name": "tiny-c"}])
+    assert S.main(["submit", table, "--results", results, "--time", "5"]) == 0
+    (name,) = [p.name for _, p, _ in S._rows(table, 1)]
+    cur = os.path.join(results, name, schema.CHECKPOINT_DIR, "current.json")
+    _wait(lambda: os.path.exists(cur), 180, "the row's first checkpoint")
+    jid = json.load(open(os.path.join(S._state_dir(table, results), "submitted.json")))["tasks"][name]
+    assert cluster.run("scancel", jid).returncode == 0
+    # YADE stops at its next scheduled checkpoint and marks the run interrupted (it may outlive the task
+    # in squeue by a few seconds, when the row shows as failed)
+    _wait(lambda: S.row_states(table, results)[name] == "interrupted", 120, "the cancelled row to show interrupted")
+    assert S.main(["submit", table, "--results", results, "--time", "5"]) == 0
+    _wait(lambda: S.row_states(table, results)[name] == "complete", 300, "the resubmitted row to complete")
+    meta = json.load(open(os.path.join(results, name, schema.META)))
+    assert len(meta["resumes"]) >= 1
+    assert SiloParams.from_dict(meta["parameters"]).stop_time == 0.4
