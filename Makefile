@@ -15,7 +15,7 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: all run-yade analyse analyze test test-unit test-regression bench bench-speed bench-accuracy stress golden studies clean deps yade python-env help
+.PHONY: all run-yade analyse analyze test test-unit test-regression test-long test-cluster cluster-deps regression-power bench bench-speed bench-accuracy stress golden studies clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
@@ -62,17 +62,43 @@ analyse analyze: python-env
 	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
 
 # --- tests: fast unit tier, then the YADE regression tier (YADE required) ---
-test: deps
-	SILO_REQUIRE_YADE=1 $(VPY) -m pytest tests
+# tiers (budgets on this 2-core machine, measured in the README): unit; regression (short
+# discharges, checkpoints, the precision tier); cluster (a local SLURM); long (the longer
+# precision target).  One pytest run on two workers; each test file stays on one worker, the
+# precision files share one so the longer target reuses the tier's runs.
+JOBS ?= 2
+test: deps cluster-deps
+	$(VPY) -m pytest tests/unit
+	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(JOBS) --dist loadgroup -m yade --durations=12 tests/regression
 
 test-unit: python-env
 	$(VPY) -m pytest tests/unit
 
 test-regression: deps
-	SILO_REQUIRE_YADE=1 $(VPY) -m pytest tests/regression
+	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(JOBS) --dist loadgroup -m "yade and not long and not cluster" --durations=12 tests/regression
 
+test-long: deps
+	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -m long --durations=3 tests/regression
+
+test-cluster: deps cluster-deps
+	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -m cluster tests/regression
+
+# SLURM (Debian's slurm-wlm) and munge for the cluster tier (idempotent: skipped when sbatch is on PATH)
+cluster-deps:
+	if ! command -v sbatch >/dev/null 2>&1 || ! command -v munged >/dev/null 2>&1; then
+	  if [ "$$(id -u)" != 0 ]; then echo "SLURM is missing; run as root or: sudo apt-get install slurm-wlm munge" >&2; exit 1; fi
+	  export DEBIAN_FRONTEND=noninteractive
+	  apt-get update
+	  apt-get install -y --no-install-recommends slurm-wlm munge
+	fi
+
+# golden spreads of the precision scene (8 seeds, two at a time, about 25 min); resumes
 golden: deps
-	$(VPY) tests/regression/make_golden.py
+	cd tests/regression && JOBS=$(JOBS) ../../$(VPY) make_golden.py
+
+# what the precision checks catch: known-size changes and a developer's edits (about an hour)
+regression-power: deps
+	cd tests/regression && ../../$(VPY) power.py
 
 # speed (ratios to the bare silo and YADE's ceiling, levers, threads, fill) and accuracy (time step, stress)
 bench: bench-speed bench-accuracy

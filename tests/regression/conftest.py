@@ -14,5 +14,20 @@ def workdir(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def precision_root(tmp_path_factory):
+    """One folder for the precision runs of a session: the longer target reuses the tier's seeds."""
+    return str(tmp_path_factory.mktemp("precision"))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Keep each test file on one xdist worker (its module fixtures run once); the two precision
+    files share a worker so that the longer target finds the tier's runs (``--dist loadgroup``)."""
+    for item in items:
+        name = os.path.splitext(os.path.basename(str(item.fspath)))[0]
+        group = "precision" if name.startswith("test_precision") else name
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
+@pytest.fixture(scope="session")
 def baseline(workdir):
     return load_run(discharge(os.path.join(workdir, "runs"), "baseline", fill_seed=1), snapshots=True)

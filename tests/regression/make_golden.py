@@ -1,50 +1,62 @@
-"""Regenerate the golden spread of the test scene's flow rate over several seeds
-(runs kept in results/scratch/golden, so an interrupted regeneration resumes).
+"""Regenerate the golden spreads of the precision scene (tests/regression/precision.py).
 
-    make golden            (runs N_SEEDS fills and discharges; minutes)
+    make golden            (8 steady-flow runs of 0.5 s, two at a time: about 20 minutes)
 
-Writes ``golden/flow_spread.json``: the scene, each seed's plateau Q and Q/Q_Beverloo,
-their mean and sample standard deviation.  The regression test takes its tolerance band
-from this file (mean +- 4 sd), so the band is measured, not guessed.
+Runs are kept in results/scratch/golden, so an interrupted regeneration resumes.  Writes
+``golden/precision.json``: how it was measured (scene, seeds, window, code version, schema
+digest), each seed's numbers, and per quantity the mean, sample sd and relative sd, with
+the change each check can detect.  The regression tests read only this file and refuse it
+when the scene or the schema differ.
 """
 import json
 import os
+import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numpy as np  # noqa: E402
-from scenes import REPO, TEST_SCENE, TEST_WINDOW, discharge  # noqa: E402
+from precision import (FAMILY_ALPHA, GOLDEN, GOLDEN_SEEDS, LONG_SEEDS, PRECISION_SCENE, QUANTITIES,  # noqa: E402
+                       TIER_SEEDS, detectable, run_seeds, schema_digest, stats, z_fail)
+from scenes import REPO  # noqa: E402
 
-sys.path.insert(0, REPO)
-from analysis import fits, theory  # noqa: E402
-from analysis.io import RunError, load_run  # noqa: E402
 
-N_SEEDS = int(os.environ.get("N_SEEDS", "4"))
+def code_version() -> str:
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "yade_scripts"], cwd=REPO, capture_output=True,
+                               text=True).stdout.strip()
+        return rev + ("+uncommitted yade_scripts changes" if dirty else "")
+    except OSError:
+        return "unknown"
 
 
 def main():
-    rows = []
-    tmp = os.path.join(REPO, "results", "scratch", "golden")     # kept: a rerun resumes
-    for seed in range(1, N_SEEDS + 1):
-        out = os.path.join(tmp, "runs", f"seed{seed}")
-        try:
-            run = load_run(out)
-        except RunError:
-            run = load_run(discharge(os.path.join(tmp, "runs"), f"seed{seed}", fill_seed=seed))
-        q = fits.run_plateau(run, TEST_WINDOW)
-        qb = theory.beverloo(run.silo())
-        rows.append({"seed": seed, "Q_kg_per_s": q.value, "Q_stderr": q.stderr, "Q_over_Qbeverloo": q.value / qb,
-                     "bulk_density": run.bulk_density, "grains": run.measured["grains"]})
-        print(rows[-1], flush=True)
-    ratio = np.array([r["Q_over_Qbeverloo"] for r in rows])
-    doc = {"source": "tests/regression/make_golden.py (make golden)", "scene": TEST_SCENE,
-           "plateau_window_discharged_fraction": list(TEST_WINDOW), "beverloo": {"C": theory.C_CIRCLE, "k": theory.K_PAPER},
-           "seeds": rows, "ratio_mean": float(ratio.mean()), "ratio_sd": float(ratio.std(ddof=1)),
-           "band_sd_multiple": 4.0}
-    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "golden", "flow_spread.json")
-    with open(path, "w") as fh:
+    root = os.path.join(REPO, "results", "scratch", "golden")
+    os.makedirs(root, exist_ok=True)
+    folders = run_seeds(root, GOLDEN_SEEDS, jobs=int(os.environ.get("JOBS", "2")))
+    rows = [stats(f) for f in folders]
+    for r in rows:
+        print(r, flush=True)
+    ng = len(rows)
+    quantities = {}
+    for q in QUANTITIES:
+        v = np.array([r[q] for r in rows], float)
+        mean, sd = float(v.mean()), float(v.std(ddof=1))
+        quantities[q] = {"mean": mean, "sd": sd, "relative_sd": abs(sd / mean),
+                         "detectable_change_tier": detectable(abs(sd / mean), len(TIER_SEEDS), ng),
+                         "detectable_change_long": detectable(abs(sd / mean), len(LONG_SEEDS), ng)}
+    doc = {"source": "tests/regression/make_golden.py (make golden)", "code_version": code_version(),
+           "schema_digest": schema_digest(), "scene": PRECISION_SCENE, "seeds": list(GOLDEN_SEEDS), "n": ng,
+           "window": "steady window of each 0.5-s run (MSER-5 transient cut, measure/steady.py)",
+           "z_fail": z_fail(ng), "family_false_alarm_rate": FAMILY_ALPHA,
+           "runs": rows, "quantities": quantities}
+    with open(GOLDEN, "w") as fh:
         json.dump(doc, fh, indent=1)
-    print(f"wrote {path}: Q/Q_B = {doc['ratio_mean']:.3f} +- {doc['ratio_sd']:.3f} (sd over {len(rows)} seeds)")
+    for q, v in quantities.items():
+        print(f"{q}: {v['mean']:.5g} +- {v['sd']:.2g} (sd {100 * v['relative_sd']:.2f} %); detects "
+              f"{100 * v['detectable_change_tier']:.1f} % (tier, n = {len(TIER_SEEDS)}), "
+              f"{100 * v['detectable_change_long']:.1f} % (long, n = {len(LONG_SEEDS)})")
+    print(f"wrote {GOLDEN}")
 
 
 if __name__ == "__main__":

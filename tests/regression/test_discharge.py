@@ -1,9 +1,8 @@
 """Regression tier: short discharges of the test scene in YADE (about 1600 grains each).
 
-Tolerances: the flow-rate band is mean +- 4 sd of Q/Q_Beverloo measured over 4 seeds
-(1.221 +- 0.072 with the paper's fill; with 4 seeds, +- 4 sd is about a 96 % prediction interval)
-(golden/flow_spread.json, regenerated only by `make golden`).  Energy tolerances are
-stated beside each test with where they come from.
+The flow-rate check is test_precision.py (steady flow, golden spreads of 8 seeds from
+`make golden`); this file checks what one short free discharge must get right.  Energy
+tolerances are stated beside each test with where they come from.
 """
 import json
 import math
@@ -12,14 +11,12 @@ import os
 import numpy as np
 import pytest
 
-from scenes import REPO, TEST_WINDOW, discharge
+from scenes import REPO, discharge
 
-from analysis import fits, theory
 from analysis.energy import approach_comparison
 from analysis.io import load_run
 
 pytestmark = pytest.mark.yade
-GOLDEN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "golden", "flow_spread.json")
 
 
 def test_baseline_is_complete_and_grains_stay_inside(baseline):
@@ -43,19 +40,6 @@ def test_baseline_is_complete_and_grains_stay_inside(baseline):
     n0 = run.measured["grains"]
     assert int(run.crossings["direction"].sum()) == n0 - ts["grains_inside"].iloc[-1]
     assert len(run.removals) == n0 - ts["grains_inside"].iloc[-1] - ts["grains_in_flight"].iloc[-1]
-
-
-def test_flow_rate_lies_in_the_measured_band_around_beverloo(baseline):
-    from scenes import TEST_SCENE
-    with open(GOLDEN) as fh:
-        gold = json.load(fh)
-    assert gold["scene"] == TEST_SCENE and gold["plateau_window_discharged_fraction"] == list(TEST_WINDOW), \
-        "golden/flow_spread.json is for another scene: run `make golden`"
-    q = fits.run_plateau(baseline, TEST_WINDOW).value
-    ratio = q / theory.beverloo(baseline.silo())
-    lo = gold["ratio_mean"] - gold["band_sd_multiple"] * gold["ratio_sd"]
-    hi = gold["ratio_mean"] + gold["band_sd_multiple"] * gold["ratio_sd"]
-    assert lo < ratio < hi, f"Q/Q_Beverloo = {ratio:.3f} outside the seed band [{lo:.3f}, {hi:.3f}]"
 
 
 def test_same_seed_one_thread_is_deterministic(baseline, workdir):
