@@ -92,7 +92,7 @@ cluster-deps:
 	  apt-get install -y --no-install-recommends slurm-wlm munge
 	fi
 
-# golden spreads of the precision scene (8 seeds, two at a time, about 25 min); resumes
+# golden spreads of the precision scene (12 seeds, two at a time, about 30 min); resumes
 golden: deps
 	cd tests/regression && JOBS=$(JOBS) ../../$(VPY) make_golden.py
 

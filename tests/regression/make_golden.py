@@ -1,6 +1,6 @@
 """Regenerate the golden spreads of the precision scene (tests/regression/precision.py).
 
-    make golden            (8 steady-flow runs of 0.5 s, two at a time: about 20 minutes)
+    make golden            (12 steady-flow runs of 0.5 s, two at a time: about 30 minutes)
 
 Runs are kept in results/scratch/golden, so an interrupted regeneration resumes.  Writes
 ``golden/precision.json``: how it was measured (scene, seeds, window, code version, schema

@@ -10,8 +10,8 @@ compares their mean with the golden mean:
     z = (mean_n - mean_golden) / (sd sqrt(1/n + 1/n_golden)),   fail when |z| > z_fail(n_golden)
 
 where z_fail is Student's t quantile for n_golden - 1 degrees of freedom (the golden sd is an
-estimate from 8 seeds) at a family-wise false-alarm rate of 1 % over the five quantities
-(4.79 for 8 seeds).
+estimate from 12 seeds) at a family-wise false-alarm rate of 1 % over the five quantities
+(4.02 for 12 seeds).
 The regression tier runs n = 2 seeds (one per core), the longer target n = 4 (the tier's two,
 reused when both run in one session, and two more).  With the
 measured sd (golden file) these detect a change of the sizes stated in ``detectable``.
@@ -43,8 +43,9 @@ PRECISION_SCENE = {
     "sample_interval": 2.5e-3, "profile_window": [0.02, 1.0], "snapshot_times": [],
     "slice_interval": 0.0, "log_pressure": False,
 }
-GOLDEN_SEEDS = tuple(range(1, 9))         # make golden
+GOLDEN_SEEDS = tuple(range(1, 11)) + (31, 32)   # make golden: 12 seeds, none of the checks' (11-14)
 TIER_SEEDS = (11, 12)                      # the regression tier (one per core)
+assert not set(GOLDEN_SEEDS) & set(TIER_SEEDS + (13, 14)), "a check must never reuse a golden seed"
 LONG_SEEDS = TIER_SEEDS + (13, 14)         # the longer target: the tier's two runs and two more
 QUANTITIES = ("Q_kg_per_s", "rho_ratio", "bulk_packing_fraction", "core_packing_fraction", "Wd_over_Q_J_per_kg")
 FAMILY_ALPHA = 0.01                        # unchanged code fails one of the five checks with 1 % probability

@@ -2,8 +2,8 @@
 
 Q, rho_o/rho_b, the bulk and core packing fractions and W_d/Q of the precision scene
 (precision.py: steady flow, 1600 grains, 0.5 s, about 1100 exits per run), each as the mean
-of two seeds that the golden file never saw, against the golden mean of 8 seeds with their
-measured sd: fail when |z| > 4.79 (precision.z_fail: Student's t, 7 dof, 1 % false alarms over the five).  The sizes this detects with 95 %
+of two seeds that the golden file never saw, against the golden mean of 12 seeds with their
+measured sd: fail when |z| > 4.02 (precision.z_fail: Student's t, 11 dof, 1 % false alarms over the five).  The sizes this detects with 95 %
 probability are in golden/precision.json (``detectable_change_tier``) and in the closing
 note of #19; the demonstration with gravity x 1.21 (+10 % in Q) is results/benchmarks/regression_power.
 """

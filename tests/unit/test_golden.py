@@ -44,7 +44,7 @@ def test_z_scores_power_and_detectable_size_agree(tmp_path):
     assert mean == pytest.approx(1.06)
     assert z == pytest.approx(0.06 / (0.02 * (1 / 2 + 1 / 8) ** 0.5))
     # unchanged code: 1 % family-wise over the five quantities, 0.2 % each (Student's t, 7 dof)
-    assert P.z_fail(8) == pytest.approx(4.785, abs=2e-3)
+    assert P.z_fail(8) == pytest.approx(4.785, abs=2e-3) and P.z_fail(12) == pytest.approx(4.025, abs=2e-3)
     assert P.power(0.0, 0.02, 2, 8) == pytest.approx(0.01 / len(P.QUANTITIES), rel=1e-6)
     size = P.detectable(0.02, 2, 8)
     assert P.power(size, 0.02, 2, 8) == pytest.approx(0.95, abs=1e-6)
