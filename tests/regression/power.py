@@ -9,7 +9,7 @@ against golden/precision.json).  Cases: unchanged code (tier and long), gravity 
 friction 0.5 -> 0.45, restitution 0.95 -> 0.9, the time step x 1.5, and the wall contact
 radius 2r/3 (YADE's default, hertzian=False) instead of r, each on the tier.  Unchanged code
 is also checked in repeated runs without new runs: each disjoint pair of golden seeds
-against the other six.  Writes results/benchmarks/regression_power/{power.csv,README.md}.
+against the other ten.  Writes results/benchmarks/regression_power/{power.csv,README.md}.
 """
 from __future__ import annotations
 
@@ -39,13 +39,13 @@ ROOT = os.path.join(REPO, "results", "scratch", "regression_power", _rev())
 #: cases with one tag share their runs (the long target reuses the tier's two seeds, as in `make test`)
 CASES = {
     "unchanged (tier)": ("unchanged", TIER_SEEDS, {}, None, 0.0),
-    "unchanged (long)": ("unchanged", LONG_SEEDS, {}, None, 0.0),
     "gravity x 1.21 (tier)": ("g1.21", TIER_SEEDS, {"gravity": 9.81 * 1.21}, None, 0.10),
+    "unchanged (long)": ("unchanged", LONG_SEEDS, {}, None, 0.0),
     "gravity x 1.1025 (tier)": ("g1.1025", TIER_SEEDS, {"gravity": 9.81 * 1.1025}, None, 0.05),
     "gravity x 1.1025 (long)": ("g1.1025", LONG_SEEDS, {"gravity": 9.81 * 1.1025}, None, 0.05),
     "friction 0.45 (tier)": ("mu0.45", TIER_SEEDS, {"friction_grain": 0.45, "friction_wall": 0.45}, None, None),
-    "restitution 0.9 (tier)": ("e0.9", TIER_SEEDS, {"restitution": 0.9}, None, None),
     "time step x 1.5 (tier)": ("dt1.5", TIER_SEEDS, {"timestep_fraction": 0.45}, None, None),
+    "restitution 0.9 (tier)": ("e0.9", TIER_SEEDS, {"restitution": 0.9}, None, None),
     "wall contact radius 2r/3 (tier)": ("wall2r3", TIER_SEEDS, {},
                                         ("yade_scripts/sim/scene.py", "hertzian=True", "hertzian=False"), None),
 }
@@ -75,6 +75,16 @@ def main():
     limit = z_fail(golden["n"])
     os.makedirs(OUT, exist_ok=True)
     rows = []
+    # unchanged code in repeated runs: each disjoint pair of golden seeds against the other ten
+    runs = golden["runs"]
+    repeat = []
+    for k in range(0, len(runs) - 1, 2):
+        pair, rest = runs[k:k + 2], runs[:k] + runs[k + 2:]
+        sub = {"n": len(rest), "quantities": {q: {"mean": float(np.mean([r[q] for r in rest])),
+                                                  "sd": float(np.std([r[q] for r in rest], ddof=1))}
+                                              for q in QUANTITIES}}
+        zs = z_scores(pair, sub)
+        repeat.append({q: zs[q][1] for q in QUANTITIES})
     for name, (tag, seeds, changes, patch, expected) in CASES.items():
         repo = patched_repo(tag, patch) if patch else None       # (rewritten each time: same bytes)
         folders = run_seeds(ROOT, seeds, tag=tag, jobs=2, repo=repo, **changes)
@@ -91,17 +101,7 @@ def main():
         row["any_fails"] = any(abs(row[f"{q}_z"]) > limit for q in QUANTITIES)
         rows.append(row)
         print(json.dumps(row), flush=True)
-    # unchanged code in repeated runs: each disjoint pair of golden seeds against the other six
-    runs = golden["runs"]
-    repeat = []
-    for k in range(0, len(runs) - 1, 2):
-        pair, rest = runs[k:k + 2], runs[:k] + runs[k + 2:]
-        sub = {"n": len(rest), "quantities": {q: {"mean": float(np.mean([r[q] for r in rest])),
-                                                  "sd": float(np.std([r[q] for r in rest], ddof=1))}
-                                              for q in QUANTITIES}}
-        zs = z_scores(pair, sub)
-        repeat.append({q: zs[q][1] for q in QUANTITIES})
-    write(rows, repeat, golden)
+        write(rows, repeat, golden)         # after every case: an interrupted demo keeps what it measured
 
 
 def write(rows, repeat, golden):
@@ -136,7 +136,7 @@ def write(rows, repeat, golden):
         lines.append(f"| {r['case']} | {r['n']} | {exp} | " + " | ".join(cells)
                      + f" | {'yes' if r['Q_fails'] else 'no'} | {'yes' if r['any_fails'] else 'no'} |")
     lines += ["", "## Unchanged code in repeated runs (no new runs)", "",
-              "Each disjoint pair of golden seeds checked against the other six (z per quantity):", ""]
+              "Each disjoint pair of golden seeds checked against the other ten (z per quantity):", ""]
     for k, zr in enumerate(repeat):
         lines.append(f"- pair {k + 1}: " + ", ".join(f"{q} {zr[q]:+.2f}" for q in QUANTITIES)
                      + ("  (fails)" if any(abs(v) > z_fail(len(runs) - 2) for v in zr.values()) else "  (passes)"))
