@@ -75,6 +75,7 @@ def run_seeds(root: str, seeds, tag: str = "", jobs: int = 2, timeout: float = 1
     if exe is None:
         raise RuntimeError("yade is not installed (make test installs Debian's yade package)")
     out_root = os.path.join(root, "runs" + (f"-{tag}" if tag else ""))
+    os.makedirs(out_root, exist_ok=True)
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=repo)
     env.pop("PARAM_TABLE", None)
     todo, folders = [], []
