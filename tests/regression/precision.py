@@ -155,6 +155,19 @@ def z_scores(rows: list[dict], golden: dict) -> dict:
     return out
 
 
+def check(root: str, seeds, golden: dict) -> dict:
+    """Run ``seeds`` in ``root`` (reusing complete runs) -> quantity -> failure message or None."""
+    zs = z_scores([stats(f) for f in run_seeds(root, seeds, jobs=2)], golden)
+    limit, out = z_fail(golden["n"]), {}
+    for q, (mean, z) in zs.items():
+        g = golden["quantities"][q]
+        out[q] = None if abs(z) < limit else (
+            f"{q} = {mean:.5g} (mean of seeds {tuple(seeds)}) against golden {g['mean']:.5g} +- {g['sd']:.2g} "
+            f"(sd of {golden['n']} seeds): z = {z:+.2f}, beyond {limit:.2f}; a change of "
+            f"{100 * (mean / g['mean'] - 1):+.1f} %")
+    return out
+
+
 def z_fail(n_golden: int) -> float:
     """The failing |z|: Student's t with n_golden - 1 degrees of freedom (the golden sd is itself an
     estimate) at a family-wise false-alarm rate FAMILY_ALPHA over the QUANTITIES (Bonferroni)."""

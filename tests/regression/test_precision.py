@@ -1,17 +1,20 @@
-"""The regression tier's flow-rate check: two fresh seeds of steady flow against the golden spread.
+"""The flow-rate checks: fresh seeds of steady flow against the golden spread (precision.py).
 
 Q, rho_o/rho_b, the bulk and core packing fractions and W_d/Q of the precision scene
-(precision.py: steady flow, 1600 grains, 0.5 s, about 1100 exits per run), each as the mean
-of two seeds that the golden file never saw, against the golden mean of 12 seeds with their
-measured sd: fail when |z| > 4.02 (precision.z_fail: Student's t, 11 dof, 1 % false alarms over the five).  The sizes this detects with 95 %
-probability are in golden/precision.json (``detectable_change_tier``) and in the closing
-note of #19; the demonstration with gravity x 1.21 (+10 % in Q) is results/benchmarks/regression_power.
-"""
-import os
+(steady flow, 1600 grains, 0.5 s, about 1200 exits per run), each as the mean of seeds that
+the golden file never saw, against the golden mean of 12 seeds with their measured sd: fail
+when |z| > 4.02 (precision.z_fail: Student's t, 11 dof, 1 % false alarms over the five).
 
+* the regression tier: two seeds (one per core);
+* the longer target (marker ``long``): four seeds, the tier's two (reused within a session)
+  and two more.
+
+What each detects with 95 % probability is in golden/precision.json (``detectable_change_*``)
+and the README; the demonstration on changes of known size is results/benchmarks/regression_power.
+"""
 import pytest
 
-from precision import QUANTITIES, TIER_SEEDS, load_golden, run_seeds, stats, z_fail, z_scores
+from precision import LONG_SEEDS, QUANTITIES, TIER_SEEDS, check, load_golden
 
 pytestmark = pytest.mark.yade
 
@@ -23,14 +26,20 @@ def golden():
 
 @pytest.fixture(scope="module")
 def tier(precision_root, golden):
-    return z_scores([stats(f) for f in run_seeds(precision_root, TIER_SEEDS, jobs=2)], golden)
+    return check(precision_root, TIER_SEEDS, golden)
+
+
+@pytest.fixture(scope="module")
+def long_target(precision_root, golden, tier):       # after the tier: its two runs are reused
+    return check(precision_root, LONG_SEEDS, golden)
 
 
 @pytest.mark.parametrize("quantity", QUANTITIES)
-def test_two_fresh_seeds_agree_with_the_golden_spread(tier, golden, quantity):
-    mean, z = tier[quantity]
-    g = golden["quantities"][quantity]
-    limit = z_fail(golden["n"])
-    assert abs(z) < limit, (f"{quantity} = {mean:.5g} (mean of seeds {TIER_SEEDS}) against golden {g['mean']:.5g} "
-                             f"+- {g['sd']:.2g} (sd of {golden['n']} seeds): z = {z:+.2f}, beyond {limit:.2f}; "
-                             f"a change of {100 * (mean / g['mean'] - 1):+.1f} %")
+def test_two_fresh_seeds_agree_with_the_golden_spread(tier, quantity):
+    assert tier[quantity] is None, tier[quantity]
+
+
+@pytest.mark.long
+@pytest.mark.parametrize("quantity", QUANTITIES)
+def test_four_fresh_seeds_agree_with_the_golden_spread(long_target, quantity):
+    assert long_target[quantity] is None, long_target[quantity]
