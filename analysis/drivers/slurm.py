@@ -38,7 +38,7 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import to_words
 
-from .study import REPO, SILO_RUN, progress, read_table, resolve_table, row_params, status
+from .study import REPO, SILO_RUN, _json, progress, read_table, resolve_table, row_params, status
 
 #: one-thread throughput [grain-steps/s] of the bare silo at 35k grains (results/benchmarks/speed)
 THROUGHPUT_ONE_THREAD = 2.6e5
@@ -82,7 +82,7 @@ def _header(name: str, minutes: int, threads: int, args, log_dir: str, array: st
     return lines
 
 
-def write_scripts(study: str, rows, results: str, cache: str, out_dir: str, args) -> dict:
+def write_scripts(rows, results: str, cache: str, out_dir: str, args) -> dict:
     """The row list and the two batch scripts (fills, rows); returns what was written and planned."""
     os.makedirs(out_dir, exist_ok=True)
     log_dir = os.path.join(out_dir, "logs")
@@ -198,7 +198,7 @@ def submit(args) -> int:
     if not pending:
         print("[slurm] nothing to submit")
         return 0
-    plan = write_scripts(args.study, pending, results, cache, state_dir, args)
+    plan = write_scripts(pending, results, cache, state_dir, args)
     for k, path in plan["scripts"].items():
         print(f"[slurm] {k} script: {path}")
     print(f"[slurm] {len(pending)} row(s), {len(plan['fills'])} fill(s), time limit {plan['time_minutes']} min, "
@@ -217,15 +217,6 @@ def submit(args) -> int:
     os.replace(tmp, os.path.join(state_dir, "submitted.json"))
     print(f"[slurm] submitted: fills {fill_id or '(none needed)'}, rows {rows_id} (array of {len(pending)})")
     return 0
-
-
-def _json(path: str) -> dict:
-    try:
-        with open(path) as fh:
-            d = json.load(fh)
-        return d if isinstance(d, dict) else {}
-    except (OSError, ValueError):
-        return {}
 
 
 def row_states(table: str, results: str) -> dict:
