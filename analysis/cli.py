@@ -96,13 +96,13 @@ def _is_default_scene(run) -> bool:
     return run.params.replace(run_name="") == SiloParams()
 
 
-def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60) -> dict:
+def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, allow_flagged: bool = False) -> dict:
     from . import figures, report, studies
     from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, find_runs
     os.makedirs(out_dir, exist_ok=True)
     with warnings.catch_warnings(record=True):
         warnings.simplefilter("always")
-        runs, skipped = find_runs(runs_dir, snapshots=True)
+        runs, skipped = find_runs(runs_dir, snapshots=True, allow_flagged=allow_flagged)
     for path, why in skipped:
         print(f"warning: skipped {path}: {why}", file=sys.stderr)
     if not runs:
@@ -236,6 +236,8 @@ def main(argv=None) -> int:
     a.add_argument("--out", default="results/analysis")
     a.add_argument("--fps", type=float, default=10.0, help="frame rate of the slice animation")
     a.add_argument("--frames", type=int, default=60, help="most frames of the slice animation")
+    a.add_argument("--allow-flagged", action="store_true",
+                   help="use runs that their resolution indicators flagged as inaccurate (listed in the report)")
     q = sub.add_parser("quick", help="print grains, rho_b, Q +- SE, Q_Beverloo, Q/Q_Beverloo, rho_o/rho_b of a run")
     q.add_argument("runs_dir")
     q.add_argument("--latest", action="store_true", help="only the most recent run")
@@ -248,7 +250,7 @@ def main(argv=None) -> int:
     if args.cmd == "predict":
         return predict_cmd(args.inputs, args.out)
     if args.cmd == "analyse":
-        analyse(args.runs_dir, args.out, fps=args.fps, frames=args.frames)
+        analyse(args.runs_dir, args.out, fps=args.fps, frames=args.frames, allow_flagged=args.allow_flagged)
         return 0
     return quick(args.runs_dir, args.latest)
 

@@ -447,3 +447,80 @@ def fit_mu_I(run: Run, rule: str, params: theory.ModelParams = theory.ModelParam
     s2 = float(r @ r) / max(1, len(r) - 1)
     se = math.sqrt(s2 / float(jac @ jac)) if jac @ jac > 0 else float("nan")
     return Estimate(mu, se, f"rule {rule}"), float(np.sqrt(np.mean(r ** 2)))
+
+
+# ------------------------------------------------------------------------------ steady-flow errors
+def _steady_blocks(run: Run):
+    """(Q estimate, sample index of each block's rows) of a steady run: the blocks of its Q error."""
+    ts = run.timeseries
+    est = steady_flow_rate(ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy())
+    n = len(ts) - 1 - est.start                       # increments after the transient
+    nb, b = est.blocks, est.block
+    first = est.start + (n - nb * b)                  # the estimator drops the oldest remainder
+    return est, [np.arange(first + k * b, first + (k + 1) * b) for k in range(nb)]
+
+
+def steady_orifice_density(run: Run) -> Estimate:
+    """rho_o/rho_b over the steady window, with the standard error of its block values.
+
+    Each block (the blocks of Q's error, ``measure.steady``) gives Q_b from its exits and
+    v_o,b from the ring sums of the orifice profile sampled in it (``snapshots.npz``
+    ``orifice_ring_*``); rho_o,b = Q_b / (v_o,b Ao).  The value is that of the whole window
+    (all rings summed), the error sd(block values) / sqrt(blocks).  Circle only.
+    """
+    p = run.params
+    snaps = run.snapshots or {}
+    if "orifice_ring_sum_v" not in snaps:
+        raise ValueError(f"{run.path}: no per-sample orifice rings in snapshots.npz (load with snapshots=True; "
+                         "runs before they were recorded have none)")
+    if p.orifice_shape != "circle":
+        raise ValueError(f"{run.path}: the orifice profile is radial; no mean velocity for a {p.orifice_shape} orifice")
+    est, blocks = _steady_blocks(run)
+    if not est.enough:
+        raise ValueError(f"{run.path}: only {est.blocks} blocks after the transient: run longer for an error")
+    ts = run.timeseries
+    t, out = ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy()
+    ring_t = np.asarray(snaps["orifice_ring_times"], float)
+    sum_v, count = np.asarray(snaps["orifice_ring_sum_v"], float), np.asarray(snaps["orifice_ring_count"], float)
+    e = np.asarray(snaps["orifice_ring_edges"], float)
+    area_bin = math.pi * (e[1:] ** 2 - e[:-1] ** 2)
+    inside = e[1:] <= 0.5 * p.orifice_diameter + 1e-12
+    tol = 0.25 * p.sample_interval
+
+    def ratio(rows) -> float:
+        t0, t1 = t[rows[0]], t[rows[-1] + 1]          # increment i runs from sample i to i + 1
+        sel = (ring_t > t0 + tol) & (ring_t <= t1 + tol)
+        if not sel.any():
+            return float("nan")
+        sv, c = sum_v[sel].sum(axis=0), count[sel].sum(axis=0)
+        v = np.divide(sv, c, out=np.zeros_like(sv), where=c > 0)
+        v_o = float(np.sum(v[inside] * area_bin[inside]) / p.orifice_area)
+        q = (out[rows[-1] + 1] - out[rows[0]]) / (t1 - t0)
+        return q / (v_o * p.orifice_area) / run.bulk_density if v_o > 0 else float("nan")
+    vals = np.array([ratio(rows) for rows in blocks])
+    if not np.all(np.isfinite(vals)):
+        raise ValueError(f"{run.path}: a block without orifice samples or flow: no block error for rho_o/rho_b")
+    whole = ratio(np.concatenate(blocks))
+    return Estimate(whole, float(vals.std(ddof=1) / math.sqrt(len(vals))),
+                    f"rho_o/rho_b over {len(vals)} blocks of {est.block} samples")
+
+
+def steady_dissipation_ratio(run: Run) -> Estimate:
+    """W_d/Q over the steady window [J/kg]: dissipated energy (all grains) per mass that left.
+
+    The ratio R = sum dW_d / sum dM over the window; its error is that of the steady mean of
+    the residual increments dW_d - R dM (``measure.steady``, blocks of at least 5 correlation
+    times) over the mean dM.
+    """
+    from yade_scripts.measure.steady import steady_mean
+    ts = run.timeseries
+    if "dissipated_all_cum_J" not in ts.columns:
+        raise ValueError(f"{run.path}: no energy log (log_energy was off)")
+    est, _ = _steady_blocks(run)
+    dw = np.diff(ts["dissipated_all_cum_J"].to_numpy())[est.start:]
+    dm = np.diff(ts["discharged_mass_kg"].to_numpy())[est.start:]
+    r = float(dw.sum() / dm.sum())
+    res = steady_mean(dw - r * dm, start=0)
+    if not res.enough:
+        raise ValueError(f"{run.path}: only {res.blocks} blocks for the W_d/Q error: run longer")
+    return Estimate(r, float(res.stderr / dm.mean()), f"W_d/Q from t index {est.start}, {res.blocks} blocks")

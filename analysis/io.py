@@ -65,6 +65,19 @@ class Run:
         return self.meta.get("run_name", os.path.basename(self.path))
 
     @property
+    def flags(self) -> list:
+        """Why the run's own resolution indicators say it may be inaccurate: ``measure.resolution.flags``
+        of ``meta.json`` ``resolution`` against the thresholds in force now (a recalibration applies to
+        old runs too); the stored ``flags`` where the indicators are absent; empty for runs from before them."""
+        res = self.meta.get("resolution")
+        if not isinstance(res, dict):
+            return []
+        if "min_steps_per_contact" in res:          # recomputed: the thresholds in force now decide
+            from yade_scripts.measure.resolution import flags
+            return flags(res)
+        return list(res.get("flags") or [])
+
+    @property
     def measured(self) -> dict:
         """The simulation's measurements of the settled column (``schema.MEASURED``)."""
         return self.meta.get("measured") or {}
@@ -164,8 +177,12 @@ def load_run(path: str, require_complete: bool = True, snapshots: bool = False) 
     return run
 
 
-def find_runs(root: str, snapshots: bool = False) -> tuple[list[Run], list[tuple[str, str]]]:
-    """Every complete run under ``root``; the others come back as (path, reason) and warn."""
+def find_runs(root: str, snapshots: bool = False, allow_flagged: bool = False) -> tuple[list[Run], list[tuple[str, str]]]:
+    """Every complete run under ``root``; the others come back as (path, reason) and warn.
+
+    A complete run that its resolution indicators flagged (``Run.flags``) is skipped too,
+    unless ``allow_flagged``: its numbers may be off by more than the bench's accuracy.
+    """
     runs, skipped = [], []
     if not os.path.isdir(root):
         return runs, skipped
@@ -174,7 +191,11 @@ def find_runs(root: str, snapshots: bool = False) -> tuple[list[Run], list[tuple
         if schema.META not in filenames:
             continue
         try:
-            runs.append(load_run(dirpath, snapshots=snapshots))
+            run = load_run(dirpath, snapshots=snapshots)
+            if run.flags and not allow_flagged:
+                raise RunError(f"flagged as inaccurate by its resolution indicators ({'; '.join(run.flags)}); "
+                               "use it anyway with --allow-flagged")
+            runs.append(run)
         except RunError as exc:
             skipped.append((dirpath, str(exc)))
             warnings.warn(f"skipping run {dirpath}: {exc}", stacklevel=2)

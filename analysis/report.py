@@ -73,7 +73,7 @@ def run_summary(run: Run, window=None) -> dict:
            "orifice_shape": p.orifice_shape, "friction_grain": p.friction_grain,
            "friction_wall": p.friction_wall, "restitution": p.restitution, "seed": p.fill_seed,
            "grains": m.get("grains"), "fill_height_m": m.get("fill_height_m"),
-           "bulk_density_kg_per_m3": run.bulk_density}
+           "bulk_density_kg_per_m3": run.bulk_density, "flags": run.flags}
     try:
         out["orifice_density_ratio"] = fits.orifice_density(run).ratio
     except ValueError as exc:
@@ -472,6 +472,12 @@ def markdown(summary: dict, skipped) -> str:
               f"Criteria: clogged ({REFUSAL_CRITERIA['clogged']}); {REFUSAL_CRITERIA['text']}.", ""]
     refused = summary.get("refused_runs") or {}
     lines += ([f"- `{n}`: " + "; ".join(why) for n, why in refused.items()] if refused else ["None."]) + [""]
+    flagged = {n: r["flags"] for n, r in summary["runs"].items() if r.get("flags")}
+    if flagged:
+        lines += ["## Flagged runs (used: --allow-flagged)", "",
+                  "Their resolution indicators are past the thresholds of `yade_scripts/contract/accuracy.py`: their "
+                  "numbers may be off by more than the bench's accuracy.", ""]
+        lines += [f"- `{n}`: " + "; ".join(why) for n, why in flagged.items()] + [""]
     if skipped:
         lines += ["## Skipped runs", ""] + [f"- `{p}`: {why}" for p, why in skipped] + [""]
     return "\n".join(lines)

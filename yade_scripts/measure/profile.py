@@ -18,16 +18,30 @@ class OrificeProfile:
         self.count = np.zeros(nbins)
         self.samples = 0
         self.grain_diameter = grain_diameter
+        self.per_sample: list = []    # (time, sum_v per ring, count per ring): block errors of rho_o
 
-    def add(self, pos, vel) -> None:
+    def add(self, pos, vel, t: float = float("nan")) -> None:
         d, nbins = self.grain_diameter, len(self.sum_v)
         sel = np.abs(pos[:, 2]) < 0.5 * d
         rr = np.hypot(pos[sel, 0], pos[sel, 1])
         k = np.clip(np.searchsorted(self.edges, rr, side="right") - 1, 0, nbins - 1)
         inside = rr < self.rmax
-        np.add.at(self.sum_v, k[inside], -vel[sel, 2][inside])
-        np.add.at(self.count, k[inside], 1.0)
+        sv, cnt = np.zeros(nbins), np.zeros(nbins)
+        np.add.at(sv, k[inside], -vel[sel, 2][inside])
+        np.add.at(cnt, k[inside], 1.0)
+        self.sum_v += sv
+        self.count += cnt
         self.samples += 1
+        self.per_sample.append((t, sv, cnt))
+
+    def sample_arrays(self) -> dict:
+        """The per-sample ring sums (``schema.SNAPSHOTS`` keys ``orifice_ring_*``)."""
+        if not self.per_sample:
+            return {}
+        return {"orifice_ring_times": np.array([x[0] for x in self.per_sample]),
+                "orifice_ring_sum_v": np.array([x[1] for x in self.per_sample]),
+                "orifice_ring_count": np.array([x[2] for x in self.per_sample]),
+                "orifice_ring_edges": self.edges.copy()}
 
     def rows(self) -> list:
         """Rows of ``orifice_profile.csv`` (dicts by the schema's column names)."""

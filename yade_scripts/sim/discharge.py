@@ -21,6 +21,7 @@ from yade.wrapper import Omega, VTKRecorder
 from ..contract import schema
 from ..contract.runfiles import atomic_write_bytes, atomic_write_text, write_meta, write_table
 from ..measure import feed, guard
+from ..measure.resolution import ResolutionLedger, flags as resolution_flags
 from ..measure.steady import steady_flow_rate
 from ..measure.column import bulk_density, core_packing_fraction, free_surface_height, packing_fraction_profile
 from ..measure.crossings import PlaneLedger
@@ -81,6 +82,7 @@ class DischargeRun:
         self.insertions: list[dict] = []                  # steady flow: grains put back
         self.potential_in = 0.0                           # their potential energy (W_in) [J]
         self.rng = np.random.default_rng([p.fill_seed, 12])   # where they are put
+        self.resolution = ResolutionLedger(p.timestep, p.grain_diameter)   # how well contacts are resolved
         # the scene and the settled column
         self.geo = scene.SiloGeometry(p)
         self.ids: list[int] = []
@@ -169,8 +171,7 @@ class DischargeRun:
         if p.feed:
             row.update({"potential_in_cum_J": self.potential_in, "grains_put_back": len(self.insertions),
                         "surface_height_m": float(pos[inside, 2].max() + p.grain_radius) if n_in else 0.0})
-        if p.log_energy or p.log_pressure:
-            contacts = self._contacts(inside)
+        contacts = self._contacts(inside, vel)        # every run measures its resolution from them
         if p.log_energy:
             row.update(self._energy_rows(pos, vel, ang, inside, contacts))
         if p.log_pressure:
@@ -183,7 +184,7 @@ class DischargeRun:
         frac = self.plane.net_out / self.n0           # discharged fraction (past 1 in steady flow)
         lo, hi = p.profile_window
         if p.log_orifice_profile and lo <= frac and (frac <= hi or p.feed):   # steady flow: every sample past lo
-            self.profile.add(pos, vel)
+            self.profile.add(pos, vel, t)
         for ts in p.snapshot_times:
             key = f"t{ts:.4f}"
             if key not in self.snapshots and t >= ts - 0.5 * p.sample_interval:
@@ -225,10 +226,20 @@ class DischargeRun:
             pos[k], vel[k], ang[k], inside[k] = xyz, 0.0, 0.0, True
         return pos, vel, ang, inside
 
-    def _contacts(self, inside) -> dict:
-        """Contact energies (system and all) and base/wall contact counts, one pass over contacts."""
+    def _contacts(self, inside, vel=None) -> dict:
+        """Contact energies (system and all) and base/wall contact counts, one pass over contacts.
+
+        With ``vel`` (the grains' velocities, in ``self.ids`` order) the sample's contacts also
+        go into the resolution ledger (``measure.resolution``).
+        """
         share = {i: (1.0 if ins else 0.0) for i, ins in zip(self.ids, inside.tolist())}
-        return probes.contact_energies(share, self.geo.plane_of if self.p.log_pressure else None)
+        index = {i: k for k, i in enumerate(self.ids)} if vel is not None else None
+        c = probes.contact_energies(share, self.geo.plane_of if self.p.log_pressure else None, index=index, vel=vel)
+        if vel is not None:
+            r = c.pop("resolution")
+            m = self.p.grain_mass
+            self.resolution.add_contacts(r["delta"], r["kno"], r["vn"], np.where(r["wall"], m, 0.5 * m), r["wall"])
+        return c
 
     def _energy_rows(self, pos, vel, ang, inside, c) -> dict:
         """The energy group (the system above the plane) and the energy_all group."""
@@ -281,6 +292,7 @@ class DischargeRun:
         guard.check_positions(pos, t, dt, wall_circumradius=self.geo.wall_circumradius, grain_radius=p.grain_radius,
                               orifice_halfspan=half * 1.01, column_top=self.top0, grain_diameter=p.grain_diameter)
         if p.log_energy:
+            self.resolution.add_energy(row["dissipated_all_cum_J"], row["gravity_work_all_cum_J"])
             guard.check_overlap(row["max_overlap_m"], t, dt, grain_diameter=p.grain_diameter,
                                 max_fraction=p.max_overlap_fraction)
             guard.check_energy(row["dissipated_all_cum_J"], row["gravity_work_all_cum_J"], t, dt,
@@ -381,8 +393,8 @@ class DischargeRun:
                             if q is not None and q.enough else f"exits {self.plane.net_out}  Q: transient")
                 else:
                     what = f"discharged {100 * frac:5.1f} %"
-                print(f"[discharge] t = {t:.3f} s  {what}  "
-                      f"{self.grain_steps_per_second(now - w0 + self.wall_time, partial=True):.2e} grain-steps/s  "
+                print(f"[discharge] t = {t:.3f} s  {what}  {self.resolution.progress_text()}  "
+                      f"{self.grain_steps_per_second(self.wall_time + now - self._w_segment, partial=True):.2e} grain-steps/s  "
                       f"{rate:.0f} steps/s  ETA {eta / 60:.1f} min", flush=True)
             if frac >= p.stop_discharged_fraction - 1e-12:
                 reason = "discharged_fraction"
@@ -433,7 +445,7 @@ class DischargeRun:
              "base_dissipation", "dissipation_offset", "last_t", "settled_forces", "engine_times", "python_time",
              "wall_time", "steps", "ids", "top0", "wall_contacts_kept", "n0", "mass0", "column", "bulk_density",
              "reseat_ke", "t_open", "it_open", "geo", "checkpoint_count", "checkpoint_time", "resumes",
-             "insertions", "potential_in", "rng", "last_exit")
+             "insertions", "potential_in", "rng", "last_exit", "resolution")
 
     def state(self) -> dict:
         return {k: getattr(self, k) for k in self.STATE}
@@ -474,12 +486,16 @@ class DischargeRun:
             write_table(out, schema.INSERTIONS, p, self.insertions)
         if schema.ORIFICE_PROFILE.present(p) and self.profile.samples:
             write_table(out, schema.ORIFICE_PROFILE, p, self.profile.rows())
-        if self.snapshots:
+        rings = self.profile.sample_arrays() if schema.ORIFICE_PROFILE.present(p) else {}
+        if self.snapshots or rings:
             buf = io.BytesIO()
-            np.savez_compressed(buf, **self.snapshots, columns=np.array(schema.SNAPSHOT_COLUMNS),
+            np.savez_compressed(buf, **self.snapshots, **rings, columns=np.array(schema.SNAPSHOT_COLUMNS),
                                 slice_columns=np.array(schema.SLICE_COLUMNS))
             atomic_write_bytes(os.path.join(out, schema.SNAPSHOTS), buf.getvalue())
-        meta.update({"status": status, "measured": self.measured(), "end_time": sidecar.iso_now()})
+        res = self.resolution.summary()
+        res["flags"] = resolution_flags(res)
+        meta.update({"status": status, "measured": self.measured(), "resolution": res,
+                     "flagged": bool(res["flags"]), "end_time": sidecar.iso_now()})
         write_meta(out, meta)
 
 
@@ -580,3 +596,5 @@ def print_result(meta: dict, out_dir: str) -> None:
           f"stop: {meta.get('stop_reason')}; discharge wall time {meta.get('discharge_wall_time_s', float('nan')):.0f} s "
           f"({meta.get('grain_steps_per_s', float('nan')):.2e} grain-steps/s) -> {os.path.relpath(out_dir)}",
           file=sys.stdout, flush=True)
+    for why in meta.get("resolution", {}).get("flags", []):
+        print(f"[result] FLAGGED (complete, but outside the accurate range): {why}", file=sys.stdout, flush=True)

@@ -48,7 +48,7 @@ def facet_forces(ids):
     return np.array(rows, dtype=float).reshape(-1, 3)
 
 
-def contact_energies(share: dict, plane_of: dict | None = None) -> dict:
+def contact_energies(share: dict, plane_of: dict | None = None, index: dict | None = None, vel=None) -> dict:
     """Elastic energies and the largest overlap over the real contacts [J, m].
 
     ``share`` maps a grain id to 1.0 when the grain belongs to the system and 0.0 when
@@ -61,10 +61,15 @@ def contact_energies(share: dict, plane_of: dict | None = None) -> dict:
     normal energy of a Hertz contact is 0.4 kn0 delta^{5/2} (as the law's own
     ``normElastEnergy``), the tangential one |F_s,elastic|^2 / (2 k_s), with the elastic
     part of the shear force (the viscous part stores nothing).
+
+    With ``index`` (grain id -> row of ``vel``, the grains' velocities) it also returns the
+    arrays ``measure.resolution`` needs (``resolution``: overlap, kno, normal relative speed,
+    grain-wall mask of every real contact; the walls do not move).
     """
     normal_all = shear_all = normal = shear = max_overlap = 0.0      # summed in contact order, as before
     per_plane: dict = {}                  # (grain, plane) -> contacts
     get = share.get
+    res = [] if index is not None else None
     for i in O.interactions.all(True):    # the real ones only, in container order
         id1, id2 = i.id1, i.id2
         if plane_of is not None:
@@ -89,6 +94,9 @@ def contact_energies(share: dict, plane_of: dict | None = None) -> dict:
         shear += w * es
         if delta > max_overlap:
             max_overlap = delta
+        if res is not None and delta > 0:
+            n = i.geom.normal
+            res.append((index.get(id1, -1), index.get(id2, -1), n[0], n[1], n[2], delta, ph.kno))
     out = {"normal_all": normal_all, "shear_all": shear_all, "normal": normal, "shear": shear,
            "max_overlap": max_overlap}
     if plane_of is not None:
@@ -97,7 +105,18 @@ def contact_energies(share: dict, plane_of: dict | None = None) -> dict:
             kind = "base" if pl == "base" else "wall"
             out[f"{kind}_contacts"] += n
             out[f"{kind}_seam_doubles"] += n - 1          # a grain on one plane should touch it once
+    if res is not None:
+        out["resolution"] = _resolution_arrays(res, vel)
     return out
+
+
+def _resolution_arrays(res: list, vel) -> dict:
+    """Per contact: overlap, kno, normal relative speed, grain-wall (a row of -1: not a grain)."""
+    a = np.array(res, dtype=float).reshape(-1, 7)
+    i1, i2 = a[:, 0].astype(int), a[:, 1].astype(int)
+    v = np.vstack([np.asarray(vel, float).reshape(-1, 3), np.zeros((1, 3))])   # row -1: a wall at rest
+    vn = np.einsum("ij,ij->i", v[i1] - v[i2], a[:, 2:5])
+    return {"delta": a[:, 5], "kno": a[:, 6], "vn": vn, "wall": (i1 < 0) | (i2 < 0)}
 
 
 def contact_dissipation() -> tuple[float, float, float]:

@@ -1,0 +1,158 @@
+"""The run's resolution indicators (measure.resolution, contract.accuracy) and what the analysis does with flags."""
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from synthetic import write_run
+from analysis import fits, report
+from analysis.io import find_runs, load_run
+from yade_scripts.contract import accuracy
+from yade_scripts.measure import resolution
+
+M = 2500 * math.pi / 6 * 1e-9          # grain mass, d = 1 mm
+R = 0.5e-3
+Y, NU = 70e6, 0.25
+E_STAR = Y / (2 * (1 - NU ** 2))
+
+
+def kno(wall=False):
+    return 4.0 / 3.0 * E_STAR * math.sqrt(R if wall else 0.5 * R)    # F = kno delta^1.5 (YADE's Mindlin)
+
+
+def hertz_collision(v0, m_star, k, h=1e-9):
+    """An undamped Hertz collision integrated with a fine step: (duration, states (delta, v) on the way)."""
+    delta, v, t, states = 0.0, v0, 0.0, []
+    while True:
+        a = -k * max(delta, 0.0) ** 1.5 / m_star
+        v += a * h
+        delta += v * h
+        t += h
+        if delta <= 0:
+            return t, states
+        if len(states) < 50 and int(t / h) % 2000 == 0:
+            states.append((delta, v))
+
+
+@pytest.mark.parametrize("v0,wall", [(0.05, False), (0.5, False), (0.3, True)])
+def test_contact_steps_is_the_duration_of_the_collision_at_any_moment_of_it(v0, wall):
+    m_star = M if wall else 0.5 * M
+    duration, states = hertz_collision(v0, m_star, kno(wall))
+    dt = duration / 12.0
+    delta, v = np.array(states).T
+    steps, speed = resolution.contact_steps(delta, np.full(delta.size, kno(wall)), v, np.full(delta.size, m_star), dt)
+    assert steps == pytest.approx(12.0, rel=2e-3)        # on the way in, at the peak and on the way out
+    assert speed == pytest.approx(v0, rel=2e-3)
+    closed = accuracy.hertz_steps(v0, grain_mass=M, grain_radius=R, young_modulus=Y, poisson_ratio=NU, dt=dt, wall=wall)
+    assert closed == pytest.approx(12.0, rel=3e-3)
+
+
+def test_hertz_steps_scales_as_the_fifth_root_of_speed_and_refuses_nonsense():
+    a = accuracy.hertz_steps(0.1, grain_mass=M, grain_radius=R, young_modulus=Y, poisson_ratio=NU, dt=1e-6)
+    b = accuracy.hertz_steps(3.2, grain_mass=M, grain_radius=R, young_modulus=Y, poisson_ratio=NU, dt=1e-6)
+    assert a / b == pytest.approx(32 ** 0.2)
+    with pytest.raises(ValueError, match="speed"):
+        accuracy.hertz_steps(0.0, grain_mass=M, grain_radius=R, young_modulus=Y, poisson_ratio=NU, dt=1e-6)
+
+
+def test_ledger_keeps_the_extremes_by_kind_and_counts_the_contacts_under_the_limit():
+    dt = 5e-6
+    led = resolution.ResolutionLedger(dt, 1e-3)
+    k = np.array([kno(), kno(), kno(True)])
+    m_star = np.array([0.5 * M, 0.5 * M, M])
+    wall = np.array([False, False, True])
+    led.add_contacts(np.array([1e-7, 1e-6, 2e-7]), k, np.array([0.0, 0.4, 0.1]), m_star, wall)
+    led.add_contacts(np.array([3e-5]), k[:1], np.array([0.0]), m_star[:1], wall[:1])
+    steps, speed = resolution.contact_steps(np.array([1e-7, 1e-6, 2e-7, 3e-5]), np.r_[k, k[0]],
+                                            np.array([0.0, 0.4, 0.1, 0.0]), np.r_[m_star, m_star[0]], dt)
+    s = led.summary()
+    assert s["min_steps_grain_grain"] == pytest.approx(min(steps[[0, 1, 3]]))
+    assert s["min_steps_grain_wall"] == pytest.approx(steps[2])
+    assert s["max_impact_speed_grain_grain_m_per_s"] == pytest.approx(max(speed[[0, 1, 3]]))
+    assert s["max_overlap_fraction"] == pytest.approx(0.03)
+    assert s["contacts_sampled"] == 4 and s["samples"] == 2
+    assert s["fraction_under_steps"] == pytest.approx(np.mean(steps < accuracy.COUNT_BELOW_STEPS))
+    led.add_energy(-2e-4, 1.0)
+    led.add_energy(5e-3, -1.0)
+    assert led.summary()["max_energy_growth"] == pytest.approx(2e-4)
+
+
+def _summary(**changes):
+    s = {"min_steps_per_contact": 20.0, "max_impact_speed_grain_grain_m_per_s": 0.2,
+         "max_impact_speed_grain_wall_m_per_s": 0.1, "max_overlap_fraction": 0.003, "max_energy_growth": 0.0,
+         "fraction_under_steps": 0.0, "count_below_steps": accuracy.COUNT_BELOW_STEPS}
+    s.update(changes)
+    return s
+
+
+@pytest.mark.parametrize("key,factor", [("min_steps_per_contact", 0.9), ("max_overlap_fraction", 1.1),
+                                        ("max_energy_growth", 1.1), ("fraction_under_steps", 1.1)])
+def test_each_indicator_past_its_threshold_flags_the_run_naming_value_and_limit(key, factor):
+    assert resolution.flags(_summary()) == []
+    limit = accuracy.THRESHOLDS[key]
+    out = resolution.flags(_summary(**{key: limit * factor}))
+    assert len(out) == 1 and out[0].startswith(key) and f"{limit:g}" in out[0]
+    assert resolution.flags(_summary(**{key: limit / factor if key == "min_steps_per_contact" else limit * 0.99})) == []
+
+
+def test_flagged_runs_are_skipped_unless_allowed_and_the_report_lists_them(tmp_path):
+    ok = write_run(str(tmp_path / "ok"), seed=1)
+    bad = write_run(str(tmp_path / "bad"), seed=2, meta={"resolution": {"flags": ["min_steps_per_contact = 3 < 8"]},
+                                                         "flagged": True})
+    with pytest.warns(UserWarning, match="flagged"):
+        runs, skipped = find_runs(str(tmp_path))
+    assert [r.path for r in runs] == [ok] and skipped[0][0] == bad and "--allow-flagged" in skipped[0][1]
+    runs, skipped = find_runs(str(tmp_path), allow_flagged=True)
+    assert sorted(r.path for r in runs) == sorted([ok, bad]) and not skipped
+    text = report.markdown(report.build_summary(runs), [])
+    assert "## Flagged runs" in text and "`bad`: min_steps_per_contact = 3 < 8" in text
+    assert load_run(ok).flags == []
+
+
+def _steady_run(tmp_path, q=3e-3, ratio=0.6, wd=0.12, n=800, seed=0):
+    """A steady run: exits at rate q with noise, orifice rings that give rho_o/rho_b = ratio, W_d = wd M."""
+    rng = np.random.default_rng(seed)
+    dt = 2.5e-3
+    t = np.arange(n) * dt
+    inc = np.maximum(q * dt * (1 + 0.3 * rng.standard_normal(n - 1)), 0)
+    out = np.r_[0.0, np.cumsum(inc)]
+    m0 = 5e-3
+    feedcols = {"potential_in_cum_J": np.zeros(n), "grains_put_back": np.zeros(n), "surface_height_m": np.full(n, 0.01)}
+    folder = write_run(str(tmp_path / f"steady{seed}"), t=t, mass=m0 - out, m0=m0, feed=True,
+                       profile_window=[0.02, 1.0], columns=feedcols)
+    run = load_run(folder)
+    p = run.params
+    edges = np.linspace(0, 0.5 * p.orifice_diameter, 7)
+    v_o = q / (ratio * run.bulk_density * p.orifice_area)          # the mean velocity for the asked ratio
+    count = np.full((n, 6), 4.0)
+    sum_v = count * v_o * (1 + 0.05 * rng.standard_normal((n, 6)))
+    np.savez(os.path.join(folder, "snapshots.npz"), orifice_ring_times=t, orifice_ring_sum_v=sum_v,
+             orifice_ring_count=count, orifice_ring_edges=edges)
+    ts = os.path.join(folder, "timeseries.csv")
+    df = run.timeseries.copy()
+    df["dissipated_all_cum_J"] = wd * out + 1e-6 * rng.standard_normal(n).cumsum() * 0.01
+    df.to_csv(ts, index=False)
+    return load_run(folder, snapshots=True)
+
+
+def test_steady_orifice_density_and_dissipation_ratio_recover_what_was_put_in(tmp_path):
+    run = _steady_run(tmp_path)
+    rho = fits.steady_orifice_density(run)
+    wd = fits.steady_dissipation_ratio(run)
+    q = fits.steady_flow(run)
+    assert rho.value == pytest.approx(0.6 * q.value / 3e-3, rel=0.01)    # Q over the window, as the run measured it
+    assert 0 < rho.stderr < 0.05 * rho.value
+    assert abs(wd.value - 0.12) < 4 * wd.stderr and wd.stderr < 0.01 * 0.12
+    # the block errors are honest: over seeds, the value scatters as its error says (within a factor 2)
+    vals = [fits.steady_orifice_density(_steady_run(tmp_path, seed=s)) for s in range(1, 9)]
+    spread = np.std([v.value for v in vals], ddof=1)
+    assert 0.5 < spread / np.mean([v.stderr for v in vals]) < 2.0
+
+
+def test_steady_orifice_density_refuses_a_run_without_ring_samples(tmp_path):
+    run = _steady_run(tmp_path)
+    run.snapshots = {}
+    with pytest.raises(ValueError, match="per-sample orifice rings"):
+        fits.steady_orifice_density(run)
