@@ -35,7 +35,8 @@ from .study import SILO_RUN, yade_env
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 BENCH_SCENE = {"silo_diameter": 10.0e-3, "orifice_diameter": 4.0e-3, "fill_height": 14.0e-3, "stop_time": 0.15,
-               "stop_discharged_fraction": 1.0, "profile_window": [0.0, 1.0], "snapshot_times": []}
+               "stop_discharged_fraction": 1.0, "profile_window": [0.0, 1.0], "snapshot_times": [],
+               "accept_inaccurate_timestep": True}    # a bench measures past the accurate range too
 Q_WINDOW_S = (0.03, 0.15)
 REF_AND_DT = (0.1, 0.2, 0.3, 0.5)   # the first is the reference
 Q_WINDOW_S_LOCAL = [Q_WINDOW_S]    # simulated-time window of the flow-rate fit in these short runs

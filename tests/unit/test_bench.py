@@ -48,5 +48,5 @@ def test_a_failed_case_keeps_its_message(tmp_path, monkeypatch):
     monkeypatch.setattr(subprocess, "run", fake_yade)
     row = bench.run_case("stress_dt1", str(tmp_path), {"timestep_fraction": 1.0})
     assert row["status"] == "unstable" and "overlap 0.080 d" in row["error"] and "Q_kg_per_s" not in row
-    row = bench.run_case("bad", str(tmp_path), {"timestep_fraction": 2.0})
-    assert row["status"] == "refused" and "timestep_fraction = 2.0" in row["error"]
+    row = bench.run_case("bad", str(tmp_path), {"timestep_fraction": 2.5})     # past 2 even with the override
+    assert row["status"] == "refused" and "timestep_fraction = 2.5" in row["error"]

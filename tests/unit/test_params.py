@@ -22,7 +22,7 @@ LEAVES_THE_PACKING = {
     "verlet_fraction", "stop_discharged_fraction", "stop_time", "sample_interval", "log_energy", "log_pressure",
     "log_orifice_profile", "contact_dissipation", "profile_window", "snapshot_times", "clog_time", "slice_interval", "slice_half_width", "vtk_interval", "checkpoint_interval",
     "feed", "feed_gap", "stop_relative_error",
-    "max_overlap_fraction", "energy_growth_tolerance", "run_name",
+    "max_overlap_fraction", "energy_growth_tolerance", "run_name", "accept_inaccurate_timestep",
 }
 
 
@@ -136,3 +136,29 @@ def test_packing_key_holds_the_fill_code(monkeypatch):
     assert len(mod.fill_code_digest()) == 16
     monkeypatch.setattr(mod, "fill_code_digest", lambda: "0" * 16)
     assert p.packing_key() != before
+
+
+def test_a_step_past_the_benchs_accurate_range_is_refused_naming_value_limit_and_error():
+    from yade_scripts.contract import accuracy
+    p = SiloParams()
+    fmax = p.accurate_timestep_fraction
+    assert p.timestep_fraction <= fmax                      # the default is accurate
+    SiloParams(timestep_fraction=0.99 * fmax)
+    with pytest.raises(ParameterError) as exc:
+        SiloParams(timestep_fraction=1.01 * fmax)
+    msg = str(exc.value)
+    assert f"timestep_fraction <= {fmax:.3f}" in msg and accuracy.MEASURED_PAST_LIMIT in msg
+    assert "accept_inaccurate_timestep" in msg and f"{accuracy.MIN_STEPS_AT_REFERENCE:g} are needed" in msg
+    q = SiloParams(timestep_fraction=1.2, accept_inaccurate_timestep=True)       # the override: stress tests
+    assert q.reference_contact_steps < accuracy.MIN_STEPS_AT_REFERENCE
+    with pytest.raises(ParameterError, match="up to 2 with accept_inaccurate_timestep"):
+        SiloParams(timestep_fraction=2.5, accept_inaccurate_timestep=True)
+
+
+def test_the_accurate_step_follows_the_material_as_hertz_says():
+    """Steps per collision at a fixed speed go as dt^-1 (E*)^-0.4: a softer grain may take a longer step in
+    seconds, a shorter one in Rayleigh times (t_R goes as E^-0.5)."""
+    a, b = SiloParams(), SiloParams(young_modulus=7e6)
+    assert b.accurate_timestep_fraction / a.accurate_timestep_fraction == pytest.approx(10 ** -0.1, rel=1e-9)
+    c = SiloParams(orifice_diameter=10e-3)                  # faster grains at a wider orifice: fewer steps
+    assert c.accurate_timestep_fraction / a.accurate_timestep_fraction == pytest.approx((10 / 6) ** -0.1, rel=1e-9)

@@ -22,6 +22,8 @@ import warnings
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
+from . import accuracy
+
 __all__ = ["SiloParams", "ParameterError", "rayleigh_time", "damping_ratio_from_restitution"]
 
 
@@ -104,6 +106,7 @@ class SiloParams:
     # --- time integration ---
     timestep_fraction: float = 0.3          # dt / t_R (paper: 5e-6 s = 0.31 t_R)
     verlet_fraction: float = 0.3            # collider Verlet distance / grain radius
+    accept_inaccurate_timestep: bool = False  # stress tests only: run a step outside the measured accurate range
 
     # --- fill and settle ---
     fill_seed: int = 1                      # random cloud seed (defines the packing)
@@ -188,11 +191,23 @@ class SiloParams:
                                "must be a multiple of 8 and >= 16 (48 or more keeps the hole area error small)")
         if self.base_triangles_per_quad not in (2, 4):
             raise _range_error("base_triangles_per_quad", self.base_triangles_per_quad, "use 2 or 4")
-        if self.timestep_fraction > 1.0:
+        most = 2.0 if self.accept_inaccurate_timestep else 1.0
+        if self.timestep_fraction > most:
             raise _range_error("timestep_fraction", self.timestep_fraction,
                                f"dt = {self.timestep:.3e} s exceeds the stable limit, the Rayleigh time "
                                f"t_R = {self.rayleigh_time:.3e} s; allowed range is (0, 1] of t_R "
-                               "(0.1-0.3 recommended)")
+                               "(up to 2 with accept_inaccurate_timestep = true, for stress tests)")
+        if not self.accept_inaccurate_timestep:
+            steps, fmax = self.reference_contact_steps, self.accurate_timestep_fraction
+            if steps < accuracy.MIN_STEPS_AT_REFERENCE:
+                raise _range_error("timestep_fraction", self.timestep_fraction,
+                                   f"dt = {self.timestep:.3e} s gives {steps:.1f} steps per Hertz contact at the "
+                                   f"reference impact speed {self.reference_impact_speed:.3f} m/s "
+                                   f"({accuracy.REFERENCE_SPEED_FACTOR:g} sqrt(g Do)); at least "
+                                   f"{accuracy.MIN_STEPS_AT_REFERENCE:g} are needed for {100 * accuracy.ACCURACY:g} % "
+                                   f"accuracy, i.e. timestep_fraction <= {fmax:.3f} for this material "
+                                   f"(steady bench: {accuracy.MEASURED_PAST_LIMIT}); "
+                                   "accept_inaccurate_timestep = true runs it anyway (stress tests)")
         if self.settle_timestep_fraction > 0.5:
             raise _range_error("settle_timestep_fraction", self.settle_timestep_fraction,
                                "allowed range is (0, 0.5] of the Rayleigh time")
@@ -286,6 +301,23 @@ class SiloParams:
     def timestep(self) -> float:
         """dt = timestep_fraction * t_R [s]."""
         return self.timestep_fraction * self.rayleigh_time
+
+    @property
+    def reference_impact_speed(self) -> float:
+        """The speed of the parameter check: REFERENCE_SPEED_FACTOR sqrt(g Do) [m/s] (contract.accuracy)."""
+        return accuracy.REFERENCE_SPEED_FACTOR * math.sqrt(self.gravity * self.orifice_diameter)
+
+    @property
+    def reference_contact_steps(self) -> float:
+        """Steps per Hertz grain-grain collision at ``reference_impact_speed`` with this step."""
+        return accuracy.hertz_steps(self.reference_impact_speed, grain_mass=self.grain_mass,
+                                    grain_radius=self.grain_radius, young_modulus=self.young_modulus,
+                                    poisson_ratio=self.poisson_ratio, dt=self.timestep)
+
+    @property
+    def accurate_timestep_fraction(self) -> float:
+        """The largest timestep_fraction the parameter check accepts for this material and orifice."""
+        return self.timestep_fraction * self.reference_contact_steps / accuracy.MIN_STEPS_AT_REFERENCE
 
     @property
     def damping_ratio(self) -> float:
