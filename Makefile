@@ -15,13 +15,13 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: all run-yade analyse analyze test test-unit test-regression test-long test-cluster cluster-deps regression-power bench bench-speed bench-accuracy stress golden studies clean deps yade python-env help
+.PHONY: all run-yade analyse analyze test test-unit test-regression test-long test-cluster cluster-deps regression-power bench bench-speed bench-accuracy bench-steady stress golden studies clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
 	@echo "make analyse    figures and fitted numbers from the runs in $(RESULTS)/"
 	@echo "make test       unit tests and regression tests on short discharges"
-	@echo "make bench      speed (bench-speed) and run-time-against-error (bench-accuracy) -> $(RESULTS)/benchmarks/"
+	@echo "make bench      speed (bench-speed), time step against error on steady flow (bench-steady), stress test (stress) -> $(RESULTS)/benchmarks/"
 	@echo "make study-NAME run a study of analysis/studies.py (STUDY_SIZE=mini|pilot|full); make studies lists them"
 	@echo "make clean      remove caches and the virtual environment"
 
@@ -100,14 +100,22 @@ golden: deps
 regression-power: deps
 	cd tests/regression && ../../$(VPY) power.py
 
-# speed (ratios to the bare silo and YADE's ceiling, levers, threads, fill) and accuracy (time step, stress)
-bench: bench-speed bench-accuracy
+# speed (ratios to the bare silo and YADE's ceiling, levers, threads, fill), the time step against error on
+# steady flow (bench-steady: what the accuracy thresholds come from) and the stress test of the run's own
+# verdicts (stress); bench-accuracy is session 1's free-discharge bench, kept for its speed levers
+bench: bench-speed bench-steady stress
 
 bench-speed: deps
 	$(VPY) -m analysis.drivers.speed --results $(RESULTS)/benchmarks/speed
 
 bench-accuracy: deps
 	$(VPY) -m analysis.drivers.bench --results $(RESULTS)/benchmarks
+
+bench-steady: deps
+	$(VPY) -m analysis.drivers.steady_bench all --out $(RESULTS)/benchmarks/steady
+
+stress: deps
+	$(VPY) -m analysis.drivers.stress all --out $(RESULTS)/benchmarks/stress
 
 # --- studies (analysis/studies.py: a table per size + what varies, fits, figures) ---
 # resumable: complete rows are never rerun.  make study-orifice STUDY_SIZE=mini

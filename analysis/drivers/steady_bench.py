@@ -1,0 +1,264 @@
+"""Run time against error on steady flow: time step, stiffness, Verlet distance, side-wall facets.
+
+    python -m analysis.drivers.steady_bench run [--cases dt0.20,dt0.30] [--jobs 2]
+    python -m analysis.drivers.steady_bench report          (make bench-steady runs both)
+
+The scene (``STEADY_BENCH_SCENE``): steady flow (feed) in Ds = 12.5 mm, Do = 6 mm (the default
+orifice, 6 d), constant head 10 mm, about 1260 grains, mu = 0.5, e = 0.95: the flowing channel
+over the orifice, the stagnant corner by the wall, the free surface where grains are put back
+and the jet, i.e. every kind of contact of the larger silos, at a thousandth of their cost.
+Each case runs until its steady Q has a relative standard error of 1 % (``stop_relative_error``,
+blocks of at least 5 correlation times, at least 10 blocks) or 3 s of flow.  The time-step and
+Verlet cases share one packing (the discharge step and the Verlet distance do not define it);
+the stiffness and facet cases fill their own.
+
+Per case (``report``): Q, rho_o/rho_b and W_d/Q with their standard errors
+(``fits.steady_flow``, ``steady_orifice_density``, ``steady_dissipation_ratio``), the error
+against the reference (the finest step, ``REFERENCE``) with the uncertainty sqrt(se^2 +
+se_ref^2), the wall time per simulated second of steady flow (one thread, the other core busy
+with the other case: compare within this table only) and the run's resolution indicators
+(``measure.resolution``).  Writes ``cases.csv``, ``README.md`` and ``time_vs_error.png`` under
+``--out`` (``results/benchmarks/steady``); the run folders go to ``--out/runs`` (not committed).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from yade_scripts.contract import schema
+from yade_scripts.contract.params import SiloParams
+from yade_scripts.contract.words import to_words
+
+from .. import fits
+from ..io import RunError, load_run
+from .study import SILO_RUN, yade_env
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+OUT = os.path.join(REPO, "results", "benchmarks", "steady")
+
+STEADY_BENCH_SCENE = {
+    "silo_diameter": 12.5e-3, "orifice_diameter": 6.0e-3, "fill_height": 10.0e-3, "fill_seed": 1,
+    "feed": True, "stop_relative_error": 0.01, "stop_time": 3.0, "stop_discharged_fraction": 1.0,
+    "sample_interval": 2.5e-3, "profile_window": [0.02, 1.0], "snapshot_times": [], "slice_interval": 0.0,
+    "log_pressure": False, "checkpoint_interval": 0.25,
+    "accept_inaccurate_timestep": True,      # the bench measures the error wherever it is: no refusal
+}
+#: (case, parameters that differ from the scene); the first is the reference
+CASES = (
+    ("dt0.10", {"timestep_fraction": 0.1}),
+    ("dt0.20", {"timestep_fraction": 0.2}),
+    ("dt0.30", {"timestep_fraction": 0.3}),
+    ("dt0.50", {"timestep_fraction": 0.5}),
+    ("dt0.70", {"timestep_fraction": 0.7}),
+    ("dt1.00", {"timestep_fraction": 1.0}),
+    ("Y20MPa", {"young_modulus": 20.0e6}),
+    ("Y7MPa", {"young_modulus": 7.0e6}),
+    ("verlet0.5", {"verlet_fraction": 0.5}),
+    ("wall1row", {"wall_band_height": 1.0}),
+)
+REFERENCE = CASES[0][0]
+DEFAULT_CASE = "dt0.30"
+
+
+def case_params(name: str) -> SiloParams:
+    changes = dict(CASES)[name]
+    known = {f for f in SiloParams.__dataclass_fields__}
+    changes = {k: v for k, v in changes.items() if k in known}      # an override this code lacks is moot
+    return SiloParams.from_dict(dict(STEADY_BENCH_SCENE, run_name=name, **changes))
+
+
+def is_complete(folder: str, want: SiloParams) -> bool:
+    """A complete run of ``want`` (the override of the step's refusal changes no result: not compared)."""
+    try:
+        have = load_run(folder).params
+    except (RunError, OSError):
+        return False
+    return have.replace(accept_inaccurate_timestep=want.accept_inaccurate_timestep) == want
+
+
+def run_cases(out: str, cases: dict, cores=(0, 1)) -> list:
+    """Run the cases (name -> SiloParams) not complete yet, one per core of ``cores`` at a time,
+    one thread each, into ``out/runs/<name>``; return the names whose YADE process failed."""
+    jobs = len(cores)
+    todo = [n for n, p in cases.items() if not is_complete(os.path.join(out, "runs", n), p)]
+    os.makedirs(os.path.join(out, "logs"), exist_ok=True)
+    procs, failed = [], []
+    for name in todo:
+        while len([q for q in procs if q[1].poll() is None]) >= jobs:
+            time.sleep(2.0)
+        busy = {q[2] for q in procs if q[1].poll() is None}
+        core = next(c for c in cores if c not in busy)
+        words = to_words(cases[name]) + [f"results_dir={os.path.join(out, 'runs')}",
+                                         f"cache_dir={os.path.join(REPO, 'results', 'cache')}"]
+        cmd = ["taskset", "-c", str(core % (os.cpu_count() or 1)), "yade", "-n", "-j", "1", "-x", SILO_RUN] + words
+        log = open(os.path.join(out, "logs", f"{name}.log"), "a")
+        print(f"[bench] {name} on core {core}", flush=True)
+        procs.append((name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
+                                             env=yade_env(OMP_NUM_THREADS="1")), core, log))
+    for name, proc, _, log in procs:
+        if proc.wait() != 0:
+            failed.append(name)
+        log.close()
+    return failed
+
+
+def measure(folder: str) -> dict:
+    """One case's numbers (NaN where the run cannot give one, with the reason in ``note``)."""
+    run = load_run(folder, snapshots=True)
+    row = {"grains": run.measured["grains"], "timestep_fraction": run.params.timestep_fraction,
+           "young_modulus_Pa": run.params.young_modulus, "verlet_fraction": run.params.verlet_fraction,
+           "wall_band_height_m": run.params.wall_band_height, "stop_reason": run.meta.get("stop_reason"), "note": ""}
+    q = fits.steady_flow(run)
+    row.update({"Q_kg_per_s": q.value, "Q_se": q.stderr})
+    for key, fn in (("rho_ratio", fits.steady_orifice_density), ("Wd_over_Q_J_per_kg", fits.steady_dissipation_ratio)):
+        try:
+            e = fn(run)
+            row.update({key: e.value, f"{key}_se": e.stderr})
+        except ValueError as exc:
+            row.update({key: float("nan"), f"{key}_se": float("nan")})
+            row["note"] += f"{key}: {exc}; "
+    if not math.isfinite(row["rho_ratio"]):        # no per-sample rings: the value without its error
+        row["rho_ratio"] = fits.orifice_density(run).ratio
+    ts = run.timeseries
+    sim = float(ts["time_s"].iloc[-1])
+    row.update({"simulated_s": sim, "discharge_wall_s": run.meta.get("discharge_wall_time_s"),
+                "wall_s_per_simulated_s": run.meta.get("discharge_wall_time_s", float("nan")) / sim,
+                "grain_steps_per_s": run.meta.get("grain_steps_per_s")})
+    res = run.meta.get("resolution") or {}
+    for k in ("min_steps_per_contact", "min_steps_grain_grain", "min_steps_grain_wall", "max_overlap_fraction",
+              "max_energy_growth", "fraction_under_steps", "max_impact_speed_grain_grain_m_per_s",
+              "max_impact_speed_grain_wall_m_per_s"):
+        v = res.get(k)
+        row[k] = float("nan") if v is None else v
+    row["flags"] = "; ".join(res.get("flags", [])) if res else "not measured (run before the indicators)"
+    return row
+
+
+QUANTITIES = (("Q_kg_per_s", "Q"), ("rho_ratio", "rho_o/rho_b"), ("Wd_over_Q_J_per_kg", "W_d/Q"))
+
+
+def with_errors(rows: dict) -> dict:
+    """Add each case's relative error against the reference and its uncertainty."""
+    ref = rows[REFERENCE]
+    for name, r in rows.items():
+        for key, _ in QUANTITIES:
+            x, se, x0, se0 = r[key], r.get(f"{key}_se", np.nan), ref[key], ref.get(f"{key}_se", np.nan)
+            if name == REFERENCE:
+                r[f"{key}_error"], r[f"{key}_error_se"] = 0.0, se / x0
+                continue
+            se0 = se0 if math.isfinite(se0) else se                 # reference without one: assume the case's
+            r[f"{key}_error"] = x / x0 - 1.0
+            r[f"{key}_error_se"] = math.sqrt(se ** 2 + se0 ** 2) / x0 if math.isfinite(se) else float("nan")
+    return rows
+
+
+def report(out: str) -> int:
+    rows = {}
+    for name, _ in CASES:
+        folder = os.path.join(out, "runs", name)
+        try:
+            rows[name] = measure(folder)
+        except (RunError, ValueError, OSError) as exc:
+            print(f"[steady-bench] {name}: {exc}", file=sys.stderr)
+    if REFERENCE not in rows:
+        print(f"[steady-bench] no reference ({REFERENCE}) yet", file=sys.stderr)
+        return 1
+    rows = with_errors(rows)
+    cols = ["case"] + list(next(iter(rows.values())).keys())
+    with open(os.path.join(out, "cases.csv"), "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for name, r in rows.items():
+            w.writerow({"case": name, **{k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()}})
+    plot(out, rows)
+    write_readme(out, rows)
+    print(f"[steady-bench] {len(rows)} cases -> {out}/cases.csv, README.md, time_vs_error.png")
+    return 0
+
+
+def plot(out: str, rows: dict) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharey=True)
+    for ax, (key, label) in zip(axes, QUANTITIES):
+        for name, r in rows.items():
+            if name == REFERENCE:
+                continue
+            e, se = 100 * r[f"{key}_error"], 100 * r[f"{key}_error_se"]
+            ax.errorbar(e, r["wall_s_per_simulated_s"], xerr=se if math.isfinite(se) else None, fmt="o",
+                        color="C3" if r["flags"] and not r["flags"].startswith("not") else "C0", capsize=3)
+            ax.annotate(name, (e, r["wall_s_per_simulated_s"]), textcoords="offset points", xytext=(4, 4), fontsize=8)
+        ax.axvspan(-2, 2, color="0.9", zorder=0)
+        ax.axvline(0, color="0.5", lw=0.8)
+        ax.set_xlabel(f"error in {label} against {REFERENCE} [%]")
+        ax.set_yscale("log")
+    axes[0].set_ylabel("wall time per simulated second [s]")
+    fig.suptitle("Steady flow, Ds 12.5 mm, Do 6 mm, head 10 mm: run time against error "
+                 "(grey: within 2 %; red: flagged by the run's resolution indicators)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "time_vs_error.png"), dpi=110)
+    plt.close(fig)
+
+
+def _pm(r, key, scale=100.0, digits=1) -> str:
+    e, se = r[f"{key}_error"], r[f"{key}_error_se"]
+    if not math.isfinite(e):
+        return "–"
+    return f"{scale * e:+.{digits}f} ± {scale * se:.{digits}f}" if math.isfinite(se) else f"{scale * e:+.{digits}f}"
+
+
+def write_readme(out: str, rows: dict) -> None:
+    ref = rows[REFERENCE]
+    lines = ["# Run time against error on steady flow (`python -m analysis.drivers.steady_bench`)", "",
+             __doc__.split("\n\n", 2)[2].strip(), "",
+             f"Reference {REFERENCE}: Q = {1e3 * ref['Q_kg_per_s']:.4f} ± {1e3 * ref['Q_se']:.4f} g/s, "
+             f"rho_o/rho_b = {ref['rho_ratio']:.4f}"
+             + (f" ± {ref['rho_ratio_se']:.4f}" if math.isfinite(ref['rho_ratio_se']) else "")
+             + f", W_d/Q = {ref['Wd_over_Q_J_per_kg']:.4f} ± {ref['Wd_over_Q_J_per_kg_se']:.4f} J/kg, "
+             f"{ref['grains']} grains.", "",
+             "| case | Q [g/s] | error Q [%] | error rho_o/rho_b [%] | error W_d/Q [%] | wall s / sim s | "
+             "min steps/contact | max overlap [% d] | under 10 steps [%] | flags |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, r in rows.items():
+        lines.append(f"| {name} | {1e3 * r['Q_kg_per_s']:.3f} ± {1e3 * r['Q_se']:.3f} | {_pm(r, 'Q_kg_per_s')} | "
+                     f"{_pm(r, 'rho_ratio')} | {_pm(r, 'Wd_over_Q_J_per_kg')} | {r['wall_s_per_simulated_s']:.0f} | "
+                     f"{r['min_steps_per_contact']:.1f} | {100 * r['max_overlap_fraction']:.2f} | "
+                     f"{100 * r['fraction_under_steps']:.2f} | {r['flags'] or 'none'} |")
+    lines += ["", "![time against error](time_vs_error.png)", ""]
+    with open(os.path.join(out, "README.md"), "w") as fh:
+        fh.write("\n".join(lines))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("what", choices=("run", "report", "all"))
+    ap.add_argument("--cases", default=",".join(n for n, _ in CASES), help="comma-separated case names")
+    ap.add_argument("--cores", default="0,1", help="cores to run on, one case each at a time (default 0,1)")
+    ap.add_argument("--out", default=OUT)
+    args = ap.parse_args(argv)
+    names = [n for n in args.cases.split(",") if n]
+    unknown = set(names) - set(dict(CASES))
+    if unknown:
+        ap.error(f"unknown case(s) {sorted(unknown)}; known: {[n for n, _ in CASES]}")
+    rc = 0
+    if args.what in ("run", "all"):
+        failed = run_cases(args.out, {n: case_params(n) for n in names}, [int(c) for c in args.cores.split(",")])
+        if failed:
+            print(f"[steady-bench] failed: {failed} (see {args.out}/logs)", file=sys.stderr)
+            rc = 1
+    if args.what in ("report", "all"):
+        rc = report(args.out) or rc
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
