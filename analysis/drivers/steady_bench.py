@@ -56,9 +56,13 @@ CASES = (
     ("dt0.10", {"timestep_fraction": 0.1}),
     ("dt0.20", {"timestep_fraction": 0.2}),
     ("dt0.30", {"timestep_fraction": 0.3}),
+    ("dt0.30_r2", {"timestep_fraction": 0.3, "feed_seed": 2}),   # replicates: the same packing and step, other
+    ("dt0.30_r3", {"timestep_fraction": 0.3, "feed_seed": 3}),   # insertion points: the noise of one case
     ("dt0.50", {"timestep_fraction": 0.5}),
     ("dt0.70", {"timestep_fraction": 0.7}),
     ("dt1.00", {"timestep_fraction": 1.0}),
+    ("dt1.50", {"timestep_fraction": 1.5}),       # past the Rayleigh time: where does the error start?
+    ("dt2.00", {"timestep_fraction": 2.0}),
     ("Y20MPa", {"young_modulus": 20.0e6}),
     ("Y7MPa", {"young_modulus": 7.0e6}),
     ("verlet0.5", {"verlet_fraction": 0.5}),
@@ -117,7 +121,7 @@ def measure(folder: str) -> dict:
            "young_modulus_Pa": run.params.young_modulus, "verlet_fraction": run.params.verlet_fraction,
            "wall_band_height_m": run.params.wall_band_height, "stop_reason": run.meta.get("stop_reason"), "note": ""}
     q = fits.steady_flow(run)
-    row.update({"Q_kg_per_s": q.value, "Q_se": q.stderr})
+    row.update({"Q_kg_per_s": q.value, "Q_kg_per_s_se": q.stderr})
     for key, fn in (("rho_ratio", fits.steady_orifice_density), ("Wd_over_Q_J_per_kg", fits.steady_dissipation_ratio)):
         try:
             e = fn(run)
@@ -220,7 +224,7 @@ def write_readme(out: str, rows: dict) -> None:
     ref = rows[REFERENCE]
     lines = ["# Run time against error on steady flow (`python -m analysis.drivers.steady_bench`)", "",
              __doc__.split("\n\n", 2)[2].strip(), "",
-             f"Reference {REFERENCE}: Q = {1e3 * ref['Q_kg_per_s']:.4f} ± {1e3 * ref['Q_se']:.4f} g/s, "
+             f"Reference {REFERENCE}: Q = {1e3 * ref['Q_kg_per_s']:.4f} ± {1e3 * ref['Q_kg_per_s_se']:.4f} g/s, "
              f"rho_o/rho_b = {ref['rho_ratio']:.4f}"
              + (f" ± {ref['rho_ratio_se']:.4f}" if math.isfinite(ref['rho_ratio_se']) else "")
              + f", W_d/Q = {ref['Wd_over_Q_J_per_kg']:.4f} ± {ref['Wd_over_Q_J_per_kg_se']:.4f} J/kg, "
@@ -229,7 +233,7 @@ def write_readme(out: str, rows: dict) -> None:
              "min steps/contact | max overlap [% d] | under 10 steps [%] | flags |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
-        lines.append(f"| {name} | {1e3 * r['Q_kg_per_s']:.3f} ± {1e3 * r['Q_se']:.3f} | {_pm(r, 'Q_kg_per_s')} | "
+        lines.append(f"| {name} | {1e3 * r['Q_kg_per_s']:.3f} ± {1e3 * r['Q_kg_per_s_se']:.3f} | {_pm(r, 'Q_kg_per_s')} | "
                      f"{_pm(r, 'rho_ratio')} | {_pm(r, 'Wd_over_Q_J_per_kg')} | {r['wall_s_per_simulated_s']:.0f} | "
                      f"{r['min_steps_per_contact']:.1f} | {100 * r['max_overlap_fraction']:.2f} | "
                      f"{100 * r['fraction_under_steps']:.2f} | {r['flags'] or 'none'} |")

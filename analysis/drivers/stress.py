@@ -44,7 +44,7 @@ STRESS_SCENE = {
     "profile_window": [0.02, 1.0], "snapshot_times": [], "slice_interval": 0.0, "log_pressure": False,
     "accept_inaccurate_timestep": True,
 }
-STEPS = (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0, 1.2)
+STEPS = (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0, 1.2, 1.5, 2.0)
 
 
 def cases() -> dict:

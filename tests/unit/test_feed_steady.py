@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from yade_scripts.measure import feed
+from yade_scripts.measure import feed, steady
 from yade_scripts.measure.steady import autocorrelation_time, mser_start, steady_flow_rate, steady_mean
 
 R = 0.5e-3
@@ -155,3 +155,28 @@ def test_the_head_study_compares_steady_q_with_the_tallest_head_and_the_ode(tmp_
     assert rows[0]["Q_over_Q_tallest"] == pytest.approx(1.6 / 2.0, abs=4 * rows[0]["Q_over_Q_tallest_stderr"])
     assert [r["ode_Q_over_Q_inf"] for r in rows] == pytest.approx([0.795, 0.930, 0.975], abs=0.003)   # the issue's
     assert "| H / Ds |" in "\n".join(report.STUDY_FITS["q_of_head"][1](head))
+
+
+def test_blocks_span_a_twentieth_of_the_window_so_slow_fluctuations_count():
+    """White noise plus a weak slow component (AR(1), phi = 0.95): the per-sample autocorrelation time
+    stays near 1, so blocks of 5 tau alone miss the slow part; blocks of at least 1/20 of the window
+    bring the mean reported error closer to the true spread of the mean (as the bench's blocking showed)."""
+    import math
+    rng = np.random.default_rng(1)
+    means, new, old = [], [], []
+    for _ in range(400):
+        slow = np.zeros(600)
+        kick = 0.05 * rng.standard_normal(600)
+        for i in range(1, 600):
+            slow[i] = 0.95 * slow[i - 1] + kick[i]
+        y = 10 + rng.standard_normal(600) + slow
+        m = steady.steady_mean(y, start=0)
+        means.append(m.mean)
+        new.append(m.stderr)
+        b = max(1, math.ceil(steady.BLOCK_TAUS * m.tau))
+        nb = len(y) // b
+        old.append(y[len(y) - nb * b:].reshape(nb, b).mean(axis=1).std(ddof=1) / math.sqrt(nb))
+        assert m.blocks <= steady.MAX_BLOCKS + 1
+    true = np.std(means)
+    assert 0.78 < np.mean(new) / true < 1.2
+    assert np.mean(new) / true > np.mean(old) / true + 0.05

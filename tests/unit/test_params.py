@@ -21,7 +21,7 @@ LEAVES_THE_PACKING = {
     "orifice_diameter", "orifice_shape", "base_triangles_per_quad", "removal_depth", "timestep_fraction",
     "verlet_fraction", "stop_discharged_fraction", "stop_time", "sample_interval", "log_energy", "log_pressure",
     "log_orifice_profile", "contact_dissipation", "profile_window", "snapshot_times", "clog_time", "slice_interval", "slice_half_width", "vtk_interval", "checkpoint_interval",
-    "feed", "feed_gap", "stop_relative_error",
+    "feed", "feed_gap", "feed_seed", "stop_relative_error",
     "max_overlap_fraction", "energy_growth_tolerance", "run_name", "accept_inaccurate_timestep",
 }
 

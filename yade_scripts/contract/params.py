@@ -129,6 +129,7 @@ class SiloParams:
     # --- steady flow at constant head (measure/feed.py) ---
     feed: bool = False                      # put every removed grain back at rest on the free surface
     feed_gap: float = 0.25e-3               # height above the grains under it where it is put [m]
+    feed_seed: int = 0                      # with feed: another sequence of insertion points (0: the fill seed's)
     stop_relative_error: float = 0.0        # with feed: stop once the steady Q has this relative SE (0: off)
 
     # --- what to log (lean scenes carry only what is asked) ---
@@ -241,6 +242,8 @@ class SiloParams:
                                f"must span at least 10 time steps ({10 * self.timestep:.3e} s)")
         if not math.isfinite(self.feed_gap) or not 0.0 < self.feed_gap <= 2.0 * d:
             raise _range_error("feed_gap", self.feed_gap, f"allowed range is (0, {2 * d:g}] m (up to 2 grain diameters)")
+        if not isinstance(self.feed_seed, int) or isinstance(self.feed_seed, bool) or self.feed_seed < 0:
+            raise _range_error("feed_seed", self.feed_seed, "must be an integer >= 0 (0: the insertion points follow fill_seed)")
         if not math.isfinite(self.stop_relative_error) or not 0.0 <= self.stop_relative_error < 1.0:
             raise _range_error("stop_relative_error", self.stop_relative_error, "allowed range is [0, 1) (0: off)")
         if self.stop_relative_error > 0 and not self.feed:

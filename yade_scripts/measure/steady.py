@@ -8,9 +8,12 @@ Used by the run (to stop on a target relative standard error) and by ``analysis.
    sum_{i>d} (Y_i - mean_{>d})^2 / (n - d)^2 over the batch means Y.
 2. Integrated autocorrelation time of the rest, tau = 1 + 2 sum_{k=1}^{M} rho_k, with Sokal's
    window: M is the smallest lag with M >= 5 tau(M) [samples].
-3. Blocks of at least 5 tau samples (and at least one sample); the mean of the block means
-   is the mean of the window, its standard error sd(block means) / sqrt(blocks).  With
-   fewer than ``min_blocks`` blocks the error is not trusted (``enough`` is False).
+3. Blocks of at least 5 tau samples and at least 1/MAX_BLOCKS of the window (so there are at
+   most 20 blocks: the blocking analysis of the steady bench showed the standard error still
+   growing past 5 tau, by 1.1-1.5x at 40-sample blocks, from slow fluctuations that the
+   autocorrelation of the per-sample exits does not resolve); the mean of the block means is
+   the mean of the window, its standard error sd(block means) / sqrt(blocks).  With fewer
+   than ``min_blocks`` blocks the error is not trusted (``enough`` is False).
 """
 from __future__ import annotations
 
@@ -22,6 +25,7 @@ import numpy as np
 MSER_BATCH = 5
 BLOCK_TAUS = 5.0
 MIN_BLOCKS = 10
+MAX_BLOCKS = 20
 
 
 @dataclass(frozen=True)
@@ -83,7 +87,7 @@ def steady_mean(y, start: int | None = None, min_blocks: int = MIN_BLOCKS) -> St
     start = mser_start(y) if start is None else int(start)
     rest = y[start:]
     tau = autocorrelation_time(rest)
-    block = max(1, int(math.ceil(BLOCK_TAUS * tau)))
+    block = max(1, int(math.ceil(BLOCK_TAUS * tau)), len(rest) // MAX_BLOCKS)
     nb = len(rest) // block
     if nb < 2:
         return SteadyMean(float(rest.mean()), float("inf"), start, tau, block, nb, False)

@@ -81,7 +81,7 @@ class DischargeRun:
         self.resumes: list = []                           # one entry per resume from a checkpoint
         self.insertions: list[dict] = []                  # steady flow: grains put back
         self.potential_in = 0.0                           # their potential energy (W_in) [J]
-        self.rng = np.random.default_rng([p.fill_seed, 12])   # where they are put
+        self.rng = np.random.default_rng([p.fill_seed, 12] + ([p.feed_seed] if p.feed_seed else []))   # where they are put
         self.resolution = ResolutionLedger(p.timestep, p.grain_diameter)   # how well contacts are resolved
         # the scene and the settled column
         self.geo = scene.SiloGeometry(p)
