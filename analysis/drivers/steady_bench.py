@@ -54,6 +54,7 @@ STEADY_BENCH_SCENE = {
 #: (case, parameters that differ from the scene); the first is the reference
 CASES = (
     ("dt0.10", {"timestep_fraction": 0.1}),
+    ("dt0.10_r2", {"timestep_fraction": 0.1, "feed_seed": 2}),   # a replicate of the reference
     ("dt0.20", {"timestep_fraction": 0.2}),
     ("dt0.30", {"timestep_fraction": 0.3}),
     ("dt0.30_r2", {"timestep_fraction": 0.3, "feed_seed": 2}),   # replicates: the same packing and step, other
@@ -142,7 +143,7 @@ def measure(folder: str) -> dict:
               "max_impact_speed_grain_wall_m_per_s"):
         v = res.get(k)
         row[k] = float("nan") if v is None else v
-    row["flags"] = "; ".join(res.get("flags", [])) if res else "not measured (run before the indicators)"
+    row["flags"] = "; ".join(run.flags) if res else "not measured (run before the indicators)"   # thresholds now
     return row
 
 
@@ -165,12 +166,15 @@ def with_errors(rows: dict) -> dict:
 
 
 def report(out: str) -> int:
-    rows = {}
+    rows, ended = {}, {}
     for name, _ in CASES:
         folder = os.path.join(out, "runs", name)
         try:
             rows[name] = measure(folder)
         except (RunError, ValueError, OSError) as exc:
+            meta = _read_meta(folder)
+            if meta.get("status") in (schema.UNSTABLE, schema.FAILED):      # a verdict, not a missing case
+                ended[name] = (meta["status"], meta.get("error", ""))
             print(f"[steady-bench] {name}: {exc}", file=sys.stderr)
     if REFERENCE not in rows:
         print(f"[steady-bench] no reference ({REFERENCE}) yet", file=sys.stderr)
@@ -183,7 +187,7 @@ def report(out: str) -> int:
         for name, r in rows.items():
             w.writerow({"case": name, **{k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()}})
     plot(out, rows)
-    write_readme(out, rows)
+    write_readme(out, rows, ended)
     print(f"[steady-bench] {len(rows)} cases -> {out}/cases.csv, README.md, time_vs_error.png")
     return 0
 
@@ -220,7 +224,15 @@ def _pm(r, key, scale=100.0, digits=1) -> str:
     return f"{scale * e:+.{digits}f} ± {scale * se:.{digits}f}" if math.isfinite(se) else f"{scale * e:+.{digits}f}"
 
 
-def write_readme(out: str, rows: dict) -> None:
+def _read_meta(folder: str) -> dict:
+    try:
+        with open(os.path.join(folder, schema.META)) as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return {}
+
+
+def write_readme(out: str, rows: dict, ended: dict) -> None:
     ref = rows[REFERENCE]
     lines = ["# Run time against error on steady flow (`python -m analysis.drivers.steady_bench`)", "",
              __doc__.split("\n\n", 2)[2].strip(), "",
@@ -237,6 +249,8 @@ def write_readme(out: str, rows: dict) -> None:
                      f"{_pm(r, 'rho_ratio')} | {_pm(r, 'Wd_over_Q_J_per_kg')} | {r['wall_s_per_simulated_s']:.0f} | "
                      f"{r['min_steps_per_contact']:.1f} | {100 * r['max_overlap_fraction']:.2f} | "
                      f"{100 * r['fraction_under_steps']:.2f} | {r['flags'] or 'none'} |")
+    for name, (status, error) in ended.items():
+        lines.append(f"| {name} | **{status}** | | | | | | | | {error[:200]} |")
     lines += ["", "![time against error](time_vs_error.png)", ""]
     with open(os.path.join(out, "README.md"), "w") as fh:
         fh.write("\n".join(lines))

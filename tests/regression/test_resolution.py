@@ -1,9 +1,9 @@
 """The run knows when it is inaccurate: one small case of each kind that must be flagged or stopped, and one not.
 
 A tiny steady flow (Ds 10 mm, Do 6 mm, head 5 mm, about 430 grains, 0.05 s) with the paper's
-material is accurate by its own indicators at the default step; the same scene at 1.0 t_R is
-flagged for too few steps per contact (the steady bench measured its error beyond 2 %), soft
-grains for their overlap, elastic frictionless grains at 0.5 t_R are stopped by the energy
+material is accurate by its own indicators at the default step; the same scene at 1.5 t_R is
+flagged for too few steps per contact (on the steady bench a grain blew out of the column
+there after 1.8 s), soft grains for their overlap, elastic frictionless grains at 0.5 t_R are stopped by the energy
 guard, and a 2 d orifice ends as clogged (never as a flow rate).  The thresholds are those of
 ``yade_scripts/contract/accuracy.py``; the indicators' values are compared with them, not with
 numbers written here.
@@ -22,7 +22,7 @@ pytestmark = pytest.mark.yade
 TINY = {"silo_diameter": 10.0e-3, "orifice_diameter": 6.0e-3, "fill_height": 5.0e-3, "feed": True,
         "stop_time": 0.05, "profile_window": [0.02, 1.0], "snapshot_times": [], "slice_interval": 0.0,
         "log_pressure": False}
-SOFT_MODULUS = 0.7e6          # ten times softer than the softest grain of the steady bench
+SOFT_MODULUS = 2.0e6           # 3.5 times softer than the softest grain of the steady bench (1.2 % d there)
 
 
 def _meta(folder):
@@ -51,15 +51,15 @@ def test_the_default_step_is_accurate_by_its_own_indicators(workdir):
 
 
 def test_a_long_step_completes_flagged_for_its_steps_per_contact(workdir):
-    m = _run(workdir, "long_step", timestep_fraction=1.0, accept_inaccurate_timestep=True)
+    m = _run(workdir, "long_step", timestep_fraction=1.5, accept_inaccurate_timestep=True)
     assert m["status"] == "complete" and m["flagged"] is True
     assert any(f.startswith("min_steps_per_contact") for f in m["resolution"]["flags"])
     assert m["resolution"]["min_steps_per_contact"] < accuracy.THRESHOLDS["min_steps_per_contact"]
 
 
 def test_without_the_override_that_step_is_refused_before_yade_starts(workdir):
-    with pytest.raises(RuntimeError, match="timestep_fraction = 1.0 is not allowed"):
-        discharge(os.path.join(workdir, "resolution"), "refused", **dict(TINY, timestep_fraction=1.0))
+    with pytest.raises(RuntimeError, match="timestep_fraction = 1.5 is not allowed"):
+        discharge(os.path.join(workdir, "resolution"), "refused", **dict(TINY, timestep_fraction=1.5))
     assert not os.path.exists(os.path.join(workdir, "resolution", "refused", "meta.json"))
 
 

@@ -140,12 +140,13 @@ def test_packing_key_holds_the_fill_code(monkeypatch):
 
 def test_a_step_past_the_benchs_accurate_range_is_refused_naming_value_limit_and_error():
     from yade_scripts.contract import accuracy
-    p = SiloParams()
+    assert SiloParams().timestep_fraction <= SiloParams().accurate_timestep_fraction    # the default is accurate
+    p = SiloParams(young_modulus=7e6)        # softer grains: the limit falls below the Rayleigh time
     fmax = p.accurate_timestep_fraction
-    assert p.timestep_fraction <= fmax                      # the default is accurate
-    SiloParams(timestep_fraction=0.99 * fmax)
+    assert 0.3 < fmax < 0.95
+    SiloParams(young_modulus=7e6, timestep_fraction=0.99 * fmax)
     with pytest.raises(ParameterError) as exc:
-        SiloParams(timestep_fraction=1.01 * fmax)
+        SiloParams(young_modulus=7e6, timestep_fraction=1.01 * fmax)
     msg = str(exc.value)
     assert f"timestep_fraction <= {fmax:.3f}" in msg and accuracy.MEASURED_PAST_LIMIT in msg
     assert "accept_inaccurate_timestep" in msg and f"{accuracy.MIN_STEPS_AT_REFERENCE:g} are needed" in msg

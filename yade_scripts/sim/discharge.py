@@ -89,7 +89,11 @@ class DischargeRun:
         self.top0 = 0.0
         self.wall_contacts_kept = False
         self._build_scene()
-        self.reseat_ke = settle(p, self.ids, p.settle_damping, p.settle_max_time, "re-seat on base", progress=False)
+        try:          # at the discharge's step: a step past the stable range shows here first
+            self.reseat_ke = settle(p, self.ids, p.settle_damping, p.settle_max_time, "re-seat on base", progress=False)
+        except RuntimeError as exc:
+            raise SimulationUnstable(f"re-seating on the holed base did not settle at dt = {O.dt:.3e} s "
+                                     f"({O.dt / p.rayleigh_time:.2f} t_R): {exc}") from None
         scene.engine("newton").damping = 0.0
         pos, _, _ = probes.grain_state(self.ids)
         if np.any(pos[:, 2] < -0.1 * r):
@@ -148,6 +152,7 @@ class DischargeRun:
         """Record crossings and removals, one row of every time series, run the guard."""
         p, m = self.p, self.p.grain_mass
         pos, vel, ang = probes.grain_state(self.ids)
+        self._guard_positions(t, pos)       # before the feed: a grain that flew away is an instability
         inside = self.plane.update(t, t - self.last_t, self.ids, pos, vel, ang)
         self.last_t = t
         gone = leaving(pos, p.removal_depth)
@@ -284,13 +289,21 @@ class DischargeRun:
                     "momentum_z_out_cum_kg_m_per_s": self.plane.momentum_z_out})
         return row
 
-    def _guard(self, t, pos, row) -> None:
-        """Stop with a clear error instead of producing silent garbage (measure.guard)."""
+    def _dt_text(self) -> str:
+        return f"dt = {O.dt:.3e} s ({O.dt / self.p.rayleigh_time:.2f} t_R)"
+
+    def _guard_positions(self, t, pos) -> None:
         p = self.p
-        dt = f"dt = {O.dt:.3e} s ({O.dt / p.rayleigh_time:.2f} t_R)"
         half = 0.5 * p.orifice_diameter * (math.sqrt(2) if p.orifice_shape == "square" else 1.0)
-        guard.check_positions(pos, t, dt, wall_circumradius=self.geo.wall_circumradius, grain_radius=p.grain_radius,
-                              orifice_halfspan=half * 1.01, column_top=self.top0, grain_diameter=p.grain_diameter)
+        guard.check_positions(pos, t, self._dt_text(), wall_circumradius=self.geo.wall_circumradius,
+                              grain_radius=p.grain_radius, orifice_halfspan=half * 1.01, column_top=self.top0,
+                              grain_diameter=p.grain_diameter)
+
+    def _guard(self, t, pos, row) -> None:
+        """Stop with a clear error instead of producing silent garbage (measure.guard); the positions
+        were checked at the start of the sample."""
+        p = self.p
+        dt = self._dt_text()
         if p.log_energy:
             self.resolution.add_energy(row["dissipated_all_cum_J"], row["gravity_work_all_cum_J"])
             guard.check_overlap(row["max_overlap_m"], t, dt, grain_diameter=p.grain_diameter,
