@@ -14,8 +14,8 @@ the stiffness and facet cases fill their own.
 
 Per case (``report``): Q, rho_o/rho_b and W_d/Q with their standard errors
 (``fits.steady_flow``, ``steady_orifice_density``, ``steady_dissipation_ratio``), the error
-against the reference (the finest step, ``REFERENCE``) with the uncertainty sqrt(se^2 +
-se_ref^2), the wall time per simulated second of steady flow (one thread, the other core busy
+against the reference (the mean of the runs at the finest step, ``REFERENCE_RUNS``) with the
+uncertainty sqrt(se^2 + se_ref^2), the wall time per simulated second of steady flow (one thread, the other core busy
 with the other case: compare within this table only) and the run's resolution indicators
 (``measure.resolution``).  Writes ``cases.csv``, ``README.md`` and ``time_vs_error.png`` under
 ``--out`` (``results/benchmarks/steady``); the run folders go to ``--out/runs`` (not committed).
@@ -70,7 +70,10 @@ CASES = (
     ("wall1row", {"wall_band_height": 1.0}),
 )
 REFERENCE = CASES[0][0]
+#: the reference is the mean of these runs at the finest step (replicates: other insertion points)
+REFERENCE_RUNS = ("dt0.10", "dt0.10_r2")
 DEFAULT_CASE = "dt0.30"
+DEFAULT_REPLICATES = ("dt0.30", "dt0.30_r2", "dt0.30_r3")
 
 
 def case_params(name: str) -> SiloParams:
@@ -150,15 +153,28 @@ def measure(folder: str) -> dict:
 QUANTITIES = (("Q_kg_per_s", "Q"), ("rho_ratio", "rho_o/rho_b"), ("Wd_over_Q_J_per_kg", "W_d/Q"))
 
 
+def reference(rows: dict) -> dict:
+    """The mean of the REFERENCE_RUNS present, each quantity with the standard error of that mean
+    (a run without its own error for a quantity borrows the largest of the other reference runs', or of
+    all cases': dt0.10 ran before the per-sample orifice rings, so its rho_o/rho_b has none)."""
+    runs = [rows[n] for n in REFERENCE_RUNS if n in rows]
+    ref = {"runs": [n for n in REFERENCE_RUNS if n in rows], "grains": runs[0]["grains"]}
+    for key, _ in QUANTITIES:
+        ses = [r.get(f"{key}_se", np.nan) for r in runs]
+        known = [x for x in ses if math.isfinite(x)] or [x for x in (r.get(f"{key}_se", np.nan) for r in rows.values())
+                                                         if math.isfinite(x)]
+        ses = [x if math.isfinite(x) else (max(known) if known else np.nan) for x in ses]
+        ref[key] = float(np.mean([r[key] for r in runs]))
+        ref[f"{key}_se"] = float(math.sqrt(sum(x * x for x in ses)) / len(runs))
+    return ref
+
+
 def with_errors(rows: dict) -> dict:
-    """Add each case's relative error against the reference and its uncertainty."""
-    ref = rows[REFERENCE]
+    """Add each case's relative error against the reference (``reference``) and its uncertainty."""
+    ref = reference(rows)
     for name, r in rows.items():
         for key, _ in QUANTITIES:
             x, se, x0, se0 = r[key], r.get(f"{key}_se", np.nan), ref[key], ref.get(f"{key}_se", np.nan)
-            if name == REFERENCE:
-                r[f"{key}_error"], r[f"{key}_error_se"] = 0.0, se / x0
-                continue
             se0 = se0 if math.isfinite(se0) else se                 # reference without one: assume the case's
             r[f"{key}_error"] = x / x0 - 1.0
             r[f"{key}_error_se"] = math.sqrt(se ** 2 + se0 ** 2) / x0 if math.isfinite(se) else float("nan")
@@ -176,8 +192,8 @@ def report(out: str) -> int:
             if meta.get("status") in (schema.UNSTABLE, schema.FAILED):      # a verdict, not a missing case
                 ended[name] = (meta["status"], meta.get("error", ""))
             print(f"[steady-bench] {name}: {exc}", file=sys.stderr)
-    if REFERENCE not in rows:
-        print(f"[steady-bench] no reference ({REFERENCE}) yet", file=sys.stderr)
+    if not any(n in rows for n in REFERENCE_RUNS):
+        print(f"[steady-bench] no reference ({REFERENCE_RUNS}) yet", file=sys.stderr)
         return 1
     rows = with_errors(rows)
     cols = ["case"] + list(next(iter(rows.values())).keys())
@@ -199,15 +215,13 @@ def plot(out: str, rows: dict) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharey=True)
     for ax, (key, label) in zip(axes, QUANTITIES):
         for name, r in rows.items():
-            if name == REFERENCE:
-                continue
             e, se = 100 * r[f"{key}_error"], 100 * r[f"{key}_error_se"]
             ax.errorbar(e, r["wall_s_per_simulated_s"], xerr=se if math.isfinite(se) else None, fmt="o",
                         color="C3" if r["flags"] and not r["flags"].startswith("not") else "C0", capsize=3)
             ax.annotate(name, (e, r["wall_s_per_simulated_s"]), textcoords="offset points", xytext=(4, 4), fontsize=8)
         ax.axvspan(-2, 2, color="0.9", zorder=0)
         ax.axvline(0, color="0.5", lw=0.8)
-        ax.set_xlabel(f"error in {label} against {REFERENCE} [%]")
+        ax.set_xlabel(f"error in {label} against {' + '.join(REFERENCE_RUNS)} [%]")
         ax.set_yscale("log")
     axes[0].set_ylabel("wall time per simulated second [s]")
     fig.suptitle("Steady flow, Ds 12.5 mm, Do 6 mm, head 10 mm: run time against error "
@@ -218,10 +232,27 @@ def plot(out: str, rows: dict) -> None:
 
 
 def _pm(r, key, scale=100.0, digits=1) -> str:
+    if r.get("case") in REFERENCE_RUNS:
+        return f"{scale * r[f'{key}_error']:+.{digits}f} (ref.)"
     e, se = r[f"{key}_error"], r[f"{key}_error_se"]
     if not math.isfinite(e):
         return "–"
     return f"{scale * e:+.{digits}f} ± {scale * se:.{digits}f}" if math.isfinite(se) else f"{scale * e:+.{digits}f}"
+
+
+def replicate_text(rows: dict) -> str:
+    """How the runs of one setting scatter against the errors they quote (the default step's replicates)."""
+    reps = [rows[n] for n in DEFAULT_REPLICATES if n in rows]
+    if len(reps) < 2:
+        return "Replicates of the default step: fewer than two complete yet."
+    parts = []
+    for key, label in QUANTITIES:
+        vals = np.array([r[key] for r in reps])
+        ses = np.array([r.get(f"{key}_se", np.nan) for r in reps])
+        parts.append(f"{label} sd {100 * vals.std(ddof=1) / vals.mean():.2f} % (quoted errors "
+                     f"{100 * np.nanmean(ses) / vals.mean():.2f} %)")
+    return (f"Replicates of the default step ({', '.join(n for n in DEFAULT_REPLICATES if n in rows)}: one packing, "
+            f"other insertion points): " + "; ".join(parts) + ".")
 
 
 def _read_meta(folder: str) -> dict:
@@ -233,18 +264,18 @@ def _read_meta(folder: str) -> dict:
 
 
 def write_readme(out: str, rows: dict, ended: dict) -> None:
-    ref = rows[REFERENCE]
+    ref = reference(rows)
     lines = ["# Run time against error on steady flow (`python -m analysis.drivers.steady_bench`)", "",
              __doc__.split("\n\n", 2)[2].strip(), "",
-             f"Reference {REFERENCE}: Q = {1e3 * ref['Q_kg_per_s']:.4f} ± {1e3 * ref['Q_kg_per_s_se']:.4f} g/s, "
-             f"rho_o/rho_b = {ref['rho_ratio']:.4f}"
-             + (f" ± {ref['rho_ratio_se']:.4f}" if math.isfinite(ref['rho_ratio_se']) else "")
-             + f", W_d/Q = {ref['Wd_over_Q_J_per_kg']:.4f} ± {ref['Wd_over_Q_J_per_kg_se']:.4f} J/kg, "
-             f"{ref['grains']} grains.", "",
+             f"Reference (mean of {', '.join(ref['runs'])}): Q = {1e3 * ref['Q_kg_per_s']:.4f} ± "
+             f"{1e3 * ref['Q_kg_per_s_se']:.4f} g/s, rho_o/rho_b = {ref['rho_ratio']:.4f} ± {ref['rho_ratio_se']:.4f}, "
+             f"W_d/Q = {ref['Wd_over_Q_J_per_kg']:.4f} ± {ref['Wd_over_Q_J_per_kg_se']:.4f} J/kg, {ref['grains']} grains.", "",
+             replicate_text(rows), "",
              "| case | Q [g/s] | error Q [%] | error rho_o/rho_b [%] | error W_d/Q [%] | wall s / sim s | "
              "min steps/contact | max overlap [% d] | under 10 steps [%] | flags |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
+        r["case"] = name
         lines.append(f"| {name} | {1e3 * r['Q_kg_per_s']:.3f} ± {1e3 * r['Q_kg_per_s_se']:.3f} | {_pm(r, 'Q_kg_per_s')} | "
                      f"{_pm(r, 'rho_ratio')} | {_pm(r, 'Wd_over_Q_J_per_kg')} | {r['wall_s_per_simulated_s']:.0f} | "
                      f"{r['min_steps_per_contact']:.1f} | {100 * r['max_overlap_fraction']:.2f} | "

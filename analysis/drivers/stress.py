@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
 import sys
 
 import numpy as np
 
-from yade_scripts.contract import accuracy
+from yade_scripts.contract import accuracy, schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 
 from ..io import RunError, load_run
@@ -72,14 +73,20 @@ def case_params(name: str) -> SiloParams:
 
 def verdict(folder: str) -> dict:
     """The run's own verdict and its indicators."""
-    from yade_scripts.contract import schema
     row = {"verdict": "no output", "stop_reason": "", "message": ""}
     try:
-        run = load_run(folder, require_complete=False)
-    except RunError as exc:
-        row["message"] = str(exc)[:200]
+        with open(os.path.join(folder, schema.META)) as fh:
+            meta = json.load(fh)
+    except (OSError, ValueError) as exc:
+        row["message"] = f"no readable meta.json ({exc})"[:200]
         return row
-    meta = run.meta
+    run = None
+    if meta.get("status") == schema.COMPLETE:
+        try:
+            run = load_run(folder)
+        except RunError as exc:
+            row.update(verdict="unreadable", message=str(exc)[:200])
+            return row
     res = meta.get("resolution") or {}
     for k in ("min_steps_per_contact", "max_overlap_fraction", "max_energy_growth", "fraction_under_steps",
               "max_impact_speed_grain_grain_m_per_s"):

@@ -50,3 +50,22 @@ def test_a_failed_case_keeps_its_message(tmp_path, monkeypatch):
     assert row["status"] == "unstable" and "overlap 0.080 d" in row["error"] and "Q_kg_per_s" not in row
     row = bench.run_case("bad", str(tmp_path), {"timestep_fraction": 2.5})     # past 2 even with the override
     assert row["status"] == "refused" and "timestep_fraction = 2.5" in row["error"]
+
+
+def test_steady_bench_errors_are_against_the_mean_of_the_reference_runs_with_combined_uncertainty():
+    import math
+    from analysis.drivers import steady_bench as sb
+
+    def row(q, se, rho=0.6, rho_se=0.006):
+        return {"Q_kg_per_s": q, "Q_kg_per_s_se": se, "rho_ratio": rho, "rho_ratio_se": rho_se,
+                "Wd_over_Q_J_per_kg": 0.1, "Wd_over_Q_J_per_kg_se": 0.001, "grains": 1000}
+    rows = {"dt0.10": row(3.4e-3, 3.4e-5, rho_se=float("nan")), "dt0.10_r2": row(3.2e-3, 3.2e-5), "x": row(3.0e-3, 3e-5)}
+    ref = sb.reference(rows)
+    assert ref["Q_kg_per_s"] == pytest.approx(3.3e-3)
+    assert ref["Q_kg_per_s_se"] == pytest.approx(math.hypot(3.4e-5, 3.2e-5) / 2)
+    assert ref["rho_ratio_se"] == pytest.approx(math.hypot(0.006, 0.006) / 2)     # borrowed: the run had none
+    out = sb.with_errors(rows)["x"]
+    assert out["Q_kg_per_s_error"] == pytest.approx(3.0 / 3.3 - 1)
+    assert out["Q_kg_per_s_error_se"] == pytest.approx(math.hypot(3e-5, ref["Q_kg_per_s_se"]) / 3.3e-3)
+    text = sb.replicate_text({"dt0.30": row(3.0e-3, 3e-5), "dt0.30_r2": row(3.1e-3, 3e-5)})
+    assert "Q sd 2.32 %" in text and "quoted errors 0.98 %" in text

@@ -163,3 +163,12 @@ def test_the_accurate_step_follows_the_material_as_hertz_says():
     assert b.accurate_timestep_fraction / a.accurate_timestep_fraction == pytest.approx(10 ** -0.1, rel=1e-9)
     c = SiloParams(orifice_diameter=10e-3)                  # faster grains at a wider orifice: fewer steps
     assert c.accurate_timestep_fraction / a.accurate_timestep_fraction == pytest.approx((10 / 6) ** -0.1, rel=1e-9)
+
+
+def test_the_fast_preset_sets_its_fields_under_the_explicit_ones_and_unknown_presets_are_refused():
+    from yade_scripts.contract.params import PRESETS
+    fast = SiloParams.from_dict({"preset": "fast"})
+    assert fast == SiloParams(**PRESETS["fast"]) and fast.young_modulus == 7e6
+    assert SiloParams.from_dict({"preset": "fast", "young_modulus": 2e7}).young_modulus == 2e7
+    with pytest.raises(ParameterError, match=r"preset = 'quick' is not known; known: \['fast'\]"):
+        SiloParams.from_dict({"preset": "quick"})

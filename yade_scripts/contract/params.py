@@ -336,7 +336,16 @@ class SiloParams:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "SiloParams":
-        """Build from a mapping; unknown names are refused (a typo must not pass silently)."""
+        """Build from a mapping; unknown names are refused (a typo must not pass silently).
+
+        ``preset`` (a name of ``PRESETS``) sets its fields first; the mapping's own values win.
+        """
+        if "preset" in data:
+            data = dict(data)
+            name = data.pop("preset")
+            if name not in PRESETS:
+                raise ParameterError(f"preset = {name!r} is not known; known: {sorted(PRESETS)}")
+            data = {**PRESETS[name], **data}
         known = {f.name: f for f in fields(cls)}
         unknown = sorted(set(data) - set(known))
         if unknown:
@@ -394,6 +403,12 @@ class SiloParams:
     def name(self) -> str:
         return self.run_name or self.default_run_name()
 
+
+#: named parameter sets, offered only where the steady bench measured their error in Q, rho_o/rho_b and
+#: W_d/Q within 2 % of the paper's material at the default step (results/benchmarks/steady/README.md)
+PRESETS = {
+    "fast": {"young_modulus": 7.0e6},
+}
 
 #: the files (relative to the repository) whose text defines how a packing is built
 FILL_CODE = ("yade_scripts/sim/packing.py", "yade_scripts/sim/scene.py")
