@@ -113,6 +113,8 @@ def _read_csv(path: str, required=()) -> pd.DataFrame:
     missing = [c for c in required if c not in df.columns]
     if missing:
         raise RunError(f"{path}: missing column(s) {missing}")
+    if df.empty:                 # a header only (no grain ever crossed: a silo clogged at once) is valid
+        return df.astype(float)
     for c in df.columns:
         if df[c].dtype == object:
             raise RunError(f"{path}: column {c!r} holds non-numeric values")

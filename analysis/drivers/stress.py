@@ -133,8 +133,8 @@ def report(out: str) -> int:
                "silo_diameter_m": p.silo_diameter, "orifice_diameter_m": p.orifice_diameter,
                "pour_cloud_fraction": p.pour_cloud_fraction}
         row.update(verdict(os.path.join(out, "runs", name)))
-        err = errors.get((round(p.timestep_fraction, 3), p.young_modulus)) if p.restitution == 0.95 and \
-            p.friction_grain == 0.5 and p.silo_diameter == 12.5e-3 and p.orifice_diameter == 6e-3 else None
+        benched = set(changes) <= {"timestep_fraction", "young_modulus", "restitution"} and p.restitution == 0.95
+        err = errors.get((round(p.timestep_fraction, 3), p.young_modulus)) if benched else None
         row["bench_error"], row["bench_error_se"] = err if err else (float("nan"), float("nan"))
         row["silently_wrong"] = bool(err and row["verdict"] == "accurate" and err[0] - 2 * err[1] > accuracy.ACCURACY)
         try:       # what a user without the override meets

@@ -248,3 +248,15 @@ def test_fit_mu_I_recovers_the_value_used_to_make_the_data(tmp_path):
     run = load_run(write_run(str(tmp_path / "ode"), m0=m0, mu=0.3, t=t, mass=m))
     est, rms = fits.fit_mu_I(run, "tanphi_equals_muI")
     assert est.value == pytest.approx(0.12, rel=0.02) and rms < 0.01
+
+
+def test_a_run_whose_orifice_clogged_at_once_is_readable_with_empty_event_tables(tmp_path):
+    """No grain ever crossed: crossings.csv and removals.csv hold a header only (the stress test's 2 d orifice)."""
+    from yade_scripts.contract import schema
+    folder = write_run(str(tmp_path / "clogged"), seed=3)
+    for table in (schema.CROSSINGS, schema.REMOVALS):
+        with open(os.path.join(folder, table.file), "w") as fh:
+            fh.write(",".join(table.columns()) + "\n")
+    run = load_run(folder)
+    assert len(run.crossings) == 0 and len(run.removals) == 0
+    assert list(run.crossings.columns) == schema.CROSSINGS.columns()
