@@ -118,12 +118,21 @@ def run_cases(out: str, cases: dict, cores=(0, 1)) -> list:
     return failed
 
 
-def measure(folder: str) -> dict:
-    """One case's numbers (NaN where the run cannot give one, with the reason in ``note``)."""
-    run = load_run(folder, snapshots=True)
+def measure(folder: str, partial_ok: bool = False) -> dict:
+    """One case's numbers (NaN where the run cannot give one, with the reason in ``note``).
+
+    ``partial_ok``: an interrupted run (SIGTERM: checkpointed, resumable) counts with what it has,
+    said in ``note``; the bench does this for the reference replicates only.
+    """
+    run = load_run(folder, snapshots=True, require_complete=not partial_ok)
+    if run.meta["status"] not in (schema.COMPLETE, schema.INTERRUPTED):
+        raise RunError(f"{folder}: status {run.meta['status']}")
     row = {"grains": run.measured["grains"], "timestep_fraction": run.params.timestep_fraction,
            "young_modulus_Pa": run.params.young_modulus, "verlet_fraction": run.params.verlet_fraction,
            "wall_band_height_m": run.params.wall_band_height, "stop_reason": run.meta.get("stop_reason"), "note": ""}
+    if run.meta["status"] == schema.INTERRUPTED:
+        row["note"] = (f"interrupted at t = {run.timeseries['time_s'].iloc[-1]:.2f} s (before its stop criterion; "
+                       "resumable): partial; ")
     q = fits.steady_flow(run)
     row.update({"Q_kg_per_s": q.value, "Q_kg_per_s_se": q.stderr})
     for key, fn in (("rho_ratio", fits.steady_orifice_density), ("Wd_over_Q_J_per_kg", fits.steady_dissipation_ratio)):
@@ -169,14 +178,34 @@ def reference(rows: dict) -> dict:
     return ref
 
 
+def replicate_sd(rows: dict) -> dict:
+    """Per quantity: the pooled relative sd of the replicate groups (the default step's and the
+    reference's runs: one setting, other insertion points) and its degrees of freedom."""
+    out = {}
+    for key, _ in QUANTITIES:
+        ss, dof = 0.0, 0
+        for group in (DEFAULT_REPLICATES, REFERENCE_RUNS):
+            vals = np.array([rows[n][key] for n in group if n in rows and math.isfinite(rows[n][key])])
+            if len(vals) >= 2:
+                ss += float(np.sum((vals / vals.mean() - 1.0) ** 2))
+                dof += len(vals) - 1
+        out[key] = (math.sqrt(ss / dof) if dof else float("nan"), dof)
+    return out
+
+
 def with_errors(rows: dict) -> dict:
-    """Add each case's relative error against the reference (``reference``) and its uncertainty."""
+    """Add each case's relative error against the reference (``reference``) and two uncertainties: from
+    the quoted standard errors (``_error_se``) and from the replicates' scatter (``_error_rep``:
+    s_rep sqrt(1 + 1/n_ref))."""
     ref = reference(rows)
+    rep = replicate_sd(rows)
+    nref = len(ref["runs"])
     for name, r in rows.items():
         for key, _ in QUANTITIES:
             x, se, x0, se0 = r[key], r.get(f"{key}_se", np.nan), ref[key], ref.get(f"{key}_se", np.nan)
             se0 = se0 if math.isfinite(se0) else se                 # reference without one: assume the case's
             r[f"{key}_error"] = x / x0 - 1.0
+            r[f"{key}_error_rep"] = rep[key][0] * math.sqrt(1.0 + 1.0 / nref)
             r[f"{key}_error_se"] = math.sqrt(se ** 2 + se0 ** 2) / x0 if math.isfinite(se) else float("nan")
     return rows
 
@@ -186,7 +215,7 @@ def report(out: str) -> int:
     for name, _ in CASES:
         folder = os.path.join(out, "runs", name)
         try:
-            rows[name] = measure(folder)
+            rows[name] = measure(folder, partial_ok=name in REFERENCE_RUNS)
         except (RunError, ValueError, OSError) as exc:
             meta = _read_meta(folder)
             if meta.get("status") in (schema.UNSTABLE, schema.FAILED):      # a verdict, not a missing case
@@ -234,10 +263,11 @@ def plot(out: str, rows: dict) -> None:
 def _pm(r, key, scale=100.0, digits=1) -> str:
     if r.get("case") in REFERENCE_RUNS:
         return f"{scale * r[f'{key}_error']:+.{digits}f} (ref.)"
-    e, se = r[f"{key}_error"], r[f"{key}_error_se"]
+    e, se, rep = r[f"{key}_error"], r[f"{key}_error_se"], r.get(f"{key}_error_rep", float("nan"))
     if not math.isfinite(e):
         return "–"
-    return f"{scale * e:+.{digits}f} ± {scale * se:.{digits}f}" if math.isfinite(se) else f"{scale * e:+.{digits}f}"
+    text = f"{scale * e:+.{digits}f} ± {scale * se:.{digits}f}" if math.isfinite(se) else f"{scale * e:+.{digits}f}"
+    return text + (f" (± {scale * rep:.{digits}f})" if math.isfinite(rep) else "")
 
 
 def replicate_text(rows: dict) -> str:
@@ -255,6 +285,26 @@ def replicate_text(rows: dict) -> str:
             f"other insertion points): " + "; ".join(parts) + ".")
 
 
+def preset_text(rows: dict, case: str = "Y7MPa", preset: str = "fast") -> str:
+    """The preset's case against the paper's material at the default step (the mean of its replicates)."""
+    reps = [rows[n] for n in DEFAULT_REPLICATES if n in rows]
+    if case not in rows or not reps:
+        return f"Preset {preset}: not measured yet."
+    r, parts, worst = rows[case], [], 0.0
+    for key, label in QUANTITIES:
+        x0 = float(np.mean([q[key] for q in reps]))
+        se0 = math.sqrt(sum(q[f"{key}_se"] ** 2 for q in reps)) / len(reps)
+        e = r[key] / x0 - 1.0
+        se = math.hypot(r[f"{key}_se"], se0) / x0
+        worst = max(worst, abs(e))
+        parts.append(f"{label} {100 * e:+.1f} ± {100 * se:.1f} %")
+    speed = float(np.mean([q["wall_s_per_simulated_s"] for q in reps])) / r["wall_s_per_simulated_s"]
+    verdict = "within" if worst <= 0.02 else "NOT within"
+    return (f"Preset `{preset}` ({case}) against the paper's material at the default step (mean of "
+            f"{', '.join(n for n in DEFAULT_REPLICATES if n in rows)}): " + ", ".join(parts)
+            + f": {verdict} 2 %, {speed:.1f}x faster per simulated second.")
+
+
 def _read_meta(folder: str) -> dict:
     try:
         with open(os.path.join(folder, schema.META)) as fh:
@@ -270,7 +320,7 @@ def write_readme(out: str, rows: dict, ended: dict) -> None:
              f"Reference (mean of {', '.join(ref['runs'])}): Q = {1e3 * ref['Q_kg_per_s']:.4f} ± "
              f"{1e3 * ref['Q_kg_per_s_se']:.4f} g/s, rho_o/rho_b = {ref['rho_ratio']:.4f} ± {ref['rho_ratio_se']:.4f}, "
              f"W_d/Q = {ref['Wd_over_Q_J_per_kg']:.4f} ± {ref['Wd_over_Q_J_per_kg_se']:.4f} J/kg, {ref['grains']} grains.", "",
-             replicate_text(rows), "",
+             replicate_text(rows), "", preset_text(rows), "",
              "| case | Q [g/s] | error Q [%] | error rho_o/rho_b [%] | error W_d/Q [%] | wall s / sim s | "
              "min steps/contact | max overlap [% d] | under 10 steps [%] | flags |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -282,6 +332,13 @@ def write_readme(out: str, rows: dict, ended: dict) -> None:
                      f"{100 * r['fraction_under_steps']:.2f} | {r['flags'] or 'none'} |")
     for name, (status, error) in ended.items():
         lines.append(f"| {name} | **{status}** | | | | | | | | {error[:200]} |")
+    notes = [f"- {n}: {r['note']}" for n, r in rows.items() if r.get("note")]
+    if notes:
+        lines += ["", "Notes:"] + notes
+    lines += ["", "Errors: against the reference, ± from the runs' quoted standard errors (blocks), (± from the "
+              "replicates' scatter, s_rep sqrt(1 + 1/n_ref)): "
+              + "; ".join(f"{label} s_rep = {100 * v[0]:.2f} % ({v[1]} degrees of freedom)"
+                          for (key, label), v in zip(QUANTITIES, replicate_sd(rows).values())) + "."]
     lines += ["", "![time against error](time_vs_error.png)", ""]
     with open(os.path.join(out, "README.md"), "w") as fh:
         fh.write("\n".join(lines))
