@@ -3,8 +3,8 @@
 A tiny steady flow (Ds 10 mm, Do 6 mm, head 5 mm, about 430 grains, 0.05 s) with the paper's
 material is accurate by its own indicators at the default step; the same scene at 1.5 t_R is
 flagged for too few steps per contact (on the steady bench a grain blew out of the column
-there after 1.8 s), soft grains for their overlap, elastic frictionless grains at 0.5 t_R are stopped by the energy
-guard, and a 2 d orifice ends as clogged (never as a flow rate).  The thresholds are those of
+there after 1.8 s), soft grains for their overlap, elastic frictionless grains at 1.0 t_R are stopped by the
+energy guard, and a 2 d orifice ends as clogged (never as a flow rate).  The thresholds are those of
 ``yade_scripts/contract/accuracy.py``; the indicators' values are compared with them, not with
 numbers written here.
 """
@@ -13,7 +13,7 @@ import os
 
 import pytest
 
-from scenes import discharge
+from scenes import discharge, run_yade
 
 from yade_scripts.contract import accuracy
 
@@ -22,7 +22,7 @@ pytestmark = pytest.mark.yade
 TINY = {"silo_diameter": 10.0e-3, "orifice_diameter": 6.0e-3, "fill_height": 5.0e-3, "feed": True,
         "stop_time": 0.05, "profile_window": [0.02, 1.0], "snapshot_times": [], "slice_interval": 0.0,
         "log_pressure": False}
-SOFT_MODULUS = 2.0e6           # 3.5 times softer than the softest grain of the steady bench (1.2 % d there)
+SOFT_MODULUS = 1.0e6           # 7 times softer than the softest grain of the steady bench (1.2 % d there; 2 MPa gave 1.16 % d here)
 
 
 def _meta(folder):
@@ -58,9 +58,13 @@ def test_a_long_step_completes_flagged_for_its_steps_per_contact(workdir):
 
 
 def test_without_the_override_that_step_is_refused_before_yade_starts(workdir):
-    with pytest.raises(RuntimeError, match="timestep_fraction = 1.5 is not allowed"):
-        discharge(os.path.join(workdir, "resolution"), "refused", **dict(TINY, timestep_fraction=1.5))
-    assert not os.path.exists(os.path.join(workdir, "resolution", "refused", "meta.json"))
+    root = os.path.join(workdir, "resolution")
+    words = [f"{k}={json.dumps(v)}" for k, v in dict(TINY, timestep_fraction=1.5, run_name="refused").items()]
+    proc = run_yade("silo_run.py", words + [f"results_dir={root}"], timeout=120)
+    assert proc.returncode == 2, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "[params] error: timestep_fraction = 1.5 is not allowed" in proc.stderr
+    assert "accept_inaccurate_timestep" in proc.stderr
+    assert not os.path.exists(os.path.join(root, "refused", "meta.json"))
 
 
 def test_soft_grains_complete_flagged_for_their_overlap(workdir):
@@ -69,10 +73,12 @@ def test_soft_grains_complete_flagged_for_their_overlap(workdir):
     assert any(f.startswith("max_overlap_fraction") for f in m["resolution"]["flags"])
 
 
-def test_elastic_frictionless_grains_at_half_the_rayleigh_time_are_stopped_by_the_guard(workdir):
+def test_elastic_frictionless_grains_at_the_rayleigh_time_are_stopped_by_the_guard(workdir):
+    """Nothing dissipates, so the integration's energy shows: at 1.0 t_R the guard stops the run (here at
+    t = 0.06 s; at 0.5 and 0.7 t_R the growth stayed at 2e-4 and 5e-5 of W_g over 0.1 s, under the flag)."""
     m = _run(workdir, "energy", expect_fail=True, restitution=1.0, friction_grain=0.0, friction_wall=0.0,
-             pour_damping=0.3, timestep_fraction=0.5, accept_inaccurate_timestep=True, stop_time=0.1)
-    assert m["status"] == "unstable" and "energy grows without a source" in m["error"] and "0.50 t_R" in m["error"]
+             pour_damping=0.3, timestep_fraction=1.0, stop_time=0.1)
+    assert m["status"] == "unstable" and "energy grows without a source" in m["error"] and "1.00 t_R" in m["error"]
 
 
 def test_a_two_grain_orifice_ends_clogged_not_as_a_flow_rate(workdir):
