@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from yade_scripts.contract import schema
+from yade_scripts.contract import accuracy, schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import to_words
 
@@ -248,13 +248,13 @@ def plot(out: str, rows: dict) -> None:
             ax.errorbar(e, r["wall_s_per_simulated_s"], xerr=se if math.isfinite(se) else None, fmt="o",
                         color="C3" if r["flags"] and not r["flags"].startswith("not") else "C0", capsize=3)
             ax.annotate(name, (e, r["wall_s_per_simulated_s"]), textcoords="offset points", xytext=(4, 4), fontsize=8)
-        ax.axvspan(-2, 2, color="0.9", zorder=0)
+        ax.axvspan(-100 * accuracy.ACCURACY, 100 * accuracy.ACCURACY, color="0.9", zorder=0)
         ax.axvline(0, color="0.5", lw=0.8)
         ax.set_xlabel(f"error in {label} against {' + '.join(REFERENCE_RUNS)} [%]")
         ax.set_yscale("log")
     axes[0].set_ylabel("wall time per simulated second [s]")
     fig.suptitle("Steady flow, Ds 12.5 mm, Do 6 mm, head 10 mm: run time against error "
-                 "(grey: within 2 %; red: flagged by the run's resolution indicators)", fontsize=10)
+                 f"(grey: within {100 * accuracy.ACCURACY:g} %; red: flagged by the run's resolution indicators)", fontsize=10)
     fig.tight_layout()
     fig.savefig(os.path.join(out, "time_vs_error.png"), dpi=110)
     plt.close(fig)

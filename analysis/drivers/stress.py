@@ -107,19 +107,27 @@ def verdict(folder: str) -> dict:
 
 
 def bench_errors() -> dict:
-    """The steady bench's measured error per setting: (timestep_fraction, Y) -> largest |error| and its se."""
-    out = {}
+    """The steady bench's measured error per setting: (timestep_fraction, Y) -> (largest |error| over Q,
+    rho_o/rho_b and W_d/Q, its se); replicates of one setting are averaged (their se over sqrt(n))."""
+    groups = {}
     if not os.path.exists(STEADY_CASES):
-        return out
+        return {}
     with open(STEADY_CASES) as fh:
         for r in csv.DictReader(fh):
             if float(r["verlet_fraction"]) != 0.3 or float(r["wall_band_height_m"]) != 2e-3:
                 continue
-            errs = [(abs(float(r[f"{k}_error"])), float(r[f"{k}_error_se"]))
-                    for k in ("Q_kg_per_s", "rho_ratio", "Wd_over_Q_J_per_kg") if r.get(f"{k}_error")]
-            errs = [e for e in errs if math.isfinite(e[0])]
-            if errs:
-                out[(round(float(r["timestep_fraction"]), 3), float(r["young_modulus_Pa"]))] = max(errs)
+            key = (round(float(r["timestep_fraction"]), 3), float(r["young_modulus_Pa"]))
+            groups.setdefault(key, []).append(r)
+    out = {}
+    for key, rows in groups.items():
+        errs = []
+        for q in ("Q_kg_per_s", "rho_ratio", "Wd_over_Q_J_per_kg"):
+            e = [float(r[f"{q}_error"]) for r in rows if r.get(f"{q}_error")]
+            se = [float(r[f"{q}_error_se"]) for r in rows if r.get(f"{q}_error_se")]
+            if e and math.isfinite(np.mean(e)):
+                errs.append((abs(float(np.mean(e))), float(np.mean(se)) / math.sqrt(len(se)) if se else float("nan")))
+        if errs:
+            out[key] = max(errs)
     return out
 
 

@@ -44,7 +44,7 @@ CASES = {
     "gravity x 1.1025 (tier)": ("g1.1025", TIER_SEEDS, {"gravity": 9.81 * 1.1025}, None, 0.05),
     "gravity x 1.1025 (long)": ("g1.1025", LONG_SEEDS, {"gravity": 9.81 * 1.1025}, None, 0.05),
     "friction 0.45 (tier)": ("mu0.45", TIER_SEEDS, {"friction_grain": 0.45, "friction_wall": 0.45}, None, None),
-    "time step x 1.5 (tier)": ("dt1.5", TIER_SEEDS, {"timestep_fraction": 0.45}, None, None),
+    "time step x 1.5 (tier)": ("dt1.5", TIER_SEEDS, {"timestep_fraction": 0.45, "accept_inaccurate_timestep": True}, None, None),
     "restitution 0.9 (tier)": ("e0.9", TIER_SEEDS, {"restitution": 0.9}, None, None),
     "wall contact radius 2r/3 (tier)": ("wall2r3", TIER_SEEDS, {},
                                         ("yade_scripts/sim/scene.py", "hertzian=True", "hertzian=False"), None),

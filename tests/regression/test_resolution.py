@@ -57,12 +57,13 @@ def test_a_long_step_completes_flagged_for_its_steps_per_contact(workdir):
     assert m["resolution"]["min_steps_per_contact"] < accuracy.THRESHOLDS["min_steps_per_contact"]
 
 
-def test_without_the_override_that_step_is_refused_before_yade_starts(workdir):
+def test_without_the_override_a_step_past_the_accurate_range_is_refused_before_yade_starts(workdir):
     root = os.path.join(workdir, "resolution")
-    words = [f"{k}={json.dumps(v)}" for k, v in dict(TINY, timestep_fraction=1.5, run_name="refused").items()]
+    words = [f"{k}={json.dumps(v)}" for k, v in dict(TINY, timestep_fraction=0.5, run_name="refused").items()]
     proc = run_yade("silo_run.py", words + [f"results_dir={root}"], timeout=120)
     assert proc.returncode == 2, proc.stdout[-2000:] + proc.stderr[-2000:]
-    assert "[params] error: timestep_fraction = 1.5 is not allowed" in proc.stderr
+    assert "[params] error: timestep_fraction = 0.5 is not allowed" in proc.stderr
+    assert f"at least {accuracy.MIN_STEPS_AT_REFERENCE:g} are needed" in proc.stderr
     assert "accept_inaccurate_timestep" in proc.stderr
     assert not os.path.exists(os.path.join(root, "refused", "meta.json"))
 
@@ -77,7 +78,7 @@ def test_elastic_frictionless_grains_at_the_rayleigh_time_are_stopped_by_the_gua
     """Nothing dissipates, so the integration's energy shows: at 1.0 t_R the guard stops the run (here at
     t = 0.06 s; at 0.5 and 0.7 t_R the growth stayed at 2e-4 and 5e-5 of W_g over 0.1 s, under the flag)."""
     m = _run(workdir, "energy", expect_fail=True, restitution=1.0, friction_grain=0.0, friction_wall=0.0,
-             pour_damping=0.3, timestep_fraction=1.0, stop_time=0.1)
+             pour_damping=0.3, timestep_fraction=1.0, accept_inaccurate_timestep=True, stop_time=0.1)
     assert m["status"] == "unstable" and "energy grows without a source" in m["error"] and "1.00 t_R" in m["error"]
 
 
