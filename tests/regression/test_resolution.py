@@ -69,7 +69,7 @@ def test_without_the_override_a_step_past_the_accurate_range_is_refused_before_y
 
 
 def test_soft_grains_complete_flagged_for_their_overlap(workdir):
-    m = _run(workdir, "soft", young_modulus=SOFT_MODULUS)
+    m = _run(workdir, "soft", young_modulus=SOFT_MODULUS, timestep_fraction=0.2)   # within its step limit (0.25)
     assert m["status"] == "complete" and m["flagged"] is True
     assert any(f.startswith("max_overlap_fraction") for f in m["resolution"]["flags"])
 
