@@ -454,10 +454,7 @@ def _steady_blocks(run: Run):
     """(Q estimate, sample index of each block's rows) of a steady run: the blocks of its Q error."""
     ts = run.timeseries
     est = steady_flow_rate(ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy())
-    n = len(ts) - 1 - est.start                       # increments after the transient
-    nb, b = est.blocks, est.block
-    first = est.start + (n - nb * b)                  # the estimator drops the oldest remainder
-    return est, [np.arange(first + k * b, first + (k + 1) * b) for k in range(nb)]
+    return est, [np.asarray(r) for r in est.block_indices(len(ts) - 1)]      # over the increments
 
 
 def steady_orifice_density(run: Run) -> Estimate:

@@ -22,24 +22,19 @@ with the other case: compare within this table only) and the run's resolution in
 """
 from __future__ import annotations
 
-import argparse
 import csv
-import json
 import math
 import os
-import subprocess
 import sys
-import time
 
 import numpy as np
 
 from yade_scripts.contract import accuracy, schema
 from yade_scripts.contract.params import SiloParams
-from yade_scripts.contract.words import to_words
 
 from .. import fits
 from ..io import RunError, load_run
-from .study import SILO_RUN, yade_env
+from .cases import cases_main, read_meta
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 OUT = os.path.join(REPO, "results", "benchmarks", "steady")
@@ -77,45 +72,7 @@ DEFAULT_REPLICATES = ("dt0.30", "dt0.30_r2", "dt0.30_r3")
 
 
 def case_params(name: str) -> SiloParams:
-    changes = dict(CASES)[name]
-    known = {f for f in SiloParams.__dataclass_fields__}
-    changes = {k: v for k, v in changes.items() if k in known}      # an override this code lacks is moot
-    return SiloParams.from_dict(dict(STEADY_BENCH_SCENE, run_name=name, **changes))
-
-
-def is_complete(folder: str, want: SiloParams) -> bool:
-    """A complete run of ``want`` (the override of the step's refusal changes no result: not compared)."""
-    try:
-        have = load_run(folder).params
-    except (RunError, OSError):
-        return False
-    return have.replace(accept_inaccurate_timestep=want.accept_inaccurate_timestep) == want
-
-
-def run_cases(out: str, cases: dict, cores=(0, 1)) -> list:
-    """Run the cases (name -> SiloParams) not complete yet, one per core of ``cores`` at a time,
-    one thread each, into ``out/runs/<name>``; return the names whose YADE process failed."""
-    jobs = len(cores)
-    todo = [n for n, p in cases.items() if not is_complete(os.path.join(out, "runs", n), p)]
-    os.makedirs(os.path.join(out, "logs"), exist_ok=True)
-    procs, failed = [], []
-    for name in todo:
-        while len([q for q in procs if q[1].poll() is None]) >= jobs:
-            time.sleep(2.0)
-        busy = {q[2] for q in procs if q[1].poll() is None}
-        core = next(c for c in cores if c not in busy)
-        words = to_words(cases[name]) + [f"results_dir={os.path.join(out, 'runs')}",
-                                         f"cache_dir={os.path.join(REPO, 'results', 'cache')}"]
-        cmd = ["taskset", "-c", str(core % (os.cpu_count() or 1)), "yade", "-n", "-j", "1", "-x", SILO_RUN] + words
-        log = open(os.path.join(out, "logs", f"{name}.log"), "a")
-        print(f"[bench] {name} on core {core}", flush=True)
-        procs.append((name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
-                                             env=yade_env(OMP_NUM_THREADS="1")), core, log))
-    for name, proc, _, log in procs:
-        if proc.wait() != 0:
-            failed.append(name)
-        log.close()
-    return failed
+    return SiloParams.from_dict(dict(STEADY_BENCH_SCENE, run_name=name, **dict(CASES)[name]))
 
 
 def measure(folder: str, partial_ok: bool = False) -> dict:
@@ -217,7 +174,7 @@ def report(out: str) -> int:
         try:
             rows[name] = measure(folder, partial_ok=name in REFERENCE_RUNS)
         except (RunError, ValueError, OSError) as exc:
-            meta = _read_meta(folder)
+            meta = read_meta(folder)
             if meta.get("status") in (schema.UNSTABLE, schema.FAILED):      # a verdict, not a missing case
                 ended[name] = (meta["status"], meta.get("error", ""))
             print(f"[steady-bench] {name}: {exc}", file=sys.stderr)
@@ -305,14 +262,6 @@ def preset_text(rows: dict, case: str = "Y7MPa", preset: str = "fast") -> str:
             + f": {verdict} 2 %, {speed:.1f}x faster per simulated second.")
 
 
-def _read_meta(folder: str) -> dict:
-    try:
-        with open(os.path.join(folder, schema.META)) as fh:
-            return json.load(fh)
-    except (OSError, ValueError):
-        return {}
-
-
 def write_readme(out: str, rows: dict, ended: dict) -> None:
     ref = reference(rows)
     lines = ["# Run time against error on steady flow (`python -m analysis.drivers.steady_bench`)", "",
@@ -345,25 +294,7 @@ def write_readme(out: str, rows: dict, ended: dict) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=("run", "report", "all"))
-    ap.add_argument("--cases", default=",".join(n for n, _ in CASES), help="comma-separated case names")
-    ap.add_argument("--cores", default="0,1", help="cores to run on, one case each at a time (default 0,1)")
-    ap.add_argument("--out", default=OUT)
-    args = ap.parse_args(argv)
-    names = [n for n in args.cases.split(",") if n]
-    unknown = set(names) - set(dict(CASES))
-    if unknown:
-        ap.error(f"unknown case(s) {sorted(unknown)}; known: {[n for n, _ in CASES]}")
-    rc = 0
-    if args.what in ("run", "all"):
-        failed = run_cases(args.out, {n: case_params(n) for n in names}, [int(c) for c in args.cores.split(",")])
-        if failed:
-            print(f"[steady-bench] failed: {failed} (see {args.out}/logs)", file=sys.stderr)
-            rc = 1
-    if args.what in ("report", "all"):
-        rc = report(args.out) or rc
-    return rc
+    return cases_main(argv, __doc__, {n: case_params(n) for n, _ in CASES}, report, OUT, "steady-bench")
 
 
 if __name__ == "__main__":

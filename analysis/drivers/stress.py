@@ -21,7 +21,6 @@ measured an error beyond ``ACCURACY`` there (the table must have none).
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -34,7 +33,8 @@ from yade_scripts.contract import accuracy, schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 
 from ..io import RunError, load_run
-from .steady_bench import REPO, run_cases
+from .cases import cases_main
+from .study import REPO
 
 OUT = os.path.join(REPO, "results", "benchmarks", "stress")
 STEADY_CASES = os.path.join(REPO, "results", "benchmarks", "steady", "cases.csv")
@@ -215,27 +215,7 @@ def write_readme(out: str, rows: list) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=("run", "report", "all"))
-    ap.add_argument("--cases", default="", help="comma-separated case names (default: all)")
-    ap.add_argument("--cores", default="0,1")
-    ap.add_argument("--out", default=OUT)
-    args = ap.parse_args(argv)
-    names = [n for n in args.cases.split(",") if n] or list(cases())
-    unknown = set(names) - set(cases())
-    if unknown:
-        ap.error(f"unknown case(s) {sorted(unknown)}; known: {list(cases())}")
-    rc = 0
-    if args.what in ("run", "all"):
-        failed = run_cases(args.out, {n: case_params(n) for n in names}, [int(c) for c in args.cores.split(",")])
-        unstable = [n for n in failed if verdict(os.path.join(args.out, "runs", n))["verdict"] in ("stopped",)]
-        other = sorted(set(failed) - set(unstable))
-        if other:
-            print(f"[stress] failed without a verdict: {other} (see {args.out}/logs)", file=sys.stderr)
-            rc = 1
-    if args.what in ("report", "all"):
-        rc = report(args.out) or rc
-    return rc
+    return cases_main(argv, __doc__, {n: case_params(n) for n in cases()}, report, OUT, "stress")
 
 
 if __name__ == "__main__":

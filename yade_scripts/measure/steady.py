@@ -42,6 +42,12 @@ class SteadyMean:
     def relative_error(self) -> float:
         return abs(self.stderr / self.mean) if self.mean else float("inf")
 
+    def block_indices(self, n: int) -> list:
+        """The sample indices of each block of a series of ``n`` values (the oldest remainder after
+        the transient is left out, as ``steady_mean`` does)."""
+        first = n - self.blocks * self.block
+        return [range(first + k * self.block, first + (k + 1) * self.block) for k in range(self.blocks)]
+
 
 def mser_start(y, batch: int = MSER_BATCH) -> int:
     """First sample after the start-up transient (MSER-batch rule)."""
