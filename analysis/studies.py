@@ -107,7 +107,7 @@ STUDIES = (
           tables=(("pilot", "friction-pilot.table"), ("full", "friction.table")),
           fits=("mu_I_per_rule",), figures=("fig8_friction",), together=True),
     Study(name="head", title="Steady flow against the head", varies=("fill_height",),
-          tables=(("pilot", "head.table"),), fits=("q_of_head",), figures=("fig_q_of_head",), where=(("feed", True),)),
+          tables=(("mini", "head-ds10.table"), ("pilot", "head.table")), fits=("q_of_head",), figures=("fig_q_of_head",), where=(("feed", True),)),
 )
 
 

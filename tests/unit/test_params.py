@@ -172,3 +172,12 @@ def test_the_fast_preset_sets_its_fields_under_the_explicit_ones_and_unknown_pre
     assert SiloParams.from_dict({"preset": "fast", "young_modulus": 2e7}).young_modulus == 2e7
     with pytest.raises(ParameterError, match=r"preset = 'quick' is not known; known: \['fast'\]"):
         SiloParams.from_dict({"preset": "quick"})
+
+
+def test_a_steady_run_does_not_share_the_free_discharges_folder():
+    # the same silo fed at constant head and discharged freely are two runs: the steady one
+    # must not overwrite (or be taken for) the free discharge of the same packing
+    free, steady = SiloParams(), SiloParams(feed=True)
+    assert steady.name != free.name
+    assert steady.name == free.name + "_feed"
+    assert SiloParams(feed=True, run_name="mine").name == "mine"

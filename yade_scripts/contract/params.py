@@ -397,7 +397,7 @@ class SiloParams:
         shape = "sq" if self.orifice_shape == "square" else "Do"
         return (f"Ds{self.silo_diameter * 1e3:g}mm_{shape}{self.orifice_diameter * 1e3:g}mm_"
                 f"z{self.fill_height * 1e3:g}mm_mu{self.friction_grain:g}-{self.friction_wall:g}_"
-                f"e{self.restitution:g}_seed{self.fill_seed}")
+                f"e{self.restitution:g}_seed{self.fill_seed}" + ("_feed" if self.feed else ""))
 
     @property
     def name(self) -> str:
