@@ -67,20 +67,65 @@ def _fig_friction(group, result, summary):
 
 
 def _fig_q_of_head(group, result, summary):
-    """Steady Q against the head: Q / Q(tallest head) with errors, beside the ODE's Q / Q_inf."""
+    """The head study: (a) Q / Q(tallest head) beside the ODE's Q / Q_inf; (b) Q against the head, steady
+    and, where there is one, a free discharge of the same silo while its column passes each head;
+    (c) W_d/Q against (wd) at each head; (d) the wall's sigma_rr(z) at each head against Walters."""
     import matplotlib.pyplot as plt
     rows = result.get("q_of_head") or []
     if not rows:
         return None
-    fig, ax = plt.subplots(figsize=(5.5, 4))
-    h = [r["head_over_Ds"] for r in rows]
-    ax.errorbar(h, [r["Q_over_Q_tallest"] for r in rows], yerr=[r["Q_over_Q_tallest_stderr"] for r in rows],
-                fmt="o", capsize=3, label="DEM, steady flow: Q / Q(tallest head)")
-    ax.plot(h, [r["ode_Q_over_Q_inf"] for r in rows], "s--", label="ODE (Walters): Q / Q_inf")
-    ax.set_xlabel("head H / Ds")
-    ax.set_ylabel("relative flow rate")
-    ax.set_title("Q against the head (feed = true)")
-    ax.legend(fontsize=8)
+    fig, ax = plt.subplots(2, 2, figsize=(10, 7.5))
+    h = np.array([r["head_over_Ds"] for r in rows])
+    a = ax[0, 0]
+    a.errorbar(h, [r["Q_over_Q_tallest"] for r in rows], yerr=[r["Q_over_Q_tallest_stderr"] for r in rows],
+               fmt="o", capsize=3, label="DEM, steady flow: Q / Q(tallest head)")
+    a.plot(h, [r["ode_Q_over_Q_inf"] for r in rows], "s--", label="ODE (Walters): Q / Q_inf")
+    a.set_xlabel("head H / Ds")
+    a.set_ylabel("relative flow rate")
+    a.set_title("(a) Q against the head, relative")
+    a.legend(fontsize=8)
+    a = ax[0, 1]
+    a.errorbar(h, [1e3 * r["Q_kg_per_s"] for r in rows], yerr=[1e3 * r["Q_stderr_kg_per_s"] for r in rows],
+               fmt="o", capsize=3, label="steady flow at head H")
+    free_runs = sorted({v["free_run"] for v in result.get("validation") or []})
+    ds = group[0].params.silo_diameter
+    for name in free_runs:
+        f = summary["runs"][name]["flow_at_heads"]
+        fh = np.array([x["head_m"] for x in f]) / ds
+        fq, fe = np.array([x["Q_kg_per_s"] for x in f]) * 1e3, np.array([x["Q_stderr_kg_per_s"] for x in f]) * 1e3
+        a.plot(fh, fq, "-", color="C1", label=f"free discharge, column passing H ({name})")
+        a.fill_between(fh, fq - fe, fq + fe, color="C1", alpha=0.25)
+    a.set_xlabel("head H / Ds (column height M / (ρb As))")
+    a.set_ylabel("Q [g/s]")
+    a.set_title("(b) Q against the head")
+    a.legend(fontsize=7)
+    a = ax[1, 0]
+    wd = [r for r in rows if "wd_J_per_kg" in r]
+    if wd:
+        hw = [r["head_over_Ds"] for r in wd]
+        a.errorbar(hw, [r["wd_J_per_kg"] for r in wd], yerr=[r["wd_stderr_J_per_kg"] for r in wd], fmt="o",
+                   capsize=3, label="DEM: W_d / Q (grains above the orifice plane)")
+        a.plot(hw, [r["wd_model_J_per_kg"] for r in wd], "s--", label="(wd), Walters, μ(I) = 0.2, α = 2.5")
+        a.plot(hw, [r["wd_J_per_kg"] / r["wd_over_model_measured_pressures"] for r in wd
+                    if r.get("wd_over_model_measured_pressures")], "^:", label="(wd), measured pressures")
+        a.legend(fontsize=8)
+    a.set_xlabel("head H / Ds")
+    a.set_ylabel("W_d / Q [J/kg]")
+    a.set_title("(c) dissipation per mass discharged")
+    a = ax[1, 1]
+    for i, r in enumerate(rows):
+        prof = (summary["runs"][r["run"]].get("steady") or {}).get("wall_profile")
+        if not prof:
+            continue
+        z = 1e3 * np.array(prof["band_z_mid_m"])
+        a.errorbar(prof["wall_sigma_rr_Pa"], z, xerr=prof["wall_sigma_rr_stderr_Pa"], fmt="o", ms=3, capsize=2,
+                   color=f"C{i}", label=f"H = {r['head_over_Ds']:.2f} Ds")
+        a.plot(prof["walters_sigma_rr_Pa"], z, "--", color=f"C{i}")
+    a.set_xlabel("wall σrr [Pa]  (points: DEM per band; dashed: Walters)")
+    a.set_ylabel("z [mm]")
+    a.set_title("(d) wall pressure at each head")
+    a.legend(fontsize=8)
+    fig.suptitle(f"Steady flow at constant head, Ds = {1e3 * ds:g} mm, Do = {1e3 * group[0].params.orifice_diameter:g} mm")
     fig.tight_layout()
     return fig
 

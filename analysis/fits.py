@@ -502,19 +502,21 @@ def steady_orifice_density(run: Run) -> Estimate:
                     f"rho_o/rho_b over {len(vals)} blocks of {est.block} samples")
 
 
-def steady_dissipation_ratio(run: Run) -> Estimate:
-    """W_d/Q over the steady window [J/kg]: dissipated energy (all grains) per mass that left.
+def steady_dissipation_ratio(run: Run, column: str = "dissipated_all_cum_J") -> Estimate:
+    """W_d/Q over the steady window [J/kg]: dissipated energy per mass that left.
 
-    The ratio R = sum dW_d / sum dM over the window; its error is that of the steady mean of
-    the residual increments dW_d - R dM (``measure.steady``, blocks of at least 5 correlation
-    times) over the mean dM.
+    ``column``: ``dissipated_all_cum_J`` (every grain of the simulation, what YADE's counters
+    see) or ``dissipated_cum_J`` (the grains above the orifice plane: the paper's system, the
+    one [wd] models).  The ratio R = sum dW_d / sum dM over the window; its error is that of the
+    steady mean of the residual increments dW_d - R dM (``measure.steady``, blocks of at least 5
+    correlation times) over the mean dM.
     """
     from yade_scripts.measure.steady import steady_mean
     ts = run.timeseries
-    if "dissipated_all_cum_J" not in ts.columns:
-        raise ValueError(f"{run.path}: no energy log (log_energy was off)")
+    if column not in ts.columns:
+        raise ValueError(f"{run.path}: no {column} (log_energy was off)")
     est, _ = _steady_blocks(run)
-    dw = np.diff(ts["dissipated_all_cum_J"].to_numpy())[est.start:]
+    dw = np.diff(ts[column].to_numpy())[est.start:]
     dm = np.diff(ts["discharged_mass_kg"].to_numpy())[est.start:]
     r = float(dw.sum() / dm.sum())
     res = steady_mean(dw - r * dm, start=0)

@@ -19,7 +19,7 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from . import fits, pressure, studies, theory
+from . import fits, pressure, steady, studies, theory
 from .energy import approach_comparison, work_fractions
 from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
 
@@ -118,8 +118,20 @@ def run_summary(run: Run, window=None) -> dict:
             out["pressure_ratio"] = pressure.pressure_ratio_summary(run, window)
         except ValueError as exc:
             out["pressure_ratio_error"] = str(exc)
-    if "Q_kg_per_s" in out:
+    if "Q_kg_per_s" in out and not p.feed:
         out.update(ode_comparison(run, window))
+    if p.feed:
+        try:
+            out["steady"] = steady.summary(run)
+            rho = out["steady"].get("orifice_density_ratio")
+            if rho:
+                out["orifice_density_ratio"] = rho["value"]
+            out["ode_walters_over_dem"] = out["steady"]["ode_over_dem"]
+        except ValueError as exc:
+            out["steady_error"] = str(exc)
+    else:
+        heads = [h * p.silo_diameter for h in HEADS_OVER_DS]
+        out["flow_at_heads"] = steady.free_flow_at_heads(run, heads, HEAD_HALF_WIDTH_DS * p.silo_diameter)
     if run.has(ENERGY_COLUMNS):
         wf = work_fractions(run)
         out.update({k: wf[k] for k in ("gravity_work_J", "dissipated_J", "kinetic_out_J")})
@@ -302,35 +314,122 @@ def _render_mu_I(f):
     return lines
 
 
+#: heads at which a free discharge's Q is measured for the validation of steady Q(H) [Ds]: a grid
+#: of HEAD_GRID_DS steps (a steady head is matched with the nearest), each over the samples whose
+#: column height is within HEAD_HALF_WIDTH_DS of it: +- 0.25 Ds holds about 0.5 Ds of grains (on
+#: Ds = 15 mm, Do = 6 mm about 1400 exits, 0.6 s)
+HEAD_GRID_DS = 0.125
+HEADS_OVER_DS = tuple(HEAD_GRID_DS * i for i in range(4, 81))
+HEAD_HALF_WIDTH_DS = 0.25
+#: a free discharge validates steady Q(H) when it started at least this many Ds above the base
+VALIDATION_MIN_COLUMN_DS = 3.9
+
+
+def _same_silo(a: dict, b: dict) -> bool:
+    keys = ("silo_diameter_m", "orifice_diameter_m", "orifice_shape", "friction_grain", "friction_wall", "restitution")
+    return all(a.get(k) == b.get(k) for k in keys)
+
+
 def _fit_q_of_head(group, per_run):
-    """Steady Q at each head against the tallest head's, beside the ODE's Q(H)/Q_inf (Walters closure)."""
+    """Steady Q at each head (the mean column height z = M/(rho_b As) of the steady window) against the
+    tallest head's, beside the ODE's Q(H)/Q_inf (Walters closure), W_d/Q against (wd) and the pressures
+    against Walters at that head; and the validation: a free discharge of the same silo from at least
+    ``VALIDATION_MIN_COLUMN_DS`` Ds, its Q while its column passes each head (``steady.free_flow_at_heads``)."""
     rows = []
-    for r in sorted(group, key=lambda r: r.params.fill_height):
+    for r in group:
         s = per_run[r.name]
-        if "Q_kg_per_s" not in s:
+        st = s.get("steady")
+        if not st:
             continue
-        silo = r.silo()
-        mass = r.initial_mass
+        silo, mass = r.silo(), st["mass_inside_kg"]["value"]
         q_ode = float(theory.flow_rate(np.array([mass]), silo, theory.ModelParams(), warn=False)[0])
         q_inf = float(theory.asymptotic_flow_rate(np.array([mass]), silo, theory.ModelParams())[0])  # eq-q-asint
-        rows.append({"run": r.name, "head_m": r.measured["free_surface_height_m"],
-                     "head_over_Ds": r.measured["free_surface_height_m"] / r.params.silo_diameter,
-                     "Q_kg_per_s": s["Q_kg_per_s"], "Q_stderr_kg_per_s": s["Q_stderr_kg_per_s"],
-                     "ode_Q_over_Q_inf": q_ode / q_inf})
+        row = {"run": r.name, "head_m": st["head_m"], "head_over_Ds": st["head_over_Ds"],
+               "Q_kg_per_s": st["Q_kg_per_s"]["value"], "Q_stderr_kg_per_s": st["Q_kg_per_s"]["stderr"],
+               "Q_over_Q_beverloo": st["Q_over_Q_beverloo"], "ode_Q_over_Q_inf": q_ode / q_inf,
+               "steady_duration_s": st["steady_duration_s"], "grains": s.get("grains")}
+        if "orifice_density_ratio" in st:
+            row["rho_ratio"], row["rho_ratio_stderr"] = st["orifice_density_ratio"]["value"], st["orifice_density_ratio"]["stderr"]
+        wd = st.get("dissipation_per_mass_J_per_kg")
+        if wd:
+            row.update(wd_J_per_kg=wd["value"], wd_stderr_J_per_kg=wd["stderr"], wd_over_model=wd["ratio_walters"],
+                       wd_over_model_stderr=wd["ratio_walters_stderr"], wd_model_J_per_kg=wd["model_walters_J_per_kg"],
+                       wd_over_model_measured_pressures=wd.get("ratio_measured_pressures"),
+                       landing_share_at_most=wd["landing_share_at_most"])
+        for col, pr in (st.get("pressures") or {}).items():
+            row[f"{col}_over_walters"], row[f"{col}_over_walters_stderr"] = pr["ratio"], pr["ratio_stderr"]
+        rows.append(row)
+    rows.sort(key=lambda row: row["head_m"])
     if rows:
         top = rows[-1]
         for row in rows:
             row["Q_over_Q_tallest"] = row["Q_kg_per_s"] / top["Q_kg_per_s"]
             row["Q_over_Q_tallest_stderr"] = row["Q_over_Q_tallest"] * math.hypot(
-                row["Q_stderr_kg_per_s"] / row["Q_kg_per_s"], top["Q_stderr_kg_per_s"] / top["Q_kg_per_s"])
-    return {"q_of_head": rows}
+                row["Q_stderr_kg_per_s"] / row["Q_kg_per_s"], top["Q_stderr_kg_per_s"] / top["Q_kg_per_s"]) \
+                if row is not top else 0.0
+    return {"q_of_head": rows, "validation": _head_validation(group, per_run, rows)}
+
+
+def _head_validation(group, per_run, rows) -> list:
+    """Steady Q at each head beside the free discharge's Q at that column height (same silo)."""
+    if not group or not rows:
+        return []
+    ref = per_run[group[0].name]
+    out = []
+    for name, s in per_run.items():
+        if not s.get("flow_at_heads") or not _same_silo(s, ref):
+            continue
+        if (s.get("fill_height_m") or 0.0) < VALIDATION_MIN_COLUMN_DS * s["silo_diameter_m"]:
+            continue
+        free = s["flow_at_heads"]
+        for row in rows:
+            near = min(free, key=lambda f: abs(f["head_m"] - row["head_m"]))
+            if abs(near["head_m"] - row["head_m"]) > 0.5 * HEAD_GRID_DS * ref["silo_diameter_m"] + 1e-12:
+                continue
+            diff = row["Q_kg_per_s"] - near["Q_kg_per_s"]
+            err = math.hypot(row["Q_stderr_kg_per_s"], near["Q_stderr_kg_per_s"])
+            out.append({"free_run": name, "head_over_Ds": row["head_over_Ds"], "steady_Q_kg_per_s": row["Q_kg_per_s"],
+                        "steady_Q_stderr_kg_per_s": row["Q_stderr_kg_per_s"],
+                        "free_head_over_Ds": near["head_m"] / ref["silo_diameter_m"],
+                        "free_Q_kg_per_s": near["Q_kg_per_s"], "free_Q_stderr_kg_per_s": near["Q_stderr_kg_per_s"],
+                        "relative_difference": diff / near["Q_kg_per_s"], "difference_over_error": diff / err})
+    return out
+
+
+def _pm(r: dict, key: str, fmt: str = "{:.3f}") -> str:
+    v, e = r.get(key), r.get(f"{key}_stderr")
+    if v is None or not math.isfinite(v):
+        return "–"
+    return fmt.format(v) + ("" if e is None or not math.isfinite(e) else " ± " + fmt.format(e))
 
 
 def _render_q_of_head(o):
-    lines = ["| run | H / Ds | Q [kg/s] | Q / Q(tallest) | ODE Q / Q_inf |", "|---|---|---|---|---|"]
+    lines = ["| run | grains | H / Ds | steady s | Q [g/s] | Q / Q(tallest) | ODE Q / Q_inf | Q/Q_Bev | ρo/ρb | "
+             "W_d/Q ÷ (wd) | W_d/Q ÷ (wd, measured σ) | ⟨σrr⟩ ÷ Walters | base F/As ÷ Walters |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in o.get("q_of_head", []):
-        lines.append(f"| {r['run']} | {r['head_over_Ds']:.2f} | {r['Q_kg_per_s']:.4e} ± {r['Q_stderr_kg_per_s']:.1e} | "
-                     f"{r['Q_over_Q_tallest']:.3f} ± {r['Q_over_Q_tallest_stderr']:.3f} | {r['ode_Q_over_Q_inf']:.3f} |")
+        wdm = r.get("wd_over_model_measured_pressures")
+        lines.append(f"| {r['run']} | {r.get('grains')} | {r['head_over_Ds']:.2f} | {r['steady_duration_s']:.2f} | "
+                     f"{1e3 * r['Q_kg_per_s']:.3f} ± {1e3 * r['Q_stderr_kg_per_s']:.3f} | "
+                     f"{_pm(r, 'Q_over_Q_tallest')} | {r['ode_Q_over_Q_inf']:.3f} | {r['Q_over_Q_beverloo']:.3f} | "
+                     f"{_pm(r, 'rho_ratio')} | {_pm(r, 'wd_over_model')} | {'–' if wdm is None else f'{wdm:.3f}'} | "
+                     f"{_pm(r, 'wall_sigma_rr_mean_Pa_over_walters')} | {_pm(r, 'base_force_per_silo_area_Pa_over_walters')} |")
+    lines += ["", "H: the mean column height M/(ρb As) over the steady window (after the start-up transient, MSER-5); "
+              "errors: block means of at least 5 correlation times (pressures: sd √(τ/n) where fewer than "
+              f"{steady.MIN_BLOCKS} blocks fit). (wd) and Walters with μ(I) = {PAPER.mu_I:g}, α = {PAPER.alpha:g}, "
+              f"tanδ = {PAPER.tan_delta:g} at that head; W_d/Q of the grains above the orifice plane (the paper's "
+              "system), the fed grains' landing included (at most m g feed_gap each)."]
+    val = o.get("validation") or []
+    if val:
+        lines += ["", "Validation against a free discharge of the same silo (Q while its column passes the head, "
+                  f"column height within ± {HEAD_HALF_WIDTH_DS:g} Ds):", "",
+                  "| free discharge | H / Ds | steady Q [g/s] | free Q [g/s] | difference | difference / error |",
+                  "|---|---|---|---|---|---|"]
+        for v in val:
+            lines.append(f"| {v['free_run']} | {v['head_over_Ds']:.2f} (free {v['free_head_over_Ds']:.2f}) | "
+                         f"{1e3 * v['steady_Q_kg_per_s']:.3f} ± {1e3 * v['steady_Q_stderr_kg_per_s']:.3f} | "
+                         f"{1e3 * v['free_Q_kg_per_s']:.3f} ± {1e3 * v['free_Q_stderr_kg_per_s']:.3f} | "
+                         f"{100 * v['relative_difference']:+.1f} % | {v['difference_over_error']:+.1f} |")
     return lines
 
 

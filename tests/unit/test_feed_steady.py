@@ -129,32 +129,88 @@ def test_the_flow_rate_of_a_steady_run_is_its_steady_mean_not_the_slope_of_a_con
         fits.run_plateau(short)
 
 
+def _steady_run(tmp_path, name, h, rate, rng, wd=None, ds=10e-3, do=4e-3, rho_b=None, **kw):
+    """A synthetic steady run at head h: Poisson exits at ``rate`` grains per 2.5-ms sample, the column held
+    at M = rho_b As h (up to grains in flight), W_d = wd x the mass that left when given."""
+    from synthetic import RHO_B, write_run
+    rho_b = RHO_B if rho_b is None else rho_b         # the density of the synthetic pressures
+    t = np.arange(0, 1.5, 2.5e-3)
+    m = 1.3e-6
+    exits = np.concatenate([[0], rng.poisson(rate, len(t) - 1)])
+    cum = np.cumsum(exits) * m
+    m0 = rho_b * math.pi * 0.25 * ds ** 2 * h
+    columns = {"discharged_mass_kg": cum, "potential_in_cum_J": cum, "grains_put_back": np.cumsum(exits),
+               "surface_height_m": np.full(len(t), h)}
+    if wd is not None:
+        columns["dissipated_cum_J"] = wd * cum
+    return write_run(str(tmp_path / name), t=t, mass=m0 - m * rng.integers(0, 3, len(t)), feed=True, fill_height=h,
+                     silo_diameter=ds, orifice=do, columns=columns,
+                     measured={"free_surface_height_m": h, "bulk_density_kg_per_m3": rho_b, "initial_mass_kg": m0}, **kw)
+
+
 def test_the_head_study_compares_steady_q_with_the_tallest_head_and_the_ode(tmp_path):
-    from synthetic import write_run
     from analysis import report, studies
     from analysis.io import load_run
     rng = np.random.default_rng(11)
-    t = np.arange(0, 1.5, 2.5e-3)
-    m = 1.3e-6
-    runs = []
-    for h, rate in ((10e-3, 1.6), (20e-3, 1.9), (30e-3, 2.0)):          # exits per sample grow with the head
-        exits = np.concatenate([[0], rng.poisson(rate, len(t) - 1)])
-        cum = np.cumsum(exits) * m
-        path = write_run(str(tmp_path / f"h{h * 1e3:g}"), t=t, mass=np.full(len(t), 4e-3), feed=True, fill_height=h,
-                         silo_diameter=10e-3, orifice=4e-3,
-                         columns={"discharged_mass_kg": cum, "potential_in_cum_J": cum, "grains_put_back": np.cumsum(exits),
-                                  "surface_height_m": np.full(len(t), h)},
-                         measured={"free_surface_height_m": h, "bulk_density_kg_per_m3": 1475.0,
-                                   "initial_mass_kg": 1475.0 * math.pi * 0.25 * 10e-3 ** 2 * h})
-        runs.append(load_run(path))
+    runs = [load_run(_steady_run(tmp_path, f"h{h * 1e3:g}", h, rate, rng))         # exits per sample grow with the head
+            for h, rate in ((10e-3, 1.6), (20e-3, 1.9), (30e-3, 2.0))]
     summary = report.build_summary(runs)
     head = summary["across_runs"][report.series_key(studies.get("head"))]
     rows = head["q_of_head"]
-    assert [r["head_over_Ds"] for r in rows] == pytest.approx([1.0, 2.0, 3.0])
+    # the head is the steady window's mean column height (grains in flight: up to 2 of ~1700-5100)
+    assert [r["head_over_Ds"] for r in rows] == pytest.approx([1.0, 2.0, 3.0], abs=2e-3)
     assert rows[-1]["Q_over_Q_tallest"] == 1.0
     assert rows[0]["Q_over_Q_tallest"] == pytest.approx(1.6 / 2.0, abs=4 * rows[0]["Q_over_Q_tallest_stderr"])
     assert [r["ode_Q_over_Q_inf"] for r in rows] == pytest.approx([0.795, 0.930, 0.975], abs=0.003)   # the issue's
     assert "| H / Ds |" in "\n".join(report.STUDY_FITS["q_of_head"][1](head))
+    assert head["validation"] == []                   # no free discharge of this silo
+
+
+def test_a_steady_run_at_its_head_against_walters_and_the_dissipation_model(tmp_path):
+    from analysis import steady, theory
+    from analysis.io import load_run
+    wd = 0.35                                          # J/kg, imposed
+    run = load_run(_steady_run(tmp_path, "s", 20e-3, 2.0, np.random.default_rng(3), wd=wd, pressures=0.204, log_energy=True))
+    s = steady.summary(run)
+    assert s["head_over_Ds"] == pytest.approx(2.0, abs=2e-3)
+    d = s["dissipation_per_mass_J_per_kg"]
+    assert d["value"] == pytest.approx(wd, rel=1e-9)
+    model = theory.dissipated_power_per_flow(np.array([s["mass_inside_kg"]["value"]]), run.silo(),
+                                             theory.ModelParams(mu_wall=0.5))[0]
+    assert d["ratio_walters"] == pytest.approx(wd / model, rel=1e-9)
+    assert d["landing_share_at_most"] == pytest.approx(9.81 * run.params.feed_gap / wd)
+    # the synthetic pressures are Walters' at the column height with 3 % noise: ratios 1 within their errors
+    for col, pr in s["pressures"].items():
+        assert pr["ratio"] == pytest.approx(1.0, abs=max(4 * pr["ratio_stderr"], 0.01)), col
+        assert 0 < pr["ratio_stderr"] < 0.05, col
+    prof = s["wall_profile"]
+    assert len(prof["band_z_mid_m"]) >= 5 and max(prof["band_z_mid_m"]) < s["head_m"]
+    r = np.array(prof["wall_sigma_rr_Pa"]) / np.array(prof["walters_sigma_rr_Pa"])
+    assert np.all(np.abs(r - 1) < 0.1)
+
+
+def test_the_head_study_is_validated_against_a_free_discharge_passing_each_head(tmp_path):
+    from synthetic import write_run
+    from analysis import report, studies
+    from analysis.io import load_run
+    rng = np.random.default_rng(5)
+    ds, rho_b, q = 10e-3, 1475.0, 2.0e-3
+    area = math.pi * 0.25 * ds ** 2
+    m0 = rho_b * area * 4.2 * ds
+    t = np.arange(0, 0.85 * m0 / q, 2.5e-3)
+    free = write_run(str(tmp_path / "free"), t=t, mass=m0 - q * t, silo_diameter=ds, orifice=4e-3, fill_height=4.2 * ds,
+                     measured={"free_surface_height_m": 4.2 * ds, "bulk_density_kg_per_m3": rho_b, "initial_mass_kg": m0})
+    rate = q * 2.5e-3 / 1.3e-6                       # the free discharge's Q, in grains per sample
+    runs = [load_run(free)] + [load_run(_steady_run(tmp_path, f"h{h}", h * ds, rate * f, rng))
+                               for h, f in ((1.5, 1.0), (3.0, 1.15))]
+    head = report.build_summary(runs)["across_runs"][report.series_key(studies.get("head"))]
+    val = {round(v["head_over_Ds"], 1): v for v in head["validation"]}
+    assert sorted(val) == [1.5, 3.0] and all(v["free_run"] == runs[0].name for v in val.values())
+    assert val[1.5]["free_Q_kg_per_s"] == pytest.approx(q, rel=1e-6)
+    assert abs(val[1.5]["difference_over_error"]) < 4                    # same Q: agrees
+    assert val[3.0]["relative_difference"] == pytest.approx(0.15, abs=0.05)
+    assert val[3.0]["difference_over_error"] > 4                         # 15 % more: found
+    assert "Validation against a free discharge" in "\n".join(report.STUDY_FITS["q_of_head"][1](head))
 
 
 def test_blocks_span_a_twentieth_of_the_window_so_slow_fluctuations_count():
