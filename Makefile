@@ -15,7 +15,7 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: all run-yade analyse analyze test test-unit test-regression test-long test-cluster cluster-deps regression-power bench bench-speed bench-accuracy bench-steady stress golden studies clean deps yade python-env help
+.PHONY: all run-yade analyse analyze restore-packings export-packing test test-unit test-regression test-long test-cluster cluster-deps regression-power bench bench-speed bench-accuracy bench-steady stress golden studies clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
@@ -127,6 +127,19 @@ studies: python-env
 study-%: deps
 	$(VPY) -m analysis.drivers.study $* --size $(STUDY_SIZE) --jobs $(THREADS) --results $(RESULTS)/runs
 	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
+
+# --- committed packings (results/packings, yade_scripts/tools/packings.py) ---
+# restore-packings: rebuild the cache entry of every committed packing the cache lacks (studies do it by themselves);
+# export-packing KEY=<packing key>: commit-sized copy of a cached packing
+restore-packings: deps
+	shopt -s nullglob
+	for f in $(RESULTS)/packings/packing-*.npz; do
+	  k=$$(basename $$f .npz)
+	  [ -e $(RESULTS)/cache/$$k.yade.gz ] || yade -n -j $(THREADS) -x yade_scripts/tools/packings.py restore $$f $(RESULTS)/cache
+	done
+
+export-packing: deps
+	yade -n -j 1 -x yade_scripts/tools/packings.py export $(RESULTS)/cache/packing-$(KEY).yade.gz $(RESULTS)/packings
 
 clean:
 	rm -rf $(VENV) $(RESULTS)/cache .pytest_cache

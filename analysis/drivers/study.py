@@ -10,7 +10,8 @@ uses); a path to a table file is accepted too.  A row's run folder is
 run is never run again and an unfinished one is rerun: it resumes from its checkpoint when it
 has one (``silo_run.py`` does that by itself), and ``--status`` shows how far it got.  Packings are built first, one at
 a time (``yade_scripts/silo_run.py ... fill_only=1``), so parallel jobs never fill the same
-packing twice.  YADE is launched with the repository root on ``PYTHONPATH`` so that its
+packing twice; a packing committed under ``results/packings`` is restored instead of refilled
+(``yade_scripts/tools/packings.py``).  YADE is launched with the repository root on ``PYTHONPATH`` so that its
 scripts import ``yade_scripts.contract``.  yade-batch shows its status page on
 http://localhost:9080 while it runs.
 """
@@ -108,7 +109,18 @@ def yade_env(**extra) -> dict:
     return dict(os.environ, PYTHONPATH=REPO + (os.pathsep + path if path else ""), **extra)
 
 
+PACKINGS_TOOL = os.path.join(REPO, "yade_scripts", "tools", "packings.py")
+PACKINGS_DIR = os.path.join(REPO, "results", "packings")
+
+
 def fill_command(p: SiloParams, cache: str, jobs: int) -> list:
+    """The command that makes a row's packing: restored from ``results/packings`` where one was
+    committed (``yade_scripts/tools/packings.py``), else filled; nothing when it is in the cache."""
+    if os.path.exists(os.path.join(cache, f"packing-{p.packing_key()}.yade.gz")):
+        return []
+    committed = os.path.join(PACKINGS_DIR, f"packing-{p.packing_key()}.npz")
+    if os.path.exists(committed):
+        return ["yade", "-n", "-j", str(jobs), "-x", PACKINGS_TOOL, "restore", committed, cache]
     return ["yade", "-n", "-j", str(jobs), "-x", SILO_RUN] + to_words(p) + [f"cache_dir={cache}", "fill_only=1"]
 
 
@@ -143,7 +155,9 @@ def main(argv=None):
         if p.packing_key() in built:
             continue
         built.add(p.packing_key())
-        subprocess.run(fill_command(p, cache, args.jobs), check=True, env=yade_env())
+        cmd = fill_command(p, cache, args.jobs)
+        if cmd:
+            subprocess.run(cmd, check=True, env=yade_env())
     scratch = os.path.join(os.path.dirname(results), "scratch")
     os.makedirs(scratch, exist_ok=True)
     name = os.path.splitext(os.path.basename(table))[0]

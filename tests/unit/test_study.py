@@ -160,3 +160,18 @@ def test_the_driver_builds_each_packing_once_then_batches_the_incomplete_rows(tm
     pending = open(batch[-2]).read().splitlines()
     assert pending[0].split()[-2:] == ["results_dir", "cache_dir"]
     assert [line.split()[0] for line in pending[1:]] == [r["description"] for r in rows[1:]]
+
+
+def test_a_rows_packing_comes_from_the_cache_then_a_committed_file_then_a_fill(tmp_path, monkeypatch):
+    p = SiloParams()
+    cache, committed = tmp_path / "cache", tmp_path / "packings"
+    cache.mkdir(), committed.mkdir()
+    monkeypatch.setattr(study, "PACKINGS_DIR", str(committed))
+    cmd = study.fill_command(p, str(cache), 1)
+    assert "fill_only=1" in cmd and cmd[-2] == f"cache_dir={cache}"                 # nothing anywhere: fill
+    (committed / f"packing-{p.packing_key()}.npz").write_bytes(b"")
+    cmd = study.fill_command(p, str(cache), 1)
+    assert cmd[-4:] == [study.PACKINGS_TOOL, "restore", str(committed / f"packing-{p.packing_key()}.npz"),
+                        str(cache)]                                                  # committed: restore
+    (cache / f"packing-{p.packing_key()}.yade.gz").write_bytes(b"")
+    assert study.fill_command(p, str(cache), 1) == []                               # cached: nothing to do
