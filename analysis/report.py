@@ -449,28 +449,37 @@ def series_key(study: studies.Study) -> str:
     return f"{study.name}_series"
 
 
-def across_runs(runs, per_run: dict) -> dict:
-    """For each study with a series: its largest series, the runs refused from it and the fits.
+def _series_fits(study: studies.Study, group, per_run: dict) -> dict:
+    accepted = [r for r in group if not per_run[r.name]["series_refusal"]]
+    o = {"silo_diameter_m": group[0].params.silo_diameter, "runs": [r.name for r in accepted],
+         "refused": {r.name: per_run[r.name]["series_refusal"] for r in group if per_run[r.name]["series_refusal"]}}
+    if len({study.value(r.params) for r in accepted}) < 2:
+        o["fits_skipped"] = (f"fewer than two values of {', '.join(study.varies)} among the "
+                             f"{len(accepted)} accepted run(s)")
+    else:
+        for name in study.fits:
+            o.update(STUDY_FITS[name][0](accepted, per_run))
+    return o
 
-    The series is the study's largest among every run; its fits use only the runs that
-    ``series_refusal`` accepts (``runs``), and need two distinct values of what the study
-    varies among them.  ``refused``: {run name: [reasons]}.
+
+def across_runs(runs, per_run: dict) -> dict:
+    """For each study with a series: its main series (``Study.main_series``: the largest silo), the runs
+    refused from it and the fits; its other series (smaller silos, other materials) under
+    ``<study>_series_other``, each fitted on its own, never mixed with the main one.
+
+    A series' fits use only the runs that ``series_refusal`` accepts, and need two distinct values of
+    what the study varies among them.  ``refused``: {run name: [reasons]}.
     """
     out = {}
     for study in studies.STUDIES:
         group = study.main_series(runs)
         if not group:
             continue
-        accepted = [r for r in group if not per_run[r.name]["series_refusal"]]
-        o = {"runs": [r.name for r in accepted],
-             "refused": {r.name: per_run[r.name]["series_refusal"] for r in group if per_run[r.name]["series_refusal"]}}
-        if len({study.value(r.params) for r in accepted}) < 2:
-            o["fits_skipped"] = (f"fewer than two values of {', '.join(study.varies)} among the "
-                                 f"{len(accepted)} accepted run(s)")
-        else:
-            for name in study.fits:
-                o.update(STUDY_FITS[name][0](accepted, per_run))
-        out[series_key(study)] = o
+        out[series_key(study)] = _series_fits(study, group, per_run)
+        main = [r.name for r in group]
+        others = [g for g in study.series(runs) if [r.name for r in g] != main]
+        if others:
+            out[series_key(study) + "_other"] = [_series_fits(study, g, per_run) for g in others]
     return out
 
 
@@ -556,17 +565,11 @@ def markdown(summary: dict, skipped) -> str:
         o = a.get(series_key(study))
         if o is None:
             continue
-        lines += [f"## {study.title}", ""]
-        if o.get("refused"):
-            lines.append("Refused from this series' fits: " + "; ".join(
-                f"`{n}` ({', '.join(why)})" for n, why in o["refused"].items()))
-            lines.append("")
-        if o.get("fits_skipped"):
-            lines.append(f"- no fits: {o['fits_skipped']}")
-        else:
-            for name in study.fits:
-                lines += STUDY_FITS[name][1](o)
-        lines.append("")
+        lines += [f"## {study.title}" + _ds_label(o), ""]
+        lines += _series_lines(study, o)
+        for other in a.get(series_key(study) + "_other", []):
+            lines += [f"### {study.title}{_ds_label(other)}: another series, fitted on its own", ""]
+            lines += _series_lines(study, other)
     lines += ["## Runs refused by the series fits", "",
               f"Criteria: clogged ({REFUSAL_CRITERIA['clogged']}); {REFUSAL_CRITERIA['text']}.", ""]
     refused = summary.get("refused_runs") or {}
@@ -580,6 +583,25 @@ def markdown(summary: dict, skipped) -> str:
     if skipped:
         lines += ["## Skipped runs", ""] + [f"- `{p}`: {why}" for p, why in skipped] + [""]
     return "\n".join(lines)
+
+
+def _ds_label(o: dict) -> str:
+    return f", Ds = {1e3 * o['silo_diameter_m']:g} mm" if o.get("silo_diameter_m") else ""
+
+
+def _series_lines(study: studies.Study, o: dict) -> list:
+    lines = []
+    if o.get("refused"):
+        lines.append("Refused from this series' fits: " + "; ".join(
+            f"`{n}` ({', '.join(why)})" for n, why in o["refused"].items()))
+        lines.append("")
+    if o.get("fits_skipped"):
+        lines.append(f"- no fits: {o['fits_skipped']}")
+    else:
+        for name in study.fits:
+            lines += STUDY_FITS[name][1](o)
+    lines.append("")
+    return lines
 
 
 def _base_stress_lines(summary: dict) -> list:

@@ -89,9 +89,11 @@ class Study:
         return [g for g in groups.values() if len({self.value(_params(r)) for r in g}) >= 2]
 
     def main_series(self, runs) -> list:
-        """The largest series (the first of those of equal size); [] when there is none."""
+        """The series of the largest silo (the paper-size one where there is one), among series of one
+        silo the one with most runs (the first of those of equal size); [] when there is none.  The
+        other series are kept apart (``series``): a smaller silo never mixes into its fits."""
         series = self.series(runs)
-        return max(series, key=len) if series else []
+        return max(series, key=lambda g: (_params(g[0]).silo_diameter, len(g))) if series else []
 
 
 def _params(item) -> SiloParams:

@@ -78,3 +78,21 @@ def test_run_summary_reports_the_plane_system_and_all_grains_and_the_base_stress
     fig = figures.fig_pressures([run])
     labels = " ".join(t.get_text() for t in fig.axes[1].get_legend().get_texts())
     assert "base force / As" in labels and "grains' σzz, base to Rs" in labels
+
+
+def test_a_smaller_silos_series_is_fitted_apart_and_labelled_by_its_size(tmp_path):
+    root = tmp_path / "runs"
+    for ds, k in ((20e-3, theory.PAPER.k), (10e-3, 1.2)):          # the smaller silo follows another k
+        for do in (3e-3, 3.5e-3, 4e-3):
+            q = theory.beverloo(theory.Silo(ds, do, 1e-3, RHO_B), k=k)
+            write_run(str(root / f"Ds{ds * 1e3:g}_Do{do * 1e3:g}"), q=q, m0=8e-3, orifice=do, silo_diameter=ds,
+                      seed=int(do * 1e4))
+    runs, _ = find_runs(str(root))
+    summary = report.build_summary(runs)
+    main, (other,) = summary["across_runs"]["orifice_series"], summary["across_runs"]["orifice_series_other"]
+    assert main["silo_diameter_m"] == 20e-3 and all(n.startswith("Ds20_") for n in main["runs"])
+    assert other["silo_diameter_m"] == 10e-3 and all(n.startswith("Ds10_") for n in other["runs"])
+    assert main["k_with_C_fixed"]["value"] == pytest.approx(theory.PAPER.k, abs=1e-3)     # not mixed
+    assert other["k_with_C_fixed"]["value"] == pytest.approx(1.2, abs=1e-3)
+    text = report.markdown(summary, [])
+    assert "## Orifice series, Ds = 20 mm" in text and "### Orifice series, Ds = 10 mm: another series" in text

@@ -12,17 +12,22 @@ from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import split_words
 
 TABLES = sorted(glob.glob(os.path.join(studies.TABLE_DIR, "*.table")))
+#: single runs that a study uses but no series varies (the free discharge the head study is validated against)
+SINGLE_TABLES = sorted(glob.glob(os.path.join(studies.TABLE_DIR, "single", "*.table")))
+#: tables allowed below Nedderman's Ds >= 2.5 Do, and why: the paper's own friction silo (Ds 24 mm, Do 10 mm)
+BELOW_NEDDERMAN = {"friction.table": 2.4}
 STUDY_TABLES = [(s, size) for s in studies.STUDIES for size in s.sizes]
 
 
-@pytest.mark.parametrize("table", TABLES, ids=os.path.basename)
+@pytest.mark.parametrize("table", TABLES + SINGLE_TABLES, ids=os.path.basename)
 def test_every_row_is_valid_and_keeps_ds_over_2_5_do(table):
     header, rows = study.read_table(table)
     assert rows and "description" in header
     names = set()
+    ratio = BELOW_NEDDERMAN.get(os.path.basename(table), 2.5)
     for row in rows:
         p = study.row_params(row)
-        assert p.silo_diameter >= 2.5 * p.orifice_diameter
+        assert p.silo_diameter >= ratio * p.orifice_diameter - 1e-12
         names.add(p.name)
     assert len(names) == len(rows), "two rows would write the same run folder"
 
@@ -60,6 +65,9 @@ def test_series_group_by_every_physics_field_but_the_varied_ones():
     series = orifice.series(ps + other + lone + square + reseeded)
     assert series == [ps + reseeded, other]      # seeds and stop criteria may differ; squares are not Beverloo's C
     assert orifice.main_series(ps + other) == ps
+    paper = [base.replace(silo_diameter=30e-3, fill_height=45e-3, orifice_diameter=do) for do in (6e-3, 7e-3)]
+    assert orifice.main_series(ps + paper) == paper        # the paper's silo leads, though it has fewer rows
+    assert orifice.series(ps + paper) == [ps, paper]       # and the smaller silo stays a series of its own
     fr = [base.replace(friction_grain=mu, friction_wall=mu) for mu in (0.1, 0.3)]
     unlinked = [base.replace(friction_grain=0.2, friction_wall=0.5)]
     assert friction.series(fr + unlinked + ps[:2]) == [fr]          # other orifices: another series
