@@ -15,7 +15,7 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: all run-yade analyse analyze restore-packings export-packing test test-unit test-regression test-long test-cluster cluster-deps regression-power bench bench-speed bench-accuracy bench-steady stress golden studies clean deps yade python-env help
+.PHONY: all run-yade analyse analyze restore-packings export-packing costs test test-unit test-regression test-long test-cluster cluster-deps regression-power bench bench-speed bench-accuracy bench-steady stress golden studies clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
@@ -92,7 +92,7 @@ cluster-deps:
 	  apt-get install -y --no-install-recommends slurm-wlm munge
 	fi
 
-# golden spreads of the precision scene (12 seeds, two at a time, about 30 min); resumes
+# golden spreads of the precision scene (24 seeds, two at a time, about an hour); resumes
 golden: deps
 	cd tests/regression && JOBS=$(JOBS) ../../$(VPY) make_golden.py
 
@@ -120,6 +120,10 @@ stress: deps
 # --- studies (analysis/studies.py: a table per size + what varies, fits, figures) ---
 # resumable: complete rows are never rerun.  make study-orifice STUDY_SIZE=mini
 STUDY_SIZE ?= pilot
+# what the study rows cost and what the rows left will cost (results/studies/{README.md,costs.csv})
+costs: python-env
+	$(VPY) -m analysis.drivers.costs --results $(RESULTS)/runs --out $(RESULTS)/studies
+
 studies: python-env
 	@$(VPY) -c 'from analysis.studies import STUDIES; [print("make study-" + s.name, " sizes", "|".join(s.sizes), " ", s.title) for s in STUDIES]'
 

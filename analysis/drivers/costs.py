@@ -1,0 +1,225 @@
+"""What the study rows cost here, and what the rows left will cost: ``results/studies/costs.{csv,md}``.
+
+    python -m analysis.drivers.costs [--results results/runs] [--out results/studies]
+
+For every row of the study tables (``analysis.studies``, every size) and of ``single/``: its
+status; for a complete row its grains, the steady seconds (after the start-up transient) or the
+discharge time, the wall time and CPU hours (threads x wall), the grain-steps per second and the
+exits its Q's relative standard error cost; for an unfinished row how far its checkpoint got.
+The rows left are predicted from the complete ones:
+
+* speed: grain-steps per second against grains, a power law fitted to the complete rows and
+  to the settle phase of every cached fill (grains at rest in dense contact; one thread each);
+* steady rows: exits needed for the row's ``stop_relative_error``, c / SE^2 with c = SE^2 x exits
+  the median of the complete steady rows with SE <= 10 % (Poisson counting would give c = 1;
+  correlated exits give more), at Q = the Beverloo value x the median Q/Q_Beverloo of the complete rows, plus
+  the median start-up transient; capped by ``stop_time``;
+* free discharges: the ODE's discharge time to ``stop_discharged_fraction`` (Walters closure);
+* fills: the packing's own note where it is cached, else wall seconds per grain of the largest
+  cached fill.
+
+The prediction is a model with stated inputs, not a measurement; every closing note of the
+studies issue quotes its table with the rows done and left.
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+from yade_scripts.contract import schema
+from yade_scripts.contract.params import SiloParams
+
+from .. import studies
+from .study import REPO, read_table, row_params
+
+
+def _json(path) -> dict:
+    try:
+        with open(path) as fh:
+            out = json.load(fh)
+        return out if isinstance(out, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def tables() -> list:
+    """(study name, size, table path) of every registered table, then the single runs."""
+    out = [(s.name, size, s.table_path(size)) for s in studies.STUDIES for size in s.sizes]
+    out += [("single", "", t) for t in sorted(glob.glob(os.path.join(studies.TABLE_DIR, "single", "*.table")))]
+    return out
+
+
+def measured_row(folder: str, p: SiloParams) -> dict:
+    """What a complete row cost and bought (from its meta.json and time series)."""
+    import pandas as pd
+    meta = _json(os.path.join(folder, schema.META))
+    out = {"grains": meta.get("grains"), "threads": meta.get("threads") or 1,
+           "wall_time_h": (meta.get("wall_time_s") or float("nan")) / 3600.0,
+           "fill_wall_time_h": (meta.get("fill_wall_time_s") or 0.0) / 3600.0,
+           "grain_steps_per_s": meta.get("grain_steps_per_s")}
+    out["cpu_h"] = out["wall_time_h"] * out["threads"]
+    try:
+        ts = pd.read_csv(os.path.join(folder, schema.TIMESERIES.file))
+    except (OSError, ValueError):
+        return out
+    t = ts["time_s"].to_numpy()
+    out["simulated_s"] = float(t[-1])
+    if p.feed:
+        from yade_scripts.measure.steady import steady_flow_rate
+        est = steady_flow_rate(t, ts["discharged_mass_kg"].to_numpy())
+        exits = float((ts["discharged_mass_kg"].iloc[-1] - ts["discharged_mass_kg"].iloc[est.start]) / p.grain_mass)
+        out.update(transient_s=float(t[est.start]), steady_s=float(t[-1] - t[est.start]), exits=exits,
+                   Q_kg_per_s=est.mean, Q_relative_error=est.relative_error,
+                   exits_constant=est.relative_error ** 2 * exits)
+    return out
+
+
+def _beverloo(p: SiloParams, bulk_density: float = 1420.0) -> float:
+    from .. import theory
+    return theory.beverloo(theory.Silo(p.silo_diameter, p.orifice_diameter, p.grain_diameter, bulk_density))
+
+
+def _grains(p: SiloParams) -> float:
+    return 0.57 * p.silo_area * p.fill_height / (math.pi / 6.0 * p.grain_diameter ** 3)
+
+
+def _fill_hours(p: SiloParams, cache: str, per_grain_s: float) -> float:
+    note = _json(os.path.join(cache, f"packing-{p.packing_key()}.json"))
+    if note:
+        return 0.0                               # cached: nothing to pay
+    if os.path.exists(os.path.join(REPO, "results", "packings", f"packing-{p.packing_key()}.npz")):
+        return 0.02 * _grains(p) / 1e4           # restored: about a minute per 10 000 grains (re-settling)
+    return per_grain_s * _grains(p) / 3600.0
+
+
+def collect(results: str) -> list:
+    rows = []
+    for study, size, path in tables():
+        for cells in read_table(path)[1]:
+            p = row_params(cells)
+            folder = os.path.join(results, p.name)
+            st = _json(os.path.join(folder, schema.META)).get("status", "missing")
+            row = {"study": study, "size": size, "table": os.path.relpath(path, REPO), "row": cells.get("description"),
+                   "run": p.name, "status": st, "silo_diameter_mm": 1e3 * p.silo_diameter,
+                   "orifice_diameter_mm": 1e3 * p.orifice_diameter, "fill_height_mm": 1e3 * p.fill_height,
+                   "friction": p.friction_grain, "feed": p.feed, "params": p}
+            if st == schema.COMPLETE:
+                row.update(measured_row(folder, p))
+            else:
+                cur = _json(os.path.join(folder, schema.CHECKPOINT_DIR, "current.json"))
+                if cur:
+                    row["checkpoint_at_s"] = cur.get("discharge_time_s")
+            rows.append(row)
+    return rows
+
+
+def predict(rows: list, cache: str) -> dict:
+    """Fill in ``predicted_cpu_h`` for the rows not complete; return the model's inputs."""
+    done = [r for r in rows if r["status"] == schema.COMPLETE and r.get("grain_steps_per_s") and r.get("grains")]
+    n = [r["grains"] for r in done]
+    rate = [r["grain_steps_per_s"] / r["threads"] for r in done]
+    notes = [_json(f) for f in glob.glob(os.path.join(cache, "packing-*.json"))]
+    notes = [x for x in notes if x.get("phase_wall_time_s") and x.get("grains")]
+    for x in notes:              # a packing settling at rest: dense contacts, as in a discharge (one thread)
+        w, st = x["phase_wall_time_s"].get("settle"), (x.get("phase_steps") or {}).get("settle")
+        if w and st and x.get("poured"):
+            n.append(x["poured"])
+            rate.append(st * x["poured"] / w)
+    n, rate = np.array(n, float), np.array(rate, float)
+    if len(n) >= 2 and np.ptp(np.log(n)) > 0.1:
+        b, loga = np.polyfit(np.log(n), np.log(rate), 1)
+    else:
+        b, loga = 0.0, math.log(5e5)
+    steady = [r for r in done if r.get("exits_constant") and math.isfinite(r["exits_constant"])
+              and r["Q_relative_error"] <= 0.1]          # an intermittent row calibrates nothing
+    c = float(np.median([r["exits_constant"] for r in steady])) if steady else 2.0
+    transient = float(np.median([r["transient_s"] for r in steady])) if steady else 0.1
+    ratio = float(np.median([r["Q_kg_per_s"] / _beverloo(r["params"]) for r in steady])) if steady else 1.5
+    big = max(notes, key=lambda x: x["grains"]) if notes else None
+    per_grain = (sum(big["phase_wall_time_s"].values()) / big["grains"]) if big else 0.12
+    for r in rows:
+        if r["status"] == schema.COMPLETE:
+            continue
+        p = r["params"]
+        grains = _grains(p)
+        speed = math.exp(loga) * grains ** b
+        if p.feed:
+            q = ratio * _beverloo(p)
+            se = p.stop_relative_error or 0.02
+            sim = min(p.stop_time, transient + c / se ** 2 / (q / p.grain_mass))
+        else:
+            from .. import theory
+            silo = theory.Silo(p.silo_diameter, p.orifice_diameter, p.grain_diameter, 1420.0)
+            m0 = 1420.0 * p.silo_area * p.fill_height
+            sol = theory.solve_discharge(m0, silo, theory.ModelParams(mu_wall=p.friction_wall))
+            sim = float(np.interp((1 - p.stop_discharged_fraction) * m0, sol.mass[::-1], sol.t[::-1]))
+            grains *= 0.5 * (2.0 - p.stop_discharged_fraction)       # the mean of a column that drains linearly
+        run_h = sim / p.timestep * grains / speed / 3600.0
+        done_frac = min(1.0, (r.get("checkpoint_at_s") or 0.0) / sim) if sim > 0 else 0.0
+        r.update(predicted_grains=round(_grains(p)), predicted_simulated_s=sim,
+                 predicted_cpu_h=run_h * (1.0 - done_frac) + _fill_hours(p, cache, per_grain))
+    return {"speed_law": (f"grain-steps/s = {math.exp(loga):.3g} N^{b:.3f} (one thread; {len(done)} complete rows and "
+                          f"{len(n) - len(done)} cached fills' settle phases)"),
+            "exits_constant": c, "transient_s": transient, "Q_over_Q_beverloo": ratio,
+            "fill_s_per_grain": per_grain, "steady_rows": len(steady)}
+
+
+def write(rows: list, model: dict, out: str) -> None:
+    import pandas as pd
+    os.makedirs(out, exist_ok=True)
+    cols = ["study", "size", "row", "run", "status", "silo_diameter_mm", "orifice_diameter_mm", "fill_height_mm",
+            "friction", "feed", "grains", "simulated_s", "transient_s", "steady_s", "exits", "Q_relative_error",
+            "wall_time_h", "cpu_h", "grain_steps_per_s", "checkpoint_at_s", "predicted_grains",
+            "predicted_simulated_s", "predicted_cpu_h"]
+    df = pd.DataFrame([{k: r.get(k) for k in cols} for r in rows])
+    df.to_csv(os.path.join(out, "costs.csv"), index=False, float_format="%.4g")
+    spent = float(df["cpu_h"].fillna(0).sum())
+    left = float(df["predicted_cpu_h"].fillna(0).sum())
+    lines = ["# Study rows: what they cost, what is left", "",
+             "Generated by `python -m analysis.drivers.costs` from the run folders in `results/runs` and the tables "
+             "of `yade_scripts/studies` (every size). Complete rows: measured (CPU hours = threads × wall time of "
+             "the discharge and of a fill it paid for). Rows left: predicted by the model below (a model, not a "
+             "measurement).", "",
+             f"- CPU hours spent on complete rows: **{spent:.1f}**; predicted for the rows left: **{left:.1f}**",
+             f"- speed: {model['speed_law']}",
+             f"- exits needed for a relative SE s of Q: {model['exits_constant']:.2f} / s² (median over "
+             f"{model['steady_rows']} complete steady rows; Poisson counting would be 1), after a start-up of "
+             f"{model['transient_s']:.3f} s, at Q = {model['Q_over_Q_beverloo']:.2f} × Beverloo (C = π√2/8, k = 1.5)",
+             f"- a fill: {model['fill_s_per_grain']:.3f} s of one core per grain (the largest cached fill), "
+             "nothing when cached, about a minute per 10 000 grains when restored from `results/packings`", "",
+             "| study | row | run | status | grains | steady s (or discharge s) | Q rel. SE | wall h | CPU h | "
+             "predicted CPU h |", "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def f(v, fmt):
+        return "" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
+    for r in rows:
+        sim = r.get("steady_s", r.get("simulated_s"))
+        status = r["status"] + (f" (checkpoint at {r['checkpoint_at_s']:.3f} s)" if r.get("checkpoint_at_s") else "")
+        lines.append(f"| {r['study']} {r['size']} | {r['row']} | {r['run']} | {status} | "
+                     f"{f(r.get('grains') or r.get('predicted_grains'), '{:.0f}')} | {f(sim, '{:.3f}')} | "
+                     f"{f(r.get('Q_relative_error'), '{:.3f}')} | {f(r.get('wall_time_h'), '{:.2f}')} | "
+                     f"{f(r.get('cpu_h'), '{:.2f}')} | {f(r.get('predicted_cpu_h'), '{:.1f}')} |")
+    with open(os.path.join(out, "README.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    print(f"wrote {out}/README.md and costs.csv: {spent:.1f} CPU h spent, {left:.1f} predicted for the rows left")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--results", default=os.path.join(REPO, "results", "runs"))
+    ap.add_argument("--out", default=os.path.join(REPO, "results", "studies"))
+    args = ap.parse_args(argv)
+    rows = collect(os.path.abspath(args.results))
+    model = predict(rows, os.path.join(os.path.dirname(os.path.abspath(args.results)), "cache"))
+    write(rows, model, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
