@@ -67,7 +67,7 @@ def _fig_friction(group, result, summary):
 
 
 def _fig_q_of_head(group, result, summary):
-    """The head study: (a) Q / Q(tallest head) beside the ODE's Q / Q_inf; (b) Q against the head, steady
+    """The head study: (a) Q / Q(tallest head) beside the ODE's (and its Q / Q_inf); (b) Q against the head, steady
     and, where there is one, a free discharge of the same silo while its column passes each head;
     (c) W_d/Q against (wd) at each head; (d) the wall's sigma_rr(z) at each head against Walters."""
     import matplotlib.pyplot as plt
@@ -79,7 +79,8 @@ def _fig_q_of_head(group, result, summary):
     a = ax[0, 0]
     a.errorbar(h, [r["Q_over_Q_tallest"] for r in rows], yerr=[r["Q_over_Q_tallest_stderr"] for r in rows],
                fmt="o", capsize=3, label="DEM, steady flow: Q / Q(tallest head)")
-    a.plot(h, [r["ode_Q_over_Q_inf"] for r in rows], "s--", label="ODE (Walters): Q / Q_inf")
+    a.plot(h, [r["ode_Q_over_Q_ode_tallest"] for r in rows], "s--", label="ODE (Walters): Q / Q(tallest head)")
+    a.plot(h, [r["ode_Q_over_Q_inf"] for r in rows], "x:", color="C1", label="ODE (Walters): Q / Q_inf")
     a.set_xlabel("head H / Ds")
     a.set_ylabel("relative flow rate")
     a.set_title("(a) Q against the head, relative")
@@ -106,8 +107,10 @@ def _fig_q_of_head(group, result, summary):
         a.errorbar(hw, [r["wd_J_per_kg"] for r in wd], yerr=[r["wd_stderr_J_per_kg"] for r in wd], fmt="o",
                    capsize=3, label="DEM: W_d / Q (grains above the orifice plane)")
         a.plot(hw, [r["wd_model_J_per_kg"] for r in wd], "s--", label="(wd), Walters, μ(I) = 0.2, α = 2.5")
-        a.plot(hw, [r["wd_J_per_kg"] / r["wd_over_model_measured_pressures"] for r in wd
-                    if r.get("wd_over_model_measured_pressures")], "^:", label="(wd), measured pressures")
+        mp = [r for r in wd if r.get("wd_over_model_measured_pressures")]
+        if mp:
+            a.plot([r["head_over_Ds"] for r in mp], [r["wd_J_per_kg"] / r["wd_over_model_measured_pressures"] for r in mp],
+                   "^:", label="(wd), measured pressures")
         a.legend(fontsize=8)
     a.set_xlabel("head H / Ds")
     a.set_ylabel("W_d / Q [J/kg]")
@@ -124,7 +127,10 @@ def _fig_q_of_head(group, result, summary):
     a.set_xlabel("wall σrr [Pa]  (points: DEM per band; dashed: Walters)")
     a.set_ylabel("z [mm]")
     a.set_title("(d) wall pressure at each head")
-    a.legend(fontsize=8)
+    if a.get_legend_handles_labels()[0]:
+        a.legend(fontsize=8)
+    else:
+        a.text(0.5, 0.5, "no wall pressures logged", ha="center", va="center", transform=a.transAxes)
     fig.suptitle(f"Steady flow at constant head, Ds = {1e3 * ds:g} mm, Do = {1e3 * group[0].params.orifice_diameter:g} mm")
     fig.tight_layout()
     return fig

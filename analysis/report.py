@@ -342,11 +342,12 @@ def _fit_q_of_head(group, per_run):
         if not st:
             continue
         silo, mass = r.silo(), st["mass_inside_kg"]["value"]
-        q_ode = float(theory.flow_rate(np.array([mass]), silo, theory.ModelParams(), warn=False)[0])
-        q_inf = float(theory.asymptotic_flow_rate(np.array([mass]), silo, theory.ModelParams())[0])  # eq-q-asint
+        model = theory.ModelParams(mu_wall=r.params.friction_wall)
+        q_ode = float(theory.flow_rate(np.array([mass]), silo, model, warn=False)[0])
+        q_inf = float(theory.asymptotic_flow_rate(np.array([mass]), silo, model)[0])  # eq-q-asint
         row = {"run": r.name, "head_m": st["head_m"], "head_over_Ds": st["head_over_Ds"],
                "Q_kg_per_s": st["Q_kg_per_s"]["value"], "Q_stderr_kg_per_s": st["Q_kg_per_s"]["stderr"],
-               "Q_over_Q_beverloo": st["Q_over_Q_beverloo"], "ode_Q_over_Q_inf": q_ode / q_inf,
+               "Q_over_Q_beverloo": st["Q_over_Q_beverloo"], "ode_Q_over_Q_inf": q_ode / q_inf, "ode_Q": q_ode,
                "steady_duration_s": st["steady_duration_s"], "grains": s.get("grains")}
         if "orifice_density_ratio" in st:
             row["rho_ratio"], row["rho_ratio_stderr"] = st["orifice_density_ratio"]["value"], st["orifice_density_ratio"]["stderr"]
@@ -363,6 +364,7 @@ def _fit_q_of_head(group, per_run):
     if rows:
         top = rows[-1]
         for row in rows:
+            row["ode_Q_over_Q_ode_tallest"] = row["ode_Q"] / top["ode_Q"]       # normalised as the DEM's
             row["Q_over_Q_tallest"] = row["Q_kg_per_s"] / top["Q_kg_per_s"]
             row["Q_over_Q_tallest_stderr"] = row["Q_over_Q_tallest"] * math.hypot(
                 row["Q_stderr_kg_per_s"] / row["Q_kg_per_s"], top["Q_stderr_kg_per_s"] / top["Q_kg_per_s"]) \
@@ -377,8 +379,8 @@ def _head_validation(group, per_run, rows) -> list:
     ref = per_run[group[0].name]
     out = []
     for name, s in per_run.items():
-        if not s.get("flow_at_heads") or not _same_silo(s, ref):
-            continue
+        if not s.get("flow_at_heads") or not _same_silo(s, ref) or s.get("series_refusal"):
+            continue            # a free discharge that clogged or flowed intermittently validates nothing
         if (s.get("fill_height_m") or 0.0) < VALIDATION_MIN_COLUMN_DS * s["silo_diameter_m"]:
             continue
         free = s["flow_at_heads"]
@@ -404,14 +406,15 @@ def _pm(r: dict, key: str, fmt: str = "{:.3f}") -> str:
 
 
 def _render_q_of_head(o):
-    lines = ["| run | grains | H / Ds | steady s | Q [g/s] | Q / Q(tallest) | ODE Q / Q_inf | Q/Q_Bev | ρo/ρb | "
-             "W_d/Q ÷ (wd) | W_d/Q ÷ (wd, measured σ) | ⟨σrr⟩ ÷ Walters | base F/As ÷ Walters |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| run | grains | H / Ds | steady s | Q [g/s] | Q / Q(tallest) | ODE: Q / Q(tallest) | ODE: Q / Q_inf | "
+             "Q/Q_Bev | ρo/ρb | W_d/Q ÷ (wd) | W_d/Q ÷ (wd, measured σ) | ⟨σrr⟩ ÷ Walters | base F/As ÷ Walters |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in o.get("q_of_head", []):
         wdm = r.get("wd_over_model_measured_pressures")
         lines.append(f"| {r['run']} | {r.get('grains')} | {r['head_over_Ds']:.2f} | {r['steady_duration_s']:.2f} | "
                      f"{1e3 * r['Q_kg_per_s']:.3f} ± {1e3 * r['Q_stderr_kg_per_s']:.3f} | "
-                     f"{_pm(r, 'Q_over_Q_tallest')} | {r['ode_Q_over_Q_inf']:.3f} | {r['Q_over_Q_beverloo']:.3f} | "
+                     f"{_pm(r, 'Q_over_Q_tallest')} | {r['ode_Q_over_Q_ode_tallest']:.3f} | {r['ode_Q_over_Q_inf']:.3f} | "
+                     f"{r['Q_over_Q_beverloo']:.3f} | "
                      f"{_pm(r, 'rho_ratio')} | {_pm(r, 'wd_over_model')} | {'–' if wdm is None else f'{wdm:.3f}'} | "
                      f"{_pm(r, 'wall_sigma_rr_mean_Pa_over_walters')} | {_pm(r, 'base_force_per_silo_area_Pa_over_walters')} |")
     lines += ["", "H: the mean column height M/(ρb As) over the steady window (after the start-up transient, MSER-5); "

@@ -29,8 +29,10 @@ from yade_scripts.measure.steady import steady_flow_rate, steady_mean
 from . import fits, pressure, theory
 from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
 
-#: blocks needed to quote an error of a pressure mean (the wall bands are sampled more sparsely)
+#: blocks needed to quote an error of a pressure mean from block means (the wall bands are sampled
+#: more sparsely); below that the error comes from tau itself if the window is FALLBACK_TAUS tau long
 MIN_BLOCKS = 6
+FALLBACK_TAUS = 20
 
 
 def _estimate(values) -> dict:
@@ -39,14 +41,17 @@ def _estimate(values) -> dict:
     From block means (``measure.steady.steady_mean``: blocks of at least 5 of the signal's own
     integrated autocorrelation times tau) when at least ``MIN_BLOCKS`` fit; otherwise from tau
     itself, sd sqrt(tau / n) (Sokal's tau counts the sample itself: 1 for independent samples),
-    which needs no blocks but trusts the autocorrelation estimate; ``error_from`` says which.
+    which needs no blocks but trusts the autocorrelation estimate, so only over at least
+    FALLBACK_TAUS tau; else no error (NaN).  ``error_from`` says which.
     """
     y = np.asarray(values, float)
     est = steady_mean(y, start=0, min_blocks=MIN_BLOCKS)
     if est.blocks >= MIN_BLOCKS:
         se, how = est.stderr, f"{est.blocks} block means"
-    else:
+    elif len(y) >= FALLBACK_TAUS * est.tau:
         se, how = float(y.std(ddof=1) * np.sqrt(est.tau / len(y))), f"sd sqrt(tau/n), tau = {est.tau:.1f} samples"
+    else:
+        se, how = float("nan"), f"none: {len(y)} samples for tau = {est.tau:.1f} (fewer than {FALLBACK_TAUS} tau)"
     return {"value": est.mean, "stderr": se, "error_from": how, "tau_samples": est.tau}
 
 
@@ -87,7 +92,7 @@ def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
     silo = run.silo()
     mass = _estimate(ts["mass_inside_kg"].to_numpy()[after])
     head = float(silo.column_height(mass["value"]))
-    model = theory.ModelParams(mu_wall=p.friction_wall)
+    model = theory.ModelParams(mu_wall=p.friction_wall, tan_delta=tan_delta)
     q = q_est.mean
     out = {"steady_from_s": t0, "steady_duration_s": float(ts["time_s"].iloc[-1] - t0),
            "mass_inside_kg": mass, "head_m": head, "head_over_Ds": head / p.silo_diameter,

@@ -15,8 +15,9 @@ The rows left are predicted from the complete ones:
   correlated exits give more), at Q = the Beverloo value x the median Q/Q_Beverloo of the complete rows, plus
   the median start-up transient; capped by ``stop_time``;
 * free discharges: the ODE's discharge time to ``stop_discharged_fraction`` (Walters closure);
-* fills: the packing's own note where it is cached, else wall seconds per grain of the largest
-  cached fill.
+* fills: nothing where the packing is cached or a row that shares it has run, about a minute
+  per 10 000 grains where it is committed (restored), else wall seconds per grain of the largest
+  cached fill; once per packing.
 
 The prediction is a model with stated inputs, not a measurement; every closing note of the
 studies issue quotes its table with the rows done and left.
@@ -35,7 +36,7 @@ import numpy as np
 from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
 
-from .. import studies
+from .. import studies, theory
 from .study import REPO, read_table, row_params
 
 
@@ -81,7 +82,6 @@ def measured_row(folder: str, p: SiloParams) -> dict:
 
 
 def _beverloo(p: SiloParams, bulk_density: float = 1420.0) -> float:
-    from .. import theory
     return theory.beverloo(theory.Silo(p.silo_diameter, p.orifice_diameter, p.grain_diameter, bulk_density))
 
 
@@ -143,10 +143,14 @@ def predict(rows: list, cache: str) -> dict:
     ratio = float(np.median([r["Q_kg_per_s"] / _beverloo(r["params"]) for r in steady])) if steady else 1.5
     big = max(notes, key=lambda x: x["grains"]) if notes else None
     per_grain = (sum(big["phase_wall_time_s"].values()) / big["grains"]) if big else 0.12
+    paid = {r["params"].packing_key() for r in rows if r["status"] != "missing"}   # a row that ran has its fill
     for r in rows:
         if r["status"] == schema.COMPLETE:
             continue
         p = r["params"]
+        key = p.packing_key()
+        fill = 0.0 if key in paid else _fill_hours(p, cache, per_grain)          # once per packing
+        paid.add(key)
         grains = _grains(p)
         speed = math.exp(loga) * grains ** b
         if p.feed:
@@ -154,7 +158,6 @@ def predict(rows: list, cache: str) -> dict:
             se = p.stop_relative_error or 0.02
             sim = min(p.stop_time, transient + c / se ** 2 / (q / p.grain_mass))
         else:
-            from .. import theory
             silo = theory.Silo(p.silo_diameter, p.orifice_diameter, p.grain_diameter, 1420.0)
             m0 = 1420.0 * p.silo_area * p.fill_height
             sol = theory.solve_discharge(m0, silo, theory.ModelParams(mu_wall=p.friction_wall))
@@ -163,7 +166,8 @@ def predict(rows: list, cache: str) -> dict:
         run_h = sim / p.timestep * grains / speed / 3600.0
         done_frac = min(1.0, (r.get("checkpoint_at_s") or 0.0) / sim) if sim > 0 else 0.0
         r.update(predicted_grains=round(_grains(p)), predicted_simulated_s=sim,
-                 predicted_cpu_h=run_h * (1.0 - done_frac) + _fill_hours(p, cache, per_grain))
+                 predicted_run_cpu_h=run_h * (1.0 - done_frac), predicted_fill_cpu_h=fill,
+                 predicted_cpu_h=run_h * (1.0 - done_frac) + fill)
     return {"speed_law": (f"grain-steps/s = {math.exp(loga):.3g} N^{b:.3f} (one thread; {len(done)} complete rows and "
                           f"{len(n) - len(done)} cached fills' settle phases)"),
             "exits_constant": c, "transient_s": transient, "Q_over_Q_beverloo": ratio,
@@ -176,7 +180,7 @@ def write(rows: list, model: dict, out: str) -> None:
     cols = ["study", "size", "row", "run", "status", "silo_diameter_mm", "orifice_diameter_mm", "fill_height_mm",
             "friction", "feed", "grains", "simulated_s", "transient_s", "steady_s", "exits", "Q_relative_error",
             "wall_time_h", "cpu_h", "grain_steps_per_s", "checkpoint_at_s", "predicted_grains",
-            "predicted_simulated_s", "predicted_cpu_h"]
+            "predicted_simulated_s", "predicted_run_cpu_h", "predicted_fill_cpu_h", "predicted_cpu_h"]
     df = pd.DataFrame([{k: r.get(k) for k in cols} for r in rows])
     df.to_csv(os.path.join(out, "costs.csv"), index=False, float_format="%.4g")
     spent = float(df["cpu_h"].fillna(0).sum())
@@ -190,7 +194,8 @@ def write(rows: list, model: dict, out: str) -> None:
              f"- speed: {model['speed_law']}",
              f"- exits needed for a relative SE s of Q: {model['exits_constant']:.2f} / s² (median over "
              f"{model['steady_rows']} complete steady rows; Poisson counting would be 1), after a start-up of "
-             f"{model['transient_s']:.3f} s, at Q = {model['Q_over_Q_beverloo']:.2f} × Beverloo (C = π√2/8, k = 1.5)",
+             f"{model['transient_s']:.3f} s, at Q = {model['Q_over_Q_beverloo']:.2f} × Beverloo (C = π√2/8, "
+             f"k = {theory.PAPER.k:g})",
              f"- a fill: {model['fill_s_per_grain']:.3f} s of one core per grain (the largest cached fill), "
              "nothing when cached, about a minute per 10 000 grains when restored from `results/packings`", "",
              "| study | row | run | status | grains | steady s (or discharge s) | Q rel. SE | wall h | CPU h | "

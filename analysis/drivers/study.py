@@ -116,7 +116,8 @@ PACKINGS_DIR = os.path.join(REPO, "results", "packings")
 def fill_command(p: SiloParams, cache: str, jobs: int) -> list:
     """The command that makes a row's packing: restored from ``results/packings`` where one was
     committed (``yade_scripts/tools/packings.py``), else filled; nothing when it is in the cache."""
-    if os.path.exists(os.path.join(cache, f"packing-{p.packing_key()}.yade.gz")):
+    base = os.path.join(cache, f"packing-{p.packing_key()}")
+    if os.path.exists(base + ".yade.gz") and os.path.exists(base + ".json"):     # cached as sim.packing reads it
         return []
     committed = os.path.join(PACKINGS_DIR, f"packing-{p.packing_key()}.npz")
     if os.path.exists(committed):
@@ -156,6 +157,11 @@ def main(argv=None):
             continue
         built.add(p.packing_key())
         cmd = fill_command(p, cache, args.jobs)
+        if cmd and PACKINGS_TOOL in cmd and subprocess.run(cmd, env=yade_env()).returncode != 0:
+            print(f"[study] restoring the committed packing {p.packing_key()} failed: filling it instead", flush=True)
+            cmd = ["yade", "-n", "-j", str(args.jobs), "-x", SILO_RUN] + to_words(p) + [f"cache_dir={cache}", "fill_only=1"]
+        elif PACKINGS_TOOL in cmd:
+            cmd = []
         if cmd:
             subprocess.run(cmd, check=True, env=yade_env())
     scratch = os.path.join(os.path.dirname(results), "scratch")

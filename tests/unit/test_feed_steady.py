@@ -211,6 +211,16 @@ def test_the_head_study_is_validated_against_a_free_discharge_passing_each_head(
     assert val[3.0]["relative_difference"] == pytest.approx(0.15, abs=0.05)
     assert val[3.0]["difference_over_error"] > 4                         # 15 % more: found
     assert "Validation against a free discharge" in "\n".join(report.STUDY_FITS["q_of_head"][1](head))
+    # a free discharge that stops and goes validates nothing: it is left out
+    stop_go = m0 - q * (t - 0.5 * np.sin(2 * np.pi * t / 0.2) * 0.2 / np.pi) * 1.0
+    stop_go = np.minimum.accumulate(np.where((t // 0.1) % 2 == 0, stop_go, np.nan))
+    stop_go = np.fmin.accumulate(np.nan_to_num(stop_go, nan=np.inf))
+    inter = write_run(str(tmp_path / "intermittent"), t=t, mass=stop_go, silo_diameter=ds, orifice=4e-3,
+                      fill_height=4.2 * ds, measured={"free_surface_height_m": 4.2 * ds, "bulk_density_kg_per_m3": rho_b,
+                                                      "initial_mass_kg": m0})
+    summary = report.build_summary([load_run(inter)] + runs[1:])
+    assert summary["runs"][load_run(inter).name]["series_refusal"]
+    assert summary["across_runs"][report.series_key(studies.get("head"))]["validation"] == []
 
 
 def test_blocks_span_a_twentieth_of_the_window_so_slow_fluctuations_count():
@@ -236,3 +246,18 @@ def test_blocks_span_a_twentieth_of_the_window_so_slow_fluctuations_count():
     true = np.std(means)
     assert 0.78 < np.mean(new) / true < 1.2
     assert np.mean(new) / true > np.mean(old) / true + 0.05
+
+
+def test_the_head_figure_draws_runs_with_energy_but_no_pressures(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    from analysis import cli, report, studies
+    from analysis.io import load_run
+    rng = np.random.default_rng(2)
+    runs = [load_run(_steady_run(tmp_path, f"h{h}", h * 10e-3, 2.0, rng, wd=0.3, log_energy=True)) for h in (1, 2, 3)]
+    summary = report.build_summary(runs)
+    head = summary["across_runs"][report.series_key(studies.get("head"))]
+    assert [r["ode_Q_over_Q_ode_tallest"] for r in head["q_of_head"]][-1] == 1.0
+    assert all("wall_sigma_rr_mean_Pa_over_walters" not in r for r in head["q_of_head"])
+    fig = cli._fig_q_of_head(runs, head, summary)
+    assert len(fig.axes) == 4 and len(fig.axes[2].lines) >= 2      # DEM and (wd) Walters; no measured-pressure line

@@ -182,6 +182,8 @@ def test_a_rows_packing_comes_from_the_cache_then_a_committed_file_then_a_fill(t
     assert cmd[-4:] == [study.PACKINGS_TOOL, "restore", str(committed / f"packing-{p.packing_key()}.npz"),
                         str(cache)]                                                  # committed: restore
     (cache / f"packing-{p.packing_key()}.yade.gz").write_bytes(b"")
+    assert study.fill_command(p, str(cache), 1)[-3] == "restore"                    # a scene without its note is not cached
+    (cache / f"packing-{p.packing_key()}.json").write_text("{}")
     assert study.fill_command(p, str(cache), 1) == []                               # cached: nothing to do
 
 
@@ -190,8 +192,10 @@ def test_the_cost_table_predicts_every_row_left_and_the_smaller_orifice_costs_mo
     rows = costs.collect(str(tmp_path / "runs"))                  # nothing run: every row is left
     model = costs.predict(rows, str(tmp_path / "cache"))
     assert all(r["status"] == "missing" and r["predicted_cpu_h"] > 0 for r in rows)
-    full = {r["row"]: r["predicted_cpu_h"] for r in rows if r["study"] == "orifice" and r["size"] == "full"}
-    assert full["Do6mm"] > full["Do8mm"] > full["Do10mm"]          # fewer exits per second at a smaller orifice
+    full = {r["row"]: r for r in rows if r["study"] == "orifice" and r["size"] == "full"}
+    run = {k: r["predicted_run_cpu_h"] for k, r in full.items()}
+    assert run["Do6mm"] > run["Do8mm"] > run["Do10mm"]              # fewer exits per second at a smaller orifice
+    assert [r["predicted_fill_cpu_h"] > 0 for r in full.values()] == [True, False, False, False, False]   # one packing
     costs.write(rows, model, str(tmp_path / "out"))
     text = (tmp_path / "out" / "README.md").read_text()
     assert "predicted for the rows left" in text and text.count("| orifice full |") == 5

@@ -115,9 +115,6 @@ def restore(path: str, cache_dir: str = CACHE_DIR) -> str:
     shift = np.linalg.norm(now - pos, axis=1) / p.grain_diameter
     moved = float(shift.max()) * p.grain_diameter
     os.makedirs(cache_dir, exist_ok=True)
-    tmp = target + f".tmp-{os.getpid()}.yade.gz"
-    O.save(tmp)
-    os.replace(tmp, target)
     note = dict(note, restored={"from": os.path.relpath(path, REPO_ROOT), "max_displacement_m": moved,
                                 "max_displacement_over_d": moved / p.grain_diameter,
                                 "median_displacement_over_d": float(np.median(shift)),
@@ -125,7 +122,12 @@ def restore(path: str, cache_dir: str = CACHE_DIR) -> str:
                                 "kinetic_energy_per_grain_J": ke,
                                 "note": "grains placed at their stored centres at rest and re-settled; the "
                                         "contacts' shear history was not stored"})
+    # the note first, the scene last: a packing is cached only when both exist (sim.packing), and a restore
+    # that dies before the scene leaves a note alone, which the next restore or fill overwrites
     atomic_write_text(target.replace(".yade.gz", ".json"), json.dumps(note, indent=1))
+    tmp = target + f".tmp-{os.getpid()}.yade.gz"
+    O.save(tmp)
+    os.replace(tmp, target)
     print(f"[packings] restored {len(ids)} grains -> {target} (moves while re-settling: median "
           f"{np.median(shift):.1e} d, 99th percentile {np.percentile(shift, 99):.1e} d, largest {shift.max():.1e} d)",
           flush=True)
