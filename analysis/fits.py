@@ -457,6 +457,10 @@ def _steady_blocks(run: Run):
     return est, [np.asarray(r) for r in est.block_indices(len(ts) - 1)]      # over the increments
 
 
+#: blocks with orifice samples needed for the block error of a steady rho_o/rho_b
+MIN_RING_BLOCKS = 6
+
+
 def steady_orifice_density(run: Run) -> Estimate:
     """rho_o/rho_b over the steady window, with the standard error of its block values.
 
@@ -494,12 +498,19 @@ def steady_orifice_density(run: Run) -> Estimate:
         v_o = float(np.sum(v[inside] * area_bin[inside]) / p.orifice_area)
         q = (out[rows[-1] + 1] - out[rows[0]]) / (t1 - t0)
         return q / (v_o * p.orifice_area) / run.bulk_density if v_o > 0 else float("nan")
+    # the rings are sampled inside the run's profile_window only: blocks before its first ring sample
+    # (a window that opens after a discharged fraction) are left out, blocks inside must all have some
+    first = ring_t.min() if len(ring_t) else float("inf")
+    blocks = [rows for rows in blocks if t[rows[0]] >= first - tol - p.sample_interval]
+    if len(blocks) < MIN_RING_BLOCKS:
+        raise ValueError(f"{run.path}: only {len(blocks)} blocks of the steady window hold orifice samples "
+                         f"(from t = {first:.3f} s; need {MIN_RING_BLOCKS}): no block error for rho_o/rho_b")
     vals = np.array([ratio(rows) for rows in blocks])
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"{run.path}: a block without orifice samples or flow: no block error for rho_o/rho_b")
     whole = ratio(np.concatenate(blocks))
     return Estimate(whole, float(vals.std(ddof=1) / math.sqrt(len(vals))),
-                    f"rho_o/rho_b over {len(vals)} blocks of {est.block} samples")
+                    f"rho_o/rho_b over {len(vals)} blocks of {est.block} samples from t = {t[blocks[0][0]]:.3f} s")
 
 
 def steady_dissipation_ratio(run: Run, column: str = "dissipated_all_cum_J") -> Estimate:

@@ -156,3 +156,21 @@ def test_steady_orifice_density_refuses_a_run_without_ring_samples(tmp_path):
     run.snapshots = {}
     with pytest.raises(ValueError, match="per-sample orifice rings"):
         fits.steady_orifice_density(run)
+
+
+def test_steady_orifice_density_uses_the_blocks_its_profile_window_sampled(tmp_path):
+    run = _steady_run(tmp_path)
+    whole = fits.steady_orifice_density(run)
+    late = dict(run.snapshots)
+    keep = np.asarray(late["orifice_ring_times"]) >= 0.5          # rings only from t = 0.5 s (a window opening late)
+    for k in ("orifice_ring_times", "orifice_ring_sum_v", "orifice_ring_count"):
+        late[k] = np.asarray(late[k])[keep]
+    run.snapshots = late
+    part = fits.steady_orifice_density(run)
+    nblocks = [int(e.note.split(" over ")[1].split(" blocks")[0]) for e in (whole, part)]
+    assert part.note.endswith(("from t = 0.5", "s")) and " from t = 0.5" in part.note and nblocks[1] < nblocks[0]
+    assert part.value == pytest.approx(whole.value, abs=4 * part.stderr)
+    keep = np.asarray(late["orifice_ring_times"]) >= 1.9            # too few blocks left: refused, naming the count
+    run.snapshots = {k: (np.asarray(v)[keep] if k != "orifice_ring_edges" else v) for k, v in late.items()}
+    with pytest.raises(ValueError, match="blocks of the steady window hold orifice samples"):
+        fits.steady_orifice_density(run)
