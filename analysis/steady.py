@@ -32,7 +32,7 @@ from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
 #: blocks needed to quote an error of a pressure mean from block means (the wall bands are sampled
 #: more sparsely); below that the error comes from tau itself if the window is FALLBACK_TAUS tau long
 MIN_BLOCKS = 6
-FALLBACK_TAUS = 20
+FALLBACK_TAUS = 10
 
 
 def _estimate(values) -> dict:
