@@ -261,3 +261,16 @@ def test_the_head_figure_draws_runs_with_energy_but_no_pressures(tmp_path):
     assert all("wall_sigma_rr_mean_Pa_over_walters" not in r for r in head["q_of_head"])
     fig = cli._fig_q_of_head(runs, head, summary)
     assert len(fig.axes) == 4 and len(fig.axes[2].lines) >= 2      # DEM and (wd) Walters; no measured-pressure line
+
+
+def test_a_flow_rates_blocks_are_at_least_50_ms_so_a_short_window_quotes_no_error():
+    from yade_scripts.measure import steady
+    rng = np.random.default_rng(4)
+    dt = 2.5e-3
+    for dur, enough in ((0.3, False), (0.6, True)):
+        t = np.arange(0, dur, dt)
+        m = np.cumsum(np.r_[0, rng.poisson(5, len(t) - 1)]) * 1.3e-6
+        est = steady_flow_rate(t, m, start=0)
+        assert est.block * dt >= steady.MIN_BLOCK_S - 1e-12 and est.enough is enough, (dur, est)
+    est = steady_flow_rate(t, m, start=0, min_block_s=0.0)          # the old rule: 5 tau or a twentieth: 30 ms
+    assert est.block == (len(t) - 1) // steady.MAX_BLOCKS and est.block * dt < steady.MIN_BLOCK_S

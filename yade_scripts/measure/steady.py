@@ -14,6 +14,12 @@ Used by the run (to stop on a target relative standard error) and by ``analysis.
    autocorrelation of the per-sample exits does not resolve); the mean of the block means is
    the mean of the window, its standard error sd(block means) / sqrt(blocks).  With fewer
    than ``min_blocks`` blocks the error is not trusted (``enough`` is False).
+4. A flow rate's blocks are also at least MIN_BLOCK_S of simulated time long: over the twelve
+   long runs of the steady bench the error from 12.5-ms blocks was a median 1.15x (0.9-1.5x)
+   below that from 100-ms blocks and within 5 % of it from 50-ms ones.  Without it a short
+   window had 12-ms blocks, and a run stopping on a target error stopped on an underestimate
+   (the head study's first H = 2 Ds row: a quoted 1.9 % after 0.2 s, 463 exits).  So a
+   flow rate's error is quoted from 10 x 50 ms = 0.5 s of steady flow on.
 """
 from __future__ import annotations
 
@@ -26,6 +32,7 @@ MSER_BATCH = 5
 BLOCK_TAUS = 5.0
 MIN_BLOCKS = 10
 MAX_BLOCKS = 20
+MIN_BLOCK_S = 0.05       # a flow rate's blocks: at least this much simulated time [s]
 
 
 @dataclass(frozen=True)
@@ -85,15 +92,16 @@ def autocorrelation_time(y) -> float:
     return max(1.0, float(tau))
 
 
-def steady_mean(y, start: int | None = None, min_blocks: int = MIN_BLOCKS) -> SteadyMean:
-    """Mean and standard error of the steady part of ``y`` (one value per sample)."""
+def steady_mean(y, start: int | None = None, min_blocks: int = MIN_BLOCKS, min_block: int = 1) -> SteadyMean:
+    """Mean and standard error of the steady part of ``y`` (one value per sample); blocks of at
+    least ``min_block`` samples besides the rules above."""
     y = np.asarray(y, float)
     if len(y) < 2:
         raise ValueError(f"a steady mean needs at least 2 samples, got {len(y)}")
     start = mser_start(y) if start is None else int(start)
     rest = y[start:]
     tau = autocorrelation_time(rest)
-    block = max(1, int(math.ceil(BLOCK_TAUS * tau)), len(rest) // MAX_BLOCKS)
+    block = max(1, int(min_block), int(math.ceil(BLOCK_TAUS * tau)), len(rest) // MAX_BLOCKS)
     nb = len(rest) // block
     if nb < 2:
         return SteadyMean(float(rest.mean()), float("inf"), start, tau, block, nb, False)
@@ -102,12 +110,13 @@ def steady_mean(y, start: int | None = None, min_blocks: int = MIN_BLOCKS) -> St
                       nb >= min_blocks)
 
 
-def steady_flow_rate(t, discharged_mass, start: int | None = None) -> SteadyMean:
-    """Q from a sampled cumulative discharged mass: the steady mean of its increments / sample interval."""
+def steady_flow_rate(t, discharged_mass, start: int | None = None, min_block_s: float = MIN_BLOCK_S) -> SteadyMean:
+    """Q from a sampled cumulative discharged mass: the steady mean of its increments / sample interval,
+    in blocks of at least ``min_block_s`` of simulated time."""
     t, m = np.asarray(t, float), np.asarray(discharged_mass, float)
     if len(t) < 3:
         raise ValueError("a steady flow rate needs at least 3 samples")
     dt = np.diff(t)
     if np.any(dt <= 0):
         raise ValueError("sample times must increase")
-    return steady_mean(np.diff(m) / dt, start)
+    return steady_mean(np.diff(m) / dt, start, min_block=int(math.ceil(min_block_s / float(np.median(dt)) - 1e-9)))
