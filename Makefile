@@ -92,7 +92,7 @@ cluster-deps:
 	  apt-get install -y --no-install-recommends slurm-wlm munge
 	fi
 
-# golden spreads of the precision scene (24 seeds, two at a time, about an hour); resumes
+# golden spreads of the precision scene (20 seeds, two at a time, about an hour); resumes
 golden: deps
 	cd tests/regression && JOBS=$(JOBS) ../../$(VPY) make_golden.py
 

@@ -1,6 +1,6 @@
 """Regenerate the golden spreads of the precision scene (tests/regression/precision.py).
 
-    make golden            (12 steady-flow runs of 0.5 s, two at a time: about 30 minutes)
+    make golden            (20 steady-flow runs of 0.5 s, two at a time: about an hour)
 
 Runs are kept in results/scratch/golden, so an interrupted regeneration resumes.  Writes
 ``golden/precision.json``: how it was measured (scene, seeds, window, code version, schema
@@ -45,7 +45,11 @@ def main():
         quantities[q] = {"mean": mean, "sd": sd, "relative_sd": abs(sd / mean),
                          "detectable_change_tier": detectable(abs(sd / mean), len(TIER_SEEDS), ng),
                          "detectable_change_long": detectable(abs(sd / mean), len(LONG_SEEDS), ng)}
+    commits = sorted({r["code_commit"] for r in rows})
     doc = {"source": "tests/regression/make_golden.py (make golden)", "code_version": code_version(),
+           "run_code_commits": commits,
+           "run_code_note": ("runs kept in results/scratch/golden from an earlier regeneration are reused when their "
+                             "parameters are this scene's; each run's commit is in its row"),
            "schema_digest": schema_digest(), "scene": PRECISION_SCENE, "seeds": list(GOLDEN_SEEDS), "n": ng,
            "window": "steady window of each 0.5-s run (MSER-5 transient cut, measure/steady.py)",
            "z_fail": z_fail(ng), "family_false_alarm_rate": FAMILY_ALPHA,

@@ -10,10 +10,10 @@ compares their mean with the golden mean:
     z = (mean_n - mean_golden) / (sd sqrt(1/n + 1/n_golden)),   fail when |z| > z_fail(n_golden)
 
 where z_fail is Student's t quantile for n_golden - 1 degrees of freedom (the golden sd is an
-estimate from 12 seeds) at a family-wise false-alarm rate of 1 % over the five quantities
-(4.02 for 12 seeds).
-The regression tier runs n = 2 seeds (one per core), the longer target n = 4 (the tier's two,
-reused when both run in one session, and two more).  With the
+estimate from 20 seeds) at a family-wise false-alarm rate of 1 % over the five quantities
+(3.58 for 20 seeds; 4.02 for the 12 of the first golden file).
+The regression tier runs n = 2 seeds (one per core), the longer target n = 6 (the tier's two,
+reused when both run in one session, and four more).  With the
 measured sd (golden file) these detect a change of the sizes stated in ``detectable``.
 """
 from __future__ import annotations
@@ -43,10 +43,10 @@ PRECISION_SCENE = {
     "sample_interval": 2.5e-3, "profile_window": [0.02, 1.0], "snapshot_times": [],
     "slice_interval": 0.0, "log_pressure": False,
 }
-GOLDEN_SEEDS = tuple(range(1, 11)) + (31, 32)   # make golden: 12 seeds, none of the checks' (11-14)
+GOLDEN_SEEDS = tuple(range(1, 11)) + tuple(range(31, 41))   # make golden: 20 seeds, none of the checks' (11-16)
 TIER_SEEDS = (11, 12)                      # the regression tier (one per core)
-assert not set(GOLDEN_SEEDS) & set(TIER_SEEDS + (13, 14)), "a check must never reuse a golden seed"
-LONG_SEEDS = TIER_SEEDS + (13, 14)         # the longer target: the tier's two runs and two more
+LONG_SEEDS = TIER_SEEDS + (13, 14, 15, 16)  # the longer target: the tier's two runs and four more
+assert not set(GOLDEN_SEEDS) & set(LONG_SEEDS), "a check must never reuse a golden seed"
 QUANTITIES = ("Q_kg_per_s", "rho_ratio", "bulk_packing_fraction", "core_packing_fraction", "Wd_over_Q_J_per_kg")
 FAMILY_ALPHA = 0.01                        # unchanged code fails one of the five checks with 1 % probability
 GOLDEN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "golden", "precision.json")
@@ -127,7 +127,8 @@ def stats(folder: str) -> dict:
             "bulk_packing_fraction": run.measured["bulk_packing_fraction"],
             "core_packing_fraction": run.measured["core_packing_fraction"],
             "Wd_over_Q_J_per_kg": wd_over_q(run, est.start), "exits": int(run.crossings["direction"].sum()),
-            "grains": run.measured["grains"], "wall_time_s": run.meta.get("wall_time_s")}
+            "grains": run.measured["grains"], "wall_time_s": run.meta.get("wall_time_s"),
+            "code_commit": (run.meta.get("git") or {}).get("commit", "unknown")[:7]}
 
 
 def load_golden(path: str = GOLDEN) -> dict:

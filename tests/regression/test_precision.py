@@ -2,12 +2,12 @@
 
 Q, rho_o/rho_b, the bulk and core packing fractions and W_d/Q of the precision scene
 (steady flow, 1600 grains, 0.5 s, about 1200 exits per run), each as the mean of seeds that
-the golden file never saw, against the golden mean of 12 seeds with their measured sd: fail
-when |z| > 4.02 (precision.z_fail: Student's t, 11 dof, 1 % false alarms over the five).
+the golden file never saw, against the golden mean of 20 seeds with their measured sd: fail
+when |z| > 3.58 (precision.z_fail: Student's t, 19 dof, 1 % false alarms over the five).
 
 * the regression tier: two seeds (one per core);
-* the longer target (marker ``long``): four seeds, the tier's two (reused within a session)
-  and two more.
+* the longer target (marker ``long``): six seeds, the tier's two (reused within a session)
+  and four more.
 
 What each detects with 95 % probability is in golden/precision.json (``detectable_change_*``)
 and the README; the demonstration on changes of known size is results/benchmarks/regression_power.
@@ -41,5 +41,5 @@ def test_two_fresh_seeds_agree_with_the_golden_spread(tier, quantity):
 
 @pytest.mark.long
 @pytest.mark.parametrize("quantity", QUANTITIES)
-def test_four_fresh_seeds_agree_with_the_golden_spread(long_target, quantity):
+def test_six_fresh_seeds_agree_with_the_golden_spread(long_target, quantity):
     assert long_target[quantity] is None, long_target[quantity]
