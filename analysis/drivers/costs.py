@@ -12,8 +12,9 @@ The rows left are predicted from the complete ones:
   to the settle phase of every cached fill (grains at rest in dense contact; one thread each);
 * steady rows: exits needed for the row's ``stop_relative_error``, c / SE^2 with c = SE^2 x exits
   the median of the complete steady rows with SE <= 10 % (Poisson counting would give c = 1;
-  correlated exits give more), at Q = the Beverloo value x the median Q/Q_Beverloo of the complete rows, plus
-  the median start-up transient; capped by ``stop_time``;
+  correlated exits give more), at Q = the Beverloo value x the median Q/Q_Beverloo of the complete rows, but
+  at least the 10 blocks of 50 ms a quoted error needs (``measure.steady``), plus the median
+  start-up transient; capped by ``stop_time``;
 * free discharges: the ODE's discharge time to ``stop_discharged_fraction`` (Walters closure);
 * fills: nothing where the packing is cached or a row that shares it has run, about a minute
   per 10 000 grains where it is committed (restored), else wall seconds per grain of the largest
@@ -35,6 +36,7 @@ import numpy as np
 
 from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
+from yade_scripts.measure import steady as steady_rule
 
 from .. import studies, theory
 from .study import REPO, read_table, row_params
@@ -156,7 +158,8 @@ def predict(rows: list, cache: str) -> dict:
         if p.feed:
             q = ratio * _beverloo(p)
             se = p.stop_relative_error or 0.02
-            sim = min(p.stop_time, transient + c / se ** 2 / (q / p.grain_mass))
+            shortest = steady_rule.MIN_BLOCKS * steady_rule.MIN_BLOCK_S       # an error is quoted from there on
+            sim = min(p.stop_time, transient + max(shortest, c / se ** 2 / (q / p.grain_mass)))
         else:
             silo = theory.Silo(p.silo_diameter, p.orifice_diameter, p.grain_diameter, 1420.0)
             m0 = 1420.0 * p.silo_area * p.fill_height
