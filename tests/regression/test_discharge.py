@@ -1,6 +1,6 @@
 """Regression tier: short discharges of the test scene in YADE (about 1600 grains each).
 
-The flow-rate check is test_precision.py (steady flow, golden spreads of 12 seeds from
+The flow-rate check is test_precision.py (steady flow, golden spreads of 20 seeds from
 `make golden`); this file checks what one short free discharge must get right.  Energy
 tolerances are stated beside each test with where they come from.
 """
