@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import os
 import shutil
 import subprocess
@@ -30,6 +29,7 @@ from yade_scripts.contract.words import to_words
 
 from .. import fits
 from ..io import CONTACT_DISSIPATION_COLUMNS, ENERGY_ALL_COLUMNS, ENERGY_COLUMNS, RunError, load_run
+from .cases import read_meta
 from .study import SILO_RUN, yade_env
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -40,16 +40,6 @@ BENCH_SCENE = {"silo_diameter": 10.0e-3, "orifice_diameter": 4.0e-3, "fill_heigh
 Q_WINDOW_S = (0.03, 0.15)
 REF_AND_DT = (0.1, 0.2, 0.3, 0.5)   # the first is the reference
 Q_WINDOW_S_LOCAL = [Q_WINDOW_S]    # simulated-time window of the flow-rate fit in these short runs
-
-
-def _read_meta(folder) -> dict:
-    """The run's meta.json, {} when it is missing or unreadable (the case row says why)."""
-    try:
-        with open(os.path.join(folder, schema.META)) as fh:
-            meta = json.load(fh)
-        return meta if isinstance(meta, dict) else {}
-    except (OSError, ValueError):
-        return {}
 
 
 def run_case(name, results, params, threads=1, timeout=1800):
@@ -66,7 +56,7 @@ def run_case(name, results, params, threads=1, timeout=1800):
     out = os.path.join(results, "runs", name)
     row = {"case": name, "threads": threads, "rc": proc.returncode, "process_wall_s": time.time() - t0}
     row.update({k: v for k, v in params.items() if not isinstance(v, list)})
-    meta = _read_meta(out)
+    meta = read_meta(out)
     row["status"] = meta.get("status", "no-output")
     row["error"] = (meta.get("error") or (proc.stderr.strip().splitlines() or [""])[-1])[:300] if proc.returncode else ""
     if row["status"] != schema.COMPLETE:

@@ -7,7 +7,6 @@ parameters, or one the guard stopped (``unstable``: a verdict, not a failure to 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -17,19 +16,14 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 from yade_scripts.contract.words import to_words
 
-from .study import REPO, SILO_RUN, yade_env
+from .study import REPO, SILO_RUN, read_json, yade_env
 
 ENDED = (schema.COMPLETE, schema.UNSTABLE)
 
 
 def read_meta(folder: str) -> dict:
     """The run's meta.json, {} when it is missing or unreadable."""
-    try:
-        with open(os.path.join(folder, schema.META)) as fh:
-            meta = json.load(fh)
-        return meta if isinstance(meta, dict) else {}
-    except (OSError, ValueError):
-        return {}
+    return read_json(os.path.join(folder, schema.META))
 
 
 def is_done(folder: str, want: SiloParams) -> bool:

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import glob
-import json
 import math
 import os
 import sys
@@ -39,16 +38,7 @@ from yade_scripts.contract.params import SiloParams
 from yade_scripts.measure import steady as steady_rule
 
 from .. import studies, theory
-from .study import REPO, read_table, row_params
-
-
-def _json(path) -> dict:
-    try:
-        with open(path) as fh:
-            out = json.load(fh)
-        return out if isinstance(out, dict) else {}
-    except (OSError, ValueError):
-        return {}
+from .study import REPO, read_json, read_table, row_params
 
 
 def tables() -> list:
@@ -61,7 +51,7 @@ def tables() -> list:
 def measured_row(folder: str, p: SiloParams) -> dict:
     """What a complete row cost and bought (from its meta.json and time series)."""
     import pandas as pd
-    meta = _json(os.path.join(folder, schema.META))
+    meta = read_json(os.path.join(folder, schema.META))
     out = {"grains": meta.get("grains"), "threads": meta.get("threads") or 1,
            "wall_time_h": (meta.get("wall_time_s") or float("nan")) / 3600.0,
            "fill_wall_time_h": (meta.get("fill_wall_time_s") or 0.0) / 3600.0,
@@ -92,7 +82,7 @@ def _grains(p: SiloParams) -> float:
 
 
 def _fill_hours(p: SiloParams, cache: str, per_grain_s: float) -> float:
-    note = _json(os.path.join(cache, f"packing-{p.packing_key()}.json"))
+    note = read_json(os.path.join(cache, f"packing-{p.packing_key()}.json"))
     if note:
         return 0.0                               # cached: nothing to pay
     if os.path.exists(os.path.join(REPO, "results", "packings", f"packing-{p.packing_key()}.npz")):
@@ -106,7 +96,7 @@ def collect(results: str) -> list:
         for cells in read_table(path)[1]:
             p = row_params(cells)
             folder = os.path.join(results, p.name)
-            st = _json(os.path.join(folder, schema.META)).get("status", "missing")
+            st = read_json(os.path.join(folder, schema.META)).get("status", "missing")
             row = {"study": study, "size": size, "table": os.path.relpath(path, REPO), "row": cells.get("description"),
                    "run": p.name, "status": st, "silo_diameter_mm": 1e3 * p.silo_diameter,
                    "orifice_diameter_mm": 1e3 * p.orifice_diameter, "fill_height_mm": 1e3 * p.fill_height,
@@ -114,7 +104,7 @@ def collect(results: str) -> list:
             if st == schema.COMPLETE:
                 row.update(measured_row(folder, p))
             else:
-                cur = _json(os.path.join(folder, schema.CHECKPOINT_DIR, "current.json"))
+                cur = read_json(os.path.join(folder, schema.CHECKPOINT_DIR, "current.json"))
                 if cur:
                     row["checkpoint_at_s"] = cur.get("discharge_time_s")
             rows.append(row)
@@ -126,7 +116,7 @@ def predict(rows: list, cache: str) -> dict:
     done = [r for r in rows if r["status"] == schema.COMPLETE and r.get("grain_steps_per_s") and r.get("grains")]
     n = [r["grains"] for r in done]
     rate = [r["grain_steps_per_s"] / r["threads"] for r in done]
-    notes = [_json(f) for f in glob.glob(os.path.join(cache, "packing-*.json"))]
+    notes = [read_json(f) for f in glob.glob(os.path.join(cache, "packing-*.json"))]
     notes = [x for x in notes if x.get("phase_wall_time_s") and x.get("grains")]
     for x in notes:              # a packing settling at rest: dense contacts, as in a discharge (one thread)
         w, st = x["phase_wall_time_s"].get("settle"), (x.get("phase_steps") or {}).get("settle")

@@ -67,7 +67,8 @@ def resolve_table(study: str, size: str = "pilot") -> str:
         raise SystemExit(f"{study!r} is neither a study nor a table file: {exc.args[0]}") from None
 
 
-def _json(path) -> dict:
+def read_json(path) -> dict:
+    """A JSON object from a file, {} when it is missing, unreadable or not an object."""
     try:
         with open(path) as fh:
             out = json.load(fh)
@@ -88,9 +89,9 @@ def status(results_dir, p: SiloParams) -> str:
 def progress(results_dir, p: SiloParams) -> str:
     """How far an unfinished row got: its checkpoint and its last progress line ('' when neither)."""
     folder = os.path.join(results_dir, p.name)
-    cur = _json(os.path.join(folder, schema.CHECKPOINT_DIR, "current.json"))
-    prog = _json(os.path.join(folder, schema.PROGRESS))
-    resumes = len(_json(os.path.join(folder, schema.META)).get("resumes") or [])
+    cur = read_json(os.path.join(folder, schema.CHECKPOINT_DIR, "current.json"))
+    prog = read_json(os.path.join(folder, schema.PROGRESS))
+    resumes = len(read_json(os.path.join(folder, schema.META)).get("resumes") or [])
     out = []
     if cur:
         out.append(f"checkpoint at discharge t = {cur.get('discharge_time_s', float('nan')):.4g} s "
@@ -122,7 +123,23 @@ def fill_command(p: SiloParams, cache: str, jobs: int) -> list:
     committed = os.path.join(PACKINGS_DIR, f"packing-{p.packing_key()}.npz")
     if os.path.exists(committed):
         return ["yade", "-n", "-j", str(jobs), "-x", PACKINGS_TOOL, "restore", committed, cache]
+    return _fill(p, cache, jobs)
+
+
+def _fill(p: SiloParams, cache: str, jobs: int) -> list:
     return ["yade", "-n", "-j", str(jobs), "-x", SILO_RUN] + to_words(p) + [f"cache_dir={cache}", "fill_only=1"]
+
+
+def make_packing(p: SiloParams, cache: str, jobs: int) -> None:
+    """Run ``fill_command``; a committed packing that fails to restore is filled instead."""
+    cmd = fill_command(p, cache, jobs)
+    if cmd and PACKINGS_TOOL in cmd:
+        if subprocess.run(cmd, env=yade_env()).returncode == 0:
+            return
+        print(f"[study] restoring the committed packing {p.packing_key()} failed: filling it instead", flush=True)
+        cmd = _fill(p, cache, jobs)
+    if cmd:
+        subprocess.run(cmd, check=True, env=yade_env())
 
 
 def main(argv=None):
@@ -156,14 +173,7 @@ def main(argv=None):
         if p.packing_key() in built:
             continue
         built.add(p.packing_key())
-        cmd = fill_command(p, cache, args.jobs)
-        if cmd and PACKINGS_TOOL in cmd and subprocess.run(cmd, env=yade_env()).returncode != 0:
-            print(f"[study] restoring the committed packing {p.packing_key()} failed: filling it instead", flush=True)
-            cmd = ["yade", "-n", "-j", str(args.jobs), "-x", SILO_RUN] + to_words(p) + [f"cache_dir={cache}", "fill_only=1"]
-        elif PACKINGS_TOOL in cmd:
-            cmd = []
-        if cmd:
-            subprocess.run(cmd, check=True, env=yade_env())
+        make_packing(p, cache, args.jobs)
     scratch = os.path.join(os.path.dirname(results), "scratch")
     os.makedirs(scratch, exist_ok=True)
     name = os.path.splitext(os.path.basename(table))[0]
