@@ -38,7 +38,7 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import to_words
 
-from .study import REPO, SILO_RUN, _json, progress, read_table, resolve_table, row_params, status
+from .study import REPO, SILO_RUN, progress, read_json, read_table, resolve_table, row_params, status
 
 #: one-thread throughput [grain-steps/s] of the bare silo at 35k grains (results/benchmarks/speed)
 THROUGHPUT_ONE_THREAD = 2.6e5
@@ -184,7 +184,7 @@ def submit(args) -> int:
     state_dir = _state_dir(table, results)
     rows = _rows(table, args.threads)
     queue = _queue() if not args.dry_run else {}
-    submitted = _json(os.path.join(state_dir, "submitted.json"))
+    submitted = read_json(os.path.join(state_dir, "submitted.json"))
     active = {n for n, jid in submitted.get("tasks", {}).items() if queue.get(jid) in ("PENDING", "RUNNING")}
     pending = []
     for row, p, t in rows:
@@ -221,7 +221,7 @@ def submit(args) -> int:
 
 def row_states(table: str, results: str) -> dict:
     """Row name -> pending | running | complete | interrupted | failed | not submitted."""
-    submitted = _json(os.path.join(_state_dir(table, results), "submitted.json")).get("tasks", {})
+    submitted = read_json(os.path.join(_state_dir(table, results), "submitted.json")).get("tasks", {})
     queue = _queue()
     out = {}
     for _, p, _ in _rows(table, 1):
@@ -247,7 +247,7 @@ def status_cmd(args) -> int:
     table = resolve_table(args.study, args.size)
     results = os.path.abspath(args.results)
     states = row_states(table, results)
-    submitted = _json(os.path.join(_state_dir(table, results), "submitted.json")).get("tasks", {})
+    submitted = read_json(os.path.join(_state_dir(table, results), "submitted.json")).get("tasks", {})
     for _, p, _ in _rows(table, 1):
         more = progress(results, p) if states[p.name] not in ("complete",) else ""
         print(f"[slurm] {p.name}: {states[p.name]}" + (f" (job {submitted[p.name]})" if p.name in submitted else "")
