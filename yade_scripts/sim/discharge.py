@@ -163,8 +163,7 @@ class DischargeRun:
             if p.feed:
                 pos, vel, ang, inside = self._put_back(t, idx, pos, vel, ang, inside)
             else:
-                for k in idx:
-                    O.bodies.erase(self.ids[k])
+                self._erase([self.ids[k] for k in idx])
                 keep = ~gone
                 self.ids = [i for i, kp in zip(self.ids, keep) if kp]
                 pos, vel, ang, inside = pos[keep], vel[keep], ang[keep], inside[keep]
@@ -203,6 +202,15 @@ class DischargeRun:
                 self.snapshots["slice_times"] = np.vstack([times, [t, n_in * m]])
         self._guard(t, pos, row)
         self.rows.append(row)
+
+    def _erase(self, ids) -> None:
+        """Remove the grains ``ids`` from the scene (the MPI run mode, ``yade_scripts.parallel``, on every rank)."""
+        for i in ids:
+            O.bodies.erase(i)
+
+    def _step(self) -> None:
+        """The steps of one sample interval (the MPI run mode steps its subdomains and merges them here)."""
+        O.run(self.chunk, True)
 
     def _put_back(self, t, idx, pos, vel, ang, inside):
         """Steady flow: the removed grains ``idx`` go back at rest onto the surface (measure.feed).
@@ -385,7 +393,7 @@ class DischargeRun:
         self._w_segment = w0 = last = time.time()
         steps0 = O.iter
         while True:
-            O.run(self.chunk, True)
+            self._step()
             t = O.time - self.t_open
             ps = time.time()
             self.sample(t)
@@ -526,12 +534,14 @@ def checkpointer_for(p, out_dir: str) -> Checkpointer:
     return Checkpointer(os.path.join(out_dir, schema.CHECKPOINT_DIR), make_key(p.to_dict()))
 
 
-def run_from_params(p, options: dict) -> tuple[str, dict]:
+def run_from_params(p, options: dict, run_class=None) -> tuple[str, dict]:
     """Fill (or reuse the cached packing), discharge and write ``<results_dir>/<p.name>``.
 
     A run folder that holds a checkpoint and is not complete resumes from it (``resume=0``
-    discards the checkpoint instead); a complete run's checkpoint is removed.
+    discards the checkpoint instead); a complete run's checkpoint is removed.  ``run_class``
+    (default ``DischargeRun``) is the discharge's class: the MPI run mode passes its own.
     """
+    run_class = run_class or DischargeRun
     out_dir = os.path.join(options["results_dir"], p.name)
     os.makedirs(out_dir, exist_ok=True)
     ck = checkpointer_for(p, out_dir)
@@ -555,7 +565,7 @@ def run_from_params(p, options: dict) -> tuple[str, dict]:
             for k in ("start_time", "packing_file", "packing_reused", "fill_wall_time_s", "grains"):
                 if k in old_meta:
                     meta[k] = old_meta[k]
-            run = DischargeRun.resume(p, out_dir, ck, cur, timing=timing)
+            run = run_class.resume(p, out_dir, ck, cur, timing=timing)
             run.resumes.append({"time": sidecar.iso_now(), "checkpoint": cur["dir"],
                                 "discharge_time_s": cur["discharge_time_s"],
                                 "wall_time_lost_s": lost, "commit": meta["git"].get("commit")})
@@ -568,7 +578,7 @@ def run_from_params(p, options: dict) -> tuple[str, dict]:
             packing, cached = load_or_build_packing(p, options["cache_dir"])
             meta.update({"packing_file": os.path.relpath(packing, sidecar.REPO_ROOT), "packing_reused": cached,
                          "fill_wall_time_s": time.time() - w0})
-            run = DischargeRun(p, out_dir, packing, timing=timing)
+            run = run_class(p, out_dir, packing, timing=timing)
             meta["grains"] = run.n0
             reason = run.run(checkpointer=ck)
         meta.update({"stop_reason": reason, "steps": run.steps, "discharge_wall_time_s": run.wall_time,
