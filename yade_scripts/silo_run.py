@@ -8,7 +8,8 @@ Run headless by YADE::
 Under ``yade-batch`` the same script reads its row through YADE's table idiom
 (``readParamsFromTable``), so a single run and a study row share one parameter object.
 
-Run options (not physics): ``results_dir`` (default results/runs), ``cache_dir`` (default
+Run options (not physics): ``mpi=1`` (under mpiexec: the discharge on yade.mpy, see
+yade_scripts/parallel/mpi_run.py), ``results_dir`` (default results/runs), ``cache_dir`` (default
 ``<results_dir>/../cache``, where packings are kept), ``timing=1`` (YADE's per-engine
 timing into meta.json), ``fill_only=1`` (build the cached packing and stop), ``resume=0``
 (discard a run folder's checkpoint and start afresh; by default an unfinished run with a
@@ -40,10 +41,12 @@ from yade_scripts.measure.guard import SimulationUnstable  # noqa: E402
 from yade_scripts.sim.checkpoint import CheckpointMismatch  # noqa: E402
 from yade_scripts.sim.discharge import STOP, print_result, run_from_params  # noqa: E402
 from yade_scripts.sim.packing import FILL_STOP, FillInterrupted, load_or_build_packing  # noqa: E402
+from yade_scripts.parallel.launch import ranks_launched  # noqa: E402
 
 O = Omega()
 OPTIONS = {"results_dir": os.path.join(REPO_ROOT, "results", "runs"), "cache_dir": "", "timing": "0", "fill_only": "0",
-           "resume": "1"}
+           "resume": "1", "mpi": "0", "mpi_count_every_step": "0",
+           "clear_contacts": "0"}
 
 
 def params_from_command_line(argv: list) -> tuple:
@@ -85,6 +88,23 @@ def main(argv: list) -> int:
     except ParameterError as exc:
         print(f"[params] error: {exc}", file=sys.stderr, flush=True)
         return 2
+    mpi = str(options["mpi"]) == "1"
+    if mpi or ranks_launched() > 1:
+        if not mpi:
+            print(f"[params] error: started on {ranks_launched()} MPI ranks without mpi=1: each rank would run the "
+                  "whole discharge; add mpi=1 (yade.mpy domain decomposition) or run one process", file=sys.stderr,
+                  flush=True)
+            return 2
+        from yade_scripts.parallel import mpi_run
+        try:
+            mpi_run.refuse_unsupported(p)
+        except ParameterError as exc:
+            print(f"[params] error: {exc}", file=sys.stderr, flush=True)
+            return 2
+        if mpi_run.mp.rank > 0:          # a worker: steps its subdomain at the master's command, writes nothing
+            if str(options["fill_only"]) != "1":
+                mpi_run.main(p, options)
+            return 0
     print(f"[params] run {p.name}: Ds = {p.silo_diameter * 1e3:g} mm, Do = {p.orifice_diameter * 1e3:g} mm "
           f"({p.orifice_shape}), z0 = {p.fill_height * 1e3:g} mm, dt = {p.timestep:.3e} s "
           f"({p.timestep_fraction:g} t_R), threads = {O.numThreads}", flush=True)
@@ -93,7 +113,14 @@ def main(argv: list) -> int:
             path, cached = load_or_build_packing(p, options["cache_dir"])
             print(f"[fill] packing {'reused' if cached else 'built'}: {path}", flush=True)
             return 0
-        out_dir, meta = run_from_params(p, options)
+        if mpi:
+            out_dir, meta = mpi_run.main(p, options)
+        elif str(options["clear_contacts"]) == "1":     # the serial reference of the exact MPI comparison
+            from yade_scripts.parallel.reference import SerialRun
+            SerialRun.clear_contacts = True
+            out_dir, meta = run_from_params(p, options, run_class=SerialRun)
+        else:
+            out_dir, meta = run_from_params(p, options)
     except FillInterrupted as exc:
         print(f"[fill] interrupted: {exc}; run the same command again to resume", file=sys.stderr, flush=True)
         return 4
@@ -102,6 +129,9 @@ def main(argv: list) -> int:
         return 3
     except CheckpointMismatch as exc:
         print(f"[resume] error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    except ParameterError as exc:
+        print(f"[params] error: {exc}", file=sys.stderr, flush=True)
         return 2
     print_result(meta, out_dir)
     return 4 if meta["status"] == "interrupted" else 0

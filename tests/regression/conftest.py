@@ -21,11 +21,11 @@ def precision_root(tmp_path_factory):
 
 def pytest_collection_modifyitems(config, items):
     """Keep each test file on one xdist worker (its module fixtures run once, and the longer
-    precision target finds the tier's runs); the two files of the baseline discharge share one so
-    that it runs once (``--dist loadgroup``)."""
+    precision target finds the tier's runs); the files of the baseline discharge share one so
+    that it runs once and its packing serves them all (``--dist loadgroup``)."""
     for item in items:
         name = os.path.splitext(os.path.basename(str(item.fspath)))[0]
-        group = "baseline" if name in ("test_discharge", "test_physics") else name   # share the session fixture
+        group = "baseline" if name in ("test_discharge", "test_physics", "test_mpi") else name   # share the session fixture
         item.add_marker(pytest.mark.xdist_group(group))
 
 

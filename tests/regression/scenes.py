@@ -59,3 +59,20 @@ def discharge(results_dir: str, name: str, threads: int = 1, **overrides) -> str
     if proc.returncode != 0:
         raise RuntimeError(f"yade run {name} failed (rc {proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
     return out
+
+
+def mpiexec_executable() -> str | None:
+    return shutil.which("mpiexec")
+
+
+def run_yade_mpi(script: str, words: list[str], ranks: int = 3, timeout: float = 600.0) -> subprocess.CompletedProcess:
+    """``script`` under ``mpiexec -n ranks`` (oversubscribed: correctness, not speed), one thread per rank."""
+    exe, mpiexec = yade_executable(), mpiexec_executable()
+    if exe is None or mpiexec is None:
+        raise RuntimeError("yade or mpiexec is not installed (make test installs Debian's yade, which brings OpenMPI)")
+    cmd = [mpiexec, "--allow-run-as-root", "--oversubscribe", "--bind-to", "none", "-n", str(ranks),
+           exe, "-n", "-j", "1", "-x", os.path.join(SCRIPTS, script)] + words
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=REPO, OMPI_MCA_mpi_yield_when_idle="1")
+    env.pop("PARAM_TABLE", None)
+    env.pop("YADE_BATCH", None)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)

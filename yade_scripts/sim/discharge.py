@@ -52,6 +52,9 @@ class DischargeRun:
     for comparison with YADE's own counters.
     """
 
+    #: overlaps from the contact forces (a scene merged from MPI subdomains has no ScGeom overlaps)
+    OVERLAP_FROM_FORCE = False
+
     def __init__(self, p, out_dir: str, packing: str, timing: bool = False):
         self.p, self.out_dir, self.packing, self.timing = p, out_dir, packing, timing
         r, m = p.grain_radius, p.grain_mass
@@ -247,7 +250,8 @@ class DischargeRun:
         """
         share = {i: (1.0 if ins else 0.0) for i, ins in zip(self.ids, inside.tolist())}
         index = {i: k for k, i in enumerate(self.ids)} if vel is not None else None
-        c = probes.contact_energies(share, self.geo.plane_of if self.p.log_pressure else None, index=index, vel=vel)
+        c = probes.contact_energies(share, self.geo.plane_of if self.p.log_pressure else None, index=index, vel=vel,
+                                    overlap_from_force=self.OVERLAP_FROM_FORCE)
         if vel is not None:
             r = c.pop("resolution")
             m = self.p.grain_mass

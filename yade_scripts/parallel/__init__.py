@@ -1,0 +1,1 @@
+"""Run modes beyond one process: the discharge on YADE's MPI domain decomposition (``mpi_run``)."""
