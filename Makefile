@@ -15,7 +15,7 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: all run-yade analyse analyze restore-packings export-packing costs test test-unit test-regression test-long test-cluster cluster-deps regression-power bench bench-speed bench-accuracy bench-steady stress golden studies clean deps yade python-env help
+.PHONY: all run-yade analyse analyze restore-packings export-packing costs test test-unit test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden studies clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
@@ -104,6 +104,9 @@ regression-power: deps
 # steady flow (bench-steady: what the accuracy thresholds come from) and the stress test of the run's own
 # verdicts (stress); bench-accuracy is session 1's free-discharge bench, kept for its speed levers
 bench: bench-speed bench-steady stress
+
+bench-mpi: deps
+	$(VPY) -m analysis.drivers.mpi_bench --results $(RESULTS)/benchmarks/mpi
 
 bench-speed: deps
 	$(VPY) -m analysis.drivers.speed --results $(RESULTS)/benchmarks/speed
