@@ -79,14 +79,14 @@ def main(argv=None) -> int:
         row = {"seed": seed, "ranks": args.ranks, "mode": "mpi", "grains": meta["grains"],
                "wall_time_s": meta["discharge_wall_time_s"], "grain_steps_per_s": meta["grain_steps_per_s"],
                **{q: m[q] for q in QUANTITIES}}
-        row.update({f"z_{q}": z for q, z in z_scores([m], golden).items()})
+        row.update({f"z_{q}": z for q, (_, z) in z_scores([m], golden).items()})
         rows.append(row)
         ser = serial_run(seed)
         if ser:
             s = stats(ser)
             rows.append({"seed": seed, "ranks": 1, "mode": "serial (regression-power run)",
                          "grains": read_json(os.path.join(ser, "meta.json"))["grains"],
-                         **{q: s[q] for q in QUANTITIES}, **{f"z_{q}": z for q, z in z_scores([s], golden).items()}})
+                         **{q: s[q] for q in QUANTITIES}, **{f"z_{q}": z for q, (_, z) in z_scores([s], golden).items()}})
         write_csv(os.path.join(OUT, "agreement.csv"), rows)
     mpi_rows = [r for r in rows if r["mode"] == "mpi"]
     z_all = z_scores([{q: r[q] for q in QUANTITIES} for r in mpi_rows], golden)
@@ -97,10 +97,10 @@ def main(argv=None) -> int:
     for r in rows:
         lines.append(f"| {r['seed']} | {r['mode']} | " + " | ".join(f"{r[q]:.5g} (z {r['z_' + q]:+.2f})"
                                                                      for q in QUANTITIES) + " |")
-    lines.append(f"| all MPI seeds | mean | " + " | ".join(f"z {z_all[q]:+.2f}" for q in QUANTITIES) + " |")
+    lines.append(f"| all MPI seeds | mean | " + " | ".join(f"{z_all[q][0]:.5g} (z {z_all[q][1]:+.2f})" for q in QUANTITIES) + " |")
     lines += ["", "golden: " + ", ".join(f"{q} {golden['quantities'][q]['mean']:.5g} +- "
                                         f"{100 * golden['quantities'][q]['relative_sd']:.2f} % (sd)" for q in QUANTITIES),
-              "", "passes the tier's check: " + ("yes" if all(abs(z) < limit for z in z_all.values()) else "NO")]
+              "", "passes the tier's check: " + ("yes" if all(abs(z) < limit for _, z in z_all.values()) else "NO")]
     with open(os.path.join(OUT, "agreement.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -16,7 +16,7 @@ z) oversubscribe this machine's cores: this checks correctness, not speed.
   the orifice and erased on every rank), the grains the workers own are exactly the master's
   list at every step (number, sum and sum of squares of their ids).
 * The mass balance of the MPI run holds at every sample, and removals happened.
-* What it cannot run is refused by name (steady flow), and so are the two launch mistakes.
+* What it cannot run is refused by name (checkpoints), and so are the two launch mistakes.
 
 About 2 minutes on one core besides the baseline's fill.  Agreement over a whole discharge, within the measured seed spread,
 is the benchmark results/benchmarks/mpi/ (a longer run than a test can afford).
@@ -96,7 +96,7 @@ def test_the_mpi_runs_mass_balance_holds_at_every_sample(runs):
 
 
 @pytest.mark.parametrize("how, extra, ranks, says", [
-    ("steady flow under mpi", ["mpi=1", "feed=true"], 3, "feed = true"),
+    ("checkpoints under mpi", ["mpi=1", "checkpoint_interval=0.01"], 3, "checkpoint_interval = 0.01"),
     ("mpi on one rank", ["mpi=1"], 1, "at least 2 MPI ranks"),
     ("ranks without mpi=1", [], 2, "without mpi=1"),
 ])

@@ -24,9 +24,11 @@ wall-wall pairs stay excluded by the collider's ``avoidSelfInteractionMask`` 0b1
 erased before the split (a plain erase; ``mpy.bodyErase`` needs a split scene); grains removed
 by ``mpy.bodyErase`` on every rank.
 
-Not supported under mpy, each refused with its reason: steady flow (``feed``: a grain put back
-on the surface must be moved on its owner and the ranks that mirror it, and change owner),
-checkpoints (``checkpoint_interval``: the distributed scene has no save), YADE's dissipation
+Steady flow (``feed``): the master puts the removed grains back on its merged copy with the
+serial code, and every rank that holds one of them moves it there before the next interval (its
+owner keeps it until mpy reallocates it).
+
+Not supported under mpy, each refused with its reason: checkpoints (``checkpoint_interval``: the distributed scene has no save), YADE's dissipation
 accumulators (``contact_dissipation``: per-rank sums count a pair split between two ranks
 twice) and VTK output.
 """
@@ -38,13 +40,13 @@ import time
 import numpy as np
 from yade import mpy as mp
 from yade.minieigenHP import Vector3
-from yade.wrapper import Facet, Omega, PyRunner, Sphere
+from yade.wrapper import Facet, PyRunner, Sphere
 
 from ..contract import ParameterError
 from ..sim.discharge import DischargeRun, run_from_params
 from .reference import ClearedStart
 
-O = Omega()
+O = mp.O        # mpy's own Omega wrapper: its flags (splitted, splittedOnce, splittedEngines) live on it
 #: the walls' collision mask under mpy (bit 0 so that mpy's subdomain bodies see them)
 WALL_MASK = 0b111
 #: how many collider runs between two reallocations of grains to subdomains
@@ -60,9 +62,6 @@ def refuse_unsupported(p) -> None:
         raise ParameterError(f"mpi=1 needs at least 2 MPI ranks (a master and a worker), got {mp.numThreads}: "
                              "launch with mpiexec -n 3 yade -n -x yade_scripts/silo_run.py mpi=1 ...")
     why = []
-    if p.feed:
-        why.append("feed = true (steady flow: a grain put back on the surface would have to move on its owner "
-                   "and every rank that mirrors it)")
     if p.checkpoint_interval > 0:
         why.append(f"checkpoint_interval = {p.checkpoint_interval:g} s (a distributed scene has no checkpoint; "
                    "use 0: an interrupted MPI run is marked interrupted and starts afresh)")
@@ -132,17 +131,68 @@ def count_step() -> None:
             COUNT["bad"].append((int(O.iter), int(total[0]), int(COUNT["expected"][0])))
 
 
+#: wall time of each phase of the intervals on this rank [s] (the master's are its waits for the workers too)
+PHASES = {"steps": 0.0, "force_reduce": 0.0, "merge": 0.0, "erase": 0.0}
+
+
 def interval(steps: int, facets) -> np.ndarray | None:
     """One sample interval on every rank: step, sum the facet forces, merge onto the master.
 
     Returns, on the master, the force on each facet summed over the workers.
     """
+    t0 = time.time()
     mp.mpirun(steps)
+    t1 = time.time()
     part = _facet_partials(facets)
     total = np.zeros_like(part) if mp.rank == 0 else None
     mp.comm.Reduce(part, total, op=mp.MPI.SUM, root=0)
+    t2 = time.time()
     mp.mergeScene()
+    PHASES["steps"] += t1 - t0
+    PHASES["force_reduce"] += t2 - t1
+    PHASES["merge"] += time.time() - t2
     return total
+
+
+def engine_times() -> dict:
+    """This rank's YADE engine times since the split [s] (``timing=1``; mpy's PyRunners by label)."""
+    out = {}
+    for e in getattr(O, "splittedEngines", None) or O.engines:
+        k = e.label or type(e).__name__
+        out[k] = out.get(k, 0.0) + e.execTime * 1e-9
+    return out
+
+
+def stop_all(timing: bool) -> list | None:
+    """The master's last command; with ``timing`` every rank's engine times and phases come back (a list by rank)."""
+    command({"stop": True})
+    mine = {"engines": engine_times() if timing else {}, "phases": dict(PHASES)}
+    return mp.comm.gather(mine, root=0)
+
+
+def move_everywhere(moves) -> None:
+    """Steady flow: each grain put back (id, x, y, z) at rest there, on every rank that holds it.
+
+    Its owner keeps it until mpy reallocates it (``REALLOCATE_FREQUENCY``); its contacts are
+    erased first, as the serial put-back does, and the jump past its bound's sweep makes the
+    next step run the collision detection on every rank (NewtonIntegrator's displacement check).
+    """
+    t0 = time.time()
+    zero = Vector3(0, 0, 0)
+    for i, x, y, z in moves:
+        if i >= len(O.bodies) or O.bodies[i] is None:
+            continue
+        for inter in O.interactions.withBodyAll(i):
+            O.interactions.erase(inter.id1, inter.id2)
+        st = O.bodies[i].state
+        st.pos, st.vel, st.angVel = Vector3(x, y, z), zero, zero
+    PHASES["erase"] += time.time() - t0
+
+
+def erase_everywhere(ids) -> None:
+    t0 = time.time()
+    mp.bodyErase(ids)
+    PHASES["erase"] += time.time() - t0
 
 
 # ---------------------------------------------------------------------------- the master's run
@@ -155,6 +205,7 @@ class MpiDischargeRun(ClearedStart, DischargeRun):
     def __init__(self, p, out_dir: str, packing: str, timing: bool = False):
         super().__init__(p, out_dir, packing, timing=timing)
         self.pending: list[int] = []           # grains removed by the last sample: erased on the workers next
+        self.pending_moves: list[tuple] = []   # steady flow: grains put back by the last sample (id, x, y, z)
         self.facets: list[int] = []
         self.mpi = {"ranks": mp.numThreads, "workers": mp.numThreads - 1, "library": "yade.mpy",
                     "decomposition": "slabs along z, equal grain counts at the split; grains reallocated "
@@ -196,13 +247,20 @@ class MpiDischargeRun(ClearedStart, DischargeRun):
         """Erased on the master's merged copy now (the serial code goes on without them), on the workers next."""
         ids = [int(i) for i in ids]
         if ids:
-            mp.bodyErase(ids)
+            erase_everywhere(ids)
             self.pending.extend(ids)
+
+    def _put_back(self, t, idx, pos, vel, ang, inside):
+        """Steady flow: the serial put-back on the master's merged copy, the same moves on the workers next."""
+        out = super()._put_back(t, idx, pos, vel, ang, inside)
+        self.pending_moves.extend((r["grain_id"], r["x_m"], r["y_m"], r["z_m"]) for r in self.insertions[-len(idx):])
+        return out
 
     def _step(self) -> None:
         self._clear_once()
-        command({"stop": False, "erase": self.pending, "chunk": self.chunk, "facets": self.facets})
-        self.pending = []
+        command({"stop": False, "erase": self.pending, "move": self.pending_moves, "chunk": self.chunk,
+                 "facets": self.facets})
+        self.pending, self.pending_moves = [], []
         w0 = time.time()
         ids = np.asarray(self.ids, dtype=float)
         COUNT["expected"] = np.array([len(ids), ids.sum(), (ids * ids).sum()])
@@ -219,12 +277,16 @@ class MpiDischargeRun(ClearedStart, DischargeRun):
         for i, f in zip(self.facets, forces):
             O.forces.addF(i, Vector3(*f))
         self.mpi["interval_wall_time_s"] += time.time() - w0
+        self.mpi["master_phase_wall_time_s"] = dict(PHASES)
 
     def advance(self, progress_every: float = 10.0, checkpointer=None) -> str:
         try:
             return super().advance(progress_every, None)
         finally:
-            command({"stop": True})
+            by_rank = stop_all(self.timing)
+            self.mpi["phase_wall_time_s_by_rank"] = [r["phases"] for r in by_rank]
+            if self.timing:
+                self.mpi["engine_time_s_by_rank"] = [r["engines"] for r in by_rank]
 
     def write(self, status: str, meta: dict) -> None:
         meta["mpi"] = self.mpi
@@ -233,14 +295,21 @@ class MpiDischargeRun(ClearedStart, DischargeRun):
 
 
 # ---------------------------------------------------------------------------- entry
+def stop_all_worker() -> None:
+    mp.comm.gather({"engines": engine_times() if mp.YADE_TIMING else {}, "phases": dict(PHASES)}, root=0)
+
+
 def worker_loop() -> int:
     """A worker: step, reduce and merge at the master's command until it says stop."""
     while True:
         cmd = command()
         if cmd["stop"]:
+            stop_all_worker()
             return 0
         if cmd["erase"]:
-            mp.bodyErase(cmd["erase"])
+            erase_everywhere(cmd["erase"])
+        if cmd["move"]:
+            move_everywhere(cmd["move"])
         interval(cmd["chunk"], cmd["facets"])
 
 
@@ -248,6 +317,9 @@ def main(p, options: dict):
     """Rank 0: the run (returns run_from_params' (out_dir, meta)); a worker: its loop (returns None)."""
     mp.ACCUMULATE_FORCES = False            # every rank: the facet forces are reduced at samples instead
     mp.REALLOCATE_FREQUENCY = REALLOCATE_FREQUENCY
+    if str(options.get("timing", "0")).lower() in ("1", "true", "yes"):
+        mp.YADE_TIMING = True              # mpirun sets O.timingEnabled from it on every rank ...
+        mp.MAX_RANK_OUTPUT = -mp.numThreads - 1   # ... and prints YADE's tables unless no rank qualifies
     if mp.rank > 0:
         worker_loop()
         return None
@@ -256,6 +328,6 @@ def main(p, options: dict):
     try:
         return run_from_params(p, options, run_class=MpiDischargeRun)
     except BaseException:
-        if not O.splittedOnce:       # the workers still wait for their first command
-            command({"stop": True})
+        if not getattr(O, "splittedOnce", False):       # the workers still wait for their first command
+            stop_all(False)
         raise
