@@ -39,8 +39,12 @@ def serial_run(seed: int) -> str | None:
 
 
 def packing_cache(seed: int) -> str:
+    """A cache that holds this seed's packing (the regression-power study's), else this script's own."""
+    from yade_scripts.contract import SiloParams
+    from precision import PRECISION_SCENE
+    key = SiloParams.from_dict(dict(PRECISION_SCENE, fill_seed=seed, run_name=f"seed{seed}")).packing_key()
     for path in sorted(glob.glob(os.path.join(POWER, "*", "cache"))):
-        if glob.glob(os.path.join(path, "packing-*.yade.gz")):
+        if os.path.exists(os.path.join(path, f"packing-{key}.yade.gz")):
             return path
     return os.path.join(ROOT, "cache")
 
@@ -100,11 +104,13 @@ def main(argv=None) -> int:
     lines.append(f"| all MPI seeds | mean | " + " | ".join(f"{z_all[q][0]:.5g} (z {z_all[q][1]:+.2f})" for q in QUANTITIES) + " |")
     lines += ["", "golden: " + ", ".join(f"{q} {golden['quantities'][q]['mean']:.5g} +- "
                                         f"{100 * golden['quantities'][q]['relative_sd']:.2f} % (sd)" for q in QUANTITIES),
+              "", "The packing fractions are the fill's, before the MPI split: the same packings as the serial runs "
+                  "of these seeds, so they test nothing of the MPI mode (they are the regression tier's quantities).",
               "", "passes the tier's check: " + ("yes" if all(abs(z) < limit for _, z in z_all.values()) else "NO")]
     with open(os.path.join(OUT, "agreement.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     print("\n".join(lines))
-    return 0
+    return 0 if all(abs(z) < limit for _, z in z_all.values()) else 1
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 
@@ -75,4 +76,12 @@ def run_yade_mpi(script: str, words: list[str], ranks: int = 3, timeout: float =
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=REPO, OMPI_MCA_mpi_yield_when_idle="1")
     env.pop("PARAM_TABLE", None)
     env.pop("YADE_BATCH", None)
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO,
+                            start_new_session=True)      # its own process group: a timeout ends every rank
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        raise RuntimeError(f"mpiexec timed out after {timeout:g} s (every rank killed):\n{out[-3000:]}\n{err[-3000:]}")
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)

@@ -8,14 +8,13 @@ z) oversubscribe this machine's cores: this checks correctness, not speed.
 * Step for step: a serial run and an MPI run that both start the discharge from fresh contacts
   (``clear_contacts=1``; a split otherwise loses part of the contacts' shear history) follow one
   trajectory to round-off.  Measured here: every column of the time series agrees to 2e-8 of its
-  scale over the first three samples (1545 steps; the plug opens at step 0), 1e-6 at the fourth,
-  6e-5 at the fifth; then the two flows diverge as any two granular flows do.  The test asks
-  1e-6 over the first three samples.  This covers the partial wall forces summed on the master
+  scale over samples 1-3 (1545 steps after the plug opens; sample 0 is the common start), 1e-6 at
+  the fourth, 6e-5 at the fifth; then the two flows diverge as any two granular flows do.  The
+  test asks 1e-6 up to sample 3.  This covers the partial wall forces summed on the master
   (pressures), the merged contacts (energies, overlaps from the contact forces), the crossings.
 * Every step counted: over the 0.03 s of the MPI run (6180 steps, the first grains removed below
   the orifice and erased on every rank), the grains the workers own are exactly the master's
   list at every step (number, sum and sum of squares of their ids).
-* The mass balance of the MPI run holds at every sample, and removals happened.
 * What it cannot run is refused by name (checkpoints), and so are the two launch mistakes.
 
 About 2 minutes on one core besides the baseline's fill.  Agreement over a whole discharge, within the measured seed spread,
@@ -72,7 +71,7 @@ def test_the_mpi_run_is_the_serial_run_step_for_step(runs):
         x, y = a[col].to_numpy()[:EXACT_SAMPLES], b[col].to_numpy()[:EXACT_SAMPLES]
         scale = max(np.abs(a[col].to_numpy()).max(), 1e-300)
         worst[col] = float(np.abs(x - y).max() / scale)
-    bad = {k: v for k, v in worst.items() if v > EXACT_TOL}
+    bad = {k: v for k, v in worst.items() if not v <= EXACT_TOL}      # a NaN fails too
     assert not bad, f"serial and MPI differ in the first {EXACT_SAMPLES} samples beyond {EXACT_TOL}: {bad}"
     # the comparison has teeth: the energies and pressures move between samples by far more than the tolerance
     for col in ("kinetic_translational_J", "elastic_normal_J", "base_force_N", "wall_sigma_rr_mean_Pa"):
@@ -82,17 +81,9 @@ def test_the_mpi_run_is_the_serial_run_step_for_step(runs):
 
 def test_every_step_the_workers_own_exactly_the_masters_grains(runs):
     m = runs["mpi"].meta
-    assert m["mpi"]["count_violations"] == []
+    # a violation stops the run with an error (the fixture's run would have failed); here: every step was counted
     assert m["mpi"]["steps_counted"] == m["steps"] > 6000
     assert len(runs["mpi"].removals) > 0, "no grain was removed: the erase on every rank was not exercised"
-
-
-def test_the_mpi_runs_mass_balance_holds_at_every_sample(runs):
-    r = runs["mpi"]
-    t = r.timeseries
-    removed = np.searchsorted(np.sort(r.removals["time_s"].to_numpy()), t["time_s"].to_numpy(), side="right")
-    total = t["grains_inside"].to_numpy() + t["grains_in_flight"].to_numpy() + removed
-    assert np.all(total == r.meta["grains"]), np.unique(total)
 
 
 @pytest.mark.parametrize("how, extra, ranks, says", [

@@ -34,8 +34,9 @@ twice) and VTK output.
 """
 from __future__ import annotations
 
-import os
+import sys
 import time
+import traceback
 
 import numpy as np
 from yade import mpy as mp
@@ -101,9 +102,11 @@ def _facet_partials(facets) -> np.ndarray:
     out = np.zeros((len(facets), 3))
     if mp.rank == 0:
         return out
+    synced = False
     for k, i in enumerate(facets):
         if i < len(O.bodies) and O.bodies[i] is not None:
-            f = O.forces.f(i, sync=(k == 0))
+            f = O.forces.f(i, sync=not synced)      # the first read synchronises the threads' containers
+            synced = True
             out[k] = (f[0], f[1], f[2])
     return out
 
@@ -163,8 +166,15 @@ def engine_times() -> dict:
     return out
 
 
+#: the master's state towards the workers: stopped (the last command sent) and inside an interval's
+#: collectives (from its command to the merge: an error there leaves the workers inside mpy's
+#: collectives, where only MPI_Abort reaches them)
+LINK = {"stopped": False, "in_interval": False}
+
+
 def stop_all(timing: bool) -> list | None:
     """The master's last command; with ``timing`` every rank's engine times and phases come back (a list by rank)."""
+    LINK["stopped"] = True
     command({"stop": True})
     mine = {"engines": engine_times() if timing else {}, "phases": dict(PHASES)}
     return mp.comm.gather(mine, root=0)
@@ -182,7 +192,7 @@ def move_everywhere(moves) -> None:
     for i, x, y, z in moves:
         if i >= len(O.bodies) or O.bodies[i] is None:
             continue
-        for inter in O.interactions.withBodyAll(i):
+        for inter in O.interactions.withBody(i):      # its real contacts, as the serial put-back
             O.interactions.erase(inter.id1, inter.id2)
         st = O.bodies[i].state
         st.pos, st.vel, st.angVel = Vector3(x, y, z), zero, zero
@@ -258,6 +268,7 @@ class MpiDischargeRun(ClearedStart, DischargeRun):
 
     def _step(self) -> None:
         self._clear_once()
+        LINK["in_interval"] = True
         command({"stop": False, "erase": self.pending, "move": self.pending_moves, "chunk": self.chunk,
                  "facets": self.facets})
         self.pending, self.pending_moves = [], []
@@ -265,6 +276,7 @@ class MpiDischargeRun(ClearedStart, DischargeRun):
         ids = np.asarray(self.ids, dtype=float)
         COUNT["expected"] = np.array([len(ids), ids.sum(), (ids * ids).sum()])
         forces = interval(self.chunk, self.facets)
+        LINK["in_interval"] = False
         self.mpi["merges"] += 1
         self.mpi["steps_counted"] = COUNT["steps"]
         if COUNT["bad"]:
@@ -283,12 +295,15 @@ class MpiDischargeRun(ClearedStart, DischargeRun):
         try:
             return super().advance(progress_every, None)
         finally:
-            by_rank = stop_all(self.timing)
-            self.mpi["phase_wall_time_s_by_rank"] = [r["phases"] for r in by_rank]
-            if self.timing:
-                self.mpi["engine_time_s_by_rank"] = [r["engines"] for r in by_rank]
+            if not LINK["in_interval"]:      # else the workers sit in mpy's collectives: main() aborts the job
+                by_rank = stop_all(self.timing)
+                self.mpi["phase_wall_time_s_by_rank"] = [r["phases"] for r in by_rank]
+                if self.timing:
+                    self.mpi["engine_time_s_by_rank"] = [r["engines"] for r in by_rank]
 
     def write(self, status: str, meta: dict) -> None:
+        if status == "interrupted":
+            meta["error"] = "interrupted by a signal; an MPI run has no checkpoint: run the command again to start afresh"
         meta["mpi"] = self.mpi
         meta["checkpoints_supported"] = False
         super().write(status, meta)
@@ -321,13 +336,23 @@ def main(p, options: dict):
         mp.YADE_TIMING = True              # mpirun sets O.timingEnabled from it on every rank ...
         mp.MAX_RANK_OUTPUT = -mp.numThreads - 1   # ... and prints YADE's tables unless no rank qualifies
     if mp.rank > 0:
-        worker_loop()
+        try:
+            worker_loop()
+        except BaseException:       # the master would wait for this rank forever: end the whole job
+            traceback.print_exc()
+            print(f"[mpi] worker {mp.rank} failed: aborting every rank", flush=True)
+            mp.comm.Abort(1)
         return None
     MpiDischargeRun.count_every_step = str(options.get("mpi_count_every_step", "0")) == "1"
     MpiDischargeRun.clear_contacts = str(options.get("clear_contacts", "0")) == "1"
     try:
         return run_from_params(p, options, run_class=MpiDischargeRun)
     except BaseException:
-        if not getattr(O, "splittedOnce", False):       # the workers still wait for their first command
+        if LINK["in_interval"]:         # the run folder is written (failed); the workers cannot be reached
+            traceback.print_exc()
+            print("[mpi] the master failed inside an interval: aborting every rank", flush=True)
+            sys.stdout.flush()
+            mp.comm.Abort(1)
+        elif not LINK["stopped"]:       # the workers wait for a command
             stop_all(False)
         raise

@@ -70,9 +70,11 @@ def contact_energies(share: dict, plane_of: dict | None = None, index: dict | No
     grain-wall mask of every real contact; the walls do not move).
 
     With ``overlap_from_force`` the overlap comes from the Hertz law's elastic normal force,
-    delta = (|F_n| / kn0)^(2/3), instead of ``ScGeom.penetrationDepth``, which YADE does not
-    serialise: a scene merged from MPI subdomains (``yade_scripts.parallel``) has it 0.  On 2812
-    settled grains the two agree to 3e-8 in the normal energy and 1e-8 in the largest overlap.
+    delta = (|F_n + F_viscous| / kn0)^(2/3) (the law stores ``normalForce`` as the elastic force
+    less the dashpot's), instead of ``ScGeom.penetrationDepth``, which YADE does not serialise: a
+    scene merged from MPI subdomains (``yade_scripts.parallel``) has it 0.  On 2812 grains given
+    random velocities the two agree to 4e-15 per contact (without the viscous part: 0.8 % low in
+    the normal energy, up to 8x off in single colliding contacts).
     """
     normal_all = shear_all = normal = shear = max_overlap = 0.0      # summed in contact order, as before
     per_plane: dict = {}                  # (grain, plane) -> contacts
@@ -88,9 +90,9 @@ def contact_energies(share: dict, plane_of: dict | None = None, index: dict | No
             if pl is not None:
                 per_plane[(id1, pl)] = per_plane.get((id1, pl), 0) + 1
         ph = i.phys
-        if overlap_from_force:
-            f = ph.normalForce
-            fn = math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
+        if overlap_from_force:       # the law stores the elastic force less the viscous one: add it back
+            f, v = ph.normalForce, ph.normalViscous
+            fn = math.sqrt((f[0] + v[0]) ** 2 + (f[1] + v[1]) ** 2 + (f[2] + v[2]) ** 2)
             delta = (fn / ph.kno) ** (2.0 / 3.0) if fn > 0 else 0.0
         else:
             delta = i.geom.penetrationDepth
