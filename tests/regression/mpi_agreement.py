@@ -20,12 +20,13 @@ import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from precision import QUANTITIES, load_golden, stats, words, z_fail, z_scores  # noqa: E402
+from precision import PRECISION_SCENE, QUANTITIES, load_golden, stats, words, z_fail, z_scores  # noqa: E402
 from scenes import REPO, SCRIPTS  # noqa: E402
 
 sys.path.insert(0, REPO)
 from analysis.drivers.bench import write_csv  # noqa: E402
 from analysis.drivers.study import read_json  # noqa: E402
+from yade_scripts.contract import SiloParams  # noqa: E402
 
 ROOT = os.path.join(REPO, "results", "scratch", "mpi_agreement")
 OUT = os.path.join(REPO, "results", "benchmarks", "mpi")
@@ -40,8 +41,6 @@ def serial_run(seed: int) -> str | None:
 
 def packing_cache(seed: int) -> str:
     """A cache that holds this seed's packing (the regression-power study's), else this script's own."""
-    from yade_scripts.contract import SiloParams
-    from precision import PRECISION_SCENE
     key = SiloParams.from_dict(dict(PRECISION_SCENE, fill_seed=seed, run_name=f"seed{seed}")).packing_key()
     for path in sorted(glob.glob(os.path.join(POWER, "*", "cache"))):
         if os.path.exists(os.path.join(path, f"packing-{key}.yade.gz")):
