@@ -3,6 +3,7 @@
     python -m analysis.drivers.study orifice --size pilot --jobs 1 --results results/runs
     python -m analysis.drivers.study friction --status          (each row's status; runs nothing)
     python -m analysis.drivers.study yade_scripts/studies/orifice-mini.table
+    python -m analysis.drivers.study friction --size full --rows mu0.5,mu0.1   (those rows only)
 
 The study name is looked up in ``analysis.studies.STUDIES`` (which table each size
 uses); a path to a table file is accepted too.  A row's run folder is
@@ -65,6 +66,15 @@ def resolve_table(study: str, size: str = "pilot") -> str:
         if os.path.isfile(study):
             return study
         raise SystemExit(f"{study!r} is neither a study nor a table file: {exc.args[0]}") from None
+
+
+def select_rows(table: str, rows: list, chosen: list) -> list:
+    """The rows of ``table`` whose description is in ``chosen``, in the table's order."""
+    known = [r.get("description") for r in rows]
+    unknown = [c for c in chosen if c not in known]
+    if unknown:
+        raise SystemExit(f"--rows {','.join(unknown)}: not a row of {table}; its rows are {', '.join(map(str, known))}")
+    return [r for r in rows if r.get("description") in chosen]
 
 
 def read_json(path) -> dict:
@@ -149,11 +159,16 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--results", default=os.path.join(REPO, "results", "runs"))
     ap.add_argument("--status", action="store_true", help="list each row's status and run nothing")
+    ap.add_argument("--rows", default="", help="comma-separated row descriptions: run (or list) only these, "
+                    "e.g. to give each core its own row of one table")
     args = ap.parse_args(argv)
     table = resolve_table(args.study, args.size)
     results = os.path.abspath(args.results)
     cache = os.path.join(os.path.dirname(results), "cache")
     header, rows = read_table(table)
+    chosen = [r for r in args.rows.split(",") if r]
+    if chosen:
+        rows = select_rows(table, rows, chosen)
     pending = []
     for row in rows:
         p = row_params(row)
@@ -176,7 +191,7 @@ def main(argv=None):
         make_packing(p, cache, args.jobs)
     scratch = os.path.join(os.path.dirname(results), "scratch")
     os.makedirs(scratch, exist_ok=True)
-    name = os.path.splitext(os.path.basename(table))[0]
+    name = os.path.splitext(os.path.basename(table))[0] + ("." + "+".join(chosen) if chosen else "")
     pend_path = os.path.join(scratch, f"{name}.pending.table")
     cols = list(header) + ["results_dir", "cache_dir"]
     with open(pend_path, "w") as fh:

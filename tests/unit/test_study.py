@@ -199,3 +199,29 @@ def test_the_cost_table_predicts_every_row_left_and_the_smaller_orifice_costs_mo
     costs.write(rows, model, str(tmp_path / "out"))
     text = (tmp_path / "out" / "README.md").read_text()
     assert "predicted for the rows left" in text and text.count("| orifice full |") == 5
+
+
+def test_rows_runs_only_the_rows_named_and_refuses_an_unknown_one(tmp_path, monkeypatch, capsys):
+    results = str(tmp_path / "runs")
+    rows = study.read_table(studies.get("friction").table_path("full"))[1]
+    chosen = [r for r in rows if r["description"] in ("mu0.1", "mu1.0")]
+    calls = []
+
+    def fake_run(cmd, check=False, env=None, **kw):
+        calls.append(cmd)
+        if cmd[0] == "yade-batch":
+            for r in chosen:
+                _mark(results, study.row_params(r), "complete")
+        return subprocess.CompletedProcess(cmd, 0)
+    monkeypatch.setattr(subprocess, "run", fake_run)
+    assert study.main(["friction", "--size", "full", "--jobs", "1", "--results", results, "--rows", "mu1.0,mu0.1"]) == 0
+    assert len([c for c in calls if c[0] == "yade"]) == 2            # one fill per friction coefficient, the chosen ones
+    batch = [c for c in calls if c[0] == "yade-batch"][0]
+    assert os.path.basename(batch[-2]) == "friction.mu1.0+mu0.1.pending.table"   # two drivers on one table do not collide
+    assert [line.split()[0] for line in open(batch[-2]).read().splitlines()[1:]] == ["mu0.1", "mu1.0"]   # table order
+    capsys.readouterr()
+    assert study.main(["friction", "--size", "full", "--results", results, "--rows", "mu0.1", "--status"]) == 0
+    out = capsys.readouterr().out
+    assert "mu0.1:" in out and "mu0.5:" not in out and "1 of 1 rows complete" in out
+    with pytest.raises(SystemExit, match=r"--rows mu0\.6: not a row of .*friction\.table; its rows are mu0\.5, mu0\.1"):
+        study.main(["friction", "--size", "full", "--results", results, "--rows", "mu0.1,mu0.6"])
