@@ -114,42 +114,54 @@ def progress(results_dir, p: SiloParams) -> str:
     return "; ".join(out)
 
 
-def yade_env(**extra) -> dict:
-    """The environment of a YADE process: the repository root first on PYTHONPATH."""
+def yade_env(code: str = REPO, **extra) -> dict:
+    """The environment of a YADE process: the repository root (``code``: the copy whose
+    ``yade_scripts`` run) first on PYTHONPATH."""
     path = os.environ.get("PYTHONPATH")
-    return dict(os.environ, PYTHONPATH=REPO + (os.pathsep + path if path else ""), **extra)
+    return dict(os.environ, PYTHONPATH=code + (os.pathsep + path if path else ""), **extra)
 
 
 PACKINGS_TOOL = os.path.join(REPO, "yade_scripts", "tools", "packings.py")
 PACKINGS_DIR = os.path.join(REPO, "results", "packings")
 
 
-def fill_command(p: SiloParams, cache: str, jobs: int) -> list:
+def fill_command(p: SiloParams, cache: str, jobs: int, code: str = REPO) -> list:
     """The command that makes a row's packing: restored from ``results/packings`` where one was
-    committed (``yade_scripts/tools/packings.py``), else filled; nothing when it is in the cache."""
+    committed (``yade_scripts/tools/packings.py``), else filled; nothing when it is in the cache.
+    ``code``: the repository copy whose scripts run (a frozen worktree for study rows)."""
     base = os.path.join(cache, f"packing-{p.packing_key()}")
     if os.path.exists(base + ".yade.gz") and os.path.exists(base + ".json"):     # cached as sim.packing reads it
         return []
     committed = os.path.join(PACKINGS_DIR, f"packing-{p.packing_key()}.npz")
     if os.path.exists(committed):
-        return ["yade", "-n", "-j", str(jobs), "-x", PACKINGS_TOOL, "restore", committed, cache]
-    return _fill(p, cache, jobs)
+        return ["yade", "-n", "-j", str(jobs), "-x", _in(code, PACKINGS_TOOL), "restore", committed, cache]
+    return _fill(p, cache, jobs, code)
 
 
-def _fill(p: SiloParams, cache: str, jobs: int) -> list:
-    return ["yade", "-n", "-j", str(jobs), "-x", SILO_RUN] + to_words(p) + [f"cache_dir={cache}", "fill_only=1"]
+def _in(code: str, path: str) -> str:
+    """``path`` (a file of this repository) in the repository copy ``code``."""
+    return os.path.join(code, os.path.relpath(path, REPO))
 
 
-def make_packing(p: SiloParams, cache: str, jobs: int) -> None:
-    """Run ``fill_command``; a committed packing that fails to restore is filled instead."""
-    cmd = fill_command(p, cache, jobs)
-    if cmd and PACKINGS_TOOL in cmd:
-        if subprocess.run(cmd, env=yade_env()).returncode == 0:
-            return
+def _fill(p: SiloParams, cache: str, jobs: int, code: str = REPO) -> list:
+    return (["yade", "-n", "-j", str(jobs), "-x", _in(code, SILO_RUN)] + to_words(p)
+            + [f"cache_dir={cache}", "fill_only=1"])
+
+
+def make_packing(p: SiloParams, cache: str, jobs: int, code: str = REPO, prefix=(), **run) -> int:
+    """Run ``fill_command`` (after ``prefix``, e.g. ``taskset -c 1``; ``run``: more arguments of
+    ``subprocess.run``); a committed packing that fails to restore is filled instead.  Raises
+    CalledProcessError when the fill fails."""
+    cmd = fill_command(p, cache, jobs, code)
+    env = yade_env(code, OMP_NUM_THREADS=str(jobs))
+    if cmd and cmd[5] == _in(code, PACKINGS_TOOL):
+        if subprocess.run(list(prefix) + cmd, env=env, **run).returncode == 0:
+            return 0
         print(f"[study] restoring the committed packing {p.packing_key()} failed: filling it instead", flush=True)
-        cmd = _fill(p, cache, jobs)
+        cmd = _fill(p, cache, jobs, code)
     if cmd:
-        subprocess.run(cmd, check=True, env=yade_env())
+        subprocess.run(list(prefix) + cmd, check=True, env=env, **run)
+    return 0
 
 
 def main(argv=None):

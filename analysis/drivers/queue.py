@@ -1,0 +1,314 @@
+"""A queue of study rows for one machine: a worker per core, each running the next row that is
+not complete and that no other worker holds, until none is left.
+
+    python -m analysis.drivers.queue orifice:full friction:full single/discharge-4ds --cores 0,1
+    python -m analysis.drivers.queue orifice:full friction:full --status       (runs nothing)
+    python -m analysis.drivers.queue friction:full --rows mu0.5,mu0.1 --code /work/rows
+
+Items are studies (``name`` or ``name:size``, size ``pilot`` by default) or table files (a path,
+or one relative to ``yade_scripts/studies``); their rows are queued in the order given.  Each
+worker is pinned to its core (``taskset``) and runs one-thread YADE: two one-thread rows side by
+side give 1.5-1.7x one row's throughput here, ``-j2`` 1.1-1.4x (``results/benchmarks/speed``).
+A worker takes the first row in queue order that is not complete and not held (a lock file
+under ``results/scratch/queue/``, naming its process; a lock whose process is gone is stale and
+taken over), makes its packing if it is not cached (restored from ``results/packings`` where
+committed, else filled; a packing's own lock keeps two workers from filling it twice: the other
+worker moves on to a row it can start), then runs ``yade_scripts/silo_run.py`` on the row, which
+resumes from the row's checkpoint by itself.  A row that fails is not retried by this queue
+(its log says why) and the queue's exit status is 1.  A row whose run folder changed in the last
+15 minutes without a lock of the queue's is left alone: it may be running outside the queue.
+
+``--code DIR`` runs the rows with the ``yade_scripts`` of another copy of this repository, e.g. a
+git worktree frozen at one commit: a checkpoint's key digests the simulation code, so rows that
+span sessions must not see development edits (``yade_scripts/sim/checkpoint.py``).
+
+SIGTERM or Ctrl-C: each running row is sent SIGTERM (it checkpoints at its next sample and
+stops), no new row starts, and the queue waits for them.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from yade_scripts.contract import schema
+from yade_scripts.contract.words import to_words
+
+from .. import studies
+from .study import REPO, SILO_RUN, _in, fill_command, make_packing, progress, read_table, resolve_table, \
+    row_params, status, yade_env
+
+
+#: a row whose run folder changed this recently, with no lock of the queue's, may be running outside it [s]
+RECENT_S = 900.0
+
+
+def resolve_item(item: str) -> str:
+    """``study[:size]`` or a table path -> a table file."""
+    name, _, size = item.partition(":")
+    if name in {s.name for s in studies.STUDIES}:
+        return resolve_table(name, size or "pilot")
+    for path in (item, os.path.join(studies.TABLE_DIR, item), os.path.join(studies.TABLE_DIR, item + ".table")):
+        if os.path.isfile(path):
+            return path
+    raise SystemExit(f"{item!r} is neither a study ({', '.join(s.name for s in studies.STUDIES)}, with an optional "
+                     f":size) nor a table file (a path, or one under {studies.TABLE_DIR})")
+
+
+def queued_rows(items: list, chosen: list = ()) -> list:
+    """[(table, row, params)] in queue order; a run that two items both name is queued once;
+    ``chosen``: only rows with these descriptions (each must name a row of some item)."""
+    out, seen, known = [], set(), []
+    for item in items:
+        table = resolve_item(item)
+        rows = read_table(table)[1]
+        known += [r.get("description") for r in rows]
+        for row in (r for r in rows if not chosen or r.get("description") in chosen):
+            p = row_params(row)
+            if p.name not in seen:
+                seen.add(p.name)
+                out.append((table, row, p))
+    missing = [c for c in chosen if c not in known]
+    if missing:
+        raise SystemExit(f"--rows {','.join(missing)}: not a row of {', '.join(items)}; "
+                         f"their rows are {', '.join(map(str, known))}")
+    return out
+
+
+def contract_differences(code: str) -> list:
+    """The files of ``yade_scripts/contract`` that differ between this copy and ``code`` (or exist in one only)."""
+    here = os.path.join(REPO, "yade_scripts", "contract")
+    there = os.path.join(code, "yade_scripts", "contract")
+
+    def files(d):
+        return {f for f in os.listdir(d) if f.endswith(".py")} if os.path.isdir(d) else set()
+
+    def read(path):
+        with open(path, "rb") as fh:
+            return fh.read()
+    a, b = files(here), files(there)
+    return sorted((a ^ b) | {f for f in a & b if read(os.path.join(here, f)) != read(os.path.join(there, f))})
+
+
+class Lock:
+    """An exclusive lock file holding its process id; a lock whose process is gone is stale."""
+
+    def __init__(self, path: str):
+        self.path = path
+
+    def holder(self):
+        try:
+            with open(self.path) as fh:
+                pid = int(fh.read().split()[0])
+        except (OSError, ValueError, IndexError):
+            return None
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return None
+        except PermissionError:
+            pass
+        return pid
+
+    def acquire(self, note: str = "") -> bool:
+        os.makedirs(os.path.dirname(self.path), exist_ok=True)
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                if self.holder() is not None:
+                    return False
+                try:
+                    os.unlink(self.path)        # stale: its process is gone
+                except FileNotFoundError:
+                    pass
+                continue
+            with os.fdopen(fd, "w") as fh:
+                fh.write(f"{os.getpid()} {note}\n")
+            return True
+        return False
+
+    def release(self) -> None:
+        try:
+            os.unlink(self.path)
+        except FileNotFoundError:
+            pass
+
+
+class Queue:
+    def __init__(self, rows: list, results: str, cores: list, code: str = REPO):
+        self.rows, self.results, self.cores, self.code = rows, results, cores, code
+        self.cache = os.path.join(os.path.dirname(results), "cache")
+        self.dir = os.path.join(os.path.dirname(results), "scratch", "queue")
+        self.failed: set = set()
+        self.warned: set = set()
+        self.stopping = threading.Event()
+        self.procs: dict = {}
+        self.mutex = threading.Lock()
+
+    def row_lock(self, p) -> Lock:
+        return Lock(os.path.join(self.dir, f"{p.name}.lock"))
+
+    def packing_lock(self, p) -> Lock:
+        return Lock(os.path.join(self.dir, f"packing-{p.packing_key()}.lock"))
+
+    def active_elsewhere(self, p) -> bool:
+        """Whether the row's folder (meta, progress, checkpoint) changed in the last ``RECENT_S``: a run
+        started outside this queue (a study driver, another shell) holds no lock of the queue's."""
+        folder = os.path.join(self.results, p.name)
+        paths = [os.path.join(folder, f) for f in (schema.META, schema.PROGRESS, schema.CHECKPOINT_DIR)]
+        paths.append(os.path.join(folder, schema.CHECKPOINT_DIR, "current.json"))
+        times = [os.path.getmtime(f) for f in paths if os.path.exists(f)]
+        return bool(times) and time.time() - max(times) < RECENT_S
+
+    def log(self, p) -> str:
+        return os.path.join(self.dir, f"{p.name}.log")
+
+    def run_command(self, p) -> list:
+        return (["yade", "-n", "-j", "1", "-x", _in(self.code, SILO_RUN)] + to_words(p)
+                + [f"results_dir={self.results}", f"cache_dir={self.cache}"])
+
+    def _call(self, core, cmd, log_path: str, key: str) -> int:
+        """Run ``cmd`` pinned to ``core``, its output appended to ``log_path``; SIGTERM reaches it."""
+        with open(log_path, "a") as log:
+            proc = subprocess.Popen(["taskset", "-c", str(core)] + cmd, stdout=log, stderr=subprocess.STDOUT,
+                                    env=yade_env(self.code, OMP_NUM_THREADS="1"))
+            with self.mutex:
+                self.procs[key] = proc
+            try:
+                return proc.wait()
+            finally:
+                with self.mutex:
+                    self.procs.pop(key, None)
+
+    def next_row(self, core):
+        """Take the first row that is not complete, failed or held; make its packing; None when none is left."""
+        for _, _, p in self.rows:
+            if self.stopping.is_set():
+                return None
+            if p.name in self.failed or status(self.results, p) == schema.COMPLETE:
+                continue
+            if self.row_lock(p).holder() is None and self.active_elsewhere(p):
+                if p.name not in self.warned:
+                    self.warned.add(p.name)
+                    self.say(core, f"skips {p.name}: its run folder changed in the last {RECENT_S / 60:.0f} min, "
+                                   "so it may be running outside this queue (rerun the queue later to take it)")
+                continue
+            lock = self.row_lock(p)
+            if not lock.acquire(f"core {core}"):
+                continue
+            if fill_command(p, self.cache, 1, self.code):
+                plock = self.packing_lock(p)
+                if not plock.acquire(f"core {core} for {p.name}"):
+                    lock.release()             # another worker is making this packing: a row that can start
+                    continue
+                try:
+                    self.say(core, f"packing {p.packing_key()} for {p.name}")
+                    with open(self.log(p), "a") as log:
+                        make_packing(p, self.cache, 1, self.code, prefix=["taskset", "-c", str(core)],
+                                     stdout=log, stderr=subprocess.STDOUT)
+                except subprocess.CalledProcessError as exc:
+                    self.say(core, f"the packing for {p.name} failed (rc {exc.returncode}); log {self.log(p)}")
+                    self.failed.add(p.name)
+                    lock.release()
+                    continue
+                finally:
+                    plock.release()
+            return p, lock
+        return None
+
+    def say(self, core, text: str) -> None:
+        print(f"[queue] {time.strftime('%H:%M:%S')} core {core}: {text}", flush=True)
+
+    def worker(self, core) -> None:
+        while not self.stopping.is_set():
+            taken = self.next_row(core)
+            if taken is None:
+                self.say(core, "no row left to take")
+                return
+            p, lock = taken
+            try:
+                self.say(core, f"runs {p.name} (log {self.log(p)})")
+                t0 = time.time()
+                rc = self._call(core, self.run_command(p), self.log(p), p.name)
+                st = status(self.results, p)
+                self.say(core, f"{p.name} ended: rc {rc}, {st}, {(time.time() - t0) / 3600:.2f} h")
+                if st != schema.COMPLETE and not self.stopping.is_set():
+                    self.failed.add(p.name)
+            finally:
+                lock.release()
+
+    def stop(self, *_):
+        """No new row; SIGTERM to every running one (it checkpoints at its next sample)."""
+        self.stopping.set()
+        with self.mutex:
+            for proc in self.procs.values():
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGTERM)
+
+    def run(self) -> int:
+        threads = [threading.Thread(target=self.worker, args=(c,), daemon=True) for c in self.cores]
+        for t in threads:
+            t.start()
+        for t in threads:
+            while t.is_alive():
+                t.join(1.0)
+        return 1 if self.failed else 0
+
+    def status_lines(self) -> list:
+        lines, done = [], 0
+        for table, row, p in self.rows:
+            st = status(self.results, p)
+            held = self.row_lock(p).holder()
+            more = progress(self.results, p) if st != schema.COMPLETE else ""
+            done += st == schema.COMPLETE
+            where = (f", running in a queue (process {held})" if held else
+                     ", changed in the last 15 min (running outside a queue?)" if st != schema.COMPLETE
+                     and self.active_elsewhere(p) else "")
+            lines.append(f"[queue] {os.path.basename(table)} {row.get('description', '')}: {p.name} is {st}"
+                         + where + (f" ({more})" if more else ""))
+        lines.append(f"[queue] {done} of {len(self.rows)} rows complete")
+        return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("items", nargs="+", help="studies (name or name:size) or table files, in queue order")
+    ap.add_argument("--cores", default="0,1", help="the cores to run on, one worker (one row) each (default 0,1)")
+    ap.add_argument("--rows", default="", help="comma-separated row descriptions: queue only these")
+    ap.add_argument("--results", default=os.path.join(REPO, "results", "runs"))
+    ap.add_argument("--code", default=REPO, help="the repository copy whose yade_scripts run the rows")
+    ap.add_argument("--status", action="store_true", help="list each queued row's status and run nothing")
+    args = ap.parse_args(argv)
+    try:
+        cores = [int(c) for c in args.cores.split(",") if c.strip()]
+    except ValueError:
+        raise SystemExit(f"--cores {args.cores!r}: expected core numbers separated by commas, e.g. 0,1") from None
+    n = os.cpu_count() or 1
+    if not cores or len(set(cores)) != len(cores) or any(c < 0 or c >= n for c in cores):
+        raise SystemExit(f"--cores {args.cores!r}: each core once, from 0 to {n - 1} on this machine")
+    code = os.path.abspath(args.code)
+    if not os.path.isfile(_in(code, SILO_RUN)):
+        raise SystemExit(f"--code {code}: no {os.path.relpath(SILO_RUN, REPO)} there")
+    differ = contract_differences(code)
+    if differ:
+        raise SystemExit(f"--code {code}: its run contract differs from this copy's ({', '.join(differ)}): the queue "
+                         "names rows and passes their parameters with this copy's contract, so it would not find or "
+                         "start that copy's runs")
+    rows = queued_rows(args.items, [r for r in args.rows.split(",") if r])
+    q = Queue(rows, os.path.abspath(args.results), cores, code)
+    if args.status:
+        print("\n".join(q.status_lines()))
+        return 0
+    signal.signal(signal.SIGTERM, q.stop)
+    signal.signal(signal.SIGINT, q.stop)
+    print(f"[queue] {len(rows)} rows, cores {cores}, code {code}, results {q.results}", flush=True)
+    return q.run()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,204 @@
+"""The machine's row queue: every row not complete runs once, pinned, with the chosen code; locks
+keep two workers off one row and one packing; a failed row is not retried; SIGTERM reaches rows."""
+import json
+import os
+import shutil
+import subprocess
+import threading
+import time
+
+import pytest
+
+from analysis import studies
+from analysis.drivers import queue, study
+from yade_scripts.contract.words import split_words
+from yade_scripts.contract.params import SiloParams
+
+
+def _mark(results, p, status):
+    os.makedirs(os.path.join(results, p.name), exist_ok=True)
+    with open(os.path.join(results, p.name, "meta.json"), "w") as fh:
+        json.dump({"status": status}, fh)
+
+
+def _cache(results, p):
+    cache = os.path.join(os.path.dirname(results), "cache")
+    os.makedirs(cache, exist_ok=True)
+    for ext in (".yade.gz", ".json"):
+        open(os.path.join(cache, f"packing-{p.packing_key()}{ext}"), "w").close()
+
+
+class FakeRuns:
+    """Stands in for YADE: a run command marks its row with ``outcome(p)``; records every command."""
+
+    def __init__(self, results, outcome=lambda p: "complete", block=None):
+        self.results, self.outcome, self.block = results, outcome, block
+        self.calls, self.lock = [], threading.Lock()
+
+    def params(self, cmd):
+        values, _ = split_words([w for w in cmd if "=" in w], {"results_dir": "", "cache_dir": "", "fill_only": "0"})
+        return SiloParams.from_dict(values)
+
+    def popen(self, cmd, stdout=None, stderr=None, env=None):
+        runs = self
+
+        class Proc:
+            def __init__(self):
+                self.signals = []
+                with runs.lock:
+                    runs.calls.append((cmd, env))
+                    if len(runs.calls) > 50:
+                        raise AssertionError("the queue keeps starting rows")
+                self.p = runs.params(cmd)
+
+            def wait(self):
+                if runs.block is not None:
+                    runs.block.wait(5)
+                st = runs.outcome(self.p) if not self.signals else "interrupted"
+                _mark(runs.results, self.p, st)
+                return 0 if st == "complete" else 1
+
+            def poll(self):
+                return None
+
+            def send_signal(self, sig):
+                self.signals.append(sig)
+        proc = Proc()
+        self.procs = getattr(self, "procs", []) + [proc]
+        return proc
+
+    def run(self, cmd, check=False, env=None, **kw):           # fills and restores
+        with self.lock:
+            self.calls.append((cmd, env))
+        p = self.params(cmd)
+        _cache(self.results, p)
+        return subprocess.CompletedProcess(cmd, 0)
+
+
+@pytest.fixture
+def frozen(tmp_path):
+    """A second copy of the repository's scripts (a frozen worktree), as far as the queue looks."""
+    code = tmp_path / "frozen"
+    shutil.copytree(os.path.join(study.REPO, "yade_scripts", "contract"), code / "yade_scripts" / "contract",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    (code / "yade_scripts" / "silo_run.py").write_text("")
+    return str(code)
+
+
+def test_every_row_not_complete_runs_once_pinned_with_the_chosen_code(tmp_path, monkeypatch, frozen):
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot", "orifice-pilot.table"])      # one table named twice: queued once
+    assert len(rows) == 3
+    params = [p for _, _, p in rows]
+    _mark(results, params[0], "complete")
+    fake = FakeRuns(results)
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
+    monkeypatch.setattr(subprocess, "run", fake.run)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    assert queue.main(["orifice:pilot", "--cores", "0,1", "--results", results, "--code", frozen]) == 0
+    fills = [c for c, _ in fake.calls if "fill_only=1" in c]
+    runs = [(c, e) for c, e in fake.calls if c[0] == "taskset" and "fill_only=1" not in c]
+    assert len(fills) == 1                                      # the pilot rows share one packing, made once
+    assert sorted(fake.params(c).name for c, _ in runs) == sorted(p.name for p in params[1:])
+    for cmd, env in runs:
+        assert cmd[:3] == ["taskset", "-c", cmd[2]] and cmd[2] in ("0", "1")
+        assert cmd[3:8] == ["yade", "-n", "-j", "1", "-x"] and cmd[8] == os.path.join(frozen, "yade_scripts", "silo_run.py")
+        assert env["PYTHONPATH"].split(os.pathsep)[0] == frozen and env["OMP_NUM_THREADS"] == "1"
+        assert f"results_dir={results}" in cmd
+    assert not os.listdir(tmp_path / "scratch" / "queue") or all(
+        not f.endswith(".lock") for f in os.listdir(tmp_path / "scratch" / "queue"))     # every lock released
+
+
+def test_a_held_row_or_packing_is_skipped_and_a_stale_lock_taken_over(tmp_path, monkeypatch):
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["friction:full"], ["mu0.5", "mu0.1", "mu0.2"])
+    p5, p1, p2 = (p for _, _, p in rows)
+    q = queue.Queue(rows, results, [0])
+    held = q.row_lock(p5)
+    assert held.acquire("another worker")                  # this process holds mu0.5
+    assert q.packing_lock(p1).acquire("another worker")    # and is making mu0.1's packing
+    stale = q.row_lock(p2)
+    with open(stale.path, "w") as fh:
+        fh.write("999999999 a worker that died\n")          # no such process
+    fake = FakeRuns(results)
+    monkeypatch.setattr(subprocess, "run", fake.run)
+    taken = q.next_row(0)
+    assert taken is not None and taken[0] == p2             # mu0.5 held, mu0.1's packing held: mu0.2
+    assert taken[1].holder() == os.getpid()
+    assert q.row_lock(p1).holder() is None                  # the row skipped for its packing was let go
+    assert q.next_row(0) is None                            # nothing else can start now
+
+
+def test_a_failed_row_is_not_retried_and_the_queue_says_so(tmp_path, monkeypatch):
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot"])
+    bad = rows[0][2]
+    for _, _, p in rows:
+        _cache(results, p)
+    fake = FakeRuns(results, outcome=lambda p: "failed" if p == bad else "complete")
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
+    monkeypatch.setattr(subprocess, "run", fake.run)
+    q = queue.Queue(rows, results, [0])
+    assert q.run() == 1
+    ran = [fake.params(c).name for c, _ in fake.calls]
+    assert ran.count(bad.name) == 1 and len(ran) == 3
+    assert q.failed == {bad.name}
+
+
+def test_stop_sends_sigterm_to_running_rows_and_starts_no_new_one(tmp_path, monkeypatch):
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot"])
+    for _, _, p in rows:
+        _cache(results, p)
+    gate = threading.Event()
+    fake = FakeRuns(results, block=gate)
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
+    q = queue.Queue(rows, results, [0])
+    t = threading.Thread(target=q.run)
+    t.start()
+    for _ in range(100):
+        if q.procs:
+            break
+        threading.Event().wait(0.02)
+    q.stop()
+    gate.set()
+    t.join(5)
+    assert not t.is_alive()
+    assert len(fake.procs) == 1 and fake.procs[0].signals      # the running row got SIGTERM
+    assert study.status(results, rows[0][2]) == "interrupted"   # and is not counted complete
+    assert all(study.status(results, p) == "missing" for _, _, p in rows[1:])
+
+
+def test_bad_arguments_are_refused_by_name(tmp_path, frozen):
+    with pytest.raises(SystemExit, match="--cores '0,0'"):
+        queue.main(["orifice", "--cores", "0,0", "--status"])
+    with pytest.raises(SystemExit, match=r"--cores '999999': each core once, from 0 to"):
+        queue.main(["orifice", "--cores", "999999", "--status"])
+    with pytest.raises(SystemExit, match="no yade_scripts/silo_run.py there"):
+        queue.main(["orifice", "--code", str(tmp_path), "--status"])
+    assert queue.main(["orifice", "--code", frozen, "--status"]) == 0
+    with open(os.path.join(frozen, "yade_scripts", "contract", "params.py"), "a") as fh:
+        fh.write("# edited\n")
+    with pytest.raises(SystemExit, match=r"its run contract differs from this copy's \(params.py\)"):
+        queue.main(["orifice", "--code", frozen, "--status"])
+    with pytest.raises(SystemExit, match=r"--rows mu0\.6: not a row of friction:full"):
+        queue.main(["friction:full", "--rows", "mu0.6", "--status"])
+    with pytest.raises(SystemExit, match="'nope' is neither a study"):
+        queue.main(["nope", "--status"])
+    assert queue.resolve_item("single/discharge-4ds").endswith(os.path.join("single", "discharge-4ds.table"))
+    assert queue.resolve_item("friction:full") == studies.get("friction").table_path("full")
+
+
+def test_a_row_running_outside_the_queue_is_left_alone(tmp_path, monkeypatch):
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot"])
+    for _, _, p in rows:
+        _cache(results, p)
+    busy, idle = rows[0][2], rows[1][2]
+    _mark(results, busy, "running")                      # written just now by a process the queue does not know
+    _mark(results, idle, "interrupted")
+    old = time.time() - 2 * queue.RECENT_S
+    os.utime(os.path.join(results, idle.name, "meta.json"), (old, old))     # interrupted long ago
+    q = queue.Queue(rows, results, [0])
+    taken = q.next_row(0)
+    assert taken is not None and taken[0] == idle
