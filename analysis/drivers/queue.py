@@ -225,6 +225,13 @@ class Queue:
         print(f"[queue] {time.strftime('%H:%M:%S')} core {core}: {text}", flush=True)
 
     def worker(self, core) -> None:
+        try:
+            self._work(core)
+        except Exception as exc:                # a worker that breaks says so and fails the queue
+            self.say(core, f"stopped by {type(exc).__name__}: {exc}")
+            self.failed.add(f"worker on core {core}")
+
+    def _work(self, core) -> None:
         while not self.stopping.is_set():
             taken = self.next_row(core)
             if taken is None:

@@ -202,3 +202,17 @@ def test_a_row_running_outside_the_queue_is_left_alone(tmp_path, monkeypatch):
     q = queue.Queue(rows, results, [0])
     taken = q.next_row(0)
     assert taken is not None and taken[0] == idle
+
+
+def test_a_worker_that_breaks_fails_the_queue(tmp_path, monkeypatch):
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot"])
+    for _, _, p in rows:
+        _cache(results, p)
+
+    def no_taskset(*a, **kw):
+        raise FileNotFoundError("taskset")
+    monkeypatch.setattr(subprocess, "Popen", no_taskset)
+    q = queue.Queue(rows, results, [0])
+    assert q.run() == 1 and q.failed == {"worker on core 0"}
+    assert all(q.row_lock(p).holder() is None for _, _, p in rows)      # its lock released
