@@ -13,7 +13,7 @@ A worker takes the first row in queue order that is not complete and not held (a
 under ``results/scratch/queue/``, naming its process; a lock whose process is gone is stale and
 taken over), makes its packing if it is not cached (restored from ``results/packings`` where
 committed, else filled; a packing's own lock keeps two workers from filling it twice: the other
-worker moves on to a row it can start), then runs ``yade_scripts/silo_run.py`` on the row, which
+worker moves on to a row it can start, or waits for the packing when none), then runs ``yade_scripts/silo_run.py`` on the row, which
 resumes from the row's checkpoint by itself.  A row that fails is not retried by this queue
 (its log says why) and the queue's exit status is 1.  A row whose run folder changed in the last
 15 minutes without a lock of the queue's is left alone: it may be running outside the queue.
@@ -42,6 +42,9 @@ from .. import studies
 from .study import REPO, SILO_RUN, _in, fill_command, make_packing, progress, read_table, resolve_table, \
     row_params, status, yade_env
 
+
+#: what ``Queue.next_row`` returns while the rows left wait for a packing another worker is making
+WAIT = "wait"
 
 #: a row whose run folder changed this recently, with no lock of the queue's, may be running outside it [s]
 RECENT_S = 900.0
@@ -146,6 +149,7 @@ class Queue:
         self.dir = os.path.join(os.path.dirname(results), "scratch", "queue")
         self.failed: set = set()
         self.warned: set = set()
+        self.poll_s = 20.0                   # how often a worker waiting for a packing looks again [s]
         self.stopping = threading.Event()
         self.procs: dict = {}
         self.mutex = threading.Lock()
@@ -186,7 +190,9 @@ class Queue:
                     self.procs.pop(key, None)
 
     def next_row(self, core):
-        """Take the first row that is not complete, failed or held; make its packing; None when none is left."""
+        """Take the first row that is not complete, failed or held; make its packing.  None when none
+        is left, WAIT when the only rows left wait for a packing another worker is making."""
+        waiting = False
         for _, _, p in self.rows:
             if self.stopping.is_set():
                 return None
@@ -205,6 +211,7 @@ class Queue:
                 plock = self.packing_lock(p)
                 if not plock.acquire(f"core {core} for {p.name}"):
                     lock.release()             # another worker is making this packing: a row that can start
+                    waiting = True
                     continue
                 try:
                     self.say(core, f"packing {p.packing_key()} for {p.name}")
@@ -219,7 +226,7 @@ class Queue:
                 finally:
                     plock.release()
             return p, lock
-        return None
+        return WAIT if waiting else None
 
     def say(self, core, text: str) -> None:
         print(f"[queue] {time.strftime('%H:%M:%S')} core {core}: {text}", flush=True)
@@ -237,6 +244,9 @@ class Queue:
             if taken is None:
                 self.say(core, "no row left to take")
                 return
+            if taken is WAIT:                  # the rows left share a packing being made: take one once it is
+                self.stopping.wait(self.poll_s)
+                continue
             p, lock = taken
             try:
                 self.say(core, f"runs {p.name} (log {self.log(p)})")

@@ -31,8 +31,8 @@ def _cache(results, p):
 class FakeRuns:
     """Stands in for YADE: a run command marks its row with ``outcome(p)``; records every command."""
 
-    def __init__(self, results, outcome=lambda p: "complete", block=None):
-        self.results, self.outcome, self.block = results, outcome, block
+    def __init__(self, results, outcome=lambda p: "complete", block=None, delay=0.0):
+        self.results, self.outcome, self.block, self.delay = results, outcome, block, delay
         self.calls, self.lock = [], threading.Lock()
 
     def params(self, cmd):
@@ -54,6 +54,7 @@ class FakeRuns:
             def wait(self):
                 if runs.block is not None:
                     runs.block.wait(5)
+                time.sleep(runs.delay)
                 st = runs.outcome(self.p) if not self.signals else "interrupted"
                 _mark(runs.results, self.p, st)
                 return 0 if st == "complete" else 1
@@ -126,7 +127,11 @@ def test_a_held_row_or_packing_is_skipped_and_a_stale_lock_taken_over(tmp_path, 
     assert taken is not None and taken[0] == p2             # mu0.5 held, mu0.1's packing held: mu0.2
     assert taken[1].holder() == os.getpid()
     assert q.row_lock(p1).holder() is None                  # the row skipped for its packing was let go
-    assert q.next_row(0) is None                            # nothing else can start now
+    assert q.next_row(0) is queue.WAIT                      # nothing else can start before mu0.1's packing
+    q.packing_lock(p1).release()
+    _cache(results, p1)
+    assert q.next_row(0)[0] == p1                           # then mu0.1 can
+    assert q.next_row(0) is None                            # and nothing is left to take
 
 
 def test_a_failed_row_is_not_retried_and_the_queue_says_so(tmp_path, monkeypatch):
@@ -216,3 +221,28 @@ def test_a_worker_that_breaks_fails_the_queue(tmp_path, monkeypatch):
     q = queue.Queue(rows, results, [0])
     assert q.run() == 1 and q.failed == {"worker on core 0"}
     assert all(q.row_lock(p).holder() is None for _, _, p in rows)      # its lock released
+
+
+def test_a_worker_waits_for_the_shared_packing_instead_of_leaving(tmp_path, monkeypatch):
+    """Rows sharing one packing: the worker that is not making it waits, then takes a row."""
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot"])
+    fills, gate = [], threading.Event()
+    fake = FakeRuns(results, delay=0.5)                     # a row runs far longer than a worker's poll
+
+    def slow_fill(cmd, check=False, env=None, **kw):
+        fills.append(cmd)
+        gate.wait(5)                                        # the packing takes a while
+        return fake.run(cmd, check=check, env=env)
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
+    monkeypatch.setattr(subprocess, "run", slow_fill)
+    q = queue.Queue(rows, results, [0, 1])
+    q.poll_s = 0.05
+    t = threading.Thread(target=q.run)
+    t.start()
+    threading.Event().wait(0.5)
+    gate.set()
+    t.join(10)
+    assert not t.is_alive() and len(fills) == 1
+    cores = {c[2] for c, _ in fake.calls if c[0] == "taskset" and "fill_only=1" not in c}
+    assert cores == {"0", "1"}                              # both workers ran rows
