@@ -22,12 +22,16 @@ resumes from the row's checkpoint by itself.  A row that fails is not retried by
 git worktree frozen at one commit: a checkpoint's key digests the simulation code, so rows that
 span sessions must not see development edits (``yade_scripts/sim/checkpoint.py``).
 
-SIGTERM or Ctrl-C: each running row is sent SIGTERM (it checkpoints at its next sample and
-stops), no new row starts, and the queue waits for them.
+Locks are ``flock`` s, passed to the YADE they guard, so a row stays held while its YADE runs even
+if the queue dies, and no lock outlives its holders.  SIGTERM or Ctrl-C: each running row or fill
+is sent SIGTERM (a row checkpoints at its next sample and stops), no new row or fill starts, and
+the queue waits for them; the children run in sessions of their own, so a Ctrl-C reaches only the
+queue.  Logs: ``<results>/../scratch/queue/<row>.log``.
 """
 from __future__ import annotations
 
 import argparse
+import fcntl
 import os
 import signal
 import subprocess
@@ -39,7 +43,7 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.words import to_words
 
 from .. import studies
-from .study import REPO, SILO_RUN, _in, fill_command, make_packing, progress, read_table, resolve_table, \
+from .study import PACKINGS_TOOL, REPO, SILO_RUN, _fill, _in, fill_command, progress, read_table, resolve_table, \
     row_params, status, yade_env
 
 
@@ -98,48 +102,51 @@ def contract_differences(code: str) -> list:
 
 
 class Lock:
-    """An exclusive lock file holding its process id; a lock whose process is gone is stale."""
+    """An exclusive ``flock`` on a lock file, held while its descriptor is open: the kernel lets it go
+    when every process holding it ends (the queue passes it to the YADE it starts, so a row stays held
+    while its YADE runs, even if the queue dies), so a lock is never stale.  The file names its holder."""
 
     def __init__(self, path: str):
         self.path = path
+        self.fd = None
 
     def holder(self):
+        """The process that holds the lock (as its file says; 0 when unreadable), None when it is free."""
+        if self.fd is not None:
+            return os.getpid()
         try:
-            with open(self.path) as fh:
-                pid = int(fh.read().split()[0])
-        except (OSError, ValueError, IndexError):
+            fd = os.open(self.path, os.O_RDONLY)
+        except FileNotFoundError:
             return None
         try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                try:
+                    return int(os.pread(fd, 64, 0).split()[0])
+                except (ValueError, IndexError):
+                    return 0
             return None
-        except PermissionError:
-            pass
-        return pid
+        finally:
+            os.close(fd)
 
     def acquire(self, note: str = "") -> bool:
         os.makedirs(os.path.dirname(self.path), exist_ok=True)
-        for _ in range(2):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-            except FileExistsError:
-                if self.holder() is not None:
-                    return False
-                try:
-                    os.unlink(self.path)        # stale: its process is gone
-                except FileNotFoundError:
-                    pass
-                continue
-            with os.fdopen(fd, "w") as fh:
-                fh.write(f"{os.getpid()} {note}\n")
-            return True
-        return False
+        fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return False
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()} {note}\n".encode(), 0)
+        self.fd = fd
+        return True
 
     def release(self) -> None:
-        try:
-            os.unlink(self.path)
-        except FileNotFoundError:
-            pass
+        if self.fd is not None:
+            fd, self.fd = self.fd, None
+            os.close(fd)                      # a child that inherited it holds it until it ends
 
 
 class Queue:
@@ -149,10 +156,11 @@ class Queue:
         self.dir = os.path.join(os.path.dirname(results), "scratch", "queue")
         self.failed: set = set()
         self.warned: set = set()
+        self.failed_packings: set = set()
         self.poll_s = 20.0                   # how often a worker waiting for a packing looks again [s]
         self.stopping = threading.Event()
         self.procs: dict = {}
-        self.mutex = threading.Lock()
+        self.mutex = threading.RLock()       # the signal handler takes it too
 
     def row_lock(self, p) -> Lock:
         return Lock(os.path.join(self.dir, f"{p.name}.lock"))
@@ -167,7 +175,16 @@ class Queue:
         paths = [os.path.join(folder, f) for f in (schema.META, schema.PROGRESS, schema.CHECKPOINT_DIR)]
         paths.append(os.path.join(folder, schema.CHECKPOINT_DIR, "current.json"))
         times = [os.path.getmtime(f) for f in paths if os.path.exists(f)]
-        return bool(times) and time.time() - max(times) < RECENT_S
+        if not times or time.time() - max(times) >= RECENT_S:
+            return False
+        try:                                   # changed, but by a run of a queue that has ended since
+            return max(times) > os.path.getmtime(self.stamp(p)) + 1.0
+        except FileNotFoundError:
+            return True
+
+    def stamp(self, p) -> str:
+        """Written when a queue's run of the row ends."""
+        return os.path.join(self.dir, f"{p.name}.ended")
 
     def log(self, p) -> str:
         return os.path.join(self.dir, f"{p.name}.log")
@@ -176,18 +193,35 @@ class Queue:
         return (["yade", "-n", "-j", "1", "-x", _in(self.code, SILO_RUN)] + to_words(p)
                 + [f"results_dir={self.results}", f"cache_dir={self.cache}"])
 
-    def _call(self, core, cmd, log_path: str, key: str) -> int:
-        """Run ``cmd`` pinned to ``core``, its output appended to ``log_path``; SIGTERM reaches it."""
-        with open(log_path, "a") as log:
+    def _call(self, core, cmd, log_path: str, key: str, locks=()):
+        """Run ``cmd`` pinned to ``core`` in a session of its own (a Ctrl-C reaches the queue, which sends
+        SIGTERM), its output appended to ``log_path``, holding ``locks`` while it runs; its return code, or
+        None when the queue is stopping (nothing started)."""
+        with open(log_path, "a") as log, self.mutex:
+            if self.stopping.is_set():
+                return None
             proc = subprocess.Popen(["taskset", "-c", str(core)] + cmd, stdout=log, stderr=subprocess.STDOUT,
-                                    env=yade_env(self.code, OMP_NUM_THREADS="1"))
+                                    env=yade_env(self.code, OMP_NUM_THREADS="1"), start_new_session=True,
+                                    pass_fds=tuple(lk.fd for lk in locks if lk.fd is not None))
+            self.procs[key] = proc
+        try:
+            return proc.wait()
+        finally:
             with self.mutex:
-                self.procs[key] = proc
-            try:
-                return proc.wait()
-            finally:
-                with self.mutex:
-                    self.procs.pop(key, None)
+                self.procs.pop(key, None)
+
+    def make_packing(self, core, p, locks) -> bool:
+        """The row's packing, restored from ``results/packings`` where committed, else filled; False when it failed."""
+        cmd = fill_command(p, self.cache, 1, self.code)
+        restore = bool(cmd) and cmd[5] == _in(self.code, PACKINGS_TOOL)
+        rc = self._call(core, cmd, self.log(p), f"packing {p.packing_key()}", locks)
+        if rc not in (0, None) and restore:
+            self.say(core, f"restoring the committed packing {p.packing_key()} failed: filling it instead")
+            rc = self._call(core, _fill(p, self.cache, 1, self.code), self.log(p), f"packing {p.packing_key()}", locks)
+        if rc not in (0, None):
+            self.say(core, f"the packing {p.packing_key()} for {p.name} failed (rc {rc}); log {self.log(p)}")
+            self.failed_packings.add(p.packing_key())
+        return rc == 0
 
     def next_row(self, core):
         """Take the first row that is not complete, failed or held; make its packing.  None when none
@@ -197,6 +231,9 @@ class Queue:
             if self.stopping.is_set():
                 return None
             if p.name in self.failed or status(self.results, p) == schema.COMPLETE:
+                continue
+            if p.packing_key() in self.failed_packings:
+                self.failed.add(p.name)
                 continue
             if self.row_lock(p).holder() is None and self.active_elsewhere(p):
                 if p.name not in self.warned:
@@ -215,16 +252,20 @@ class Queue:
                     continue
                 try:
                     self.say(core, f"packing {p.packing_key()} for {p.name}")
-                    with open(self.log(p), "a") as log:
-                        make_packing(p, self.cache, 1, self.code, prefix=["taskset", "-c", str(core)],
-                                     stdout=log, stderr=subprocess.STDOUT)
-                except subprocess.CalledProcessError as exc:
-                    self.say(core, f"the packing for {p.name} failed (rc {exc.returncode}); log {self.log(p)}")
-                    self.failed.add(p.name)
+                    made = self.make_packing(core, p, (lock, plock))
+                except BaseException:
                     lock.release()
-                    continue
+                    raise
                 finally:
                     plock.release()
+                if not made:
+                    lock.release()
+                    if self.stopping.is_set():
+                        return None
+                    continue
+            if self.stopping.is_set():
+                lock.release()
+                return None
             return p, lock
         return WAIT if waiting else None
 
@@ -251,7 +292,11 @@ class Queue:
             try:
                 self.say(core, f"runs {p.name} (log {self.log(p)})")
                 t0 = time.time()
-                rc = self._call(core, self.run_command(p), self.log(p), p.name)
+                rc = self._call(core, self.run_command(p), self.log(p), p.name, (lock,))
+                if rc is None:                 # stopping: not started
+                    return
+                with open(self.stamp(p), "w") as fh:     # what the row's folder holds now, the queue wrote
+                    fh.write(f"{time.time()}\n")
                 st = status(self.results, p)
                 self.say(core, f"{p.name} ended: rc {rc}, {st}, {(time.time() - t0) / 3600:.2f} h")
                 if st != schema.COMPLETE and not self.stopping.is_set():

@@ -31,27 +31,41 @@ def _cache(results, p):
 class FakeRuns:
     """Stands in for YADE: a run command marks its row with ``outcome(p)``; records every command."""
 
-    def __init__(self, results, outcome=lambda p: "complete", block=None, delay=0.0):
+    def __init__(self, results, outcome=lambda p: "complete", block=None, delay=0.0, fill_gate=None, fill_rc=0,
+                 rows=()):
         self.results, self.outcome, self.block, self.delay = results, outcome, block, delay
-        self.calls, self.lock = [], threading.Lock()
+        self.fill_gate, self.fill_rc, self.rows = fill_gate, fill_rc, rows
+        self.calls, self.lock, self.procs = [], threading.Lock(), []
+
+    def packing_params(self, cmd):
+        """A restore command names its packing file: the first queued row with that packing."""
+        key = os.path.basename(cmd[-2])[len("packing-"):-len(".npz")]
+        return next(p for _, _, p in self.rows if p.packing_key() == key)
 
     def params(self, cmd):
         values, _ = split_words([w for w in cmd if "=" in w], {"results_dir": "", "cache_dir": "", "fill_only": "0"})
         return SiloParams.from_dict(values)
 
-    def popen(self, cmd, stdout=None, stderr=None, env=None):
+    def popen(self, cmd, stdout=None, stderr=None, env=None, **kw):
         runs = self
+        fill = "fill_only=1" in cmd or "restore" in cmd
 
         class Proc:
             def __init__(self):
-                self.signals = []
+                self.signals, self.kw = [], kw
                 with runs.lock:
                     runs.calls.append((cmd, env))
                     if len(runs.calls) > 50:
                         raise AssertionError("the queue keeps starting rows")
-                self.p = runs.params(cmd)
+                self.p = runs.packing_params(cmd) if fill and "restore" in cmd else runs.params(cmd)
 
             def wait(self):
+                if fill:
+                    if runs.fill_gate is not None:
+                        runs.fill_gate.wait(5)
+                    if runs.fill_rc == 0:
+                        _cache(runs.results, self.p)
+                    return runs.fill_rc
                 if runs.block is not None:
                     runs.block.wait(5)
                 time.sleep(runs.delay)
@@ -65,15 +79,17 @@ class FakeRuns:
             def send_signal(self, sig):
                 self.signals.append(sig)
         proc = Proc()
-        self.procs = getattr(self, "procs", []) + [proc]
+        self.procs.append(proc)
         return proc
 
-    def run(self, cmd, check=False, env=None, **kw):           # fills and restores
-        with self.lock:
-            self.calls.append((cmd, env))
-        p = self.params(cmd)
-        _cache(self.results, p)
-        return subprocess.CompletedProcess(cmd, 0)
+
+@pytest.fixture(autouse=True)
+def no_real_processes(monkeypatch):
+    """No test of the queue may start YADE: a test that forgets its fake fails instead."""
+    def refuse(*a, **kw):
+        raise AssertionError(f"a test started a real process: {a[0] if a else kw}")
+    monkeypatch.setattr(subprocess, "Popen", refuse)
+    monkeypatch.setattr(subprocess, "run", refuse)
 
 
 @pytest.fixture
@@ -92,22 +108,24 @@ def test_every_row_not_complete_runs_once_pinned_with_the_chosen_code(tmp_path, 
     assert len(rows) == 3
     params = [p for _, _, p in rows]
     _mark(results, params[0], "complete")
-    fake = FakeRuns(results)
+    fake = FakeRuns(results, rows=rows)
     monkeypatch.setattr(subprocess, "Popen", fake.popen)
-    monkeypatch.setattr(subprocess, "run", fake.run)
     monkeypatch.setattr(os, "cpu_count", lambda: 2)
     assert queue.main(["orifice:pilot", "--cores", "0,1", "--results", results, "--code", frozen]) == 0
-    fills = [c for c, _ in fake.calls if "fill_only=1" in c]
-    runs = [(c, e) for c, e in fake.calls if c[0] == "taskset" and "fill_only=1" not in c]
+    fills = [c for c, _ in fake.calls if "fill_only=1" in c or "restore" in c]
+    runs = [(c, e) for c, e in fake.calls if c not in fills]
     assert len(fills) == 1                                      # the pilot rows share one packing, made once
+    assert fills[0][:3] == ["taskset", "-c", fills[0][2]]
     assert sorted(fake.params(c).name for c, _ in runs) == sorted(p.name for p in params[1:])
+    for proc in fake.procs:
+        assert proc.kw["start_new_session"] and len(proc.kw["pass_fds"]) >= 1    # its own session, holding its lock
     for cmd, env in runs:
         assert cmd[:3] == ["taskset", "-c", cmd[2]] and cmd[2] in ("0", "1")
         assert cmd[3:8] == ["yade", "-n", "-j", "1", "-x"] and cmd[8] == os.path.join(frozen, "yade_scripts", "silo_run.py")
         assert env["PYTHONPATH"].split(os.pathsep)[0] == frozen and env["OMP_NUM_THREADS"] == "1"
         assert f"results_dir={results}" in cmd
-    assert not os.listdir(tmp_path / "scratch" / "queue") or all(
-        not f.endswith(".lock") for f in os.listdir(tmp_path / "scratch" / "queue"))     # every lock released
+    q = queue.Queue(rows, results, [0])
+    assert all(q.row_lock(p).holder() is None for p in params)                       # every lock released
 
 
 def test_a_held_row_or_packing_is_skipped_and_a_stale_lock_taken_over(tmp_path, monkeypatch):
@@ -119,10 +137,11 @@ def test_a_held_row_or_packing_is_skipped_and_a_stale_lock_taken_over(tmp_path, 
     assert held.acquire("another worker")                  # this process holds mu0.5
     assert q.packing_lock(p1).acquire("another worker")    # and is making mu0.1's packing
     stale = q.row_lock(p2)
+    os.makedirs(os.path.dirname(stale.path), exist_ok=True)
     with open(stale.path, "w") as fh:
-        fh.write("999999999 a worker that died\n")          # no such process
-    fake = FakeRuns(results)
-    monkeypatch.setattr(subprocess, "run", fake.run)
+        fh.write("999999999 a worker that died\n")          # a lock file nobody holds
+    fake = FakeRuns(results, rows=rows)
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
     taken = q.next_row(0)
     assert taken is not None and taken[0] == p2             # mu0.5 held, mu0.1's packing held: mu0.2
     assert taken[1].holder() == os.getpid()
@@ -142,7 +161,6 @@ def test_a_failed_row_is_not_retried_and_the_queue_says_so(tmp_path, monkeypatch
         _cache(results, p)
     fake = FakeRuns(results, outcome=lambda p: "failed" if p == bad else "complete")
     monkeypatch.setattr(subprocess, "Popen", fake.popen)
-    monkeypatch.setattr(subprocess, "run", fake.run)
     q = queue.Queue(rows, results, [0])
     assert q.run() == 1
     ran = [fake.params(c).name for c, _ in fake.calls]
@@ -227,15 +245,9 @@ def test_a_worker_waits_for_the_shared_packing_instead_of_leaving(tmp_path, monk
     """Rows sharing one packing: the worker that is not making it waits, then takes a row."""
     results = str(tmp_path / "runs")
     rows = queue.queued_rows(["orifice:pilot"])
-    fills, gate = [], threading.Event()
-    fake = FakeRuns(results, delay=0.5)                     # a row runs far longer than a worker's poll
-
-    def slow_fill(cmd, check=False, env=None, **kw):
-        fills.append(cmd)
-        gate.wait(5)                                        # the packing takes a while
-        return fake.run(cmd, check=check, env=env)
+    gate = threading.Event()                                # the packing takes a while
+    fake = FakeRuns(results, delay=0.5, fill_gate=gate, rows=rows)     # a row runs far longer than a poll
     monkeypatch.setattr(subprocess, "Popen", fake.popen)
-    monkeypatch.setattr(subprocess, "run", slow_fill)
     q = queue.Queue(rows, results, [0, 1])
     q.poll_s = 0.05
     t = threading.Thread(target=q.run)
@@ -243,6 +255,83 @@ def test_a_worker_waits_for_the_shared_packing_instead_of_leaving(tmp_path, monk
     threading.Event().wait(0.5)
     gate.set()
     t.join(10)
+    fills = [c for c, _ in fake.calls if "fill_only=1" in c or "restore" in c]
     assert not t.is_alive() and len(fills) == 1
-    cores = {c[2] for c, _ in fake.calls if c[0] == "taskset" and "fill_only=1" not in c}
+    cores = {c[2] for c, _ in fake.calls if c not in fills}
     assert cores == {"0", "1"}                              # both workers ran rows
+
+
+def test_a_lock_is_exclusive_between_threads_and_processes_and_never_stale(tmp_path):
+    path = str(tmp_path / "q" / "row.lock")
+    wins, start = [], threading.Barrier(8)
+
+    def grab():
+        lk = queue.Lock(path)
+        start.wait()
+        if lk.acquire("t"):
+            wins.append(lk)
+    for _ in range(20):                                     # eight threads race for it, twenty times
+        threads = [threading.Thread(target=grab) for _ in range(8)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert len(wins) == 1
+        wins.pop().release()
+    held = queue.Lock(path)
+    assert held.acquire("parent") and queue.Lock(path).holder() == os.getpid()
+
+    def in_child(fn) -> int:
+        pid = os.fork()
+        if pid == 0:
+            os._exit(fn())
+        return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+    assert in_child(lambda: 1 if queue.Lock(path).acquire("child") else 0) == 0      # another process: refused
+    held.release()
+    assert queue.Lock(path).holder() is None                # released with its descriptor: never stale
+    assert in_child(lambda: 0 if queue.Lock(path).acquire("child") else 1) == 0      # and the child gets it
+    assert queue.Lock(path).holder() is None                # which ended with the child
+
+
+def test_stop_during_a_packing_starts_no_row(tmp_path, monkeypatch):
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot"])
+    gate = threading.Event()
+    fake = FakeRuns(results, fill_gate=gate, rows=rows)
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
+    q = queue.Queue(rows, results, [0])
+    t = threading.Thread(target=q.run)
+    t.start()
+    for _ in range(250):
+        if fake.procs:
+            break
+        time.sleep(0.02)
+    q.stop()                                                # while the packing is being made
+    assert fake.procs and fake.procs[0].signals             # the fill got SIGTERM
+    gate.set()
+    t.join(5)
+    assert not t.is_alive() and len(fake.procs) == 1        # and no row started after it
+
+
+def test_a_row_the_queue_itself_ran_is_not_taken_for_one_running_elsewhere(tmp_path, monkeypatch):
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot"])
+    for _, _, p in rows:
+        _cache(results, p)
+    gate = threading.Event()
+    fake = FakeRuns(results, block=gate)
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
+    q = queue.Queue(rows, results, [0])
+    t = threading.Thread(target=q.run)
+    t.start()
+    for _ in range(250):
+        if fake.procs:
+            break
+        time.sleep(0.02)
+    q.stop()                                                # the row checkpoints and stops: interrupted
+    gate.set()
+    t.join(5)
+    first = rows[0][2]
+    assert study.status(results, first) == "interrupted"
+    again = queue.Queue(rows, results, [0])                 # a queue restarted at once takes it again
+    assert again.next_row(0)[0] == first
