@@ -406,13 +406,14 @@ class DischargeRun:
             now = time.time()
             if now - last > progress_every:
                 last = now
-                eta = (now - w0) * max(0.0, min((p.stop_discharged_fraction - frac) / max(frac, 1e-9),
-                                                (p.stop_time - t) / max(t, 1e-9)))
+                spent = self.wall_time + now - self._w_segment     # since the opening, resumed segments included
+                eta = spent * max(0.0, min((p.stop_discharged_fraction - frac) / max(frac, 1e-9),
+                                           (p.stop_time - t) / max(t, 1e-9)))
                 rate = (O.iter - steps0) / max(now - w0, 1e-9)
                 atomic_write_text(os.path.join(self.out_dir, schema.PROGRESS),
                                   json.dumps({"wall_clock": now, "time_s": t, "iter": O.iter, "discharged": frac}))
                 if p.feed:       # steady flow: the fraction means nothing; show the flow rate so far
-                    eta = (now - w0) * max(0.0, (p.stop_time - t) / max(t, 1e-9))
+                    eta = spent * max(0.0, (p.stop_time - t) / max(t, 1e-9))
                     q = self._steady_estimate()
                     what = (f"exits {self.plane.net_out}  Q = {1e3 * q.mean:.3f} g/s +- {100 * q.relative_error:.1f} %"
                             if q is not None and q.enough else f"exits {self.plane.net_out}  Q: transient")
