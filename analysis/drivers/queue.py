@@ -24,7 +24,7 @@ span sessions must not see development edits (``yade_scripts/sim/checkpoint.py``
 
 Locks are ``flock`` s, passed to the YADE they guard, so a row stays held while its YADE runs even
 if the queue dies, and no lock outlives its holders.  SIGTERM or Ctrl-C: each running row or fill
-is sent SIGTERM (a row checkpoints at its next sample and stops), no new row or fill starts, and
+is sent SIGTERM (a row stops at its next scheduled checkpoint, or checkpoints at its next sample when it has no schedule), no new row or fill starts, and
 the queue waits for them; the children run in sessions of their own, so a Ctrl-C reaches only the
 queue.  Logs: ``<results>/../scratch/queue/<row>.log``.
 """
@@ -305,7 +305,7 @@ class Queue:
                 lock.release()
 
     def stop(self, *_):
-        """No new row; SIGTERM to every running one (it checkpoints at its next sample)."""
+        """No new row; SIGTERM to every running one (it stops at its next checkpoint)."""
         self.stopping.set()
         with self.mutex:
             for proc in self.procs.values():
