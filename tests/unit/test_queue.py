@@ -83,6 +83,23 @@ class FakeRuns:
         return proc
 
 
+def _stop_once_started(q, fake, gate, before_release=None):
+    """Run ``q`` in a thread, stop it as soon as its first process starts, then open ``gate``; the
+    queue must end.  ``before_release``: checks made while the process is still held."""
+    t = threading.Thread(target=q.run)
+    t.start()
+    for _ in range(250):
+        if fake.procs:
+            break
+        time.sleep(0.02)
+    q.stop()
+    if before_release:
+        before_release()
+    gate.set()
+    t.join(5)
+    assert not t.is_alive()
+
+
 @pytest.fixture(autouse=True)
 def no_real_processes(monkeypatch):
     """No test of the queue may start YADE: a test that forgets its fake fails instead."""
@@ -177,16 +194,7 @@ def test_stop_sends_sigterm_to_running_rows_and_starts_no_new_one(tmp_path, monk
     fake = FakeRuns(results, block=gate)
     monkeypatch.setattr(subprocess, "Popen", fake.popen)
     q = queue.Queue(rows, results, [0])
-    t = threading.Thread(target=q.run)
-    t.start()
-    for _ in range(100):
-        if q.procs:
-            break
-        threading.Event().wait(0.02)
-    q.stop()
-    gate.set()
-    t.join(5)
-    assert not t.is_alive()
+    _stop_once_started(q, fake, gate)
     assert len(fake.procs) == 1 and fake.procs[0].signals      # the running row got SIGTERM
     assert study.status(results, rows[0][2]) == "interrupted"   # and is not counted complete
     assert all(study.status(results, p) == "missing" for _, _, p in rows[1:])
@@ -300,17 +308,11 @@ def test_stop_during_a_packing_starts_no_row(tmp_path, monkeypatch):
     fake = FakeRuns(results, fill_gate=gate, rows=rows)
     monkeypatch.setattr(subprocess, "Popen", fake.popen)
     q = queue.Queue(rows, results, [0])
-    t = threading.Thread(target=q.run)
-    t.start()
-    for _ in range(250):
-        if fake.procs:
-            break
-        time.sleep(0.02)
-    q.stop()                                                # while the packing is being made
-    assert fake.procs and fake.procs[0].signals             # the fill got SIGTERM
-    gate.set()
-    t.join(5)
-    assert not t.is_alive() and len(fake.procs) == 1        # and no row started after it
+
+    def fill_signalled():                                   # stopped while the packing is being made
+        assert fake.procs and fake.procs[0].signals         # the fill got SIGTERM
+    _stop_once_started(q, fake, gate, fill_signalled)
+    assert len(fake.procs) == 1                             # and no row started after it
 
 
 def test_a_row_the_queue_itself_ran_is_not_taken_for_one_running_elsewhere(tmp_path, monkeypatch):
@@ -322,15 +324,7 @@ def test_a_row_the_queue_itself_ran_is_not_taken_for_one_running_elsewhere(tmp_p
     fake = FakeRuns(results, block=gate)
     monkeypatch.setattr(subprocess, "Popen", fake.popen)
     q = queue.Queue(rows, results, [0])
-    t = threading.Thread(target=q.run)
-    t.start()
-    for _ in range(250):
-        if fake.procs:
-            break
-        time.sleep(0.02)
-    q.stop()                                                # the row checkpoints and stops: interrupted
-    gate.set()
-    t.join(5)
+    _stop_once_started(q, fake, gate)                       # the row checkpoints and stops: interrupted
     first = rows[0][2]
     assert study.status(results, first) == "interrupted"
     again = queue.Queue(rows, results, [0])                 # a queue restarted at once takes it again
