@@ -190,6 +190,11 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
         if result and not result.get("fits_skipped"):
             group = [r for r in runs if r.name in result["runs"]]
             jobs += [(name, functools.partial(STUDY_FIGURES[name], group, result, summary)) for name in study.figures]
+    along = [r for r in runs if summary["runs"][r.name].get("ode_along_discharge")]
+    if along:       # the ODE along the tallest real discharge
+        tall = max(along, key=lambda r: r.initial_column_height)
+        jobs.append(("fig7_ode_along_discharge",
+                     lambda: figures.fig_ode_along_discharge(tall, summary["runs"][tall.name]["ode_along_discharge"])))
     banded = [r for r in runs if r.wall_bands is not None and "pressure_ratio" in summary["runs"][r.name]]
     if banded:      # K(z) of the run with the tallest column
         tallest = max(banded, key=lambda r: r.initial_column_height)

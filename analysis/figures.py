@@ -210,6 +210,58 @@ def fig_flow_rate(runs, params: theory.ModelParams = theory.ModelParams(), windo
     return fig
 
 
+def fig_ode_along_discharge(run: Run, along: dict):
+    """The ODE along a real discharge (``ode_discharge.along_discharge``): (a) Q(H) relative to the reference head,
+    DEM against [diff] with Walters and with the measured pressures, the drop level; (b) Q_ODE / Q_DEM at each
+    head; (c) M(t), DEM and both ODEs from the run's initial mass."""
+    from . import ode_discharge
+    rows = along["rows"]
+    h = np.array([r["head_over_Ds"] for r in rows])
+    has_m = "ode_measured_over_ref" in rows[0]
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.3))
+    a = ax[0]
+    a.errorbar(h, [r["Q_over_Q_ref"] for r in rows], yerr=[r["Q_over_Q_ref_stderr"] for r in rows], fmt="o", ms=3,
+               capsize=2, color="k", label="DEM (column passing H)")
+    a.plot(h, [r["ode_walters_over_ref"] for r in rows], "-", color="C0", label="ODE, Walters closure")
+    if has_m:
+        a.plot(h, [r["ode_measured_over_ref"] for r in rows], "--", color="C3", label="ODE, measured pressures")
+    a.axhline(1.0 - along["drop"], color="0.6", lw=0.8, ls=":")
+    for key, c in (("dem", "k"), ("ode_walters", "C0"), ("ode_measured", "C3")):
+        x = along["drop_head_over_Ds"].get(key)
+        if x is not None:
+            a.axvline(x, color=c, lw=0.8, ls=":")
+    a.set_xlabel("head H / Ds (column height M / (ρb As))")
+    a.set_ylabel(f"Q / Q(H = {along['reference_head_over_Ds']:.2f} Ds)")
+    a.set_title(f"(a) shape of Q(H); dotted: {100 * along['drop']:g} % drop", fontsize=9)
+    a.legend(fontsize=7)
+    a = ax[1]
+    a.plot(h, [r["ode_walters_over_dem"] for r in rows], "-", color="C0", label="Walters closure")
+    if has_m:
+        a.plot(h, [r["ode_measured_over_dem"] for r in rows], "--", color="C3", label="measured pressures")
+    a.axhline(1.0, color="0.6", lw=0.8)
+    a.set_xlabel("head H / Ds")
+    a.set_ylabel("Q_ODE / Q_DEM")
+    a.set_title("(b) absolute: ODE with the paper's constants over the DEM", fontsize=9)
+    a.legend(fontsize=7)
+    a = ax[2]
+    ts = run.timeseries
+    a.plot(ts["time_s"], ts["mass_inside_kg"] * 1e3, "-", color="k", lw=2, alpha=0.5, label="DEM")
+    for key, style in (("ode_walters", ("-", "C0")), ("ode_measured", ("--", "C3"))):
+        sol = ode_discharge.ode_solutions(run).get(key) if key == "ode_walters" or has_m else None
+        if sol is not None:
+            a.plot(sol.t, sol.mass * 1e3, style[0], color=style[1], lw=1,
+                   label="ODE, " + ("Walters" if key == "ode_walters" else "measured pressures"))
+    a.set_xlim(0, 1.3 * float(ts["time_s"].iloc[-1]))
+    a.set_xlabel("time t [s]")
+    a.set_ylabel("M [g]")
+    a.set_title("(c) M(t) from the run's M0", fontsize=9)
+    a.legend(fontsize=7)
+    fig.suptitle(f"The ODE along a real discharge: {_label(run)}, column {along['initial_column_over_Ds']:.1f} Ds "
+                 f"to {along['final_column_over_Ds']:.2f} Ds", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 def fig_friction(runs, mu_fits: dict, rule: str, params: theory.ModelParams = theory.ModelParams()):
     """Fig. 8: Q(M)/Q_B for a friction series with the ODE at fitted mu(I), and mu(I)(mu)."""
     fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.2))

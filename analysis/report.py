@@ -19,7 +19,7 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from . import fits, pressure, steady, studies, theory
+from . import fits, ode_discharge, pressure, steady, studies, theory
 from .energy import approach_comparison, work_fractions
 from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
 
@@ -132,6 +132,11 @@ def run_summary(run: Run, window=None) -> dict:
     else:
         heads = [h * p.silo_diameter for h in HEADS_OVER_DS]
         out["flow_at_heads"] = steady.free_flow_at_heads(run, heads, HEAD_HALF_WIDTH_DS * p.silo_diameter)
+        if ode_discharge.is_real_discharge(run) and not is_clogged(run):
+            try:
+                out["ode_along_discharge"] = ode_discharge.along_discharge(run)
+            except ValueError as exc:
+                out["ode_along_discharge_error"] = str(exc)
     if run.has(ENERGY_COLUMNS):
         wf = work_fractions(run)
         out.update({k: wf[k] for k in ("gravity_work_J", "dissipated_J", "kinetic_out_J")})
@@ -562,7 +567,7 @@ def markdown(summary: dict, skipped) -> str:
               f"Paper: ρo/ρb = {PAPER.rho_ratio:g}, tanδ = {PAPER.tan_delta:g}, Q(Do = 6 mm) = "
               f"{PAPER.Q_6mm_kg_per_s * 1e3:g} g/s, Q/Q_Bev ≈ 1 on the plateau, W_d/Q follows (wd) "
               f"with μ(I) = {PAPER.mu_I:g} and α = {PAPER.alpha:g}.", ""]
-    lines += _base_stress_lines(summary) + _pressure_ratio_lines(summary)
+    lines += _base_stress_lines(summary) + _pressure_ratio_lines(summary) + _ode_along_lines(summary)
     a = summary["across_runs"]
     for study in studies.STUDIES:
         o = a.get(series_key(study))
@@ -586,6 +591,49 @@ def markdown(summary: dict, skipped) -> str:
     if skipped:
         lines += ["## Skipped runs", ""] + [f"- `{p}`: {why}" for p, why in skipped] + [""]
     return "\n".join(lines)
+
+
+def _ode_along_lines(summary: dict) -> list:
+    """The ODE along each real discharge (``ode_discharge``): Q(H) against both closures, the drop, M(t)."""
+    lines = []
+    for name, r in summary["runs"].items():
+        o = r.get("ode_along_discharge")
+        if r.get("ode_along_discharge_error"):
+            lines += [f"## The ODE along a real discharge: `{name}`", "", r["ode_along_discharge_error"], ""]
+        if not o:
+            continue
+        lines += [f"## The ODE along a real discharge: `{name}`", "",
+                  f"A free discharge from {o['initial_column_over_Ds']:.2f} Ds down to {o['final_column_over_Ds']:.2f} Ds. "
+                  f"Q at each head H: the DEM's over the samples whose column height is within ± "
+                  f"{ode_discharge.HALF_WIDTH_DS:g} Ds of H, the ODE's at the same samples; '/ ref': divided by its own "
+                  f"value at the reference head {o['reference_head_over_Ds']:.2f} Ds (the tallest after the start-up).", "",
+                  "| H / Ds | Q DEM [g/s] | DEM / ref | ODE Walters / ref | ODE measured σ / ref | ODE Walters / DEM | "
+                  "ODE measured σ / DEM |", "|---|---|---|---|---|---|---|"]
+        step = max(1, round(0.25 / o["head_resolution_Ds"]))       # every 0.25 Ds
+        for i, x in enumerate(o["rows"]):
+            if i % step and i != len(o["rows"]) - 1:
+                continue
+            lines.append(f"| {x['head_over_Ds']:.3f} | {1e3 * x['Q_kg_per_s']:.3f} ± {1e3 * x['Q_stderr_kg_per_s']:.3f} | "
+                         f"{x['Q_over_Q_ref']:.3f} ± {x['Q_over_Q_ref_stderr']:.3f} | {x['ode_walters_over_ref']:.3f} | "
+                         f"{_cell(x, 'ode_measured_over_ref', '{:.3f}')} | {x['ode_walters_over_dem']:.3f} | "
+                         f"{_cell(x, 'ode_measured_over_dem', '{:.3f}')} |")
+        d, t = o["drop_head_over_Ds"], o["time_to_final_mass_s"]
+
+        def dh(k):
+            if k not in d:
+                return "–"
+            return (f"below {o['lowest_head_over_Ds']:.2f} Ds (never within the run)" if d[k] is None
+                    else f"{d[k]:.2f} Ds")
+
+        def tt(k):
+            return "–" if t.get(k) is None else f"{t[k]:.3f} s"
+        lines += ["", f"Where Q first falls {100 * o['drop']:g} % below its reference value, reading down from the "
+                  f"reference head (heads every {o['head_resolution_Ds']:g} Ds): DEM {dh('dem')}, ODE with Walters "
+                  f"{dh('ode_walters')}, ODE with the measured pressures {dh('ode_measured')}.", "",
+                  f"Time from M0 to the run's last mass ({1e3 * o['final_mass_kg']:.2f} g): DEM {tt('dem')}, ODE with "
+                  f"Walters {tt('ode_walters')}, ODE with the measured pressures {tt('ode_measured')} (the ODE with the "
+                  f"paper's constants, ρo/ρb = 0.5 as in C = π√2/8, k = {PAPER.k:g}).", ""]
+    return lines
 
 
 def _ds_label(o: dict) -> str:
