@@ -148,6 +148,12 @@ def _fill(p: SiloParams, cache: str, jobs: int, code: str = REPO) -> list:
             + [f"cache_dir={cache}", "fill_only=1"])
 
 
+def queue_holder(results: str, p: SiloParams):
+    """The process of the row queue (``analysis.drivers.queue``) that holds this row, or None."""
+    from .queue import Lock             # the queue imports this module
+    return Lock(os.path.join(os.path.dirname(results), "scratch", "queue", f"{p.name}.lock")).holder()
+
+
 def make_packing(p: SiloParams, cache: str, jobs: int, code: str = REPO, prefix=(), **run) -> int:
     """Run ``fill_command`` (after ``prefix``, e.g. ``taskset -c 1``; ``run``: more arguments of
     ``subprocess.run``); a committed packing that fails to restore is filled instead.  Raises
@@ -186,8 +192,11 @@ def main(argv=None):
         p = row_params(row)
         st = status(results, p)
         more = progress(results, p) if st != schema.COMPLETE else ""
+        held = queue_holder(results, p) if st != schema.COMPLETE else None
+        if held is not None:
+            more = (more + "; " if more else "") + f"held by the row queue, process {held}: not run here"
         print(f"[study] {row.get('description', p.name)}: {p.name} is {st}" + (f" ({more})" if more else ""))
-        if st != schema.COMPLETE:
+        if st != schema.COMPLETE and held is None:
             pending.append((row, p))
     if args.status:
         print(f"[study] {table}: {len(rows) - len(pending)} of {len(rows)} rows complete")

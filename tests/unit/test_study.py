@@ -225,3 +225,29 @@ def test_rows_runs_only_the_rows_named_and_refuses_an_unknown_one(tmp_path, monk
     assert "mu0.1:" in out and "mu0.5:" not in out and "1 of 1 rows complete" in out
     with pytest.raises(SystemExit, match=r"--rows mu0\.6: not a row of .*friction\.table; its rows are mu0\.5, mu0\.1"):
         study.main(["friction", "--size", "full", "--results", results, "--rows", "mu0.1,mu0.6"])
+
+
+def test_a_row_the_queue_holds_is_not_run_by_the_study_driver(tmp_path, monkeypatch, capsys):
+    from analysis.drivers import queue
+    results = str(tmp_path / "runs")
+    rows = study.read_table(studies.get("friction").table_path("full"))[1]
+    held_row = next(r for r in rows if r["description"] == "mu0.1")
+    lock = queue.Lock(str(tmp_path / "scratch" / "queue" / f"{study.row_params(held_row).name}.lock"))
+    assert lock.acquire("core 0")
+    calls = []
+
+    def fake_run(cmd, check=False, env=None, **kw):
+        calls.append(cmd)
+        if cmd[0] == "yade-batch":
+            _mark(results, study.row_params(next(r for r in rows if r["description"] == "mu1.0")), "complete")
+        return subprocess.CompletedProcess(cmd, 0)
+    monkeypatch.setattr(subprocess, "run", fake_run)
+    try:
+        assert study.main(["friction", "--size", "full", "--jobs", "1", "--results", results, "--rows", "mu0.1,mu1.0"]) == 0
+    finally:
+        lock.release()
+    out = capsys.readouterr().out
+    assert f"held by the row queue, process {os.getpid()}: not run here" in out
+    batch = [c for c in calls if c[0] == "yade-batch"][0]
+    assert [line.split()[0] for line in open(batch[-2]).read().splitlines()[1:]] == ["mu1.0"]   # only the free row
+    assert len([c for c in calls if c[0] == "yade"]) == 1            # and only its fill
