@@ -3,13 +3,13 @@
     make regression-power      (about an hour on two cores; runs kept, a rerun resumes)
 
 Each case runs the precision scene (precision.py) with one change, on the tier's seeds
-(n = 2) or the longer target's (n = 6), and applies the same check as the tests (|z| > z_fail
+(n = 2) or the longer target's (n = 5), and applies the same check as the tests (|z| > z_fail
 against golden/precision.json).  Cases: unchanged code (tier and long), gravity x 1.21
 (Q x 1.10 by Q ~ sqrt(g)) on the tier, gravity x 1.1025 (Q x 1.05) on the long target,
 friction 0.5 -> 0.45, restitution 0.95 -> 0.9, the time step x 1.5, and the wall contact
 radius 2r/3 (YADE's default, hertzian=False) instead of r, each on the tier.  Unchanged code
 is also checked in repeated runs without new runs: each disjoint pair (and each disjoint group
-of six) of golden seeds against the other golden seeds.  Writes results/benchmarks/regression_power/{power.csv,README.md}.
+of the longer target's size) of golden seeds against the other golden seeds.  Writes results/benchmarks/regression_power/{power.csv,README.md}.
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numpy as np  # noqa: E402
-from precision import (LONG_SEEDS, QUANTITIES, TIER_SEEDS, load_golden, power, run_seeds,  # noqa: E402
+from precision import (LONG_SEEDS, QUANTITIES, TIER_SEEDS, detectable, load_golden, power, run_seeds,  # noqa: E402
                        stats, z_fail, z_scores)
 from scenes import REPO  # noqa: E402
 
@@ -124,8 +124,8 @@ def write(rows, repeat, golden):
              "| P(catch 10 %), tier | P(catch 5 %), long |", "|---|---|---|---|---|---|---|"]
     for q in QUANTITIES:
         g = gq[q]
-        lines.append(f"| {q} | {g['mean']:.5g} | {100 * g['relative_sd']:.2f} | {100 * g['detectable_change_tier']:.1f} % "
-                     f"| {100 * g['detectable_change_long']:.1f} % | {power(0.10, g['relative_sd'], len(TIER_SEEDS), golden['n']):.3f} "
+        lines.append(f"| {q} | {g['mean']:.5g} | {100 * g['relative_sd']:.2f} | {100 * detectable(g['relative_sd'], len(TIER_SEEDS), golden['n']):.1f} % "
+                     f"| {100 * detectable(g['relative_sd'], len(LONG_SEEDS), golden['n']):.1f} % | {power(0.10, g['relative_sd'], len(TIER_SEEDS), golden['n']):.3f} "
                      f"| {power(0.05, g['relative_sd'], len(LONG_SEEDS), golden['n']):.3f} |")
     lines += ["", "## Cases (change of the mean against the golden mean, z in brackets; **bold** fails)", "",
               "| case | n | expected dQ | " + " | ".join(QUANTITIES) + " | caught by Q | caught by any |",

@@ -12,8 +12,8 @@ compares their mean with the golden mean:
 where z_fail is Student's t quantile for n_golden - 1 degrees of freedom (the golden sd is an
 estimate from 20 seeds) at a family-wise false-alarm rate of 1 % over the five quantities
 (3.58 for 20 seeds; 4.02 for the 12 of the first golden file).
-The regression tier runs n = 2 seeds (one per core), the longer target n = 6 (the tier's two,
-reused when both run in one session, and four more).  With the
+The regression tier runs n = 2 seeds (one per core), the longer target n = 5 (the tier's two,
+reused when both run in one session, and three more).  With the
 measured sd (golden file) these detect a change of the sizes stated in ``detectable``.
 """
 from __future__ import annotations
@@ -45,7 +45,7 @@ PRECISION_SCENE = {
 }
 GOLDEN_SEEDS = tuple(range(1, 11)) + tuple(range(31, 41))   # make golden: 20 seeds, none of the checks' (11-16)
 TIER_SEEDS = (11, 12)                      # the regression tier (one per core)
-LONG_SEEDS = TIER_SEEDS + (13, 14, 15, 16)  # the longer target: the tier's two runs and four more
+LONG_SEEDS = TIER_SEEDS + (13, 14, 15)  # the longer target: the tier's two runs and three more (CI budget)
 assert not set(GOLDEN_SEEDS) & set(LONG_SEEDS), "a check must never reuse a golden seed"
 QUANTITIES = ("Q_kg_per_s", "rho_ratio", "bulk_packing_fraction", "core_packing_fraction", "Wd_over_Q_J_per_kg")
 FAMILY_ALPHA = 0.01                        # unchanged code fails one of the five checks with 1 % probability

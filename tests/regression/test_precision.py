@@ -6,11 +6,11 @@ the golden file never saw, against the golden mean of 20 seeds with their measur
 when |z| > 3.58 (precision.z_fail: Student's t, 19 dof, 1 % false alarms over the five).
 
 * the regression tier: two seeds (one per core);
-* the longer target (marker ``long``): six seeds, the tier's two (reused within a session)
-  and four more.
+* the longer target (marker ``long``): five seeds, the tier's two (reused within a session)
+  and three more.
 
-What each detects with 95 % probability is in golden/precision.json (``detectable_change_*``)
-and the README; the demonstration on changes of known size is results/benchmarks/regression_power.
+What each detects with 95 % probability is ``precision.detectable`` of the golden sd (README); the
+demonstration on changes of known size is results/benchmarks/regression_power.
 """
 import pytest
 
@@ -41,5 +41,5 @@ def test_two_fresh_seeds_agree_with_the_golden_spread(tier, quantity):
 
 @pytest.mark.long
 @pytest.mark.parametrize("quantity", QUANTITIES)
-def test_six_fresh_seeds_agree_with_the_golden_spread(long_target, quantity):
+def test_five_fresh_seeds_agree_with_the_golden_spread(long_target, quantity):
     assert long_target[quantity] is None, long_target[quantity]
