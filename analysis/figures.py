@@ -223,6 +223,7 @@ def fig_ode_along_discharge(run: Run, along: dict):
     a.errorbar(h, [r["Q_over_Q_ref"] for r in rows], yerr=[r["Q_over_Q_ref_stderr"] for r in rows], fmt="o", ms=3,
                capsize=2, color="k", label="DEM (column passing H)")
     a.plot(h, [r["ode_walters_over_ref"] for r in rows], "-", color="C0", label="ODE, Walters closure")
+    a.plot(h, [r["ode_walters_over_Q_inf"] for r in rows], ":", color="C0", label="ODE, Walters: Q / Q_inf")
     if has_m:
         a.plot(h, [r["ode_measured_over_ref"] for r in rows], "--", color="C3", label="ODE, measured pressures")
     a.axhline(1.0 - along["drop"], color="0.6", lw=0.8, ls=":")
@@ -231,7 +232,9 @@ def fig_ode_along_discharge(run: Run, along: dict):
         if x is not None:
             a.axvline(x, color=c, lw=0.8, ls=":")
     a.set_xlabel("head H / Ds (column height M / (ρb As))")
-    a.set_ylabel(f"Q / Q(H = {along['reference_head_over_Ds']:.2f} Ds)")
+    lo, hi = along["reference_window_over_Ds"]
+    a.axvspan(lo, hi, color="0.9", zorder=0)
+    a.set_ylabel(f"Q / Q(reference window {lo:.2f}-{hi:.2f} Ds, shaded)")
     a.set_title(f"(a) shape of Q(H); dotted: {100 * along['drop']:g} % drop", fontsize=9)
     a.legend(fontsize=7)
     a = ax[1]
@@ -251,6 +254,9 @@ def fig_ode_along_discharge(run: Run, along: dict):
         if sol is not None:
             a.plot(sol.t, sol.mass * 1e3, style[0], color=style[1], lw=1,
                    label="ODE, " + ("Walters" if key == "ode_walters" else "measured pressures"))
+    a.axhline(along["final_mass_kg"] * 1e3, color="0.6", lw=0.8, ls=":")
+    a.text(0.02, along["final_mass_kg"] * 1e3, " the run's last mass (below: the ODE alone)", fontsize=7, va="bottom",
+           transform=a.get_yaxis_transform())
     a.set_xlim(0, 1.3 * float(ts["time_s"].iloc[-1]))
     a.set_xlabel("time t [s]")
     a.set_ylabel("M [g]")

@@ -599,37 +599,45 @@ def _ode_along_lines(summary: dict) -> list:
     for name, r in summary["runs"].items():
         o = r.get("ode_along_discharge")
         if r.get("ode_along_discharge_error"):
-            lines += [f"## The ODE along a real discharge: `{name}`", "", r["ode_along_discharge_error"], ""]
+            lines += [f"## The ODE along a real discharge: `{name}`", "", "Not compared: " + r["ode_along_discharge_error"], ""]
         if not o:
             continue
+        lo, hi = o["reference_window_over_Ds"]
         lines += [f"## The ODE along a real discharge: `{name}`", "",
                   f"A free discharge from {o['initial_column_over_Ds']:.2f} Ds down to {o['final_column_over_Ds']:.2f} Ds. "
                   f"Q at each head H: the DEM's over the samples whose column height is within ± "
-                  f"{ode_discharge.HALF_WIDTH_DS:g} Ds of H, the ODE's at the same samples; '/ ref': divided by its own "
-                  f"value at the reference head {o['reference_head_over_Ds']:.2f} Ds (the tallest after the start-up).", "",
-                  "| H / Ds | Q DEM [g/s] | DEM / ref | ODE Walters / ref | ODE measured σ / ref | ODE Walters / DEM | "
-                  "ODE measured σ / DEM |", "|---|---|---|---|---|---|---|"]
-        step = max(1, round(0.25 / o["head_resolution_Ds"]))       # every 0.25 Ds
+                  f"{o['band_half_width_Ds']:g} Ds of H, the ODE's on the same samples (the measured closure's from their "
+                  f"mean bracket F); '/ ref': divided by its own value over the reference window, column heights "
+                  f"{lo:.2f}–{hi:.2f} Ds (the top after the start-up; DEM there "
+                  f"{1e3 * o['reference_Q_kg_per_s']:.3f} ± {1e3 * o['reference_Q_stderr_kg_per_s']:.3f} g/s). Errors of "
+                  "DEM / ref combine both as independent (overstated within the reference window).", "",
+                  "| H / Ds | Q DEM [g/s] | DEM / ref | ODE Walters / ref | ODE Walters / Q_inf | ODE measured σ / ref | "
+                  "ODE Walters / DEM | ODE measured σ / DEM |", "|---|---|---|---|---|---|---|---|"]
+        step = max(1, round(0.25 / o["head_step_Ds"]))       # every 0.25 Ds
         for i, x in enumerate(o["rows"]):
             if i % step and i != len(o["rows"]) - 1:
                 continue
             lines.append(f"| {x['head_over_Ds']:.3f} | {1e3 * x['Q_kg_per_s']:.3f} ± {1e3 * x['Q_stderr_kg_per_s']:.3f} | "
                          f"{x['Q_over_Q_ref']:.3f} ± {x['Q_over_Q_ref_stderr']:.3f} | {x['ode_walters_over_ref']:.3f} | "
-                         f"{_cell(x, 'ode_measured_over_ref', '{:.3f}')} | {x['ode_walters_over_dem']:.3f} | "
-                         f"{_cell(x, 'ode_measured_over_dem', '{:.3f}')} |")
-        d, t = o["drop_head_over_Ds"], o["time_to_final_mass_s"]
+                         f"{x['ode_walters_over_Q_inf']:.3f} | {_cell(x, 'ode_measured_over_ref', '{:.3f}')} | "
+                         f"{x['ode_walters_over_dem']:.3f} | {_cell(x, 'ode_measured_over_dem', '{:.3f}')} |")
+        d, t, stop = o["drop_head_over_Ds"], o["time_to_final_mass_s"], o.get("ode_stopped_at_column_over_Ds") or {}
 
         def dh(k):
             if k not in d:
                 return "–"
-            return (f"below {o['lowest_head_over_Ds']:.2f} Ds (never within the run)" if d[k] is None
+            return (f"not below {o['lowest_head_over_Ds']:.2f} Ds (the lowest head)" if d[k] is None
                     else f"{d[k]:.2f} Ds")
 
         def tt(k):
+            if k in stop:
+                return f"never (it stops at {stop[k]:.2f} Ds)"
             return "–" if t.get(k) is None else f"{t[k]:.3f} s"
-        lines += ["", f"Where Q first falls {100 * o['drop']:g} % below its reference value, reading down from the "
-                  f"reference head (heads every {o['head_resolution_Ds']:g} Ds): DEM {dh('dem')}, ODE with Walters "
-                  f"{dh('ode_walters')}, ODE with the measured pressures {dh('ode_measured')}.", "",
+        lines += ["", f"Where Q first falls {100 * o['drop']:g} % below its reference value, reading down from the top: "
+                  f"DEM {dh('dem')} (below by more than {o['drop_sigmas']:g} standard errors; resolution ± "
+                  f"{o['band_half_width_Ds']:g} Ds, the band), ODE with Walters {dh('ode_walters')} (against its own "
+                  f"tall-column limit Q_inf: {dh('ode_walters_against_Q_inf')}), ODE with the measured pressures "
+                  f"{dh('ode_measured')}.", "",
                   f"Time from M0 to the run's last mass ({1e3 * o['final_mass_kg']:.2f} g): DEM {tt('dem')}, ODE with "
                   f"Walters {tt('ode_walters')}, ODE with the measured pressures {tt('ode_measured')} (the ODE with the "
                   f"paper's constants, ρo/ρb = 0.5 as in C = π√2/8, k = {PAPER.k:g}).", ""]

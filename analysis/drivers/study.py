@@ -148,10 +148,10 @@ def _fill(p: SiloParams, cache: str, jobs: int, code: str = REPO) -> list:
             + [f"cache_dir={cache}", "fill_only=1"])
 
 
-def queue_holder(results: str, p: SiloParams):
-    """The process of the row queue (``analysis.drivers.queue``) that holds this row, or None."""
+def row_lock(results: str, p: SiloParams):
+    """The row's lock of the row queue (``analysis.drivers.queue``): a driver that runs the row holds it too."""
     from .queue import Lock             # the queue imports this module
-    return Lock(os.path.join(os.path.dirname(results), "scratch", "queue", f"{p.name}.lock")).holder()
+    return Lock(os.path.join(os.path.dirname(results), "scratch", "queue", f"{p.name}.lock"))
 
 
 def make_packing(p: SiloParams, cache: str, jobs: int, code: str = REPO, prefix=(), **run) -> int:
@@ -187,23 +187,32 @@ def main(argv=None):
     chosen = [r for r in args.rows.split(",") if r]
     if chosen:
         rows = select_rows(table, rows, chosen)
-    pending = []
+    pending, held, locks = [], [], []      # locks: the rows this driver runs, held until it ends
     for row in rows:
         p = row_params(row)
         st = status(results, p)
         more = progress(results, p) if st != schema.COMPLETE else ""
-        held = queue_holder(results, p) if st != schema.COMPLETE else None
-        if held is not None:
-            more = (more + "; " if more else "") + f"held by the row queue, process {held}: not run here"
+        holder = None
+        if st != schema.COMPLETE:
+            lock = row_lock(results, p)
+            if args.status or not lock.acquire(f"study driver {os.path.basename(table)}"):
+                holder = lock.holder()
+            else:
+                locks.append(lock)
+        if holder is not None:
+            more = (more + "; " if more else "") + f"held by the row queue, process {holder}: not run here"
+            held.append(p.name)
         print(f"[study] {row.get('description', p.name)}: {p.name} is {st}" + (f" ({more})" if more else ""))
-        if st != schema.COMPLETE and held is None:
+        if st != schema.COMPLETE and holder is None:
             pending.append((row, p))
+    note = f", {len(held)} held by the row queue" if held else ""
     if args.status:
-        print(f"[study] {table}: {len(rows) - len(pending)} of {len(rows)} rows complete")
+        print(f"[study] {table}: {len(rows) - len(pending) - len(held)} of {len(rows)} rows complete{note}")
         return 0
     if not pending:
-        print("[study] every run is complete; nothing to do")
-        return 0
+        print("[study] every run is complete; nothing to do" if not held else
+              f"[study] nothing to run here: the rows left are held by the row queue ({', '.join(held)})")
+        return 1 if held else 0
     built = set()
     for row, p in pending:          # one packing at a time, before the parallel jobs
         if p.packing_key() in built:
@@ -223,10 +232,14 @@ def main(argv=None):
     log = os.path.join(scratch, f"{name}.@.log")
     cmd = ["yade-batch", "-j", str(args.jobs), "--log", log, pend_path, SILO_RUN]
     print("[study] " + " ".join(cmd), flush=True)
-    rc = subprocess.run(cmd, env=yade_env()).returncode     # a copy of silo_run.py finds the package too
+    # a copy of silo_run.py finds the package too; yade-batch holds the rows' locks while it runs
+    rc = subprocess.run(cmd, env=yade_env(), pass_fds=tuple(lk.fd for lk in locks)).returncode
+    for lk in locks:
+        lk.release()
     left = [p.name for _, p in pending if status(results, p) != schema.COMPLETE]
-    if left:
-        print(f"[study] incomplete after the batch: {left} (rerun the target to resume)", file=sys.stderr)
+    if left or held:
+        print(f"[study] incomplete after the batch: {left + held} (rerun the target to resume"
+              + ("; held by the row queue: " + ", ".join(held) if held else "") + ")", file=sys.stderr)
         return 1
     return rc
 

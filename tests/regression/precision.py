@@ -43,7 +43,7 @@ PRECISION_SCENE = {
     "sample_interval": 2.5e-3, "profile_window": [0.02, 1.0], "snapshot_times": [],
     "slice_interval": 0.0, "log_pressure": False,
 }
-GOLDEN_SEEDS = tuple(range(1, 11)) + tuple(range(31, 41))   # make golden: 20 seeds, none of the checks' (11-16)
+GOLDEN_SEEDS = tuple(range(1, 11)) + tuple(range(31, 41))   # make golden: 20 seeds, none of the checks' (11-15; 16 kept unused)
 TIER_SEEDS = (11, 12)                      # the regression tier (one per core)
 LONG_SEEDS = TIER_SEEDS + (13, 14, 15)  # the longer target: the tier's two runs and three more (CI budget)
 assert not set(GOLDEN_SEEDS) & set(LONG_SEEDS), "a check must never reuse a golden seed"

@@ -242,12 +242,28 @@ def test_a_row_the_queue_holds_is_not_run_by_the_study_driver(tmp_path, monkeypa
             _mark(results, study.row_params(next(r for r in rows if r["description"] == "mu1.0")), "complete")
         return subprocess.CompletedProcess(cmd, 0)
     monkeypatch.setattr(subprocess, "run", fake_run)
+    free_lock = study.row_lock(results, study.row_params(next(r for r in rows if r["description"] == "mu1.0")))
+    seen = {}
+    real_run = fake_run
+
+    def batch_sees_lock(cmd, check=False, env=None, **kw):
+        if cmd[0] == "yade-batch":
+            seen["held"] = free_lock.holder() is not None        # the driver holds the row it runs
+        return real_run(cmd, check=check, env=env, **kw)
+    monkeypatch.setattr(subprocess, "run", batch_sees_lock)
     try:
-        assert study.main(["friction", "--size", "full", "--jobs", "1", "--results", results, "--rows", "mu0.1,mu1.0"]) == 0
+        # mu1.0 ran and completed, mu0.1 is left to the queue: incomplete, exit status 1
+        assert study.main(["friction", "--size", "full", "--jobs", "1", "--results", results, "--rows", "mu0.1,mu1.0"]) == 1
+        out = capsys.readouterr()
+        assert f"held by the row queue, process {os.getpid()}: not run here" in out.out
+        assert "held by the row queue: " in out.err
+        batch = [c for c in calls if c[0] == "yade-batch"][0]
+        assert [line.split()[0] for line in open(batch[-2]).read().splitlines()[1:]] == ["mu1.0"]   # only the free row
+        assert len([c for c in calls if c[0] == "yade"]) == 1            # and only its fill
+        assert seen["held"] and free_lock.holder() is None               # held during the batch, released after
+        assert study.main(["friction", "--size", "full", "--results", results, "--rows", "mu0.1,mu1.0", "--status"]) == 0
+        assert "1 of 2 rows complete, 1 held by the row queue" in capsys.readouterr().out
+        assert study.main(["friction", "--size", "full", "--results", results, "--rows", "mu0.1"]) == 1
+        assert "nothing to run here: the rows left are held by the row queue" in capsys.readouterr().out
     finally:
         lock.release()
-    out = capsys.readouterr().out
-    assert f"held by the row queue, process {os.getpid()}: not run here" in out
-    batch = [c for c in calls if c[0] == "yade-batch"][0]
-    assert [line.split()[0] for line in open(batch[-2]).read().splitlines()[1:]] == ["mu1.0"]   # only the free row
-    assert len([c for c in calls if c[0] == "yade"]) == 1            # and only its fill
