@@ -113,9 +113,11 @@ def collect(results: str) -> list:
 
 def predict(rows: list, cache: str) -> dict:
     """Fill in ``predicted_cpu_h`` for the rows not complete; return the model's inputs."""
-    done = [r for r in rows if r["status"] == schema.COMPLETE and r.get("grain_steps_per_s") and r.get("grains")]
+    # the model is one thread's: a row run on more threads (even for part of it) says nothing about one thread
+    done = [r for r in rows if r["status"] == schema.COMPLETE and r.get("grain_steps_per_s") and r.get("grains")
+            and r["threads"] == 1]
     n = [r["grains"] for r in done]
-    rate = [r["grain_steps_per_s"] / r["threads"] for r in done]
+    rate = [r["grain_steps_per_s"] for r in done]
     notes = [read_json(f) for f in glob.glob(os.path.join(cache, "packing-*.json"))]
     notes = [x for x in notes if x.get("phase_wall_time_s") and x.get("grains")]
     for x in notes:              # a packing settling at rest: dense contacts, as in a discharge (one thread)
