@@ -271,8 +271,10 @@ def test_a_row_the_queue_holds_is_not_run_by_the_study_driver(tmp_path, monkeypa
 
 def test_the_speed_model_is_fitted_to_one_thread_rows_only(tmp_path):
     from analysis.drivers import costs
-    one = [{"status": "complete", "grains": n, "threads": 1, "grain_steps_per_s": 2.8e6 * n ** -0.25}
-           for n in (1000, 4000, 16000)]
-    two = {"status": "complete", "grains": 8000, "threads": 2, "grain_steps_per_s": 5.0e5}   # resumed on -j2
+    from yade_scripts.contract.params import SiloParams
+    one = [{"status": "complete", "grains": n, "threads": 1, "grain_steps_per_s": 2.8e6 * n ** -0.25,
+            "params": SiloParams()} for n in (1000, 4000, 16000)]
+    two = {"status": "complete", "grains": 8000, "threads": 2, "grain_steps_per_s": 5.0e5,   # resumed on -j2
+           "params": SiloParams()}
     model = costs.predict(one + [two], str(tmp_path / "cache"))
     assert "3 complete rows" in model["speed_law"] and "N^-0.250" in model["speed_law"]
