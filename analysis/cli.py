@@ -99,7 +99,7 @@ def _fig_q_of_head(group, result, summary):
     a.set_xlabel("head H / Ds (column height M / (ρb As))")
     a.set_ylabel("Q [g/s]")
     a.set_title("(b) Q against the head")
-    a.legend(fontsize=7)
+    a.legend(fontsize=7, loc="lower left")
     a = ax[1, 0]
     wd = [r for r in rows if "wd_J_per_kg" in r]
     if wd:
