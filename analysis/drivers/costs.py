@@ -52,8 +52,12 @@ def measured_row(folder: str, p: SiloParams) -> dict:
     """What a complete row cost and bought (from its meta.json and time series)."""
     import pandas as pd
     meta = read_json(os.path.join(folder, schema.META))
-    out = {"grains": meta.get("grains"), "threads": meta.get("threads") or 1,
-           "wall_time_h": (meta.get("wall_time_s") or float("nan")) / 3600.0,
+    # a resumed run's process saw only its last stretch: its fill and grains are in measured, its discharge's
+    # wall time summed over the stretches in discharge_wall_time_s (threads: the last stretch's)
+    wall = max(meta.get("wall_time_s") or 0.0, meta.get("discharge_wall_time_s") or 0.0) or float("nan")
+    out = {"grains": meta.get("grains") or (meta.get("measured") or {}).get("grains"),
+           "threads": meta.get("threads") or 1, "resumes": len(meta.get("resumes") or []),
+           "wall_time_h": wall / 3600.0,
            "fill_wall_time_h": (meta.get("fill_wall_time_s") or 0.0) / 3600.0,
            "grain_steps_per_s": meta.get("grain_steps_per_s")}
     out["cpu_h"] = out["wall_time_h"] * out["threads"]

@@ -278,3 +278,16 @@ def test_the_speed_model_is_fitted_to_one_thread_rows_only(tmp_path):
            "params": SiloParams()}
     model = costs.predict(one + [two], str(tmp_path / "cache"))
     assert "3 complete rows" in model["speed_law"] and "N^-0.250" in model["speed_law"]
+
+
+def test_a_resumed_rows_cost_is_its_whole_discharge_and_its_grains_come_from_measured(tmp_path):
+    import json
+    from analysis.drivers import costs
+    from yade_scripts.contract.params import SiloParams
+    folder = tmp_path / "run"
+    folder.mkdir()
+    meta = {"status": "complete", "threads": 1, "wall_time_s": 3600.0, "discharge_wall_time_s": 3 * 3600.0,
+            "resumes": [{}, {}], "measured": {"grains": 11610}, "grain_steps_per_s": 3e5}
+    (folder / "meta.json").write_text(json.dumps(meta))
+    row = costs.measured_row(str(folder), SiloParams())
+    assert row["wall_time_h"] == 3.0 and row["cpu_h"] == 3.0 and row["grains"] == 11610 and row["resumes"] == 2
