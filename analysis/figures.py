@@ -249,8 +249,9 @@ def fig_ode_along_discharge(run: Run, along: dict):
     a = ax[2]
     ts = run.timeseries
     a.plot(ts["time_s"], ts["mass_inside_kg"] * 1e3, "-", color="k", lw=2, alpha=0.5, label="DEM")
+    sols = ode_discharge.ode_solutions(run)          # both closures, solved once
     for key, style in (("ode_walters", ("-", "C0")), ("ode_measured", ("--", "C3"))):
-        sol = ode_discharge.ode_solutions(run).get(key) if key == "ode_walters" or has_m else None
+        sol = sols.get(key) if key == "ode_walters" or has_m else None
         if sol is not None:
             a.plot(sol.t, sol.mass * 1e3, style[0], color=style[1], lw=1,
                    label="ODE, " + ("Walters" if key == "ode_walters" else "measured pressures"))
