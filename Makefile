@@ -54,6 +54,7 @@ $(STAMP_PY): pyproject.toml
 # --- the default discharge ---
 run-yade: deps
 	mkdir -p $(RESULTS)/runs
+	$(VPY) -m analysis.drivers.packing_for results_dir=$(RESULTS)/runs $(YADE_ARGS)
 	yade -n -j $(THREADS) -x yade_scripts/silo_run.py results_dir=$(RESULTS)/runs $(YADE_ARGS) | tee $(RESULTS)/run-yade.log
 	$(VENV)/bin/silo-analysis quick $(RESULTS)/runs --latest
 

@@ -291,3 +291,25 @@ def test_a_resumed_rows_cost_is_its_whole_discharge_and_its_grains_come_from_mea
     (folder / "meta.json").write_text(json.dumps(meta))
     row = costs.measured_row(str(folder), SiloParams())
     assert row["wall_time_h"] == 3.0 and row["cpu_h"] == 3.0 and row["grains"] == 11610 and row["resumes"] == 2
+
+
+def test_run_yade_restores_a_committed_packing_only_when_the_cache_lacks_it(tmp_path, monkeypatch, capsys):
+    from analysis.drivers import packing_for
+    committed = tmp_path / "packings"
+    committed.mkdir()
+    monkeypatch.setattr(study, "PACKINGS_DIR", str(committed))
+    calls = []
+    monkeypatch.setattr(subprocess, "run", lambda cmd, **kw: calls.append(cmd) or subprocess.CompletedProcess(cmd, 0))
+    words = [f"results_dir={tmp_path / 'runs'}", "timing=1", "orifice_diameter=0.005"]   # a run option is ignored
+    p, cache, cmd = packing_for.plan(words)
+    assert p.orifice_diameter == 0.005 and cache == str(tmp_path / "cache")
+    assert cmd == [] and packing_for.main(words) == 0 and calls == []        # nothing committed: silo_run fills
+    npz = committed / f"packing-{p.packing_key()}.npz"
+    npz.write_bytes(b"")
+    assert packing_for.main(words) == 0
+    assert len(calls) == 1 and calls[0][5:8] == [study.PACKINGS_TOOL, "restore", str(npz)]
+    assert calls[0][8] == str(tmp_path / "cache") and "restoring the committed packing" in capsys.readouterr().out
+    for ext in (".yade.gz", ".json"):                                          # cached: nothing to do
+        (tmp_path / "cache" / f"packing-{p.packing_key()}{ext}").write_text("x")
+    assert packing_for.plan(words)[2] == [] and packing_for.main(words) == 0 and len(calls) == 1
+    assert packing_for.main(["results_dir"]) == 2 and packing_for.main(["fill_height=-1"]) == 2
