@@ -60,6 +60,8 @@ def _fig_beverloo(group, result, summary):
 def _fig_friction(group, result, summary):
     from . import figures
     rule = result.get("best_rule")
+    if result.get("steady"):
+        return figures.fig_friction_steady(result)
     if not rule:
         return None
     mu_fits = {n: v["mu_I"] for n, v in result["rules"][rule]["per_run"].items()}

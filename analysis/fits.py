@@ -424,6 +424,8 @@ def fit_mu_I(run: Run, rule: str, params: theory.ModelParams = theory.ModelParam
 
     Returns (Estimate, rms relative residual of Q(M)).  The error is from the curvature.
     """
+    if run.params.feed:
+        raise ValueError(f"{run.path}: a steady-flow run has one Q, not a Q(M) to fit: use fit_mu_I_steady")
     m, q = measured_flow_rate(run)
     frac = 1.0 - m / run.initial_mass
     sel = (frac >= window[0]) & (frac <= window[1])
@@ -447,6 +449,74 @@ def fit_mu_I(run: Run, rule: str, params: theory.ModelParams = theory.ModelParam
     s2 = float(r @ r) / max(1, len(r) - 1)
     se = math.sqrt(s2 / float(jac @ jac)) if jac @ jac > 0 else float("nan")
     return Estimate(mu, se, f"rule {rule}"), float(np.sqrt(np.mean(r ** 2)))
+
+
+def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.ModelParams = theory.ModelParams(),
+                    bounds=(0.005, 0.6), rho_ratio: float | None = None) -> dict:
+    """mu(I) that makes the ODE's Q at a steady run's mass equal its steady Q, under one low-friction rule.
+
+    A steady run (constant head) gives one Q, so every rule that reaches it fits it exactly, and the
+    model's W_d/Q [wd] at the fitted mu(I) is then the same under every rule: the ODE is the energy
+    balance W_d = W_g - W_out, so a matched Q fixes W_d/Q (it checks the model's energy budget, not the
+    rule).  What tells the rules apart on one head is the wall: each rule's tan(phi) and B give Walters'
+    <sigma_rr>, held against the run's measured wall <sigma_rr> (``sigma_rr_ratio``, measured over the
+    rule's), and a rule that reaches no mu(I) for the run's Q.  ``steady_summary``: ``analysis.steady.summary``
+    of the run (its Q, mass and W_d/Q with their errors).  ``rho_ratio``: rho_o/rho_b in the ODE's
+    prefactor (default the model's 0.5, which gives C = pi sqrt2/8; pass the run's measured value to
+    let mu(I) carry only what the bracket must).  mu(I)'s error is Q's through dQ/dmu(I).
+
+    Returns {mu_I, mu_I_stderr, tan_phi, B, wd_model_J_per_kg, wd_measured_J_per_kg, wd_ratio,
+    wd_ratio_stderr, wd_z (measured over model and (measured - model) / combined error), sigma_rr_ratio,
+    sigma_rr_ratio_stderr} (None where the run logged no energy or no pressures).
+    Raises ValueError when no mu(I) within ``bounds`` (and, under a rule that sets tan(phi) =
+    mu(I), below 0.999 tan(delta)) gives the run's Q, naming the ODE's range there.
+    """
+    from scipy.optimize import brentq
+    silo = run.silo()
+    mass = float(steady_summary["mass_inside_kg"]["value"])
+    q, q_err = (float(steady_summary["Q_kg_per_s"][k]) for k in ("value", "stderr"))
+    base = params.replace(mu_wall=run.params.friction_wall)
+    if rho_ratio is not None:
+        base = base.replace(rho_ratio=float(rho_ratio))
+    lo, hi = bounds
+    if rule != "fixed":     # tan(phi) = mu(I) may not exceed tan(delta) [eq-B]
+        hi = min(hi, 0.999 * params.tan_delta)
+
+    def model(mu):
+        p = theory.apply_low_friction_rule(base, mu, rule)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return float(theory.flow_rate(np.array([mass]), silo, p, warn=False)[0]), p
+    q_lo, q_hi = model(lo)[0], model(hi)[0]
+    if not (min(q_lo, q_hi) <= q <= max(q_lo, q_hi)):
+        raise ValueError(f"{run.path}: rule {rule}: the ODE gives Q = {1e3 * q_hi:.3f}-{1e3 * q_lo:.3f} g/s for "
+                         f"mu(I) = {lo:g}-{hi:.3g} at M = {1e3 * mass:.2f} g; the run's steady Q is {1e3 * q:.3f} g/s")
+    mu = float(brentq(lambda x: model(x)[0] - q, lo, hi, xtol=1e-9))
+    h = 1e-4 * mu
+    dq = (model(min(hi, mu + h))[0] - model(max(lo, mu - h))[0]) / (min(hi, mu + h) - max(lo, mu - h))
+    mu_err = abs(q_err / dq) if dq else float("nan")
+    p = model(mu)[1]
+    wd_model = float(theory.dissipated_power_per_flow(np.array([mass]), silo, p)[0])
+    h_mu = 1e-4 * mu
+    dwd = (float(theory.dissipated_power_per_flow(np.array([mass]), silo,
+                                                  theory.apply_low_friction_rule(base, min(hi, mu + h_mu), rule))[0])
+           - float(theory.dissipated_power_per_flow(np.array([mass]), silo,
+                                                    theory.apply_low_friction_rule(base, max(lo, mu - h_mu), rule))[0])
+           ) / (min(hi, mu + h_mu) - max(lo, mu - h_mu))
+    out = {"mu_I": mu, "mu_I_stderr": mu_err, "tan_phi": p.tan_phi_value, "B": p.B_value,
+           "wd_model_J_per_kg": wd_model, "wd_measured_J_per_kg": None, "wd_ratio": None, "wd_ratio_stderr": None,
+           "wd_z": None, "sigma_rr_ratio": None, "sigma_rr_ratio_stderr": None}
+    srr = (steady_summary.get("pressures") or {}).get("wall_sigma_rr_mean_Pa")
+    if srr:
+        walters = float(theory.mean_sigma_rr(silo.column_height(mass), silo, p.B_value, p.tan_phi_value))
+        out.update(sigma_rr_ratio=float(srr["value"]) / walters, sigma_rr_ratio_stderr=float(srr["stderr"]) / walters)
+    wd = steady_summary.get("dissipation_per_mass_J_per_kg")
+    if wd:
+        model_err = abs(dwd * mu_err)          # mu(I)'s error carried into the model's W_d/Q
+        err = math.hypot(float(wd["stderr"]), model_err)
+        out.update(wd_measured_J_per_kg=float(wd["value"]), wd_ratio=float(wd["value"]) / wd_model,
+                   wd_ratio_stderr=err / wd_model, wd_z=(float(wd["value"]) - wd_model) / err if err else None)
+    return out
 
 
 # ------------------------------------------------------------------------------ steady-flow errors

@@ -289,6 +289,9 @@ def _render_dissipation(o):
 
 
 def _fit_mu_I(group, per_run):
+    if group and all(r.params.feed for r in group):
+        return _fit_mu_I_steady(group, per_run)
+    group = [r for r in group if not r.params.feed]      # a mixed series: fitted on its free discharges
     res = {}
     for rule in theory.LOW_FRICTION_RULES:
         per = {}
@@ -307,7 +310,84 @@ def _fit_mu_I(group, per_run):
     return {"rules": res, "best_rule": best}
 
 
+def _fit_mu_I_steady(group, per_run):
+    """A steady friction series: per rule, mu(I) from each row's Q (``fits.fit_mu_I_steady``, with the
+    model's rho_o/rho_b = 0.5 and with the row's measured one), the rows the rule cannot fit, and the
+    wall's verdict: the spread over the rows of ln(measured <sigma_rr> / the rule's Walters <sigma_rr>).
+    A rule that gets the wall pressure's dependence on mu right keeps that ratio constant (its level is
+    Walters' own offset, 0.7 at mu = 0.5); the best rule fits the most rows, then has the smallest spread."""
+    res = {}
+    for rule in theory.LOW_FRICTION_RULES:
+        per, failed = {}, {}
+        for r in sorted(group, key=lambda r: r.params.friction_grain):
+            st = per_run[r.name].get("steady")
+            if not st:
+                failed[r.name] = per_run[r.name].get("steady_error", "no steady summary")
+                continue
+            try:
+                f = fits.fit_mu_I_steady(r, rule, st)
+            except ValueError as exc:
+                failed[r.name] = str(exc)
+                continue
+            rho = st.get("orifice_density_ratio")
+            f["mu_I_measured_rho"] = f["mu_I_measured_rho_stderr"] = None
+            if rho:
+                try:
+                    g = fits.fit_mu_I_steady(r, rule, st, rho_ratio=rho["value"])
+                    f["mu_I_measured_rho"], f["mu_I_measured_rho_stderr"] = g["mu_I"], _f(g["mu_I_stderr"])
+                except ValueError:
+                    pass
+            per[r.name] = dict({k: (_f(v) if isinstance(v, float) else v) for k, v in f.items()},
+                               mu=r.params.friction_grain, Q_over_Q_beverloo=st["Q_over_Q_beverloo"])
+        logs = [math.log(v["sigma_rr_ratio"]) for v in per.values() if v.get("sigma_rr_ratio")]
+        res[rule] = {"per_run": per, "failed": failed,
+                     "sigma_rr_log_spread": float(np.std(logs)) if len(logs) >= 2 else None}
+    ranked = [k for k in res if res[k]["sigma_rr_log_spread"] is not None]
+    best = min(ranked, key=lambda k: (len(res[k]["failed"]), res[k]["sigma_rr_log_spread"])) if ranked else None
+    return {"rules": res, "best_rule": best, "steady": True}
+
+
+def _render_mu_I_steady(f):
+    mus = sorted({v["mu"] for rule in f["rules"].values() for v in rule["per_run"].values()})
+    lines = ["Steady rows (one Q per friction coefficient at one head): μ(I) is the value that makes the ODE's Q at the "
+             "row's mass equal its Q (± from Q's error), with the model's ρo/ρb = 0.5 and, in brackets, with the row's "
+             "measured ρo/ρb. Every rule that reaches a row's Q fits it exactly, and the model's W_d/Q is then the same "
+             "under every rule (the ODE is the energy balance), so Q and W_d/Q cannot tell the rules apart on one "
+             "head. The wall can: each rule's tanφ and B give Walters' ⟨σrr⟩; 'wall ÷ rule' is the measured ⟨σrr⟩ over "
+             "it, and a rule that gets its dependence on μ right keeps that ratio constant (spread of its logarithm, "
+             "last column).", ""]
+    best = f.get("best_rule")
+    lines += [f"Best rule (fits the most rows, then the smallest spread of wall ÷ rule): **{best or 'none (fewer than two rows)'}**", "",
+              "| rule | " + " | ".join(f"μ = {m:g}: μ(I) [meas. ρo] | wall ÷ rule" for m in mus) + " | spread |",
+              "|---|" + "---|---|" * len(mus) + "---|"]
+    for rule, v in f["rules"].items():
+        by_mu = {x["mu"]: x for x in v["per_run"].values()}
+        cells = []
+        for m in mus:
+            x = by_mu.get(m)
+            if x is None:
+                cells += ["no μ(I) gives the row's Q", "–"]
+                continue
+            meas = "" if x.get("mu_I_measured_rho") is None else f" [{x['mu_I_measured_rho']:.3f}]"
+            cells += [f"{x['mu_I']:.3f} ± {x['mu_I_stderr']:.3f}{meas}",
+                      "–" if x.get("sigma_rr_ratio") is None else f"{x['sigma_rr_ratio']:.3f}"]
+        spread = v["sigma_rr_log_spread"]
+        lines.append(f"| {rule} | " + " | ".join(cells) + f" | {'–' if spread is None else f'{spread:.3f}'} |")
+    failed = {(rule, n): why for rule, v in f["rules"].items() for n, why in v["failed"].items()}
+    if failed:
+        lines += [""] + [f"- {rule}, `{n}`: {why}" for (rule, n), why in failed.items()]
+    wd = [(x["mu"], x["wd_ratio"], x["wd_ratio_stderr"]) for x in next(iter(f["rules"].values()))["per_run"].values()
+          if x.get("wd_ratio") is not None]
+    if wd:
+        lines += ["", "Measured W_d/Q over the model's at the fitted μ(I) (any rule): "
+                  + ", ".join(f"μ = {m:g}: {r:.3f} ± {e:.3f}" for m, r, e in wd)
+                  + " (the model's W_out uses ρo/ρb = 0.5; a denser orifice carries less kinetic energy out)."]
+    return lines
+
+
 def _render_mu_I(f):
+    if f.get("steady"):
+        return _render_mu_I_steady(f)
     first = next(iter(f["rules"].values()))["per_run"]
     lines = [f"Best low-friction rule (smallest mean rms residual of Q(M)): **{f['best_rule']}**", "",
              "| rule | " + " | ".join(f"μ = {v['mu']:g}" for v in first.values()) + " | mean rms |",

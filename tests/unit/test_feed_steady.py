@@ -129,7 +129,7 @@ def test_the_flow_rate_of_a_steady_run_is_its_steady_mean_not_the_slope_of_a_con
         fits.run_plateau(short)
 
 
-def _steady_run(tmp_path, name, h, rate, rng, wd=None, ds=10e-3, do=4e-3, rho_b=None, **kw):
+def _steady_run(tmp_path, name, h, rate, rng, wd=None, ds=10e-3, do=4e-3, rho_b=None, columns_extra=None, **kw):
     """A synthetic steady run at head h: Poisson exits at ``rate`` grains per 2.5-ms sample, the column held
     at M = rho_b As h (up to grains in flight), W_d = wd x the mass that left when given."""
     from synthetic import RHO_B, write_run
@@ -143,6 +143,7 @@ def _steady_run(tmp_path, name, h, rate, rng, wd=None, ds=10e-3, do=4e-3, rho_b=
                "surface_height_m": np.full(len(t), h)}
     if wd is not None:
         columns["dissipated_cum_J"] = wd * cum
+    columns.update(columns_extra or {})
     return write_run(str(tmp_path / name), t=t, mass=m0 - m * rng.integers(0, 3, len(t)), feed=True, fill_height=h,
                      silo_diameter=ds, orifice=do, columns=columns,
                      measured={"free_surface_height_m": h, "bulk_density_kg_per_m3": rho_b, "initial_mass_kg": m0}, **kw)
@@ -274,3 +275,39 @@ def test_a_flow_rates_blocks_are_at_least_50_ms_so_a_short_window_quotes_no_erro
         assert est.block * dt >= steady.MIN_BLOCK_S - 1e-12 and est.enough is enough, (dur, est)
     est = steady_flow_rate(t, m, start=0, min_block_s=0.0)          # the old rule: 5 tau or a twentieth: 30 ms
     assert est.block == (len(t) - 1) // steady.MAX_BLOCKS and est.block * dt < steady.MIN_BLOCK_S
+
+
+def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule(tmp_path):
+    """Rows whose Q is the ODE's under tan(phi) = mu(I) (mu(I) = 0.1 + 0.1 mu) and whose wall <sigma_rr> is
+    0.7 x that rule's Walters value: each rule fits each row's Q, only the true rule recovers mu(I) and keeps
+    the wall ratio constant, and W_d/Q of the model at the fitted mu(I) is the same under every rule."""
+    from synthetic import RHO_B
+    from analysis import cli, theory
+    ds, do, h, true = 24e-3, 10e-3, 36e-3, "tanphi_equals_muI"
+    silo = theory.Silo(ds, do, 1e-3, RHO_B)
+    mass = RHO_B * silo.silo_area * h
+    rng = np.random.default_rng(5)
+    truth = {}
+    for mu in (0.1, 0.2, 0.5):
+        p = theory.apply_low_friction_rule(theory.ModelParams(mu_wall=mu), 0.1 + 0.1 * mu, true)
+        q = float(theory.flow_rate(np.array([mass]), silo, p)[0])
+        wall = 0.7 * float(theory.mean_sigma_rr(h, silo, p.B_value, p.tan_phi_value))
+        t = np.arange(0, 1.5, 2.5e-3)
+        truth[mu] = 0.1 + 0.1 * mu
+        _steady_run(tmp_path / "runs", f"mu{mu:g}", h, q * 2.5e-3 / 1.3e-6, rng, wd=0.3, ds=ds, do=do, mu=mu,
+                    pressures=0.204, log_energy=True, columns_extra={"wall_sigma_rr_mean_Pa": np.full(len(t), wall)})
+    doc = cli.analyse(str(tmp_path / "runs"), str(tmp_path / "out"))
+    fr = doc["across_runs"]["friction_series"]
+    assert fr["steady"] and fr["best_rule"] == true
+    rules = fr["rules"]
+    for name, x in rules[true]["per_run"].items():
+        assert x["mu_I"] == pytest.approx(truth[x["mu"]], abs=4 * x["mu_I_stderr"]), name
+        assert 0 < x["mu_I_stderr"] < 0.02
+    spreads = {k: v["sigma_rr_log_spread"] for k, v in rules.items() if v["sigma_rr_log_spread"] is not None}
+    assert spreads[true] < 0.01 and all(s > 5 * spreads[true] for k, s in spreads.items() if k != true)
+    wd = [[v["per_run"][n]["wd_model_J_per_kg"] for n in sorted(v["per_run"])] for v in rules.values()
+          if len(v["per_run"]) == 3]
+    assert len(wd) >= 2 and np.allclose(wd, wd[0], rtol=1e-6)       # the energy balance: Q fixes W_d/Q
+    assert "fig8_friction.png" in doc["figures"]
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "## Friction series" in text and f"**{true}**" in text and "cannot tell the rules apart" in text
