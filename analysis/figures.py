@@ -304,37 +304,38 @@ def fig_friction(runs, mu_fits: dict, rule: str, params: theory.ModelParams = th
 def fig_friction_steady(result: dict):
     """Fig. 8 for a steady friction series (``report._fit_mu_I_steady``): (a) Q/Q_Beverloo against mu,
     (b) mu(I) from each row's Q under each low-friction rule (open: with the row's measured rho_o/rho_b),
-    (c) the measured wall <sigma_rr> over each rule's Walters <sigma_rr> (flat = the rule follows the wall)."""
+    (c) the wall's measured friction tan(phi) beside each rule's tan(phi) at its fitted mu(I)."""
     fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.0))
-    rows = {}
-    for v in result["rules"].values():
-        for x in v["per_run"].values():
-            rows[x["mu"]] = x["Q_over_Q_beverloo"]
-    mus = sorted(rows)
-    axes[0].plot(mus, [rows[m] for m in mus], "ko-")
+    rows = sorted((x for x in result["rows"].values() if x.get("Q_over_Q_beverloo") is not None), key=lambda x: x["mu"])
+    m = [x["mu"] for x in rows]
+    axes[0].errorbar(m, [x["Q_over_Q_beverloo"] for x in rows],
+                     yerr=[x["Q_over_Q_beverloo"] * x["Q_rel_stderr"] for x in rows], fmt="ko-", capsize=2)
     axes[0].axhline(1.0, ls=":", color="gray")
     axes[0].set_xlabel("friction μ (grain–grain = grain–wall)")
     axes[0].set_ylabel(r"steady $Q / Q_{Beverloo}$ (C = π√2/8, k = 1.72)")
+    wall = [x for x in rows if x.get("tan_phi_measured") is not None]
+    if wall:
+        axes[2].errorbar([x["mu"] for x in wall], [x["tan_phi_measured"] for x in wall],
+                         yerr=[x.get("tan_phi_measured_stderr") or 0 for x in wall], fmt="ks-", capsize=2,
+                         label="wall, measured: F_z / (⟨σrr⟩ π Ds z)")
     for i, (rule, v) in enumerate(result["rules"].items()):
         xs = sorted(v["per_run"].values(), key=lambda x: x["mu"])
         if not xs:
             continue
         c = f"C{i}"
-        m = [x["mu"] for x in xs]
-        axes[1].errorbar(m, [x["mu_I"] for x in xs], yerr=[x["mu_I_stderr"] or 0 for x in xs], fmt="o-", color=c,
-                         capsize=2, label=rule + (" (best)" if rule == result.get("best_rule") else ""))
+        label = rule + (" (best)" if rule == result.get("best_rule") else "")
+        axes[1].errorbar([x["mu"] for x in xs], [x["mu_I"] for x in xs], yerr=[x.get("mu_I_stderr") or 0 for x in xs],
+                         fmt="o-", color=c, capsize=2, label=label)
         meas = [(x["mu"], x["mu_I_measured_rho"]) for x in xs if x.get("mu_I_measured_rho") is not None]
         if meas:
             axes[1].plot(*zip(*meas), "o--", mfc="none", color=c, lw=0.8)
-        wall = [(x["mu"], x["sigma_rr_ratio"]) for x in xs if x.get("sigma_rr_ratio") is not None]
-        if wall:
-            axes[2].plot(*zip(*wall), "o-", color=c, label=rule)
+        axes[2].plot([x["mu"] for x in xs], [x["tan_phi"] for x in xs], "o-", color=c, label=f"{rule}: its tanφ")
     axes[1].axhline(theory.PAPER.mu_I, ls=":", color="gray", label=f"paper μ(I) = {theory.PAPER.mu_I:g} for μ > 0.4")
     axes[1].set_xlabel("friction μ")
     axes[1].set_ylabel("μ(I) from the row's Q (open: measured ρo/ρb)")
     axes[1].legend(fontsize=7)
     axes[2].set_xlabel("friction μ")
-    axes[2].set_ylabel("wall ⟨σrr⟩ measured ÷ the rule's Walters")
+    axes[2].set_ylabel("tanφ (wall yield locus)")
     axes[2].legend(fontsize=7)
     fig.tight_layout()
     return fig

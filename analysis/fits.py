@@ -451,29 +451,34 @@ def fit_mu_I(run: Run, rule: str, params: theory.ModelParams = theory.ModelParam
     return Estimate(mu, se, f"rule {rule}"), float(np.sqrt(np.mean(r ** 2)))
 
 
+#: a row whose Q lies within this many standard errors beyond the Q a rule can reach is fitted at that bound
+FIT_BOUND_SIGMAS = 2.0
+
+
 def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.ModelParams = theory.ModelParams(),
                     bounds=(0.005, 0.6), rho_ratio: float | None = None) -> dict:
     """mu(I) that makes the ODE's Q at a steady run's mass equal its steady Q, under one low-friction rule.
 
-    A steady run (constant head) gives one Q, so every rule that reaches it fits it exactly, and the
-    model's W_d/Q [wd] at the fitted mu(I) is then the same under every rule: the ODE is the energy
-    balance W_d = W_g - W_out, so a matched Q fixes W_d/Q (it checks the model's energy budget, not the
-    rule).  What tells the rules apart on one head is the wall: each rule's tan(phi) and B give Walters'
-    <sigma_rr>, held against the run's measured wall <sigma_rr> (``sigma_rr_ratio``, measured over the
-    rule's), and a rule that reaches no mu(I) for the run's Q.  ``steady_summary``: ``analysis.steady.summary``
-    of the run (its Q, mass and W_d/Q with their errors).  ``rho_ratio``: rho_o/rho_b in the ODE's
-    prefactor (default the model's 0.5, which gives C = pi sqrt2/8; pass the run's measured value to
-    let mu(I) carry only what the bracket must).  mu(I)'s error is Q's through dQ/dmu(I).
+    A steady run (constant head) gives one Q, so every rule that reaches it fits it exactly.  The
+    model's W_d/Q with Walters' pressures does not tell the rules apart either: substituted in [wd] they
+    give W_d/Q = g z - Q^2 / (2 rho_o^2 Ao^2) whatever mu(I), alpha, tan(phi) and B (the ODE is the energy
+    balance), see ``steady_energy_budget``.  What a rule does fix is tan(phi) (and B, alpha): its tan(phi)
+    is held against the wall's measured friction (``steady_wall_friction``), its Walters <sigma_rr>
+    against the measured one, and [wd] with the run's measured pressures at the fitted mu(I) and the
+    rule's alpha against the measured W_d/Q.  ``steady_summary``: ``analysis.steady.summary`` of the run.
+    ``rho_ratio``: rho_o/rho_b in the ODE's prefactor (default the model's 0.5, which gives C = pi sqrt2/8).
+    mu(I)'s error is Q's through dQ/dmu(I).  A Q up to FIT_BOUND_SIGMAS errors beyond what the rule
+    reaches within ``bounds`` (under a rule that sets tan(phi) = mu(I), below 0.999 tan(delta)) is
+    fitted at the bound (``at_bound``); further out, ValueError names the ODE's range.
 
-    Returns {mu_I, mu_I_stderr, tan_phi, B, wd_model_J_per_kg, wd_measured_J_per_kg, wd_ratio,
-    wd_ratio_stderr, wd_z (measured over model and (measured - model) / combined error), sigma_rr_ratio,
-    sigma_rr_ratio_stderr} (None where the run logged no energy or no pressures).
-    Raises ValueError when no mu(I) within ``bounds`` (and, under a rule that sets tan(phi) =
-    mu(I), below 0.999 tan(delta)) gives the run's Q, naming the ODE's range there.
+    Returns {mu_I, mu_I_stderr, at_bound, tan_phi, B, alpha, sigma_rr_ratio (measured over the rule's
+    Walters), wd_measured_pressures_J_per_kg, wd_ratio_measured_pressures (measured W_d/Q over it) and
+    its stderr}; the last ones None where the run logged no pressures or no energy.
     """
     from scipy.optimize import brentq
     silo = run.silo()
     mass = float(steady_summary["mass_inside_kg"]["value"])
+    z = float(silo.column_height(mass))
     q, q_err = (float(steady_summary["Q_kg_per_s"][k]) for k in ("value", "stderr"))
     base = params.replace(mu_wall=run.params.friction_wall)
     if rho_ratio is not None:
@@ -482,41 +487,81 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
     if rule != "fixed":     # tan(phi) = mu(I) may not exceed tan(delta) [eq-B]
         hi = min(hi, 0.999 * params.tan_delta)
 
-    def model(mu):
-        p = theory.apply_low_friction_rule(base, mu, rule)
+    def rule_params(mu):
+        return theory.apply_low_friction_rule(base, mu, rule)
+
+    def model_q(mu):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return float(theory.flow_rate(np.array([mass]), silo, p, warn=False)[0]), p
-    q_lo, q_hi = model(lo)[0], model(hi)[0]
-    if not (min(q_lo, q_hi) <= q <= max(q_lo, q_hi)):
-        raise ValueError(f"{run.path}: rule {rule}: the ODE gives Q = {1e3 * q_hi:.3f}-{1e3 * q_lo:.3f} g/s for "
-                         f"mu(I) = {lo:g}-{hi:.3g} at M = {1e3 * mass:.2f} g; the run's steady Q is {1e3 * q:.3f} g/s")
-    mu = float(brentq(lambda x: model(x)[0] - q, lo, hi, xtol=1e-9))
+            return float(theory.flow_rate(np.array([mass]), silo, rule_params(mu), warn=False)[0])
+    q_lo, q_hi = model_q(lo), model_q(hi)
+    q_min, q_max = min(q_lo, q_hi), max(q_lo, q_hi)
+    at_bound = False
+    if q_min <= q <= q_max:
+        mu = float(brentq(lambda x: model_q(x) - q, lo, hi, xtol=1e-9))
+    elif q_err > 0 and min(abs(q - q_min), abs(q - q_max)) <= FIT_BOUND_SIGMAS * q_err:
+        mu, at_bound = ((lo if q_lo == q_min else hi) if q < q_min else (lo if q_lo == q_max else hi)), True
+    else:
+        raise ValueError(f"{run.path}: rule {rule}: the ODE gives Q = {1e3 * q_min:.3f}-{1e3 * q_max:.3f} g/s for "
+                         f"mu(I) = {lo:g}-{hi:.3g} at M = {1e3 * mass:.2f} g; the run's steady Q is "
+                         f"{1e3 * q:.3f} +- {1e3 * q_err:.3f} g/s")
     h = 1e-4 * mu
-    dq = (model(min(hi, mu + h))[0] - model(max(lo, mu - h))[0]) / (min(hi, mu + h) - max(lo, mu - h))
+    a_, b_ = max(lo, mu - h), min(hi, mu + h)
+    dq = (model_q(b_) - model_q(a_)) / (b_ - a_)
     mu_err = abs(q_err / dq) if dq else float("nan")
-    p = model(mu)[1]
-    wd_model = float(theory.dissipated_power_per_flow(np.array([mass]), silo, p)[0])
-    h_mu = 1e-4 * mu
-    dwd = (float(theory.dissipated_power_per_flow(np.array([mass]), silo,
-                                                  theory.apply_low_friction_rule(base, min(hi, mu + h_mu), rule))[0])
-           - float(theory.dissipated_power_per_flow(np.array([mass]), silo,
-                                                    theory.apply_low_friction_rule(base, max(lo, mu - h_mu), rule))[0])
-           ) / (min(hi, mu + h_mu) - max(lo, mu - h_mu))
-    out = {"mu_I": mu, "mu_I_stderr": mu_err, "tan_phi": p.tan_phi_value, "B": p.B_value,
-           "wd_model_J_per_kg": wd_model, "wd_measured_J_per_kg": None, "wd_ratio": None, "wd_ratio_stderr": None,
-           "wd_z": None, "sigma_rr_ratio": None, "sigma_rr_ratio_stderr": None}
-    srr = (steady_summary.get("pressures") or {}).get("wall_sigma_rr_mean_Pa")
+    p = rule_params(mu)
+    out = {"mu_I": mu, "mu_I_stderr": mu_err, "at_bound": at_bound, "tan_phi": p.tan_phi_value, "B": p.B_value,
+           "alpha": p.alpha, "sigma_rr_ratio": None, "wd_measured_pressures_J_per_kg": None,
+           "wd_ratio_measured_pressures": None, "wd_ratio_measured_pressures_stderr": None}
+    press = steady_summary.get("pressures") or {}
+    srr, szz = press.get("wall_sigma_rr_mean_Pa"), press.get("bottom_sigma_zz_grains_Pa")
     if srr:
-        walters = float(theory.mean_sigma_rr(silo.column_height(mass), silo, p.B_value, p.tan_phi_value))
-        out.update(sigma_rr_ratio=float(srr["value"]) / walters, sigma_rr_ratio_stderr=float(srr["stderr"]) / walters)
+        out["sigma_rr_ratio"] = float(srr["value"]) / float(theory.mean_sigma_rr(z, silo, p.B_value, p.tan_phi_value))
     wd = steady_summary.get("dissipation_per_mass_J_per_kg")
-    if wd:
-        model_err = abs(dwd * mu_err)          # mu(I)'s error carried into the model's W_d/Q
-        err = math.hypot(float(wd["stderr"]), model_err)
-        out.update(wd_measured_J_per_kg=float(wd["value"]), wd_ratio=float(wd["value"]) / wd_model,
-                   wd_ratio_stderr=err / wd_model, wd_z=(float(wd["value"]) - wd_model) / err if err else None)
+    if srr and szz and wd:
+        def wd_of(mu_):
+            return float(theory.dissipated_power_per_flow(np.array([mass]), silo, rule_params(mu_),
+                                                          sigma_rr_mean=np.array([srr["value"]]),
+                                                          sigma_zz_base=np.array([szz["value"]]))[0])
+        model = wd_of(mu)
+        model_err = abs((wd_of(b_) - wd_of(a_)) / (b_ - a_) * mu_err)     # mu(I)'s error carried into [wd]
+        ratio = float(wd["value"]) / model
+        out.update(wd_measured_pressures_J_per_kg=model, wd_ratio_measured_pressures=ratio,
+                   wd_ratio_measured_pressures_stderr=ratio * math.hypot(float(wd["stderr"]) / float(wd["value"]),
+                                                                         model_err / model))
     return out
+
+
+def steady_energy_budget(run: Run, steady_summary: dict, rho_ratio: float = 0.5, k: float = theory.K_PAPER) -> float:
+    """The model's W_d/Q at a steady run's Q and head [J/kg]: g z - Q^2 / (2 rho_o^2 Ao^2), Ao of Do - k d.
+
+    This is [wd] with Walters' pressures at whatever mu(I) makes the ODE give that Q (every rule, every
+    alpha): the ODE is the energy balance W_d = W_g - W_out.  Measured W_d/Q over it checks that budget
+    (with the model's rho_o/rho_b = 0.5 or the run's measured one), not a closure."""
+    silo = run.silo()
+    z = float(silo.column_height(float(steady_summary["mass_inside_kg"]["value"])))
+    q = float(steady_summary["Q_kg_per_s"]["value"])
+    v = q / (rho_ratio * silo.bulk_density * silo.orifice_area(k))
+    return silo.gravity * z - 0.5 * v * v
+
+
+def steady_wall_friction(run: Run, steady_summary: dict) -> Estimate:
+    """The wall's mobilised friction over a steady window: tan(phi) = F_wall,z / (<sigma_rr> pi Ds z), the
+    vertical force the wall takes over the radial force on the wetted wall (the column height z of each
+    sample), the steady mean of its samples with their error (``analysis.steady._estimate``).  Walters'
+    tan(phi) is this ratio: his column's wall shear is tan(phi) sigma_rr."""
+    from .steady import _estimate
+    ts = run.timeseries
+    for col in ("wall_force_z_N", "wall_sigma_rr_mean_Pa", "column_height_m"):
+        if col not in ts.columns:
+            raise ValueError(f"{run.path}: no {col} (log_pressure was off)")
+    after = ts["time_s"].to_numpy() >= float(steady_summary["steady_from_s"]) - 1e-12
+    area = math.pi * run.params.silo_diameter * ts["column_height_m"].to_numpy()[after]
+    srr = ts["wall_sigma_rr_mean_Pa"].to_numpy()[after]
+    if np.any(srr * area <= 0):
+        raise ValueError(f"{run.path}: a sample without radial wall stress in the steady window")
+    e = _estimate(ts["wall_force_z_N"].to_numpy()[after] / (srr * area))
+    return Estimate(float(e["value"]), float(e["stderr"]), f"wall F_z / (<s_rr> pi Ds z), {e['error_from']}")
 
 
 # ------------------------------------------------------------------------------ steady-flow errors

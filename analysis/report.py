@@ -289,9 +289,13 @@ def _render_dissipation(o):
 
 
 def _fit_mu_I(group, per_run):
-    if group and all(r.params.feed for r in group):
-        return _fit_mu_I_steady(group, per_run)
-    group = [r for r in group if not r.params.feed]      # a mixed series: fitted on its free discharges
+    steady_rows = [r for r in group if r.params.feed]
+    if steady_rows:
+        out = _fit_mu_I_steady(steady_rows, per_run)
+        free = [r.name for r in group if not r.params.feed]
+        if free:
+            out["not_fitted"] = {n: "a free discharge in a series of steady rows: fitted with those only" for n in free}
+        return out
     res = {}
     for rule in theory.LOW_FRICTION_RULES:
         per = {}
@@ -311,77 +315,116 @@ def _fit_mu_I(group, per_run):
 
 
 def _fit_mu_I_steady(group, per_run):
-    """A steady friction series: per rule, mu(I) from each row's Q (``fits.fit_mu_I_steady``, with the
-    model's rho_o/rho_b = 0.5 and with the row's measured one), the rows the rule cannot fit, and the
-    wall's verdict: the spread over the rows of ln(measured <sigma_rr> / the rule's Walters <sigma_rr>).
-    A rule that gets the wall pressure's dependence on mu right keeps that ratio constant (its level is
-    Walters' own offset, 0.7 at mu = 0.5); the best rule fits the most rows, then has the smallest spread."""
-    res = {}
+    """A steady friction series.  Per row (any rule): the wall's measured friction tan(phi)
+    (``fits.steady_wall_friction``), measured W_d/Q over the model's energy budget with rho_o/rho_b = 0.5
+    and with the row's measured value (``fits.steady_energy_budget``).  Per rule and row: mu(I) from the
+    row's Q (``fits.fit_mu_I_steady``; also with the measured rho_o/rho_b), the rule's tan(phi) over the
+    measured one, its Walters <sigma_rr> against the measured one, [wd] with the measured pressures
+    against the measured W_d/Q.  The best rule fits the most rows, then has the smallest rms of
+    ln(rule's tan(phi) / measured tan(phi)) over them: a rule is a statement about tan(phi) (and alpha)."""
+    rows, res = {}, {}
+    for r in sorted(group, key=lambda r: (r.params.friction_grain, r.name)):
+        st = per_run[r.name].get("steady")
+        row = {"mu": r.params.friction_grain, "steady": bool(st)}
+        if st:
+            row["Q_over_Q_beverloo"] = st["Q_over_Q_beverloo"]
+            row["Q_rel_stderr"] = st["Q_kg_per_s"]["stderr"] / st["Q_kg_per_s"]["value"]
+            try:
+                w = fits.steady_wall_friction(r, st)
+                row["tan_phi_measured"], row["tan_phi_measured_stderr"] = w.value, _f(w.stderr)
+            except ValueError as exc:
+                row["tan_phi_measured_error"] = str(exc)
+            wd = st.get("dissipation_per_mass_J_per_kg")
+            rho = st.get("orifice_density_ratio")
+            if wd:
+                row["wd_measured_J_per_kg"] = wd["value"]
+                row["wd_over_budget_model_rho"] = wd["value"] / fits.steady_energy_budget(r, st)
+                if rho:
+                    row["wd_over_budget_measured_rho"] = wd["value"] / fits.steady_energy_budget(r, st, rho["value"])
+            if rho:
+                row["rho_ratio"] = rho["value"]
+        else:
+            row["steady_error"] = per_run[r.name].get("steady_error", "no steady summary")
+        rows[r.name] = row
     for rule in theory.LOW_FRICTION_RULES:
         per, failed = {}, {}
-        for r in sorted(group, key=lambda r: r.params.friction_grain):
+        for r in sorted(group, key=lambda r: (r.params.friction_grain, r.name)):
             st = per_run[r.name].get("steady")
             if not st:
-                failed[r.name] = per_run[r.name].get("steady_error", "no steady summary")
+                failed[r.name] = rows[r.name]["steady_error"]
                 continue
             try:
                 f = fits.fit_mu_I_steady(r, rule, st)
             except ValueError as exc:
                 failed[r.name] = str(exc)
                 continue
-            rho = st.get("orifice_density_ratio")
+            f = {k: (_f(v) if isinstance(v, float) else v) for k, v in f.items()}
             f["mu_I_measured_rho"] = f["mu_I_measured_rho_stderr"] = None
+            rho = st.get("orifice_density_ratio")
             if rho:
                 try:
                     g = fits.fit_mu_I_steady(r, rule, st, rho_ratio=rho["value"])
                     f["mu_I_measured_rho"], f["mu_I_measured_rho_stderr"] = g["mu_I"], _f(g["mu_I_stderr"])
-                except ValueError:
-                    pass
-            per[r.name] = dict({k: (_f(v) if isinstance(v, float) else v) for k, v in f.items()},
-                               mu=r.params.friction_grain, Q_over_Q_beverloo=st["Q_over_Q_beverloo"])
-        logs = [math.log(v["sigma_rr_ratio"]) for v in per.values() if v.get("sigma_rr_ratio")]
+                except ValueError as exc:
+                    f["mu_I_measured_rho_error"] = str(exc)
+            tm = rows[r.name].get("tan_phi_measured")
+            f["tan_phi_over_measured"] = f["tan_phi"] / tm if tm and tm > 0 else None
+            per[r.name] = dict(f, mu=r.params.friction_grain)
+        logs = [math.log(v["tan_phi_over_measured"]) for v in per.values() if v.get("tan_phi_over_measured")]
         res[rule] = {"per_run": per, "failed": failed,
-                     "sigma_rr_log_spread": float(np.std(logs)) if len(logs) >= 2 else None}
-    ranked = [k for k in res if res[k]["sigma_rr_log_spread"] is not None]
-    best = min(ranked, key=lambda k: (len(res[k]["failed"]), res[k]["sigma_rr_log_spread"])) if ranked else None
-    return {"rules": res, "best_rule": best, "steady": True}
+                     "tan_phi_log_rms": float(np.sqrt(np.mean(np.square(logs)))) if logs else None}
+    ranked = [k for k in res if res[k]["tan_phi_log_rms"] is not None]
+    best = min(ranked, key=lambda k: (len(res[k]["failed"]), res[k]["tan_phi_log_rms"])) if ranked else None
+    return {"rules": res, "rows": rows, "best_rule": best, "steady": True}
+
+
+def _num(x, fmt=".3f", err=None):
+    if x is None or not math.isfinite(x):
+        return "–"
+    return f"{x:{fmt}}" + ("" if err is None or not math.isfinite(err) else f" ± {err:{fmt}}")
 
 
 def _render_mu_I_steady(f):
-    mus = sorted({v["mu"] for rule in f["rules"].values() for v in rule["per_run"].values()})
-    lines = ["Steady rows (one Q per friction coefficient at one head): μ(I) is the value that makes the ODE's Q at the "
-             "row's mass equal its Q (± from Q's error), with the model's ρo/ρb = 0.5 and, in brackets, with the row's "
-             "measured ρo/ρb. Every rule that reaches a row's Q fits it exactly, and the model's W_d/Q is then the same "
-             "under every rule (the ODE is the energy balance), so Q and W_d/Q cannot tell the rules apart on one "
-             "head. The wall can: each rule's tanφ and B give Walters' ⟨σrr⟩; 'wall ÷ rule' is the measured ⟨σrr⟩ over "
-             "it, and a rule that gets its dependence on μ right keeps that ratio constant (spread of its logarithm, "
-             "last column).", ""]
+    rows = f["rows"]
+    names = list(rows)
+    lines = ["Steady rows (one Q per friction coefficient at one head). μ(I): the value that makes the ODE's Q "
+             "(Walters closure) at the row's mass equal its Q, ± from Q's error, with the model's ρo/ρb = 0.5 and "
+             "[in brackets] with the row's measured ρo/ρb (* : Q within 2 errors beyond what the rule reaches, "
+             "fitted at the bound). Every rule that reaches a row's Q fits it exactly, and with Walters' pressures "
+             "(wd) gives W_d/Q = g z − Q²/(2ρo²Ao²) whatever μ(I), α, tanφ and B (the ODE is the energy balance): "
+             "Q and that W_d/Q cannot tell the rules apart on one head. What a rule fixes is tanφ (and B, α): "
+             "'tanφ ÷ wall' is the rule's tanφ over the wall's measured friction F_wall,z / (⟨σrr⟩ π Ds z), "
+             "'(wd) meas. σ' the measured W_d/Q over (wd) with the row's measured ⟨σrr⟩ and bottom σzz at the "
+             "rule's μ(I) and α.", ""]
+    lines += ["| row | μ | Q/Q_Bev | ρo/ρb | wall tanφ (measured) | W_d/Q [J/kg] | ÷ budget (ρo/ρb 0.5) | ÷ budget (measured ρo) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for n, x in rows.items():
+        lines.append(f"| `{n}` | {x['mu']:g} | {_num(x.get('Q_over_Q_beverloo'))} | {_num(x.get('rho_ratio'))} | "
+                     f"{_num(x.get('tan_phi_measured'), err=x.get('tan_phi_measured_stderr'))} | "
+                     f"{_num(x.get('wd_measured_J_per_kg'))} | {_num(x.get('wd_over_budget_model_rho'))} | "
+                     f"{_num(x.get('wd_over_budget_measured_rho'))} |")
     best = f.get("best_rule")
-    lines += [f"Best rule (fits the most rows, then the smallest spread of wall ÷ rule): **{best or 'none (fewer than two rows)'}**", "",
-              "| rule | " + " | ".join(f"μ = {m:g}: μ(I) [meas. ρo] | wall ÷ rule" for m in mus) + " | spread |",
-              "|---|" + "---|---|" * len(mus) + "---|"]
+    lines += ["", f"Best rule (fits the most rows, then the smallest rms of ln(tanφ ÷ wall)): "
+              f"**{best or 'none (no row with a measured wall friction)'}**", "",
+              "| rule | row | μ(I) [measured ρo] | tanφ ÷ wall | ⟨σrr⟩ measured ÷ rule's Walters | W_d/Q ÷ (wd) meas. σ |",
+              "|---|---|---|---|---|---|"]
     for rule, v in f["rules"].items():
-        by_mu = {x["mu"]: x for x in v["per_run"].values()}
-        cells = []
-        for m in mus:
-            x = by_mu.get(m)
+        for n in names:
+            x = v["per_run"].get(n)
             if x is None:
-                cells += ["no μ(I) gives the row's Q", "–"]
+                if n in v["failed"]:
+                    lines.append(f"| {rule} | `{n}` | no μ(I) gives the row's Q | – | – | – |")
                 continue
             meas = "" if x.get("mu_I_measured_rho") is None else f" [{x['mu_I_measured_rho']:.3f}]"
-            cells += [f"{x['mu_I']:.3f} ± {x['mu_I_stderr']:.3f}{meas}",
-                      "–" if x.get("sigma_rr_ratio") is None else f"{x['sigma_rr_ratio']:.3f}"]
-        spread = v["sigma_rr_log_spread"]
-        lines.append(f"| {rule} | " + " | ".join(cells) + f" | {'–' if spread is None else f'{spread:.3f}'} |")
+            lines.append(f"| {rule} | `{n}` | {_num(x['mu_I'], err=x.get('mu_I_stderr'))}{'*' if x.get('at_bound') else ''}{meas} | "
+                         f"{_num(x.get('tan_phi_over_measured'))} | {_num(x.get('sigma_rr_ratio'))} | "
+                         f"{_num(x.get('wd_ratio_measured_pressures'), err=x.get('wd_ratio_measured_pressures_stderr'))} |")
+        lines.append(f"| {rule} | rms ln(tanφ ÷ wall) | {_num(v['tan_phi_log_rms'])} | | | |")
     failed = {(rule, n): why for rule, v in f["rules"].items() for n, why in v["failed"].items()}
     if failed:
         lines += [""] + [f"- {rule}, `{n}`: {why}" for (rule, n), why in failed.items()]
-    wd = [(x["mu"], x["wd_ratio"], x["wd_ratio_stderr"]) for x in next(iter(f["rules"].values()))["per_run"].values()
-          if x.get("wd_ratio") is not None]
-    if wd:
-        lines += ["", "Measured W_d/Q over the model's at the fitted μ(I) (any rule): "
-                  + ", ".join(f"μ = {m:g}: {r:.3f} ± {e:.3f}" for m, r, e in wd)
-                  + " (the model's W_out uses ρo/ρb = 0.5; a denser orifice carries less kinetic energy out)."]
+    for n, why in (f.get("not_fitted") or {}).items():
+        lines.append(f"- `{n}`: {why}")
     return lines
 
 

@@ -9,7 +9,8 @@ other run option (``timing=1``, ...) is ignored here.  When the cache lacks the 
 about a minute per 10 000 grains, against a fill of minutes to an hour); otherwise nothing is
 done and silo_run.py fills as before.  A restore that fails leaves the fill to silo_run.py.
 
-Exit status: 0 (restored, already cached, or nothing committed), 2 bad words.
+Exit status: 0 (restored, already cached, nothing committed, or any other failure: the run then fills), 2 bad
+words (silo_run.py would refuse them too).
 """
 from __future__ import annotations
 
@@ -42,6 +43,9 @@ def main(argv=None) -> int:
     except ParameterError as exc:
         print(f"[packing] error: {exc}", file=sys.stderr, flush=True)
         return 2
+    except Exception as exc:            # never in the way of the run: silo_run.py fills, and refuses bad words itself
+        print(f"[packing] no restore ({type(exc).__name__}: {exc}): the run fills its packing", file=sys.stderr, flush=True)
+        return 0
     if not cmd:
         return 0
     print(f"[packing] restoring the committed packing {p.packing_key()} of {p.name} into {cache} "

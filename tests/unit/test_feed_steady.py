@@ -278,36 +278,74 @@ def test_a_flow_rates_blocks_are_at_least_50_ms_so_a_short_window_quotes_no_erro
 
 
 def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule(tmp_path):
-    """Rows whose Q is the ODE's under tan(phi) = mu(I) (mu(I) = 0.1 + 0.1 mu) and whose wall <sigma_rr> is
-    0.7 x that rule's Walters value: each rule fits each row's Q, only the true rule recovers mu(I) and keeps
-    the wall ratio constant, and W_d/Q of the model at the fitted mu(I) is the same under every rule."""
-    from synthetic import RHO_B
-    from analysis import cli, theory
+    """Rows whose Q is the ODE's under tan(phi) = mu(I) (mu(I) = 0.1 + 0.1 mu), whose wall <sigma_rr> is 0.7 x
+    that rule's Walters value and whose wall carries tan(phi) <sigma_rr> on its wetted area: each rule fits
+    each row's Q, the true rule recovers mu(I) and its tan(phi) matches the wall's, and [wd] with Walters'
+    pressures at the fitted mu(I) is the energy budget g z - Q^2/(2 rho_o^2 Ao^2) under every rule."""
+    from synthetic import RHO_B, write_run
+    from analysis import cli, fits, steady, theory
+    from analysis.io import load_run
     ds, do, h, true = 24e-3, 10e-3, 36e-3, "tanphi_equals_muI"
     silo = theory.Silo(ds, do, 1e-3, RHO_B)
     mass = RHO_B * silo.silo_area * h
     rng = np.random.default_rng(5)
     truth = {}
+    t = np.arange(0, 1.5, 2.5e-3)
     for mu in (0.1, 0.2, 0.5):
-        p = theory.apply_low_friction_rule(theory.ModelParams(mu_wall=mu), 0.1 + 0.1 * mu, true)
+        truth[mu] = 0.1 + 0.1 * mu
+        p = theory.apply_low_friction_rule(theory.ModelParams(mu_wall=mu), truth[mu], true)
         q = float(theory.flow_rate(np.array([mass]), silo, p)[0])
         wall = 0.7 * float(theory.mean_sigma_rr(h, silo, p.B_value, p.tan_phi_value))
-        t = np.arange(0, 1.5, 2.5e-3)
-        truth[mu] = 0.1 + 0.1 * mu
+        fz = p.tan_phi_value * wall * math.pi * ds * h * (1 + 0.02 * rng.standard_normal(len(t)))
         _steady_run(tmp_path / "runs", f"mu{mu:g}", h, q * 2.5e-3 / 1.3e-6, rng, wd=0.3, ds=ds, do=do, mu=mu,
-                    pressures=0.204, log_energy=True, columns_extra={"wall_sigma_rr_mean_Pa": np.full(len(t), wall)})
+                    pressures=0.204, log_energy=True,
+                    columns_extra={"wall_sigma_rr_mean_Pa": np.full(len(t), wall), "wall_force_z_N": fz,
+                                   "column_height_m": np.full(len(t), h)})
+    # a free discharge of the same silo joins the series (feed is not a physics field) and is named, not fitted
+    write_run(str(tmp_path / "runs" / "free"), q=15e-3, m0=8e-3, silo_diameter=ds, orifice=do, mu=0.5, fill_height=h)
     doc = cli.analyse(str(tmp_path / "runs"), str(tmp_path / "out"))
     fr = doc["across_runs"]["friction_series"]
-    assert fr["steady"] and fr["best_rule"] == true
+    assert fr["steady"] and fr["best_rule"] == true and list(fr["not_fitted"]) == ["free"]
     rules = fr["rules"]
     for name, x in rules[true]["per_run"].items():
         assert x["mu_I"] == pytest.approx(truth[x["mu"]], abs=4 * x["mu_I_stderr"]), name
-        assert 0 < x["mu_I_stderr"] < 0.02
-    spreads = {k: v["sigma_rr_log_spread"] for k, v in rules.items() if v["sigma_rr_log_spread"] is not None}
-    assert spreads[true] < 0.01 and all(s > 5 * spreads[true] for k, s in spreads.items() if k != true)
-    wd = [[v["per_run"][n]["wd_model_J_per_kg"] for n in sorted(v["per_run"])] for v in rules.values()
-          if len(v["per_run"]) == 3]
-    assert len(wd) >= 2 and np.allclose(wd, wd[0], rtol=1e-6)       # the energy balance: Q fixes W_d/Q
+        assert 0 < x["mu_I_stderr"] < 0.02 and not x["at_bound"]
+        row = fr["rows"][name]
+        rel = x["mu_I_stderr"] / x["mu_I"] + row["tan_phi_measured_stderr"] / row["tan_phi_measured"]
+        assert x["tan_phi_over_measured"] == pytest.approx(1.0, abs=4 * rel), name
+        assert row["tan_phi_measured"] == pytest.approx(truth[x["mu"]], abs=4 * row["tan_phi_measured_stderr"] + 1e-3)
+    assert abs(rules["fixed"]["per_run"]["mu0.2"]["tan_phi_over_measured"] - 1) > 0.2   # Jenike's 0.2 against 0.12
+    assert rules[true]["tan_phi_log_rms"] < 0.05 < 0.2 < rules["fixed"]["tan_phi_log_rms"]
+    # the energy-balance identity behind "Q and W_d/Q cannot tell the rules apart"
+    run = load_run(str(tmp_path / "runs" / "mu0.2"))
+    st = steady.summary(run)
+    budget = fits.steady_energy_budget(run, st)
+    for rule, v in rules.items():
+        x = v["per_run"].get("mu0.2")
+        if x and not x["at_bound"]:
+            p = theory.apply_low_friction_rule(theory.ModelParams(mu_wall=0.2), x["mu_I"], rule)
+            wd = theory.dissipated_power_per_flow(np.array([st["mass_inside_kg"]["value"]]), run.silo(), p)[0]
+            assert wd == pytest.approx(budget, rel=1e-6), rule
     assert "fig8_friction.png" in doc["figures"]
     text = (tmp_path / "out" / "report.md").read_text()
     assert "## Friction series" in text and f"**{true}**" in text and "cannot tell the rules apart" in text
+    assert "`free`: a free discharge in a series of steady rows" in text
+
+
+def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_further_out_refused(tmp_path):
+    from analysis import fits, steady, theory
+    from analysis.io import load_run
+    run = load_run(_steady_run(tmp_path, "s", 36e-3, 30.0, np.random.default_rng(9), ds=24e-3, do=10e-3, mu=0.5))
+    st = steady.summary(run)
+    q, err = st["Q_kg_per_s"]["value"], st["Q_kg_per_s"]["stderr"]
+    p = theory.apply_low_friction_rule(theory.ModelParams(mu_wall=0.5), 0.999 * 0.204, "tanphi_equals_muI")
+    q_floor = float(theory.flow_rate(np.array([st["mass_inside_kg"]["value"]]), run.silo(), p, warn=False)[0])
+    for shift, ok in ((-1.0, True), (-3.0, False)):
+        s2 = dict(st, Q_kg_per_s=dict(st["Q_kg_per_s"], value=q_floor + shift * err))
+        if ok:
+            f = fits.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
+            assert f["at_bound"] and f["mu_I"] == pytest.approx(0.999 * 0.204)
+        else:
+            with pytest.raises(ValueError, match="the run's steady Q is"):
+                fits.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
+    assert not fits.fit_mu_I_steady(run, "fixed", st)["at_bound"] and q > 0
