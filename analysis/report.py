@@ -73,7 +73,8 @@ def run_summary(run: Run, window=None) -> dict:
            "orifice_shape": p.orifice_shape, "friction_grain": p.friction_grain,
            "friction_wall": p.friction_wall, "restitution": p.restitution, "seed": p.fill_seed,
            "grains": m.get("grains"), "fill_height_m": m.get("fill_height_m"),
-           "bulk_density_kg_per_m3": run.bulk_density, "flags": run.flags}
+           "bulk_density_kg_per_m3": run.bulk_density, "flags": run.flags,
+           "bulk_packing_fraction": _f(m.get("bulk_packing_fraction")), "core_packing_fraction": _f(m.get("core_packing_fraction"))}
     try:
         out["orifice_density_ratio"] = fits.orifice_density(run).ratio
     except ValueError as exc:
@@ -218,6 +219,57 @@ def _render_k(o):
     k = o["k_with_C_fixed"]
     return [f"- k with C = π√2/8 fixed: **{k['value']:.3f} ± {k['stderr']:.3f}** "
             f"(paper {PAPER.k:g} ± {PAPER.k_stderr:g}), from {len(o['runs'])} runs (refused runs excluded)"]
+
+
+def _fit_orifice_rows(group, per_run):
+    """Each row of an orifice series beside the paper's numbers: Q with its error, Q/Q_Beverloo, rho_o/rho_b
+    (steady rows: with its block error), rho_b and the packing fractions (bulk: M/(As h), core: 2 d from the
+    walls, base and surface), and at Do = 6 mm Q against the paper's 3.12 g/s."""
+    rows = []
+    for r in sorted(group, key=lambda r: r.params.orifice_diameter):
+        s = per_run[r.name]
+        if "Q_kg_per_s" not in s:
+            continue
+        rho = (s.get("steady") or {}).get("orifice_density_ratio") or {}
+        rows.append({"run": r.name, "Do_m": r.params.orifice_diameter, "grains": s.get("grains"),
+                     "head_over_Ds": (s.get("steady") or {}).get("head_over_Ds"),
+                     "Q_kg_per_s": s["Q_kg_per_s"], "Q_stderr_kg_per_s": s.get("Q_stderr_kg_per_s"),
+                     "Q_over_Q_beverloo": s.get("Q_over_Q_beverloo"),
+                     "rho_ratio": rho.get("value", s.get("orifice_density_ratio")), "rho_ratio_stderr": rho.get("stderr"),
+                     "bulk_density_kg_per_m3": s.get("bulk_density_kg_per_m3"),
+                     "bulk_packing_fraction": s.get("bulk_packing_fraction"),
+                     "core_packing_fraction": s.get("core_packing_fraction")})
+    six = [x for x in rows if abs(x["Do_m"] - 6e-3) < 1e-9]
+    return {"orifice_rows": rows, "Q_at_6mm": ({"value": six[0]["Q_kg_per_s"], "stderr": six[0]["Q_stderr_kg_per_s"],
+                                                "paper": PAPER_Q_6MM} if six else None)}
+
+
+#: the paper's DEM flow rate at Do = 6 mm, Ds = 30 mm [kg/s]
+PAPER_Q_6MM = 3.12e-3
+
+
+def _render_orifice_rows(o):
+    rows = o.get("orifice_rows") or []
+    if not rows:
+        return []
+    lines = ["| Do [mm] | grains | H / Ds | Q [g/s] | Q/Q_Bev | ρo/ρb | ρb [kg/m³] | φ bulk | φ core |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for x in rows:
+        lines.append(f"| {1e3 * x['Do_m']:g} | {x['grains'] or '–'} | {_num(x['head_over_Ds'], '.2f')} | "
+                     f"{_num(1e3 * x['Q_kg_per_s'], '.3f', None if x['Q_stderr_kg_per_s'] is None else 1e3 * x['Q_stderr_kg_per_s'])} | "
+                     f"{_num(x['Q_over_Q_beverloo'])} | {_num(x['rho_ratio'], err=x['rho_ratio_stderr'])} | "
+                     f"{_num(x['bulk_density_kg_per_m3'], '.0f')} | {_num(x['bulk_packing_fraction'])} | "
+                     f"{_num(x['core_packing_fraction'])} |")
+    rho = [x["rho_ratio"] for x in rows if x["rho_ratio"] is not None]
+    rb = [x["bulk_density_kg_per_m3"] for x in rows if x["bulk_density_kg_per_m3"]]
+    paper = [f"paper: ρo/ρb = {PAPER.rho_ratio:g} (ours {min(rho):.3f}–{max(rho):.3f})" if rho else
+             f"paper: ρo/ρb = {PAPER.rho_ratio:g}",
+             f"ρb = {PAPER.bulk_density:g} kg/m³ (ours {min(rb):.0f}–{max(rb):.0f})" if rb else ""]
+    q6 = o.get("Q_at_6mm")
+    if q6:
+        paper.append(f"Q(Do = 6 mm) = {1e3 * q6['paper']:.2f} g/s (ours {_num(1e3 * q6['value'], '.3f', None if q6['stderr'] is None else 1e3 * q6['stderr'])} g/s, "
+                     f"{100 * (q6['value'] / q6['paper'] - 1):+.1f} %)")
+    return lines + ["", "- " + "; ".join(x for x in paper if x)]
 
 
 def _fit_C_k(group, per_run):
@@ -565,7 +617,10 @@ def _render_q_of_head(o):
 
 
 #: fit name (as in ``studies.Study.fits``) -> (compute(series, per_run) -> dict, render(result) -> lines)
+#: per-row tables of a series: shown whatever the number of rows (the fits need two values of what it varies)
+ROW_TABLES = ("orifice_rows",)
 STUDY_FITS = {
+    "orifice_rows": (_fit_orifice_rows, _render_orifice_rows),
     "k_with_C_fixed": (_fit_k, _render_k),
     "C_and_k_free": (_fit_C_k, _render_C_k),
     "tan_delta": (_fit_tan_delta, _render_tan_delta),
@@ -584,12 +639,16 @@ def _series_fits(study: studies.Study, group, per_run: dict) -> dict:
     accepted = [r for r in group if not per_run[r.name]["series_refusal"]]
     o = {"silo_diameter_m": group[0].params.silo_diameter, "runs": [r.name for r in accepted],
          "refused": {r.name: per_run[r.name]["series_refusal"] for r in group if per_run[r.name]["series_refusal"]}}
+    for name in study.fits:
+        if name in ROW_TABLES:
+            o.update(STUDY_FITS[name][0](accepted, per_run))
     if len({study.value(r.params) for r in accepted}) < 2:
         o["fits_skipped"] = (f"fewer than two values of {', '.join(study.varies)} among the "
                              f"{len(accepted)} accepted run(s)")
     else:
         for name in study.fits:
-            o.update(STUDY_FITS[name][0](accepted, per_run))
+            if name not in ROW_TABLES:
+                o.update(STUDY_FITS[name][0](accepted, per_run))
     return o
 
 
@@ -777,11 +836,15 @@ def _series_lines(study: studies.Study, o: dict) -> list:
         lines.append("Refused from this series' fits: " + "; ".join(
             f"`{n}` ({', '.join(why)})" for n, why in o["refused"].items()))
         lines.append("")
+    for name in study.fits:
+        if name in ROW_TABLES:
+            lines += STUDY_FITS[name][1](o) + [""]
     if o.get("fits_skipped"):
         lines.append(f"- no fits: {o['fits_skipped']}")
     else:
         for name in study.fits:
-            lines += STUDY_FITS[name][1](o)
+            if name not in ROW_TABLES:
+                lines += STUDY_FITS[name][1](o)
     lines.append("")
     return lines
 

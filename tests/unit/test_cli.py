@@ -3,6 +3,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from analysis import cli, theory
 from synthetic import RHO_B, write_run
@@ -36,6 +37,11 @@ def test_analyse_writes_summary_report_and_figures(tmp_path):
     for key in ("tan_delta_all_runs", "tan_delta_all_runs_wall", "tan_delta_all_runs_base"):
         assert abs(series[key]["value"] - 0.25) < 0.02, key
     assert series["refused"] == {} and saved["refused_runs"] == {}
+    rows = series["orifice_rows"]                                   # the per-row table beside the paper's numbers
+    assert [r["Do_m"] for r in rows] == [5e-3, 6e-3, 7e-3] and all(r["bulk_density_kg_per_m3"] == RHO_B for r in rows)
+    q6 = theory.beverloo(theory.Silo(20e-3, 6e-3, 1e-3, RHO_B))
+    assert series["Q_at_6mm"]["value"] == rows[1]["Q_kg_per_s"] == pytest.approx(q6, rel=0.02)
+    assert series["Q_at_6mm"]["paper"] == 3.12e-3 and "| Do [mm] | grains |" in text and "Q(Do = 6 mm) = 3.12 g/s" in text
     assert saved["series_refusal_criteria"]["max_block_cv"] == 0.4
     assert saved["paper"]["k"] == [theory.PAPER.k, theory.PAPER.k_stderr]
 
