@@ -349,3 +349,22 @@ def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_f
             with pytest.raises(ValueError, match="the run's steady Q is"):
                 fits.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
     assert not fits.fit_mu_I_steady(run, "fixed", st)["at_bound"] and q > 0
+
+
+def test_the_eta_of_a_run_stopping_on_a_q_error_waits_for_the_blocks_then_follows_the_error():
+    from yade_scripts.measure.steady import MIN_BLOCK_S, MIN_BLOCKS, steady_flow_rate, time_to_target
+    rng = np.random.default_rng(2)
+    dt = 2.5e-3
+    t = np.arange(0, 0.8, dt)
+    cum = np.cumsum(np.concatenate([[0], rng.poisson(2.0, len(t) - 1)])) * 1.3e-6
+    assert time_to_target(None, 0.05, dt, 0.02) == pytest.approx(MIN_BLOCKS * MIN_BLOCK_S)
+    assert time_to_target(None, 0.05, dt, 0.0) == math.inf
+    short = steady_flow_rate(t[:120], cum[:120])                     # 0.3 s: no error quoted yet
+    assert not short.enough and time_to_target(short, t[119], dt, 0.02) == pytest.approx(
+        (short.start + 1) * dt + MIN_BLOCKS * MIN_BLOCK_S)
+    est = steady_flow_rate(t, cum)
+    assert est.enough
+    start = (est.start + 1) * dt
+    strict = time_to_target(est, t[-1], dt, est.relative_error / 2)  # half the error: four times the steady time
+    assert strict == pytest.approx(start + 4 * (t[-1] - start))
+    assert time_to_target(est, t[-1], dt, 10 * est.relative_error) == pytest.approx(start + MIN_BLOCKS * MIN_BLOCK_S)

@@ -120,3 +120,20 @@ def steady_flow_rate(t, discharged_mass, start: int | None = None, min_block_s: 
     if np.any(dt <= 0):
         raise ValueError("sample times must increase")
     return steady_mean(np.diff(m) / dt, start, min_block=int(math.ceil(min_block_s / float(np.median(dt)) - 1e-9)))
+
+
+def time_to_target(est: SteadyMean | None, t_now: float, sample_interval: float, target: float,
+                   min_block_s: float = MIN_BLOCK_S) -> float:
+    """Simulated time [s] at which a steady flow rate's relative error is expected to reach ``target``
+    (the progress line's ETA of a run that stops on it): no sooner than MIN_BLOCKS blocks of
+    ``min_block_s`` after the start-up transient, and with the error of the estimate so far (``est``,
+    ``steady_flow_rate``) falling as 1 / sqrt(steady time).  Before an error can be quoted the first
+    bound alone; ``target`` <= 0: infinity (the run does not stop on an error)."""
+    if target <= 0:
+        return math.inf
+    start = 0.0 if est is None else (est.start + 1) * sample_interval      # the increments start one sample in
+    t_min = start + MIN_BLOCKS * min_block_s
+    if est is None or not est.enough or not math.isfinite(est.relative_error):
+        return t_min
+    return max(t_min, start + (t_now - start) * (est.relative_error / target) ** 2)
+

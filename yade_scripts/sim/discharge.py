@@ -22,7 +22,7 @@ from ..contract import schema
 from ..contract.runfiles import atomic_write_bytes, atomic_write_text, write_meta, write_table
 from ..measure import feed, guard
 from ..measure.resolution import ResolutionLedger, flags as resolution_flags
-from ..measure.steady import steady_flow_rate
+from ..measure.steady import MIN_BLOCK_S, MIN_BLOCKS, steady_flow_rate, time_to_target
 from ..measure.column import bulk_density, core_packing_fraction, free_surface_height, packing_fraction_profile
 from ..measure.crossings import PlaneLedger
 from ..measure.energy import EnergyBalance, grain_energies
@@ -413,10 +413,12 @@ class DischargeRun:
                 atomic_write_text(os.path.join(self.out_dir, schema.PROGRESS),
                                   json.dumps({"wall_clock": now, "time_s": t, "iter": O.iter, "discharged": frac}))
                 if p.feed:       # steady flow: the fraction means nothing; show the flow rate so far
-                    eta = spent * max(0.0, (p.stop_time - t) / max(t, 1e-9))
                     q = self._steady_estimate()
+                    t_end = min(p.stop_time, time_to_target(q, t, p.sample_interval, p.stop_relative_error))
+                    eta = spent * max(0.0, (t_end - t) / max(t, 1e-9))
                     what = (f"exits {self.plane.net_out}  Q = {1e3 * q.mean:.3f} g/s +- {100 * q.relative_error:.1f} %"
-                            if q is not None and q.enough else f"exits {self.plane.net_out}  Q: transient")
+                            if q is not None and q.enough else
+                            f"exits {self.plane.net_out}  Q: no error before {MIN_BLOCKS} blocks of {1e3 * MIN_BLOCK_S:g} ms")
                 else:
                     what = f"discharged {100 * frac:5.1f} %"
                 print(f"[discharge] t = {t:.3f} s  {what}  {self.resolution.progress_text()}  "
