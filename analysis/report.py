@@ -231,21 +231,21 @@ def _fit_orifice_rows(group, per_run):
         if "Q_kg_per_s" not in s:
             continue
         rho = (s.get("steady") or {}).get("orifice_density_ratio") or {}
+        if rho.get("value") is None:
+            rho = {"value": s.get("orifice_density_ratio"), "stderr": None}
         rows.append({"run": r.name, "Do_m": r.params.orifice_diameter, "grains": s.get("grains"),
                      "head_over_Ds": (s.get("steady") or {}).get("head_over_Ds"),
                      "Q_kg_per_s": s["Q_kg_per_s"], "Q_stderr_kg_per_s": s.get("Q_stderr_kg_per_s"),
                      "Q_over_Q_beverloo": s.get("Q_over_Q_beverloo"),
-                     "rho_ratio": rho.get("value", s.get("orifice_density_ratio")), "rho_ratio_stderr": rho.get("stderr"),
+                     "rho_ratio": rho["value"], "rho_ratio_stderr": rho.get("stderr"),
                      "bulk_density_kg_per_m3": s.get("bulk_density_kg_per_m3"),
                      "bulk_packing_fraction": s.get("bulk_packing_fraction"),
                      "core_packing_fraction": s.get("core_packing_fraction")})
-    six = [x for x in rows if abs(x["Do_m"] - 6e-3) < 1e-9]
+    paper_silo = group and all(abs(r.params.silo_diameter - PAPER.silo_diameter) < 1e-9
+                               and abs(r.params.grain_diameter - 1e-3) < 1e-12 for r in group)
+    six = [x for x in rows if abs(x["Do_m"] - 6e-3) < 1e-9] if paper_silo else []     # the paper's Q is at Ds = 30 mm
     return {"orifice_rows": rows, "Q_at_6mm": ({"value": six[0]["Q_kg_per_s"], "stderr": six[0]["Q_stderr_kg_per_s"],
-                                                "paper": PAPER_Q_6MM} if six else None)}
-
-
-#: the paper's DEM flow rate at Do = 6 mm, Ds = 30 mm [kg/s]
-PAPER_Q_6MM = 3.12e-3
+                                                "paper": PAPER.Q_6mm_kg_per_s} if six else None)}
 
 
 def _render_orifice_rows(o):

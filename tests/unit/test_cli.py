@@ -39,9 +39,9 @@ def test_analyse_writes_summary_report_and_figures(tmp_path):
     assert series["refused"] == {} and saved["refused_runs"] == {}
     rows = series["orifice_rows"]                                   # the per-row table beside the paper's numbers
     assert [r["Do_m"] for r in rows] == [5e-3, 6e-3, 7e-3] and all(r["bulk_density_kg_per_m3"] == RHO_B for r in rows)
-    q6 = theory.beverloo(theory.Silo(20e-3, 6e-3, 1e-3, RHO_B))
-    assert series["Q_at_6mm"]["value"] == rows[1]["Q_kg_per_s"] == pytest.approx(q6, rel=0.02)
-    assert series["Q_at_6mm"]["paper"] == 3.12e-3 and "| Do [mm] | grains |" in text and "Q(Do = 6 mm) = 3.12 g/s" in text
+    assert rows[1]["Q_kg_per_s"] == pytest.approx(theory.beverloo(theory.Silo(20e-3, 6e-3, 1e-3, RHO_B)), rel=0.02)
+    assert series["Q_at_6mm"] is None and "g/s (ours " not in text      # the paper's 3.12 g/s is of Ds = 30 mm
+    assert text.count("| Do [mm] | grains |") == 1
     assert saved["series_refusal_criteria"]["max_block_cv"] == 0.4
     assert saved["paper"]["k"] == [theory.PAPER.k, theory.PAPER.k_stderr]
 
@@ -61,6 +61,20 @@ def test_analyse_draws_the_friction_study(tmp_path):
     assert sorted(fr["runs"]) == ["mu0.1", "mu0.3"] and fr["best_rule"] == "tanphi_equals_muI"
     assert "fig8_friction.png" in doc["figures"] and "orifice_series" not in doc["across_runs"]
     assert "## Friction series" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_rows_of_the_papers_silo_are_tabled_beside_the_papers_q_at_6_mm(tmp_path):
+    runs = tmp_path / "runs"
+    q = {do: theory.beverloo(theory.Silo(30e-3, do, 1e-3, RHO_B)) for do in (6e-3, 7e-3)}
+    for do in q:
+        write_run(str(runs / f"Do{do * 1e3:g}"), q=q[do], m0=20e-3, noise=1e-7, orifice=do, silo_diameter=30e-3,
+                  seed=int(do * 1e4))
+    doc = cli.analyse(str(runs), str(tmp_path / "out"))
+    series = doc["across_runs"]["orifice_series"]
+    assert [r["Do_m"] for r in series["orifice_rows"]] == [6e-3, 7e-3]
+    assert series["Q_at_6mm"]["value"] == pytest.approx(q[6e-3], rel=0.02) and series["Q_at_6mm"]["paper"] == 3.12e-3
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "Q(Do = 6 mm) = 3.12 g/s (ours " in text and "| 6 | " in text and "| 7 | " in text
 
 
 def test_quick_prints_the_numbers_of_the_run(tmp_path, capsys):

@@ -361,10 +361,21 @@ def test_the_eta_of_a_run_stopping_on_a_q_error_waits_for_the_blocks_then_follow
     assert time_to_target(None, 0.05, dt, 0.0) == math.inf
     short = steady_flow_rate(t[:120], cum[:120])                     # 0.3 s: no error quoted yet
     assert not short.enough and time_to_target(short, t[119], dt, 0.02) == pytest.approx(
-        (short.start + 1) * dt + MIN_BLOCKS * MIN_BLOCK_S)
+        short.start * dt + MIN_BLOCKS * MIN_BLOCK_S)
     est = steady_flow_rate(t, cum)
     assert est.enough
-    start = (est.start + 1) * dt
+    start = est.start * dt
     strict = time_to_target(est, t[-1], dt, est.relative_error / 2)  # half the error: four times the steady time
     assert strict == pytest.approx(start + 4 * (t[-1] - start))
     assert time_to_target(est, t[-1], dt, 10 * est.relative_error) == pytest.approx(start + MIN_BLOCKS * MIN_BLOCK_S)
+    # correlated flow: blocks longer than 50 ms, too few of them after 1 s; the ETA is not in the past
+    x = np.zeros(400)
+    for i in range(1, 400):
+        x[i] = 0.97 * x[i - 1] + rng.standard_normal()
+    tc = np.arange(401) * dt
+    slow = steady_flow_rate(tc, np.concatenate([[0], np.cumsum(2.0 + 0.3 * x)]) * 1.3e-6)
+    assert not slow.enough and slow.block * dt > MIN_BLOCK_S
+    assert time_to_target(slow, tc[-1], dt, 0.02) > tc[-1]
+    # no flow: the error never falls, the run goes to its stop_time
+    none = steady_flow_rate(t, np.zeros(len(t)))
+    assert time_to_target(none, t[-1], dt, 0.02) == math.inf

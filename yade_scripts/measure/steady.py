@@ -125,15 +125,20 @@ def steady_flow_rate(t, discharged_mass, start: int | None = None, min_block_s: 
 def time_to_target(est: SteadyMean | None, t_now: float, sample_interval: float, target: float,
                    min_block_s: float = MIN_BLOCK_S) -> float:
     """Simulated time [s] at which a steady flow rate's relative error is expected to reach ``target``
-    (the progress line's ETA of a run that stops on it): no sooner than MIN_BLOCKS blocks of
-    ``min_block_s`` after the start-up transient, and with the error of the estimate so far (``est``,
-    ``steady_flow_rate``) falling as 1 / sqrt(steady time).  Before an error can be quoted the first
-    bound alone; ``target`` <= 0: infinity (the run does not stop on an error)."""
+    (the progress line's ETA of a run that stops on it): no sooner than MIN_BLOCKS blocks after the
+    start-up transient (blocks of ``min_block_s``, or of the estimate's own block when its correlation
+    time made them longer), and with the error of the estimate so far (``est``, ``steady_flow_rate``)
+    falling as 1 / sqrt(steady time).  ``target`` <= 0 or no flow (an infinite relative error):
+    infinity (the run stops on its stop_time instead).  The steady window starts at sample
+    ``est.start`` (the first sample is at t = 0, increment i spans samples i and i + 1)."""
     if target <= 0:
         return math.inf
-    start = 0.0 if est is None else (est.start + 1) * sample_interval      # the increments start one sample in
-    t_min = start + MIN_BLOCKS * min_block_s
-    if est is None or not est.enough or not math.isfinite(est.relative_error):
+    if est is None:
+        return MIN_BLOCKS * min_block_s
+    start = est.start * sample_interval
+    t_min = start + MIN_BLOCKS * max(min_block_s, est.block * sample_interval)
+    if not est.enough:
         return t_min
+    if not math.isfinite(est.relative_error):
+        return math.inf
     return max(t_min, start + (t_now - start) * (est.relative_error / target) ** 2)
-
