@@ -4,11 +4,14 @@ not complete and that no other worker holds, until none is left.
     python -m analysis.drivers.queue orifice:full friction:full single/discharge-4ds --cores 0,1
     python -m analysis.drivers.queue orifice:full friction:full --status       (runs nothing)
     python -m analysis.drivers.queue friction:full --rows mu0.5,mu0.1 --code /work/rows
+    python -m analysis.drivers.queue orifice:full --cores 0+1 --code /work/rows   (one worker, -j2)
 
 Items are studies (``name`` or ``name:size``, size ``pilot`` by default) or table files (a path,
 or one relative to ``yade_scripts/studies``); their rows are queued in the order given.  Each
 worker is pinned to its core (``taskset``) and runs one-thread YADE: two one-thread rows side by
 side give 1.5-1.7x one row's throughput here, ``-j2`` 1.1-1.4x (``results/benchmarks/speed``).
+A worker may hold several cores (``--cores 0+1``: one worker, pinned to both, running ``-j2``
+YADE): the way to finish one row sooner when it would not finish in one stretch on one core.
 A worker takes the first row in queue order that is not complete and not held (a lock file
 under ``results/scratch/queue/``, naming its process; a lock whose process is gone is stale and
 taken over), makes its packing if it is not cached (restored from ``results/packings`` where
@@ -101,6 +104,31 @@ def contract_differences(code: str) -> list:
     return sorted((a ^ b) | {f for f in a & b if read(os.path.join(here, f)) != read(os.path.join(there, f))})
 
 
+def _as_cores(core) -> tuple:
+    """A worker's cores: a tuple (one core may be given as its number)."""
+    return tuple(core) if isinstance(core, (tuple, list)) else (core,)
+
+
+def _name(core) -> str:
+    """A worker's cores as its log lines name them: ``core 1``, ``cores 0+1``."""
+    core = _as_cores(core)
+    return f"core {core[0]}" if len(core) == 1 else "cores " + "+".join(map(str, core))
+
+
+def parse_cores(text: str, n: int) -> list:
+    """``--cores``: workers separated by commas, a worker's cores joined by ``+`` (``0,1``: two one-core
+    workers; ``0+1``: one worker on both) -> [tuple of cores] per worker; each core once, 0 to n - 1."""
+    try:
+        workers = [tuple(int(c) for c in w.split("+")) for w in text.split(",") if w.strip()]
+    except ValueError:
+        raise SystemExit(f"--cores {text!r}: expected core numbers, workers separated by commas and a worker's "
+                         "cores joined by +, e.g. 0,1 (two workers) or 0+1 (one worker on two cores)") from None
+    cores = [c for w in workers for c in w]
+    if not cores or len(set(cores)) != len(cores) or any(c < 0 or c >= n for c in cores):
+        raise SystemExit(f"--cores {text!r}: each core once, from 0 to {n - 1} on this machine")
+    return workers
+
+
 class Lock:
     """An exclusive ``flock`` on a lock file, held while its descriptor is open: the kernel lets it go
     when every process holding it ends (the queue passes it to the YADE it starts, so a row stays held
@@ -151,7 +179,8 @@ class Lock:
 
 class Queue:
     def __init__(self, rows: list, results: str, cores: list, code: str = REPO):
-        self.rows, self.results, self.cores, self.code = rows, results, cores, code
+        self.rows, self.results, self.code = rows, results, code
+        self.cores = [_as_cores(c) for c in cores]    # per worker: its cores
         self.cache = os.path.join(os.path.dirname(results), "cache")
         self.dir = os.path.join(os.path.dirname(results), "scratch", "queue")
         self.failed: set = set()
@@ -189,19 +218,21 @@ class Queue:
     def log(self, p) -> str:
         return os.path.join(self.dir, f"{p.name}.log")
 
-    def run_command(self, p) -> list:
-        return (["yade", "-n", "-j", "1", "-x", _in(self.code, SILO_RUN)] + to_words(p)
+    def run_command(self, p, jobs: int = 1) -> list:
+        return (["yade", "-n", "-j", str(jobs), "-x", _in(self.code, SILO_RUN)] + to_words(p)
                 + [f"results_dir={self.results}", f"cache_dir={self.cache}"])
 
     def _call(self, core, cmd, log_path: str, key: str, locks=()):
-        """Run ``cmd`` pinned to ``core`` in a session of its own (a Ctrl-C reaches the queue, which sends
+        """Run ``cmd`` pinned to ``core`` (a tuple of cores: one worker's) in a session of its own (a Ctrl-C reaches the queue, which sends
         SIGTERM), its output appended to ``log_path``, holding ``locks`` while it runs; its return code, or
         None when the queue is stopping (nothing started)."""
+        core = _as_cores(core)
         with open(log_path, "a") as log, self.mutex:
             if self.stopping.is_set():
                 return None
-            proc = subprocess.Popen(["taskset", "-c", str(core)] + cmd, stdout=log, stderr=subprocess.STDOUT,
-                                    env=yade_env(self.code, OMP_NUM_THREADS="1"), start_new_session=True,
+            proc = subprocess.Popen(["taskset", "-c", ",".join(map(str, core))] + cmd, stdout=log,
+                                    stderr=subprocess.STDOUT, env=yade_env(self.code, OMP_NUM_THREADS=str(len(core))),
+                                    start_new_session=True,
                                     pass_fds=tuple(lk.fd for lk in locks if lk.fd is not None))
             self.procs[key] = proc
         try:
@@ -212,12 +243,12 @@ class Queue:
 
     def make_packing(self, core, p, locks) -> bool:
         """The row's packing, restored from ``results/packings`` where committed, else filled; False when it failed."""
-        cmd = fill_command(p, self.cache, 1, self.code)
+        cmd = fill_command(p, self.cache, len(_as_cores(core)), self.code)
         restore = bool(cmd) and cmd[5] == _in(self.code, PACKINGS_TOOL)
         rc = self._call(core, cmd, self.log(p), f"packing {p.packing_key()}", locks)
         if rc not in (0, None) and restore:
             self.say(core, f"restoring the committed packing {p.packing_key()} failed: filling it instead")
-            rc = self._call(core, _fill(p, self.cache, 1, self.code), self.log(p), f"packing {p.packing_key()}", locks)
+            rc = self._call(core, _fill(p, self.cache, len(_as_cores(core)), self.code), self.log(p), f"packing {p.packing_key()}", locks)
         if rc not in (0, None):
             self.say(core, f"the packing {p.packing_key()} for {p.name} failed (rc {rc}); log {self.log(p)}")
             self.failed_packings.add(p.packing_key())
@@ -242,11 +273,11 @@ class Queue:
                                    "so it may be running outside this queue (rerun the queue later to take it)")
                 continue
             lock = self.row_lock(p)
-            if not lock.acquire(f"core {core}"):
+            if not lock.acquire(_name(core)):
                 continue
             if fill_command(p, self.cache, 1, self.code):
                 plock = self.packing_lock(p)
-                if not plock.acquire(f"core {core} for {p.name}"):
+                if not plock.acquire(f"{_name(core)} for {p.name}"):
                     lock.release()             # another worker is making this packing: a row that can start
                     waiting = True
                     continue
@@ -270,14 +301,14 @@ class Queue:
         return WAIT if waiting else None
 
     def say(self, core, text: str) -> None:
-        print(f"[queue] {time.strftime('%H:%M:%S')} core {core}: {text}", flush=True)
+        print(f"[queue] {time.strftime('%H:%M:%S')} {_name(core)}: {text}", flush=True)
 
     def worker(self, core) -> None:
         try:
             self._work(core)
         except Exception as exc:                # a worker that breaks says so and fails the queue
             self.say(core, f"stopped by {type(exc).__name__}: {exc}")
-            self.failed.add(f"worker on core {core}")
+            self.failed.add(f"worker on {_name(core)}")
 
     def _work(self, core) -> None:
         while not self.stopping.is_set():
@@ -292,7 +323,7 @@ class Queue:
             try:
                 self.say(core, f"runs {p.name} (log {self.log(p)})")
                 t0 = time.time()
-                rc = self._call(core, self.run_command(p), self.log(p), p.name, (lock,))
+                rc = self._call(core, self.run_command(p, len(_as_cores(core))), self.log(p), p.name, (lock,))
                 if rc is None:                 # stopping: not started
                     return
                 with open(self.stamp(p), "w") as fh:     # what the row's folder holds now, the queue wrote
@@ -340,19 +371,14 @@ class Queue:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("items", nargs="+", help="studies (name or name:size) or table files, in queue order")
-    ap.add_argument("--cores", default="0,1", help="the cores to run on, one worker (one row) each (default 0,1)")
+    ap.add_argument("--cores", default="0,1", help="the cores to run on, one worker (one row) each (default 0,1); "
+                                                    "0+1: one worker on both cores, running -j2")
     ap.add_argument("--rows", default="", help="comma-separated row descriptions: queue only these")
     ap.add_argument("--results", default=os.path.join(REPO, "results", "runs"))
     ap.add_argument("--code", default=REPO, help="the repository copy whose yade_scripts run the rows")
     ap.add_argument("--status", action="store_true", help="list each queued row's status and run nothing")
     args = ap.parse_args(argv)
-    try:
-        cores = [int(c) for c in args.cores.split(",") if c.strip()]
-    except ValueError:
-        raise SystemExit(f"--cores {args.cores!r}: expected core numbers separated by commas, e.g. 0,1") from None
-    n = os.cpu_count() or 1
-    if not cores or len(set(cores)) != len(cores) or any(c < 0 or c >= n for c in cores):
-        raise SystemExit(f"--cores {args.cores!r}: each core once, from 0 to {n - 1} on this machine")
+    cores = parse_cores(args.cores, os.cpu_count() or 1)
     code = os.path.abspath(args.code)
     if not os.path.isfile(_in(code, SILO_RUN)):
         raise SystemExit(f"--code {code}: no {os.path.relpath(SILO_RUN, REPO)} there")
@@ -368,7 +394,8 @@ def main(argv=None) -> int:
         return 0
     signal.signal(signal.SIGTERM, q.stop)
     signal.signal(signal.SIGINT, q.stop)
-    print(f"[queue] {len(rows)} rows, cores {cores}, code {code}, results {q.results}", flush=True)
+    print(f"[queue] {len(rows)} rows, workers {', '.join(map(_name, cores))}, code {code}, results {q.results}",
+          flush=True)
     return q.run()
 
 

@@ -145,6 +145,21 @@ def test_every_row_not_complete_runs_once_pinned_with_the_chosen_code(tmp_path, 
     assert all(q.row_lock(p).holder() is None for p in params)                       # every lock released
 
 
+def test_a_worker_on_two_cores_runs_two_thread_yade_pinned_to_both(tmp_path, monkeypatch, frozen):
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot"])
+    fake = FakeRuns(results, rows=rows)
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    assert queue.main(["orifice:pilot", "--cores", "0+1", "--results", results, "--code", frozen]) == 0
+    assert len(fake.calls) == 1 + len(rows)                     # one packing, then every row, one after another
+    for cmd, env in fake.calls:
+        assert cmd[:3] == ["taskset", "-c", "0,1"] and cmd[3:5] == ["yade", "-n"]
+        assert cmd[5:7] == ["-j", "2"] and env["OMP_NUM_THREADS"] == "2"
+    assert all(study.status(results, p) == "complete" for _, _, p in rows)
+    assert queue.parse_cores("0,1", 2) == [(0,), (1,)] and queue.parse_cores("1+0", 2) == [(1, 0)]
+
+
 def test_a_held_row_or_packing_is_skipped_and_a_stale_lock_taken_over(tmp_path, monkeypatch):
     results = str(tmp_path / "runs")
     rows = queue.queued_rows(["friction:full"], ["mu0.5", "mu0.1", "mu0.2"])
@@ -205,6 +220,10 @@ def test_bad_arguments_are_refused_by_name(tmp_path, frozen):
         queue.main(["orifice", "--cores", "0,0", "--status"])
     with pytest.raises(SystemExit, match=r"--cores '999999': each core once, from 0 to"):
         queue.main(["orifice", "--cores", "999999", "--status"])
+    with pytest.raises(SystemExit, match=r"--cores '0\+0': each core once"):
+        queue.main(["orifice", "--cores", "0+0", "--status"])
+    with pytest.raises(SystemExit, match=r"--cores '0\+x': expected core numbers"):
+        queue.main(["orifice", "--cores", "0+x", "--status"])
     with pytest.raises(SystemExit, match="no yade_scripts/silo_run.py there"):
         queue.main(["orifice", "--code", str(tmp_path), "--status"])
     assert queue.main(["orifice", "--code", frozen, "--status"]) == 0
