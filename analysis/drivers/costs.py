@@ -18,7 +18,13 @@ The rows left are predicted from the complete ones:
 * free discharges: the ODE's discharge time to ``stop_discharged_fraction`` (Walters closure);
 * fills: nothing where the packing is cached or a row that shares it has run, about a minute
   per 10 000 grains where it is committed (restored), else wall seconds per grain of the largest
-  cached fill; once per packing.
+  fill on record; once per packing.
+
+Fills on record are the packing notes of ``results/packings`` (committed) and of the cache (one per
+packing).  A complete row that reused a packing (its meta's ``packing_reused``) did not pay its fill:
+the fill's wall time from the packing's note is counted once per packing, on the first such row
+(``fill_cpu_h``; one core, as the queue and the study drivers fill), so the hours spent hold the fills
+the queue or an earlier session ran.
 
 The prediction is a model with stated inputs, not a measurement; every closing note of the
 studies issue quotes its table with the rows done and left.
@@ -38,7 +44,33 @@ from yade_scripts.contract.params import SiloParams
 from yade_scripts.measure import steady as steady_rule
 
 from .. import studies, theory
-from .study import REPO, read_json, read_table, row_params
+from .study import PACKINGS_DIR, REPO, read_json, read_table, row_params
+
+
+def packing_notes(cache: str, committed: str = PACKINGS_DIR) -> dict:
+    """packing key -> its fill's note, from the committed packings (``results/packings/*.npz``) and the
+    cache (``packing-<key>.json``; a restored one repeats the fill's note); an unreadable file is skipped."""
+    import json
+    out = {}
+    for path in sorted(glob.glob(os.path.join(committed, "packing-*.npz"))):
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                note = json.loads(str(z["note"]))
+        except (OSError, ValueError, KeyError):
+            continue
+        if isinstance(note, dict) and note.get("packing_key"):
+            out[note["packing_key"]] = note
+    for path in sorted(glob.glob(os.path.join(cache, "packing-*.json"))):
+        note = read_json(path)
+        if note.get("packing_key"):
+            out.setdefault(note["packing_key"], note)
+    return out
+
+
+def fill_hours_on_record(note: dict) -> float:
+    """A fill's wall hours from its note (the sum of its phases), NaN when it has none."""
+    phases = note.get("phase_wall_time_s") or {}
+    return sum(phases.values()) / 3600.0 if phases else float("nan")
 
 
 def tables() -> list:
@@ -59,6 +91,7 @@ def measured_row(folder: str, p: SiloParams) -> dict:
            "threads": meta.get("threads") or 1, "resumes": len(meta.get("resumes") or []),
            "wall_time_h": wall / 3600.0,
            "fill_wall_time_h": (meta.get("fill_wall_time_s") or 0.0) / 3600.0,
+           "packing_reused": bool(meta.get("packing_reused")),
            "grain_steps_per_s": meta.get("grain_steps_per_s")}
     out["cpu_h"] = out["wall_time_h"] * out["threads"]
     try:
@@ -94,8 +127,11 @@ def _fill_hours(p: SiloParams, cache: str, per_grain_s: float) -> float:
     return per_grain_s * _grains(p) / 3600.0
 
 
-def collect(results: str) -> list:
-    rows = []
+def collect(results: str, notes: dict = None) -> list:
+    """Every table row with its status and, for a complete one, what it cost; ``notes``: the fills on
+    record (``packing_notes``), for the fills that complete rows reused."""
+    rows, charged = [], set()
+    notes = notes or {}
     for study, size, path in tables():
         for cells in read_table(path)[1]:
             p = row_params(cells)
@@ -107,6 +143,10 @@ def collect(results: str) -> list:
                    "friction": p.friction_grain, "feed": p.feed, "params": p}
             if st == schema.COMPLETE:
                 row.update(measured_row(folder, p))
+                key = p.packing_key()
+                if row.get("packing_reused") and key not in charged and key in notes:
+                    row["fill_cpu_h"] = fill_hours_on_record(notes[key])
+                charged.add(key)          # a row that filled its own packing paid it in its wall time
             else:
                 cur = read_json(os.path.join(folder, schema.CHECKPOINT_DIR, "current.json"))
                 if cur:
@@ -115,15 +155,15 @@ def collect(results: str) -> list:
     return rows
 
 
-def predict(rows: list, cache: str) -> dict:
-    """Fill in ``predicted_cpu_h`` for the rows not complete; return the model's inputs."""
+def predict(rows: list, cache: str, notes: dict) -> dict:
+    """Fill in ``predicted_cpu_h`` for the rows not complete; return the model's inputs.  ``cache``: where
+    a packing counts as cached (nothing to pay); ``notes``: the fills on record (``packing_notes``)."""
     # the model is one thread's: a row run on more threads (even for part of it) says nothing about one thread
     done = [r for r in rows if r["status"] == schema.COMPLETE and r.get("grain_steps_per_s") and r.get("grains")
             and r["threads"] == 1]
     n = [r["grains"] for r in done]
     rate = [r["grain_steps_per_s"] for r in done]
-    notes = [read_json(f) for f in glob.glob(os.path.join(cache, "packing-*.json"))]
-    notes = [x for x in notes if x.get("phase_wall_time_s") and x.get("grains")]
+    notes = [x for x in notes.values() if x.get("phase_wall_time_s") and x.get("grains")]
     for x in notes:              # a packing settling at rest: dense contacts, as in a discharge (one thread)
         w, st = x["phase_wall_time_s"].get("settle"), (x.get("phase_steps") or {}).get("settle")
         if w and st and x.get("poured"):
@@ -168,7 +208,7 @@ def predict(rows: list, cache: str) -> dict:
                  predicted_run_cpu_h=run_h * (1.0 - done_frac), predicted_fill_cpu_h=fill,
                  predicted_cpu_h=run_h * (1.0 - done_frac) + fill)
     return {"speed_law": (f"grain-steps/s = {math.exp(loga):.3g} N^{b:.3f} (one thread; {len(done)} complete rows and "
-                          f"{len(n) - len(done)} cached fills' settle phases)"),
+                          f"{len(n) - len(done)} fills' settle phases)"),
             "exits_constant": c, "transient_s": transient, "Q_over_Q_beverloo": ratio,
             "fill_s_per_grain": per_grain, "steady_rows": len(steady)}
 
@@ -178,27 +218,31 @@ def write(rows: list, model: dict, out: str) -> None:
     os.makedirs(out, exist_ok=True)
     cols = ["study", "size", "row", "run", "status", "silo_diameter_mm", "orifice_diameter_mm", "fill_height_mm",
             "friction", "feed", "grains", "simulated_s", "transient_s", "steady_s", "exits", "Q_relative_error",
-            "wall_time_h", "cpu_h", "grain_steps_per_s", "checkpoint_at_s", "predicted_grains",
+            "wall_time_h", "cpu_h", "fill_cpu_h", "grain_steps_per_s", "checkpoint_at_s", "predicted_grains",
             "predicted_simulated_s", "predicted_run_cpu_h", "predicted_fill_cpu_h", "predicted_cpu_h"]
     df = pd.DataFrame([{k: r.get(k) for k in cols} for r in rows])
     df.to_csv(os.path.join(out, "costs.csv"), index=False, float_format="%.4g")
-    spent = float(df["cpu_h"].fillna(0).sum())
+    spent_rows = float(df["cpu_h"].fillna(0).sum())
+    fills = float(df["fill_cpu_h"].fillna(0).sum())
+    spent = spent_rows + fills
     left = float(df["predicted_cpu_h"].fillna(0).sum())
     lines = ["# Study rows: what they cost, what is left", "",
              "Generated by `python -m analysis.drivers.costs` from the run folders in `results/runs` and the tables "
              "of `yade_scripts/studies` (every size). Complete rows: measured (CPU hours = threads × wall time of "
              "the discharge and of a fill it paid for). Rows left: predicted by the model below (a model, not a "
              "measurement).", "",
-             f"- CPU hours spent on complete rows: **{spent:.1f}**; predicted for the rows left: **{left:.1f}**",
+             f"- CPU hours spent on complete rows: **{spent:.1f}** ({spent_rows:.1f} in their runs, {fills:.1f} in the fills "
+             "they reused, from the packings' notes); predicted for the rows left: "
+             f"**{left:.1f}**",
              f"- speed: {model['speed_law']}",
              f"- exits needed for a relative SE s of Q: {model['exits_constant']:.2f} / s² (median over "
              f"{model['steady_rows']} complete steady rows; Poisson counting would be 1), after a start-up of "
              f"{model['transient_s']:.3f} s, at Q = {model['Q_over_Q_beverloo']:.2f} × Beverloo (C = π√2/8, "
              f"k = {theory.PAPER.k:g})",
-             f"- a fill: {model['fill_s_per_grain']:.3f} s of one core per grain (the largest cached fill), "
+             f"- a fill: {model['fill_s_per_grain']:.3f} s of one core per grain (the largest fill on record), "
              "nothing when cached, about a minute per 10 000 grains when restored from `results/packings`", "",
              "| study | row | run | status | grains | steady s (or discharge s) | Q rel. SE | wall h | CPU h | "
-             "predicted CPU h |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "fill CPU h (reused) | predicted CPU h |", "|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def f(v, fmt):
         return "" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
@@ -208,7 +252,8 @@ def write(rows: list, model: dict, out: str) -> None:
         lines.append(f"| {r['study']} {r['size']} | {r['row']} | {r['run']} | {status} | "
                      f"{f(r.get('grains') or r.get('predicted_grains'), '{:.0f}')} | {f(sim, '{:.3f}')} | "
                      f"{f(r.get('Q_relative_error'), '{:.3f}')} | {f(r.get('wall_time_h'), '{:.2f}')} | "
-                     f"{f(r.get('cpu_h'), '{:.2f}')} | {f(r.get('predicted_cpu_h'), '{:.1f}')} |")
+                     f"{f(r.get('cpu_h'), '{:.2f}')} | {f(r.get('fill_cpu_h'), '{:.2f}')} | "
+                     f"{f(r.get('predicted_cpu_h'), '{:.1f}')} |")
     with open(os.path.join(out, "README.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     print(f"wrote {out}/README.md and costs.csv: {spent:.1f} CPU h spent, {left:.1f} predicted for the rows left")
@@ -219,8 +264,10 @@ def main(argv=None) -> int:
     ap.add_argument("--results", default=os.path.join(REPO, "results", "runs"))
     ap.add_argument("--out", default=os.path.join(REPO, "results", "studies"))
     args = ap.parse_args(argv)
-    rows = collect(os.path.abspath(args.results))
-    model = predict(rows, os.path.join(os.path.dirname(os.path.abspath(args.results)), "cache"))
+    cache = os.path.join(os.path.dirname(os.path.abspath(args.results)), "cache")
+    notes = packing_notes(cache)
+    rows = collect(os.path.abspath(args.results), notes)
+    model = predict(rows, cache, notes)
     write(rows, model, args.out)
     return 0
 

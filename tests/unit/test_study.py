@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 
+import numpy as np
 import pytest
 
 from analysis import cli, report, studies
@@ -190,7 +191,7 @@ def test_a_rows_packing_comes_from_the_cache_then_a_committed_file_then_a_fill(t
 def test_the_cost_table_predicts_every_row_left_and_the_smaller_orifice_costs_more(tmp_path):
     from analysis.drivers import costs
     rows = costs.collect(str(tmp_path / "runs"))                  # nothing run: every row is left
-    model = costs.predict(rows, str(tmp_path / "cache"))
+    model = costs.predict(rows, str(tmp_path / "cache"), {})
     assert all(r["status"] == "missing" and r["predicted_cpu_h"] > 0 for r in rows)
     full = {r["row"]: r for r in rows if r["study"] == "orifice" and r["size"] == "full"}
     run = {k: r["predicted_run_cpu_h"] for k, r in full.items()}
@@ -276,8 +277,40 @@ def test_the_speed_model_is_fitted_to_one_thread_rows_only(tmp_path):
             "params": SiloParams()} for n in (1000, 4000, 16000)]
     two = {"status": "complete", "grains": 8000, "threads": 2, "grain_steps_per_s": 5.0e5,   # resumed on -j2
            "params": SiloParams()}
-    model = costs.predict(one + [two], str(tmp_path / "cache"))
+    model = costs.predict(one + [two], str(tmp_path / "cache"), {})
     assert "3 complete rows" in model["speed_law"] and "N^-0.250" in model["speed_law"]
+
+
+def test_a_reused_fill_is_charged_once_from_its_note_and_its_settle_phase_calibrates_the_speed(tmp_path):
+    import json
+    from analysis.drivers import costs
+    rows = study.read_table(studies.get("friction").table_path("full"))[1]
+    p = {r["description"]: study.row_params(r) for r in rows}
+    results, cache, committed = tmp_path / "runs", tmp_path / "cache", tmp_path / "packings"
+    cache.mkdir()
+    committed.mkdir()
+    note = {"packing_key": p["mu0.1"].packing_key(), "grains": 18000, "poured": 20000,
+            "phase_wall_time_s": {"pour": 1800.0, "settle": 1000.0}, "phase_steps": {"settle": 5000}}
+    np.savez_compressed(committed / f"packing-{note['packing_key']}.npz", position_m=np.zeros((1, 3)),
+                        radius_m=np.zeros(1), note=np.array(json.dumps(note)))
+    (cache / "packing-0123456789abcdef.json").write_text(json.dumps(dict(note, packing_key="0123456789abcdef")))
+    (committed / "packing-broken.npz").write_text("not an npz")                  # skipped, not fatal
+    notes = costs.packing_notes(str(cache), str(committed))
+    assert sorted(notes) == sorted([note["packing_key"], "0123456789abcdef"])
+    for name, reused in (("mu0.1", True), ("mu0.5", False)):
+        folder = results / p[name].name
+        folder.mkdir(parents=True)
+        (folder / "meta.json").write_text(json.dumps({"status": "complete", "threads": 1, "wall_time_s": 7200.0,
+                                                     "packing_reused": reused}))
+    out = costs.collect(str(results), notes)
+    by = {r["row"]: r for r in out if r["study"] == "friction" and r["size"] == "full"}
+    assert by["mu0.1"]["fill_cpu_h"] == pytest.approx(2800.0 / 3600.0)        # the note's phases, one core
+    assert "fill_cpu_h" not in by["mu0.5"]             # it filled its own packing: paid in its wall time
+    model = costs.predict(out, str(cache), notes)
+    assert "2 fills' settle phases" in model["speed_law"]
+    costs.write(out, model, str(tmp_path / "out"))
+    text = (tmp_path / "out" / "README.md").read_text()
+    assert "**4.8** (4.0 in their runs, 0.8 in the fills they reused" in text          # two 2-h rows + the fill
 
 
 def test_a_resumed_rows_cost_is_its_whole_discharge_and_its_grains_come_from_measured(tmp_path):
