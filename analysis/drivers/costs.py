@@ -21,10 +21,12 @@ The rows left are predicted from the complete ones:
   fill on record; once per packing.
 
 Fills on record are the packing notes of ``results/packings`` (committed) and of the cache (one per
-packing).  A complete row that reused a packing (its meta's ``packing_reused``) did not pay its fill:
-the fill's wall time from the packing's note is counted once per packing, on the first such row
-(``fill_cpu_h``; one core, as the queue and the study drivers fill), so the hours spent hold the fills
-the queue or an earlier session ran.
+packing, the committed note first).  A complete row that reused a packing (its meta's
+``packing_reused``) did not pay its fill: where no complete row filled that packing itself (its wall
+time holds the fill), the fill's CPU hours from the note (its phases' wall time x its threads; a note
+from before threads were recorded: one, as the queue filled then) are counted once per packing, on the
+first such row in table order (``fill_cpu_h``), so the hours spent hold the fills the queue or an
+earlier session ran.  A run named by two tables is counted once.
 
 The prediction is a model with stated inputs, not a measurement; every closing note of the
 studies issue quotes its table with the rows done and left.
@@ -44,13 +46,16 @@ from yade_scripts.contract.params import SiloParams
 from yade_scripts.measure import steady as steady_rule
 
 from .. import studies, theory
-from .study import PACKINGS_DIR, REPO, read_json, read_table, row_params
+from . import study
+from .study import REPO, read_json, read_table, row_params
 
 
-def packing_notes(cache: str, committed: str = PACKINGS_DIR) -> dict:
-    """packing key -> its fill's note, from the committed packings (``results/packings/*.npz``) and the
-    cache (``packing-<key>.json``; a restored one repeats the fill's note); an unreadable file is skipped."""
+def packing_notes(cache: str, committed: str | None = None) -> dict:
+    """packing key -> its fill's note, from the committed packings (``committed``, default
+    ``results/packings``: ``*.npz``) and the cache (``packing-<key>.json``; a restored one repeats the
+    fill's note; the committed one is kept); an unreadable file is skipped."""
     import json
+    committed = study.PACKINGS_DIR if committed is None else committed
     out = {}
     for path in sorted(glob.glob(os.path.join(committed, "packing-*.npz"))):
         try:
@@ -68,9 +73,10 @@ def packing_notes(cache: str, committed: str = PACKINGS_DIR) -> dict:
 
 
 def fill_hours_on_record(note: dict) -> float:
-    """A fill's wall hours from its note (the sum of its phases), NaN when it has none."""
+    """A fill's CPU hours from its note (the sum of its phases' wall time x its threads, one where the
+    note does not say), NaN when it has none."""
     phases = note.get("phase_wall_time_s") or {}
-    return sum(phases.values()) / 3600.0 if phases else float("nan")
+    return sum(phases.values()) * (note.get("threads") or 1) / 3600.0 if phases else float("nan")
 
 
 def tables() -> list:
@@ -122,7 +128,7 @@ def _fill_hours(p: SiloParams, cache: str, per_grain_s: float) -> float:
     note = read_json(os.path.join(cache, f"packing-{p.packing_key()}.json"))
     if note:
         return 0.0                               # cached: nothing to pay
-    if os.path.exists(os.path.join(REPO, "results", "packings", f"packing-{p.packing_key()}.npz")):
+    if os.path.exists(os.path.join(study.PACKINGS_DIR, f"packing-{p.packing_key()}.npz")):
         return 0.02 * _grains(p) / 1e4           # restored: about a minute per 10 000 grains (re-settling)
     return per_grain_s * _grains(p) / 3600.0
 
@@ -130,7 +136,7 @@ def _fill_hours(p: SiloParams, cache: str, per_grain_s: float) -> float:
 def collect(results: str, notes: dict = None) -> list:
     """Every table row with its status and, for a complete one, what it cost; ``notes``: the fills on
     record (``packing_notes``), for the fills that complete rows reused."""
-    rows, charged = [], set()
+    rows = []
     notes = notes or {}
     for study, size, path in tables():
         for cells in read_table(path)[1]:
@@ -143,15 +149,18 @@ def collect(results: str, notes: dict = None) -> list:
                    "friction": p.friction_grain, "feed": p.feed, "params": p}
             if st == schema.COMPLETE:
                 row.update(measured_row(folder, p))
-                key = p.packing_key()
-                if row.get("packing_reused") and key not in charged and key in notes:
-                    row["fill_cpu_h"] = fill_hours_on_record(notes[key])
-                charged.add(key)          # a row that filled its own packing paid it in its wall time
             else:
                 cur = read_json(os.path.join(folder, schema.CHECKPOINT_DIR, "current.json"))
                 if cur:
                     row["checkpoint_at_s"] = cur.get("discharge_time_s")
             rows.append(row)
+    done = [r for r in rows if r["status"] == schema.COMPLETE]
+    charged = {r["params"].packing_key() for r in done if not r.get("packing_reused")}   # paid in their wall time
+    for r in done:
+        key = r["params"].packing_key()
+        if key not in charged and key in notes:
+            r["fill_cpu_h"] = fill_hours_on_record(notes[key])
+            charged.add(key)
     return rows
 
 
@@ -163,7 +172,9 @@ def predict(rows: list, cache: str, notes: dict) -> dict:
             and r["threads"] == 1]
     n = [r["grains"] for r in done]
     rate = [r["grain_steps_per_s"] for r in done]
-    notes = [x for x in notes.values() if x.get("phase_wall_time_s") and x.get("grains")]
+    # one-thread fills only (a note from before threads were recorded: the queue filled on one)
+    notes = [x for x in notes.values() if x.get("phase_wall_time_s") and x.get("grains")
+             and (x.get("threads") or 1) == 1]
     for x in notes:              # a packing settling at rest: dense contacts, as in a discharge (one thread)
         w, st = x["phase_wall_time_s"].get("settle"), (x.get("phase_steps") or {}).get("settle")
         if w and st and x.get("poured"):
@@ -222,10 +233,11 @@ def write(rows: list, model: dict, out: str) -> None:
             "predicted_simulated_s", "predicted_run_cpu_h", "predicted_fill_cpu_h", "predicted_cpu_h"]
     df = pd.DataFrame([{k: r.get(k) for k in cols} for r in rows])
     df.to_csv(os.path.join(out, "costs.csv"), index=False, float_format="%.4g")
-    spent_rows = float(df["cpu_h"].fillna(0).sum())
-    fills = float(df["fill_cpu_h"].fillna(0).sum())
+    once = df.drop_duplicates("run")          # a run two tables name (pilot orifice Do5mm = friction mu0.5) once
+    spent_rows = float(once["cpu_h"].fillna(0).sum())
+    fills = float(once["fill_cpu_h"].fillna(0).sum())
     spent = spent_rows + fills
-    left = float(df["predicted_cpu_h"].fillna(0).sum())
+    left = float(once["predicted_cpu_h"].fillna(0).sum())
     lines = ["# Study rows: what they cost, what is left", "",
              "Generated by `python -m analysis.drivers.costs` from the run folders in `results/runs` and the tables "
              "of `yade_scripts/studies` (every size). Complete rows: measured (CPU hours = threads × wall time of "

@@ -8,10 +8,11 @@ not complete and that no other worker holds, until none is left.
 
 Items are studies (``name`` or ``name:size``, size ``pilot`` by default) or table files (a path,
 or one relative to ``yade_scripts/studies``); their rows are queued in the order given.  Each
-worker is pinned to its core (``taskset``) and runs one-thread YADE: two one-thread rows side by
-side give 1.5-1.7x one row's throughput here, ``-j2`` 1.1-1.4x (``results/benchmarks/speed``).
-A worker may hold several cores (``--cores 0+1``: one worker, pinned to both, running ``-j2``
-YADE): the way to finish one row sooner when it would not finish in one stretch on one core.
+worker is pinned to its cores (``taskset``) and runs YADE on as many threads: one core per worker
+by default (``--cores 0,1``: two one-thread rows side by side, 1.5-1.7x one row's throughput here),
+or several (``--cores 0+1``: one worker, ``-j2`` rows one after another, 1.1-1.4x one thread's
+speed, ``results/benchmarks/speed``): the way to finish one row sooner when it would not finish
+in one stretch on one core.  Fills run on the worker's threads too.
 A worker takes the first row in queue order that is not complete and not held (a lock file
 under ``results/scratch/queue/``, naming its process; a lock whose process is gone is stale and
 taken over), makes its packing if it is not cached (restored from ``results/packings`` where

@@ -281,49 +281,73 @@ def test_the_speed_model_is_fitted_to_one_thread_rows_only(tmp_path):
     assert "3 complete rows" in model["speed_law"] and "N^-0.250" in model["speed_law"]
 
 
-def test_a_reused_fill_is_charged_once_from_its_note_and_its_settle_phase_calibrates_the_speed(tmp_path):
+def test_a_reused_fill_is_charged_once_from_its_note_and_its_settle_phase_calibrates_the_speed(tmp_path, monkeypatch):
     import json
     from analysis.drivers import costs
-    rows = study.read_table(studies.get("friction").table_path("full"))[1]
-    p = {r["description"]: study.row_params(r) for r in rows}
+    orifice = {r["description"]: study.row_params(r) for r in study.read_table(studies.get("orifice").table_path("pilot"))[1]}
+    friction = {r["description"]: study.row_params(r) for r in study.read_table(studies.get("friction").table_path("full"))[1]}
     results, cache, committed = tmp_path / "runs", tmp_path / "cache", tmp_path / "packings"
     cache.mkdir()
     committed.mkdir()
-    note = {"packing_key": p["mu0.1"].packing_key(), "grains": 18000, "poured": 20000,
-            "phase_wall_time_s": {"pour": 1800.0, "settle": 1000.0}, "phase_steps": {"settle": 5000}}
-    np.savez_compressed(committed / f"packing-{note['packing_key']}.npz", position_m=np.zeros((1, 3)),
-                        radius_m=np.zeros(1), note=np.array(json.dumps(note)))
-    (cache / "packing-0123456789abcdef.json").write_text(json.dumps(dict(note, packing_key="0123456789abcdef")))
+    monkeypatch.setattr(study, "PACKINGS_DIR", str(committed))          # nothing of the real repository's
+
+    def note(p, wall, **more):
+        return dict({"packing_key": p.packing_key(), "grains": 18000, "poured": 20000,
+                     "phase_wall_time_s": {"pour": wall - 1000.0, "settle": 1000.0}, "phase_steps": {"settle": 5000}},
+                    **more)
+
+    def commit(n):
+        np.savez_compressed(committed / f"packing-{n['packing_key']}.npz", position_m=np.zeros((1, 3)),
+                            radius_m=np.zeros(1), note=np.array(json.dumps(n)))
+    mu01, mu05, mu02 = friction["mu0.1"], friction["mu0.5"], friction["mu0.2"]
+    commit(note(mu01, 2800.0))
+    (cache / f"packing-{mu01.packing_key()}.json").write_text(json.dumps(note(mu01, 99.0)))   # a restore's copy
+    commit(note(mu05, 3600.0))
+    (cache / f"packing-{mu02.packing_key()}.json").write_text(json.dumps(note(mu02, 1800.0, threads=2)))
     (committed / "packing-broken.npz").write_text("not an npz")                  # skipped, not fatal
-    notes = costs.packing_notes(str(cache), str(committed))
-    assert sorted(notes) == sorted([note["packing_key"], "0123456789abcdef"])
-    for name, reused in (("mu0.1", True), ("mu0.5", False)):
-        folder = results / p[name].name
+    notes = costs.packing_notes(str(cache))
+    assert sorted(notes) == sorted(p.packing_key() for p in (mu01, mu05, mu02))
+    assert sum(notes[mu01.packing_key()]["phase_wall_time_s"].values()) == 2800.0    # the committed note wins
+    pilot = orifice["Do4mm"].packing_key()                       # the pilot orifice rows share one packing
+    assert orifice["Do4.5mm"].packing_key() == pilot and orifice["Do5mm"].packing_key() == pilot
+    commit(note(orifice["Do4mm"], 720.0))
+    notes = costs.packing_notes(str(cache))
+    for p in (mu01, mu05, mu02, orifice["Do4mm"], orifice["Do4.5mm"]):      # each reused its packing
+        folder = results / p.name
         folder.mkdir(parents=True)
-        (folder / "meta.json").write_text(json.dumps({"status": "complete", "threads": 1, "wall_time_s": 7200.0,
-                                                     "packing_reused": reused}))
+        (folder / "meta.json").write_text(json.dumps({"status": "complete", "threads": 1, "wall_time_s": 3600.0,
+                                                     "packing_reused": True}))
     out = costs.collect(str(results), notes)
-    by = {r["row"]: r for r in out if r["study"] == "friction" and r["size"] == "full"}
-    assert by["mu0.1"]["fill_cpu_h"] == pytest.approx(2800.0 / 3600.0)        # the note's phases, one core
-    assert "fill_cpu_h" not in by["mu0.5"]             # it filled its own packing: paid in its wall time
+    by = {(r["study"], r["size"], r["row"]): r for r in out}
+    assert by["friction", "full", "mu0.1"]["fill_cpu_h"] == pytest.approx(2800.0 / 3600.0)   # one core
+    assert by["friction", "full", "mu0.2"]["fill_cpu_h"] == pytest.approx(2 * 1800.0 / 3600.0)  # two threads
+    charged = [r for r in out if r.get("fill_cpu_h") and r["params"].packing_key() == pilot]
+    assert len(charged) == 1 and charged[0]["row"] == "Do4mm"       # a shared packing: once, on the first row
     model = costs.predict(out, str(cache), notes)
-    assert "2 fills' settle phases" in model["speed_law"]
+    assert "3 fills' settle phases" in model["speed_law"]           # the two-thread fill calibrates no speed
     costs.write(out, model, str(tmp_path / "out"))
     text = (tmp_path / "out" / "README.md").read_text()
-    assert "**4.8** (4.0 in their runs, 0.8 in the fills they reused" in text          # two 2-h rows + the fill
+    # five 1-h rows; fills 0.78 + 1.0 + 1.0 + 0.2 = 2.98 h
+    assert "**8.0** (5.0 in their runs, 3.0 in the fills they reused" in text
 
 
-def test_a_resumed_rows_cost_is_its_whole_discharge_and_its_grains_come_from_measured(tmp_path):
+def test_a_fill_paid_in_a_rows_own_wall_time_is_not_charged_again_whatever_the_table_order(tmp_path, monkeypatch):
     import json
     from analysis.drivers import costs
-    from yade_scripts.contract.params import SiloParams
-    folder = tmp_path / "run"
-    folder.mkdir()
-    meta = {"status": "complete", "threads": 1, "wall_time_s": 3600.0, "discharge_wall_time_s": 3 * 3600.0,
-            "resumes": [{}, {}], "measured": {"grains": 11610}, "grain_steps_per_s": 3e5}
-    (folder / "meta.json").write_text(json.dumps(meta))
-    row = costs.measured_row(str(folder), SiloParams())
-    assert row["wall_time_h"] == 3.0 and row["cpu_h"] == 3.0 and row["grains"] == 11610 and row["resumes"] == 2
+    orifice = [study.row_params(r) for r in study.read_table(studies.get("orifice").table_path("pilot"))[1]]
+    committed = tmp_path / "packings"
+    committed.mkdir()
+    monkeypatch.setattr(study, "PACKINGS_DIR", str(committed))
+    n = {"packing_key": orifice[0].packing_key(), "grains": 2000, "phase_wall_time_s": {"pour": 900.0}}
+    np.savez_compressed(committed / f"packing-{n['packing_key']}.npz", position_m=np.zeros((1, 3)),
+                        radius_m=np.zeros(1), note=np.array(json.dumps(n)))
+    for p, reused in zip(orifice, (True, False, True)):          # the second row filled it, in its own run
+        folder = tmp_path / "runs" / p.name
+        folder.mkdir(parents=True)
+        (folder / "meta.json").write_text(json.dumps({"status": "complete", "threads": 1, "wall_time_s": 3600.0,
+                                                     "packing_reused": reused}))
+    out = costs.collect(str(tmp_path / "runs"), costs.packing_notes(str(tmp_path / "cache")))
+    assert not any(r.get("fill_cpu_h") for r in out)
 
 
 def test_run_yade_restores_a_committed_packing_only_when_the_cache_lacks_it(tmp_path, monkeypatch, capsys):
