@@ -23,10 +23,11 @@ The rows left are predicted from the complete ones:
 Fills on record are the packing notes of ``results/packings`` (committed) and of the cache (one per
 packing, the committed note first).  A complete row that reused a packing (its meta's
 ``packing_reused``) did not pay its fill: where no complete row filled that packing itself (its wall
-time holds the fill), the fill's CPU hours from the note (its phases' wall time x its threads; a note
-from before threads were recorded: one, as the queue filled then) are counted once per packing, on the
-first such row in table order (``fill_cpu_h``), so the hours spent hold the fills the queue or an
-earlier session ran.  A run named by two tables is counted once.
+time holds the fill), the fill's CPU hours from the note (its phases' wall time x its threads where
+the note says, else one: the queue fills on one thread; a study driver's ``--jobs 2`` fill is then
+counted at half) are counted once per packing, on the first such row in table order
+(``fill_cpu_h``), so the hours spent hold the fills the queue or an earlier session ran.  A run
+named by two tables is counted once.
 
 The prediction is a model with stated inputs, not a measurement; every closing note of the
 studies issue quotes its table with the rows done and left.
@@ -172,7 +173,7 @@ def predict(rows: list, cache: str, notes: dict) -> dict:
             and r["threads"] == 1]
     n = [r["grains"] for r in done]
     rate = [r["grain_steps_per_s"] for r in done]
-    # one-thread fills only (a note from before threads were recorded: the queue filled on one)
+    # one-thread fills only (a note that does not say: one, as the queue fills)
     notes = [x for x in notes.values() if x.get("phase_wall_time_s") and x.get("grains")
              and (x.get("threads") or 1) == 1]
     for x in notes:              # a packing settling at rest: dense contacts, as in a discharge (one thread)

@@ -12,7 +12,8 @@ worker is pinned to its cores (``taskset``) and runs YADE on as many threads: on
 by default (``--cores 0,1``: two one-thread rows side by side, 1.5-1.7x one row's throughput here),
 or several (``--cores 0+1``: one worker, ``-j2`` rows one after another, 1.1-1.4x one thread's
 speed, ``results/benchmarks/speed``): the way to finish one row sooner when it would not finish
-in one stretch on one core.  Fills run on the worker's threads too.
+in one stretch on one core.  Fills run on one thread (the cost table reads a fill's CPU time
+from its packing's note, which does not record threads).
 A worker takes the first row in queue order that is not complete and not held (a lock file
 under ``results/scratch/queue/``, naming its process; a lock whose process is gone is stale and
 taken over), makes its packing if it is not cached (restored from ``results/packings`` where
@@ -244,12 +245,12 @@ class Queue:
 
     def make_packing(self, core, p, locks) -> bool:
         """The row's packing, restored from ``results/packings`` where committed, else filled; False when it failed."""
-        cmd = fill_command(p, self.cache, len(_as_cores(core)), self.code)
+        cmd = fill_command(p, self.cache, 1, self.code)       # one thread: a packing note does not say how many
         restore = bool(cmd) and cmd[5] == _in(self.code, PACKINGS_TOOL)
         rc = self._call(core, cmd, self.log(p), f"packing {p.packing_key()}", locks)
         if rc not in (0, None) and restore:
             self.say(core, f"restoring the committed packing {p.packing_key()} failed: filling it instead")
-            rc = self._call(core, _fill(p, self.cache, len(_as_cores(core)), self.code), self.log(p), f"packing {p.packing_key()}", locks)
+            rc = self._call(core, _fill(p, self.cache, 1, self.code), self.log(p), f"packing {p.packing_key()}", locks)
         if rc not in (0, None):
             self.say(core, f"the packing {p.packing_key()} for {p.name} failed (rc {rc}); log {self.log(p)}")
             self.failed_packings.add(p.packing_key())

@@ -154,8 +154,10 @@ def test_a_worker_on_two_cores_runs_two_thread_yade_pinned_to_both(tmp_path, mon
     assert queue.main(["orifice:pilot", "--cores", "0+1", "--results", results, "--code", frozen]) == 0
     assert len(fake.calls) == 1 + len(rows)                     # one packing, then every row, one after another
     for cmd, env in fake.calls:
+        fill = "fill_only=1" in cmd or "restore" in cmd
         assert cmd[:3] == ["taskset", "-c", "0,1"] and cmd[3:5] == ["yade", "-n"]
-        assert cmd[5:7] == ["-j", "2"] and env["OMP_NUM_THREADS"] == "2"
+        assert cmd[5:7] == ["-j", "1" if fill else "2"]       # a fill on one thread: its note records no threads
+        assert env["OMP_NUM_THREADS"] == "2"
     assert all(study.status(results, p) == "complete" for _, _, p in rows)
     assert queue.parse_cores("0,1", 2) == [(0,), (1,)] and queue.parse_cores("1+0", 2) == [(1, 0)]
 

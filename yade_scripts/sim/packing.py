@@ -177,7 +177,7 @@ def build_packing(p, path: str, checkpointer=None) -> dict:
             "pour_time_s": st["t_structure"] - st["t_pour"], "settled_time_s": O.time,
             "side_band_edges_m": list(geo.band_edges),
             "phase_wall_time_s": dict(st["wall"]), "phase_steps": dict(st["steps"]), "resumes": st["resumes"],
-            "threads": O.numThreads, "wall_support_before_cut_N": st["wall_before_cut"], "wall_support_N": _wall_support(geo),
+            "wall_support_before_cut_N": st["wall_before_cut"], "wall_support_N": _wall_support(geo),
             "parameters": {k: getattr(p, k) for k in p.PACKING_FIELDS}}
     atomic_write_text(path.replace(".yade.gz", ".json"), json.dumps(info, indent=1))
     if checkpointer is not None:
