@@ -381,6 +381,8 @@ def _fit_mu_I_steady(group, per_run):
         if st:
             row["Q_over_Q_beverloo"] = st["Q_over_Q_beverloo"]
             row["Q_rel_stderr"] = st["Q_kg_per_s"]["stderr"] / st["Q_kg_per_s"]["value"]
+            row["Q_over_Q_beverloo_stderr"] = row["Q_rel_stderr"] * st["Q_over_Q_beverloo"]   # Q's error only
+            row["Q_kg_per_s"], row["Q_stderr_kg_per_s"] = st["Q_kg_per_s"]["value"], st["Q_kg_per_s"]["stderr"]
             try:
                 w = fits.steady_wall_friction(r, st)
                 row["tan_phi_measured"], row["tan_phi_measured_stderr"] = w.value, _f(w.stderr)
@@ -389,12 +391,17 @@ def _fit_mu_I_steady(group, per_run):
             wd = st.get("dissipation_per_mass_J_per_kg")
             rho = st.get("orifice_density_ratio")
             if wd:
-                row["wd_measured_J_per_kg"] = wd["value"]
-                row["wd_over_budget_model_rho"] = wd["value"] / fits.steady_energy_budget(r, st)
+                row["wd_measured_J_per_kg"], row["wd_measured_stderr_J_per_kg"] = wd["value"], _f(wd["stderr"])
+                budget = fits.steady_energy_budget(r, st)
+                row["wd_over_budget_model_rho"] = wd["value"] / budget
+                e = _f(wd["stderr"])
+                row["wd_over_budget_model_rho_stderr"] = None if e is None else e / budget     # W_d's error only
                 if rho:
-                    row["wd_over_budget_measured_rho"] = wd["value"] / fits.steady_energy_budget(r, st, rho["value"])
+                    budget = fits.steady_energy_budget(r, st, rho["value"])
+                    row["wd_over_budget_measured_rho"] = wd["value"] / budget
+                    row["wd_over_budget_measured_rho_stderr"] = None if e is None else e / budget
             if rho:
-                row["rho_ratio"] = rho["value"]
+                row["rho_ratio"], row["rho_ratio_stderr"] = rho["value"], _f(rho["stderr"])
         else:
             row["steady_error"] = per_run[r.name].get("steady_error", "no steady summary")
         rows[r.name] = row
@@ -448,13 +455,20 @@ def _render_mu_I_steady(f):
              "'tanφ ÷ wall' is the rule's tanφ over the wall's measured friction F_wall,z / (⟨σrr⟩ π Ds z), "
              "'(wd) meas. σ' the measured W_d/Q over (wd) with the row's measured ⟨σrr⟩ and bottom σzz at the "
              "rule's μ(I) and α.", ""]
-    lines += ["| row | μ | Q/Q_Bev | ρo/ρb | wall tanφ (measured) | W_d/Q [J/kg] | ÷ budget (ρo/ρb 0.5) | ÷ budget (measured ρo) |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += ["Errors: one standard error (block means of the steady window); Q/Q_Bev's is Q's alone (Q_Bev from the "
+              "row's own ρb), the budget ratios' W_d's alone.", "",
+              "| row | μ | Q [g/s] | Q/Q_Bev | ρo/ρb | wall tanφ (measured) | W_d/Q [J/kg] | ÷ budget (ρo/ρb 0.5) | "
+              "÷ budget (measured ρo) |",
+              "|---|---|---|---|---|---|---|---|---|"]
+
+    def g(x, k, fmt=".3f", scale=1.0):
+        v, e = x.get(k), x.get(k.replace("_kg_per_s", "_stderr_kg_per_s") if k.endswith("_kg_per_s") else k + "_stderr")
+        return _num(None if v is None else v * scale, fmt, err=None if e is None else e * scale)
     for n, x in rows.items():
-        lines.append(f"| `{n}` | {x['mu']:g} | {_num(x.get('Q_over_Q_beverloo'))} | {_num(x.get('rho_ratio'))} | "
-                     f"{_num(x.get('tan_phi_measured'), err=x.get('tan_phi_measured_stderr'))} | "
-                     f"{_num(x.get('wd_measured_J_per_kg'))} | {_num(x.get('wd_over_budget_model_rho'))} | "
-                     f"{_num(x.get('wd_over_budget_measured_rho'))} |")
+        lines.append(f"| `{n}` | {x['mu']:g} | {g(x, 'Q_kg_per_s', '.2f', 1e3)} | {g(x, 'Q_over_Q_beverloo')} | "
+                     f"{g(x, 'rho_ratio')} | {g(x, 'tan_phi_measured')} | "
+                     f"{_num(x.get('wd_measured_J_per_kg'), err=x.get('wd_measured_stderr_J_per_kg'))} | "
+                     f"{g(x, 'wd_over_budget_model_rho')} | {g(x, 'wd_over_budget_measured_rho')} |")
     best = f.get("best_rule")
     lines += ["", f"Best rule (fits the most rows, then the smallest rms of ln(tanφ ÷ wall)): "
               f"**{best or 'none (no row with a measured wall friction)'}**", "",

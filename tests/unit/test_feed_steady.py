@@ -330,6 +330,14 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
     text = (tmp_path / "out" / "report.md").read_text()
     assert "## Friction series" in text and f"**{true}**" in text and "cannot tell the rules apart" in text
     assert "`free`: a free discharge in a series of steady rows" in text
+    for name, row in fr["rows"].items():                   # each row's Q/Q_Bev and W_d/Q carry their errors
+        st = steady.summary(load_run(str(tmp_path / "runs" / name)))
+        assert row["Q_over_Q_beverloo_stderr"] == pytest.approx(
+            st["Q_over_Q_beverloo"] * st["Q_kg_per_s"]["stderr"] / st["Q_kg_per_s"]["value"], rel=1e-9)
+        assert 0 < row["wd_measured_stderr_J_per_kg"] < 0.1 * row["wd_measured_J_per_kg"]
+        line = next(x for x in text.splitlines() if x.startswith(f"| `{name}` | {row['mu']:g} |"))
+        assert f"{row['Q_over_Q_beverloo']:.3f} ± {row['Q_over_Q_beverloo_stderr']:.3f}" in line
+        assert f"{1e3 * row['Q_kg_per_s']:.2f} ± {1e3 * row['Q_stderr_kg_per_s']:.2f}" in line
 
 
 def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_further_out_refused(tmp_path):
