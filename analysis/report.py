@@ -237,6 +237,9 @@ def _fit_orifice_rows(group, per_run):
                      "head_over_Ds": (s.get("steady") or {}).get("head_over_Ds"),
                      "Q_kg_per_s": s["Q_kg_per_s"], "Q_stderr_kg_per_s": s.get("Q_stderr_kg_per_s"),
                      "Q_over_Q_beverloo": s.get("Q_over_Q_beverloo"),
+                     "Q_over_Q_beverloo_stderr": (None if s.get("Q_stderr_kg_per_s") is None
+                                                  or s.get("Q_over_Q_beverloo") is None
+                                                  else s["Q_over_Q_beverloo"] * s["Q_stderr_kg_per_s"] / s["Q_kg_per_s"]),
                      "rho_ratio": rho["value"], "rho_ratio_stderr": rho.get("stderr"),
                      "bulk_density_kg_per_m3": s.get("bulk_density_kg_per_m3"),
                      "bulk_packing_fraction": s.get("bulk_packing_fraction"),
@@ -257,7 +260,8 @@ def _render_orifice_rows(o):
     for x in rows:
         lines.append(f"| {1e3 * x['Do_m']:g} | {x['grains'] or '–'} | {_num(x['head_over_Ds'], '.2f')} | "
                      f"{_num(1e3 * x['Q_kg_per_s'], '.3f', None if x['Q_stderr_kg_per_s'] is None else 1e3 * x['Q_stderr_kg_per_s'])} | "
-                     f"{_num(x['Q_over_Q_beverloo'])} | {_num(x['rho_ratio'], err=x['rho_ratio_stderr'])} | "
+                     f"{_num(x['Q_over_Q_beverloo'], err=x['Q_over_Q_beverloo_stderr'])} | "
+                     f"{_num(x['rho_ratio'], err=x['rho_ratio_stderr'])} | "
                      f"{_num(x['bulk_density_kg_per_m3'], '.0f')} | {_num(x['bulk_packing_fraction'])} | "
                      f"{_num(x['core_packing_fraction'])} |")
     rho = [x["rho_ratio"] for x in rows if x["rho_ratio"] is not None]

@@ -75,6 +75,10 @@ def test_rows_of_the_papers_silo_are_tabled_beside_the_papers_q_at_6_mm(tmp_path
     assert series["Q_at_6mm"]["value"] == pytest.approx(q[6e-3], rel=0.02) and series["Q_at_6mm"]["paper"] == 3.12e-3
     text = (tmp_path / "out" / "report.md").read_text()
     assert "Q(Do = 6 mm) = 3.12 g/s (ours " in text and "| 6 | " in text and "| 7 | " in text
+    for r in series["orifice_rows"]:                        # Q/Q_Bev carries Q's relative error
+        assert r["Q_over_Q_beverloo_stderr"] == pytest.approx(r["Q_over_Q_beverloo"] * r["Q_stderr_kg_per_s"]
+                                                              / r["Q_kg_per_s"], rel=1e-9)
+        assert f"{r['Q_over_Q_beverloo']:.3f} ± {r['Q_over_Q_beverloo_stderr']:.3f}" in text
 
 
 def test_quick_prints_the_numbers_of_the_run(tmp_path, capsys):
