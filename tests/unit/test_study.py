@@ -370,3 +370,28 @@ def test_run_yade_restores_a_committed_packing_only_when_the_cache_lacks_it(tmp_
         (tmp_path / "cache" / f"packing-{p.packing_key()}{ext}").write_text("x")
     assert packing_for.plan(words)[2] == [] and packing_for.main(words) == 0 and len(calls) == 1
     assert packing_for.main(["results_dir"]) == 2 and packing_for.main(["fill_height=-1"]) == 2
+
+
+def test_every_committed_packing_is_this_fill_codes_and_every_paper_size_row_has_one():
+    """A committed packing is refused once its key no longer follows from its parameters (the key digests
+    the fill code, ``yade_scripts/sim/packing.py`` and ``scene.py``): an edit there orphans every one of
+    them, and a paper-size row would then refill (about 30 min of one core per packing).  This test says
+    so at once; after a deliberate change, refill and re-export the packings (``make export-packing``)."""
+    import warnings
+    files = sorted(glob.glob(os.path.join(study.PACKINGS_DIR, "packing-*.npz")))
+    assert files, f"no committed packing under {study.PACKINGS_DIR}"
+    orphans = []
+    for path in files:
+        with np.load(path, allow_pickle=False) as z:
+            note = json.loads(str(z["note"]))
+        key = os.path.basename(path)[len("packing-"):-len(".npz")]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")          # a narrow silo's Nedderman warning
+            now = SiloParams(**note["parameters"]).packing_key()
+        if not key == note["packing_key"] == now:
+            orphans.append(f"{os.path.basename(path)} (now {now})")
+    assert not orphans, "committed packings this fill code no longer makes: " + ", ".join(orphans)
+    committed = {os.path.basename(f)[len("packing-"):-len(".npz")] for f in files}
+    for name in ("orifice", "friction"):
+        for row in study.read_table(studies.get(name).table_path("full"))[1]:
+            assert study.row_params(row).packing_key() in committed, (name, row["description"])
