@@ -318,6 +318,11 @@ def fig_friction_steady(result: dict):
         axes[2].errorbar([x["mu"] for x in wall], [x["tan_phi_measured"] for x in wall],
                          yerr=[x.get("tan_phi_measured_stderr") or 0 for x in wall], fmt="ks-", capsize=2,
                          label="wall, measured: F_z / (⟨σrr⟩ π Ds z)")
+        moving = [x for x in wall if (x.get("tan_phi_measured_drift") or {}).get("drifting")]
+        for i, x in enumerate(moving):          # still relaxing over the window: its first and last thirds
+            d = x["tan_phi_measured_drift"]
+            axes[2].plot([x["mu"]] * 2, [d["first_third"], d["last_third"]], color="gray", lw=2, marker="v",
+                         markevery=[1], label="drifting wall: first → last third of the window" if i == 0 else None)
     for i, (rule, v) in enumerate(result["rules"].items()):
         xs = sorted(v["per_run"].values(), key=lambda x: x["mu"])
         if not xs:

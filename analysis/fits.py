@@ -549,7 +549,8 @@ def steady_wall_friction(run: Run, steady_summary: dict) -> Estimate:
     """The wall's mobilised friction over a steady window: tan(phi) = F_wall,z / (<sigma_rr> pi Ds z), the
     vertical force the wall takes over the radial force on the wetted wall (the column height z of each
     sample), the steady mean of its samples with their error (``analysis.steady._estimate``).  Walters'
-    tan(phi) is this ratio: his column's wall shear is tan(phi) sigma_rr."""
+    tan(phi) is this ratio: his column's wall shear is tan(phi) sigma_rr.  ``.drift`` (``analysis.steady.drift``)
+    says whether it is still moving over the window (then it is no steady value)."""
     from .steady import _estimate
     ts = run.timeseries
     for col in ("wall_force_z_N", "wall_sigma_rr_mean_Pa", "column_height_m"):
@@ -560,8 +561,14 @@ def steady_wall_friction(run: Run, steady_summary: dict) -> Estimate:
     srr = ts["wall_sigma_rr_mean_Pa"].to_numpy()[after]
     if np.any(srr * area <= 0):
         raise ValueError(f"{run.path}: a sample without radial wall stress in the steady window")
-    e = _estimate(ts["wall_force_z_N"].to_numpy()[after] / (srr * area))
-    return Estimate(float(e["value"]), float(e["stderr"]), f"wall F_z / (<s_rr> pi Ds z), {e['error_from']}")
+    ratio = ts["wall_force_z_N"].to_numpy()[after] / (srr * area)
+    e = _estimate(ratio)
+    d = e["drift"]
+    note = (f"; drifting: {d['first_third']:.3g} in the first third of the window, {d['last_third']:.3g} in the "
+            f"last ({d['z']:+.1f} errors)" if d["drifting"] else "")
+    out = Estimate(float(e["value"]), float(e["stderr"]), f"wall F_z / (<s_rr> pi Ds z), {e['error_from']}{note}")
+    out.drift = d
+    return out
 
 
 # ------------------------------------------------------------------------------ steady-flow errors

@@ -390,6 +390,7 @@ def _fit_mu_I_steady(group, per_run):
             try:
                 w = fits.steady_wall_friction(r, st)
                 row["tan_phi_measured"], row["tan_phi_measured_stderr"] = w.value, _f(w.stderr)
+                row["tan_phi_measured_drift"] = w.drift
             except ValueError as exc:
                 row["tan_phi_measured_error"] = str(exc)
             wd = st.get("dissipation_per_mass_J_per_kg")
@@ -432,8 +433,11 @@ def _fit_mu_I_steady(group, per_run):
                     f["mu_I_measured_rho_error"] = str(exc)
             tm = rows[r.name].get("tan_phi_measured")
             f["tan_phi_over_measured"] = f["tan_phi"] / tm if tm and tm > 0 else None
+            f["wall_drifting"] = bool((rows[r.name].get("tan_phi_measured_drift") or {}).get("drifting"))
             per[r.name] = dict(f, mu=r.params.friction_grain)
-        logs = [math.log(v["tan_phi_over_measured"]) for v in per.values() if v.get("tan_phi_over_measured")]
+        # a wall friction still moving over the window is no steady value to judge a rule by
+        logs = [math.log(v["tan_phi_over_measured"]) for v in per.values()
+                if v.get("tan_phi_over_measured") and not v["wall_drifting"]]
         res[rule] = {"per_run": per, "failed": failed,
                      "tan_phi_log_rms": float(np.sqrt(np.mean(np.square(logs)))) if logs else None}
     ranked = [k for k in res if res[k]["tan_phi_log_rms"] is not None]
@@ -460,7 +464,9 @@ def _render_mu_I_steady(f):
              "'(wd) meas. σ' the measured W_d/Q over (wd) with the row's measured ⟨σrr⟩ and bottom σzz at the "
              "rule's μ(I) and α.", ""]
     lines += ["Errors: one standard error (block means of the steady window); Q/Q_Bev's is Q's alone (Q_Bev from the "
-              "row's own ρb), the budget ratios' W_d's alone.", "",
+              "row's own ρb), the budget ratios' W_d's alone. A wall tanφ marked 'drifting (a → b)' is still moving "
+              f"over the window (its first third's mean a, its last third's b, more than {steady.DRIFT_Z:g} errors "
+              "apart): an average along a relaxation, not a steady value, so it judges no rule.", "",
               "| row | μ | Q [g/s] | Q/Q_Bev | ρo/ρb | wall tanφ (measured) | W_d/Q [J/kg] | ÷ budget (ρo/ρb 0.5) | "
               "÷ budget (measured ρo) |",
               "|---|---|---|---|---|---|---|---|---|"]
@@ -468,13 +474,18 @@ def _render_mu_I_steady(f):
     def g(x, k, fmt=".3f", scale=1.0):
         v, e = x.get(k), x.get(k.replace("_kg_per_s", "_stderr_kg_per_s") if k.endswith("_kg_per_s") else k + "_stderr")
         return _num(None if v is None else v * scale, fmt, err=None if e is None else e * scale)
+    def wall(x):
+        d = x.get("tan_phi_measured_drift") or {}
+        return g(x, "tan_phi_measured") + (f" drifting ({d['first_third']:.3f} → {d['last_third']:.3f})"
+                                           if d.get("drifting") else "")
     for n, x in rows.items():
         lines.append(f"| `{n}` | {x['mu']:g} | {g(x, 'Q_kg_per_s', '.2f', 1e3)} | {g(x, 'Q_over_Q_beverloo')} | "
-                     f"{g(x, 'rho_ratio')} | {g(x, 'tan_phi_measured')} | "
+                     f"{g(x, 'rho_ratio')} | {wall(x)} | "
                      f"{_num(x.get('wd_measured_J_per_kg'), err=x.get('wd_measured_stderr_J_per_kg'))} | "
                      f"{g(x, 'wd_over_budget_model_rho')} | {g(x, 'wd_over_budget_measured_rho')} |")
     best = f.get("best_rule")
-    lines += ["", f"Best rule (fits the most rows, then the smallest rms of ln(tanφ ÷ wall)): "
+    lines += ["", f"Best rule (fits the most rows, then the smallest rms of ln(tanφ ÷ wall) over the rows whose wall "
+              "friction is steady): "
               f"**{best or 'none (no row with a measured wall friction)'}**", "",
               "| rule | row | μ(I) [measured ρo] | tanφ ÷ wall | ⟨σrr⟩ measured ÷ rule's Walters | W_d/Q ÷ (wd) meas. σ |",
               "|---|---|---|---|---|---|"]
@@ -487,7 +498,8 @@ def _render_mu_I_steady(f):
                 continue
             meas = "" if x.get("mu_I_measured_rho") is None else f" [{x['mu_I_measured_rho']:.3f}]"
             lines.append(f"| {rule} | `{n}` | {_num(x['mu_I'], err=x.get('mu_I_stderr'))}{'*' if x.get('at_bound') else ''}{meas} | "
-                         f"{_num(x.get('tan_phi_over_measured'))} | {_num(x.get('sigma_rr_ratio'))} | "
+                         f"{_num(x.get('tan_phi_over_measured'))}{' (wall drifting)' if x.get('wall_drifting') else ''} | "
+                         f"{_num(x.get('sigma_rr_ratio'))} | "
                          f"{_num(x.get('wd_ratio_measured_pressures'), err=x.get('wd_ratio_measured_pressures_stderr'))} |")
         lines.append(f"| {rule} | rms ln(tanφ ÷ wall) | {_num(v['tan_phi_log_rms'])} | | | |")
     failed = {(rule, n): why for rule, v in f["rules"].items() for n, why in v["failed"].items()}

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from yade_scripts.measure.steady import steady_flow_rate, steady_mean
+from yade_scripts.measure.steady import autocorrelation_time, steady_flow_rate, steady_mean
 
 from . import fits, pressure, theory
 from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
@@ -42,7 +42,8 @@ def _estimate(values) -> dict:
     integrated autocorrelation times tau) when at least ``MIN_BLOCKS`` fit; otherwise from tau
     itself, sd sqrt(tau / n) (Sokal's tau counts the sample itself: 1 for independent samples),
     which needs no blocks but trusts the autocorrelation estimate, so only over at least
-    FALLBACK_TAUS tau; else no error (NaN).  ``error_from`` says which.
+    FALLBACK_TAUS tau; else no error (NaN).  ``error_from`` says which; ``drift`` whether the signal
+    is still moving over the window (``drift``).
     """
     y = np.asarray(values, float)
     est = steady_mean(y, start=0, min_blocks=MIN_BLOCKS)
@@ -52,7 +53,48 @@ def _estimate(values) -> dict:
         se, how = float(y.std(ddof=1) * np.sqrt(est.tau / len(y))), f"sd sqrt(tau/n), tau = {est.tau:.1f} samples"
     else:
         se, how = float("nan"), f"none: {len(y)} samples for tau = {est.tau:.1f} (fewer than {FALLBACK_TAUS} tau)"
-    return {"value": est.mean, "stderr": se, "error_from": how, "tau_samples": est.tau}
+    return {"value": est.mean, "stderr": se, "error_from": how, "tau_samples": est.tau, "drift": drift(y)}
+
+
+#: a steady window's signal drifts when its last third's mean differs from its first third's by more than
+#: this many standard errors of that difference
+DRIFT_Z = 4.0
+#: ... judged only when a third holds at least this many correlation times of the fluctuations
+DRIFT_TAUS = 5.0
+
+
+def drift(values) -> dict:
+    """Whether a signal sampled over a steady window is still moving: the means of its first and last
+    thirds, their difference over its standard error, and ``drifting`` when that exceeds ``DRIFT_Z``.
+
+    The error of a third's mean is sd sqrt(tau / n) of the signal's fluctuations about a straight
+    line through the window (a trend, left in, would inflate tau and hide itself); the two thirds
+    are a third apart, so taken as independent.  Judged only where a third holds ``DRIFT_TAUS`` of
+    the estimated tau (``judged``).  Measured on AR(1) noise without a trend (225 samples, as a
+    0.56-s row holds; 400 series each): |z| > 4 in 0 % of series at tau = 1 and 3 samples, 1 % at
+    9, 2.8 % at 19 and 7.5 % at 39 (Sokal's tau of a short series is low, so z runs wide at long
+    tau; at 3 errors these were 1.8, 4, 8 and 20 %).  A trend of 10 % (20 %) of the mean over the
+    window under 10 % white noise is flagged in 59 % (100 %) of series.  The wall friction of the
+    mu = 0.1 friction row: z = -8.1 at tau = 8 samples.  A mean over a drifting window is an average along a
+    relaxation, not a steady value (the wall's friction force at mu = 0.1: 0.030 -> 0.008 N over
+    0.6 s of constant Q)."""
+    y = np.asarray(values, float)
+    n = len(y) // 3
+    out = {"first_third": float("nan"), "last_third": float("nan"), "z": float("nan"), "drifting": False,
+           "judged": False}
+    if n < 4:
+        return out
+    x = np.arange(len(y), dtype=float)
+    resid = y - np.polyval(np.polyfit(x, y, 1), x)
+    tau = autocorrelation_time(resid)
+    a, b = float(y[:n].mean()), float(y[-n:].mean())
+    out.update(first_third=a, last_third=b, tau_samples=float(tau))
+    if n < DRIFT_TAUS * tau:             # a third of a few tau: its error, and so z, is not to be trusted
+        return out
+    se = float(resid.std(ddof=2) * np.sqrt(tau / n))
+    z = (b - a) / (np.sqrt(2.0) * se) if se > 0 else (0.0 if a == b else float("inf"))
+    out.update(z=float(z), drifting=bool(abs(z) > DRIFT_Z), judged=True)
+    return out
 
 
 def steady_start(run: Run) -> tuple:

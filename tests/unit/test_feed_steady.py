@@ -387,3 +387,58 @@ def test_the_eta_of_a_run_stopping_on_a_q_error_waits_for_the_blocks_then_follow
     # no flow: the error never falls, the run goes to its stop_time
     none = steady_flow_rate(t, np.zeros(len(t)))
     assert time_to_target(none, t[-1], dt, 0.02) == math.inf
+
+
+def test_a_drifting_signal_is_flagged_and_a_stationary_one_rarely():
+    """``steady.drift``: the thirds of a window, z of their difference from the fluctuations about a line."""
+    from analysis import steady
+    rng = np.random.default_rng(3)
+    n = 225
+    flagged = []
+    for _ in range(200):                      # AR(1) noise, tau = 3 samples, no trend
+        e, y = rng.standard_normal(n), np.zeros(n)
+        for i in range(n):
+            y[i] = (0.5 * y[i - 1] if i else 0.0) + e[i]
+        flagged.append(steady.drift(10.0 + y)["drifting"])
+    assert np.mean(flagged) <= 0.02           # measured 0 % at |z| > 4 (400 series; docstring)
+    trend = [steady.drift(np.linspace(1.0, 0.8, n) * (1 + 0.1 * rng.standard_normal(n))) for _ in range(50)]
+    assert all(d["drifting"] and d["judged"] and d["z"] < 0 for d in trend)
+    d = trend[0]
+    assert d["first_third"] == pytest.approx(0.967, abs=0.02) and d["last_third"] == pytest.approx(0.833, abs=0.02)
+    assert steady.drift(np.ones(9))["judged"] is False             # three samples a third: nothing judged
+
+
+def test_a_wall_friction_still_relaxing_over_the_window_is_marked_and_judges_no_rule(tmp_path):
+    """The mu = 0.1 friction row's wall load fell 0.030 -> 0.008 N at constant Q: a row whose wall F_z decays
+    from 1.6x to 0.4x its steady value is marked drifting and left out of the rule ranking's rms."""
+    from analysis import cli, theory
+    from synthetic import RHO_B
+    ds, do, h, true = 24e-3, 10e-3, 36e-3, "tanphi_equals_muI"
+    silo = theory.Silo(ds, do, 1e-3, RHO_B)
+    mass = RHO_B * silo.silo_area * h
+    rng = np.random.default_rng(8)
+    t = np.arange(0, 1.5, 2.5e-3)
+    for mu in (0.1, 0.2, 0.5):
+        p = theory.apply_low_friction_rule(theory.ModelParams(mu_wall=mu), 0.1 + 0.1 * mu, true)
+        q = float(theory.flow_rate(np.array([mass]), silo, p)[0])
+        wall = 0.7 * float(theory.mean_sigma_rr(h, silo, p.B_value, p.tan_phi_value))
+        shape = np.linspace(1.6, 0.4, len(t)) if mu == 0.1 else np.ones(len(t))
+        fz = p.tan_phi_value * wall * math.pi * ds * h * shape * (1 + 0.02 * rng.standard_normal(len(t)))
+        _steady_run(tmp_path / "runs", f"mu{mu:g}", h, q * 2.5e-3 / 1.3e-6, rng, wd=0.3, ds=ds, do=do, mu=mu,
+                    pressures=0.204, log_energy=True,
+                    columns_extra={"wall_sigma_rr_mean_Pa": np.full(len(t), wall), "wall_force_z_N": fz,
+                                   "column_height_m": np.full(len(t), h)})
+    doc = cli.analyse(str(tmp_path / "runs"), str(tmp_path / "out"))
+    fr = doc["across_runs"]["friction_series"]
+    moving = {n: r["tan_phi_measured_drift"]["drifting"] for n, r in fr["rows"].items()}
+    assert moving == {"mu0.1": True, "mu0.2": False, "mu0.5": False}
+    assert fr["rows"]["mu0.1"]["tan_phi_measured_drift"]["z"] < -4
+    for rule, v in fr["rules"].items():
+        steady_rows = [x for n, x in v["per_run"].items() if n != "mu0.1" and x.get("tan_phi_over_measured")]
+        assert v["per_run"]["mu0.1"]["wall_drifting"] if "mu0.1" in v["per_run"] else True
+        assert v["tan_phi_log_rms"] == pytest.approx(
+            math.sqrt(np.mean([math.log(x["tan_phi_over_measured"]) ** 2 for x in steady_rows])), rel=1e-9), rule
+    assert fr["best_rule"] == true
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "| `mu0.1` | 0.1 |" in text and "drifting (" in text.split("| `mu0.1` | 0.1 |")[1].splitlines()[0]
+    assert "(wall drifting)" in text
