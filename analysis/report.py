@@ -243,7 +243,8 @@ def _fit_orifice_rows(group, per_run):
                      "rho_ratio": rho["value"], "rho_ratio_stderr": rho.get("stderr"),
                      "bulk_density_kg_per_m3": s.get("bulk_density_kg_per_m3"),
                      "bulk_packing_fraction": s.get("bulk_packing_fraction"),
-                     "core_packing_fraction": s.get("core_packing_fraction")})
+                     "core_packing_fraction": s.get("core_packing_fraction"),
+                     "drifting": _drifting(s["steady"]) if s.get("steady") else []})
     paper_silo = group and all(abs(r.params.silo_diameter - PAPER.silo_diameter) < 1e-9
                                and abs(r.params.grain_diameter - 1e-3) < 1e-12 for r in group)
     six = [x for x in rows if abs(x["Do_m"] - 6e-3) < 1e-9] if paper_silo else []     # the paper's Q is at Ds = 30 mm
@@ -269,11 +270,17 @@ def _render_orifice_rows(o):
     paper = [f"paper: ρo/ρb = {PAPER.rho_ratio:g} (ours {min(rho):.3f}–{max(rho):.3f})" if rho else
              f"paper: ρo/ρb = {PAPER.rho_ratio:g}",
              f"ρb = {PAPER.bulk_density:g} kg/m³ (ours {min(rb):.0f}–{max(rb):.0f})" if rb else ""]
+    moving = [(x["run"], x["drifting"]) for x in rows if x.get("drifting")]
     q6 = o.get("Q_at_6mm")
     if q6:
         paper.append(f"Q(Do = 6 mm) = {1e3 * q6['paper']:.2f} g/s (ours {_num(1e3 * q6['value'], '.3f', None if q6['stderr'] is None else 1e3 * q6['stderr'])} g/s, "
                      f"{100 * (q6['value'] / q6['paper'] - 1):+.1f} %)")
-    return lines + ["", "- " + "; ".join(x for x in paper if x)]
+    lines += ["", "- " + "; ".join(x for x in paper if x)]
+    if moving:
+        lines += ["", f"Still moving over the steady window (first third → last third, more than {steady.DRIFT_Z:g} "
+                  "errors apart): averages along a relaxation, not steady values:"]
+        lines += [f"- `{n}`: " + "; ".join(d) for n, d in moving]
+    return lines
 
 
 def _fit_C_k(group, per_run):
@@ -370,6 +377,28 @@ def _fit_mu_I(group, per_run):
     return {"rules": res, "best_rule": best}
 
 
+#: the steady summary's estimates checked for drift, with the names the report gives them
+DRIFT_CHECKED = (("mass_inside_kg", "M", "{:.4g} kg"), ("base_force_per_silo_area_Pa", "base F/As", "{:.0f} Pa"),
+                 ("bottom_sigma_zz_grains_Pa", "bottom σzz", "{:.0f} Pa"), ("wall_sigma_rr_mean_Pa", "⟨σrr⟩", "{:.0f} Pa"))
+
+
+def _drifting(st: dict) -> list:
+    """What of a steady summary is still moving over its window (``steady.drift``): 'name a → b (z)'."""
+    out = []
+    for key, label, fmt in DRIFT_CHECKED:
+        e = st.get(key) if key == "mass_inside_kg" else (st.get("pressures") or {}).get(key)
+        d = (e or {}).get("drift") or {}
+        if d.get("drifting"):
+            out.append(f"{label} {fmt.format(d['first_third'])} → {fmt.format(d['last_third'])} (z = {d['z']:+.1f})")
+    try:
+        if out:          # how much of the column the window renewed: the fill's stress state goes with its grains
+            renewed = st["Q_kg_per_s"]["value"] * st["steady_duration_s"] / st["mass_inside_kg"]["value"]
+            out.append(f"the window passed {100 * renewed:.0f} % of the column's mass")
+    except (KeyError, TypeError, ZeroDivisionError):
+        pass
+    return out
+
+
 def _fit_mu_I_steady(group, per_run):
     """A steady friction series.  Per row (any rule): the wall's measured friction tan(phi)
     (``fits.steady_wall_friction``), measured W_d/Q over the model's energy budget with rho_o/rho_b = 0.5
@@ -407,6 +436,7 @@ def _fit_mu_I_steady(group, per_run):
                     row["wd_over_budget_measured_rho_stderr"] = None if e is None else e / budget
             if rho:
                 row["rho_ratio"], row["rho_ratio_stderr"] = rho["value"], _f(rho["stderr"])
+            row["drifting"] = _drifting(st)
         else:
             row["steady_error"] = per_run[r.name].get("steady_error", "no steady summary")
         rows[r.name] = row
@@ -483,6 +513,11 @@ def _render_mu_I_steady(f):
                      f"{g(x, 'rho_ratio')} | {wall(x)} | "
                      f"{_num(x.get('wd_measured_J_per_kg'), err=x.get('wd_measured_stderr_J_per_kg'))} | "
                      f"{g(x, 'wd_over_budget_model_rho')} | {g(x, 'wd_over_budget_measured_rho')} |")
+    moving = [(n, x["drifting"]) for n, x in rows.items() if x.get("drifting")]
+    if moving:
+        lines += ["", "Still moving over the steady window (first third → last third, more than "
+                  f"{steady.DRIFT_Z:g} errors apart), while Q is steady: their means are averages along a relaxation:"]
+        lines += [f"- `{n}`: " + "; ".join(d) for n, d in moving]
     best = f.get("best_rule")
     lines += ["", f"Best rule (fits the most rows, then the smallest rms of ln(tanφ ÷ wall) over the rows whose wall "
               "friction is steady): "
@@ -569,6 +604,7 @@ def _fit_q_of_head(group, per_run):
                        landing_share_at_most=wd["landing_share_at_most"])
         for col, pr in (st.get("pressures") or {}).items():
             row[f"{col}_over_walters"], row[f"{col}_over_walters_stderr"] = pr["ratio"], pr["ratio_stderr"]
+        row["drifting"] = _drifting(st)
         rows.append(row)
     rows.sort(key=lambda row: row["head_m"])
     if rows:
@@ -632,6 +668,12 @@ def _render_q_of_head(o):
               f"{steady.MIN_BLOCKS} blocks fit). (wd) and Walters with μ(I) = {PAPER.mu_I:g}, α = {PAPER.alpha:g}, "
               f"tanδ = {PAPER.tan_delta:g} at that head; W_d/Q of the grains above the orifice plane (the paper's "
               "system), the fed grains' landing included (at most m g feed_gap each)."]
+    moving = [(r["run"], r["drifting"]) for r in o.get("q_of_head", []) if r.get("drifting")]
+    if moving:
+        lines += ["", f"Still moving over the steady window (first third → last third, more than {steady.DRIFT_Z:g} "
+                  "errors apart) while Q is steady: the pressures' means above are averages along a relaxation "
+                  "(the fill's stress state, carried by grains the window has not yet renewed):"]
+        lines += [f"- `{n}`: " + "; ".join(d) for n, d in moving]
     val = o.get("validation") or []
     if val:
         lines += ["", "Validation against a free discharge of the same silo (Q while its column passes the head, "

@@ -424,12 +424,15 @@ def test_a_wall_friction_still_relaxing_over_the_window_is_marked_and_judges_no_
         wall = 0.7 * float(theory.mean_sigma_rr(h, silo, p.B_value, p.tan_phi_value))
         shape = np.linspace(1.6, 0.4, len(t)) if mu == 0.1 else np.ones(len(t))
         fz = p.tan_phi_value * wall * math.pi * ds * h * shape * (1 + 0.02 * rng.standard_normal(len(t)))
+        extra = {"wall_sigma_rr_mean_Pa": np.full(len(t), wall), "wall_force_z_N": fz, "column_height_m": np.full(len(t), h)}
+        if mu == 0.1:                                   # and its base loads up: 300 -> 400 Pa
+            extra["base_force_per_silo_area_Pa"] = np.linspace(300.0, 400.0, len(t)) + 5 * rng.standard_normal(len(t))
         _steady_run(tmp_path / "runs", f"mu{mu:g}", h, q * 2.5e-3 / 1.3e-6, rng, wd=0.3, ds=ds, do=do, mu=mu,
-                    pressures=0.204, log_energy=True,
-                    columns_extra={"wall_sigma_rr_mean_Pa": np.full(len(t), wall), "wall_force_z_N": fz,
-                                   "column_height_m": np.full(len(t), h)})
+                    pressures=0.204, log_energy=True, columns_extra=extra)
     doc = cli.analyse(str(tmp_path / "runs"), str(tmp_path / "out"))
     fr = doc["across_runs"]["friction_series"]
+    assert fr["rows"]["mu0.1"]["drifting"][0].startswith("base F/As 3") and not fr["rows"]["mu0.2"]["drifting"]
+    assert "% of the column's mass" in fr["rows"]["mu0.1"]["drifting"][-1]
     moving = {n: r["tan_phi_measured_drift"]["drifting"] for n, r in fr["rows"].items()}
     assert moving == {"mu0.1": True, "mu0.2": False, "mu0.5": False}
     assert fr["rows"]["mu0.1"]["tan_phi_measured_drift"]["z"] < -4
@@ -441,4 +444,4 @@ def test_a_wall_friction_still_relaxing_over_the_window_is_marked_and_judges_no_
     assert fr["best_rule"] == true
     text = (tmp_path / "out" / "report.md").read_text()
     assert "| `mu0.1` | 0.1 |" in text and "drifting (" in text.split("| `mu0.1` | 0.1 |")[1].splitlines()[0]
-    assert "(wall drifting)" in text
+    assert "(wall drifting)" in text and "- `mu0.1`: base F/As 3" in text
