@@ -548,7 +548,7 @@ def steady_energy_budget(run: Run, steady_summary: dict, rho_ratio: float = 0.5,
 def steady_wall_friction(run: Run, steady_summary: dict) -> Estimate:
     """The wall's mobilised friction over a steady window: tan(phi) = F_wall,z / (<sigma_rr> pi Ds z), the
     vertical force the wall takes over the radial force on the wetted wall (the column height z of each
-    sample), the steady mean of its samples with their error (``analysis.steady._estimate``).  Walters'
+    sample), the steady mean of its samples after their own transient, with their error (``analysis.steady._estimate``).  Walters'
     tan(phi) is this ratio: his column's wall shear is tan(phi) sigma_rr.  ``.drift`` (``analysis.steady.drift``)
     says whether it is still moving over the window (then it is no steady value)."""
     from .steady import _estimate
@@ -566,7 +566,9 @@ def steady_wall_friction(run: Run, steady_summary: dict) -> Estimate:
     d = e["drift"]
     note = (f"; drifting: {d['first_third']:.3g} in the first third of the window, {d['last_third']:.3g} in the "
             f"last ({d['z']:+.1f} errors)" if d["drifting"] else "")
-    out = Estimate(float(e["value"]), float(e["stderr"]), f"wall F_z / (<s_rr> pi Ds z), {e['error_from']}{note}")
+    t0 = ts["time_s"].to_numpy()[after][e["start_sample"]]
+    out = Estimate(float(e["value"]), float(e["stderr"]),
+                   f"wall F_z / (<s_rr> pi Ds z) from t = {t0:.3f} s, {e['error_from']}{note}")
     out.drift = d
     return out
 

@@ -277,8 +277,9 @@ def _render_orifice_rows(o):
                      f"{100 * (q6['value'] / q6['paper'] - 1):+.1f} %)")
     lines += ["", "- " + "; ".join(x for x in paper if x)]
     if moving:
-        lines += ["", f"Still moving over the steady window (first third → last third, more than {steady.DRIFT_Z:g} "
-                  "errors apart): averages along a relaxation, not steady values:"]
+        lines += ["", "Still moving over the steady window after their own transients (first third → last third, "
+                  f"more than {steady.DRIFT_Z:g} errors apart; Q, M and the pressures checked): averages along a "
+                  "relaxation, not steady values:"]
         lines += [f"- `{n}`: " + "; ".join(d) for n, d in moving]
     return lines
 
@@ -378,7 +379,8 @@ def _fit_mu_I(group, per_run):
 
 
 #: the steady summary's estimates checked for drift, with the names the report gives them
-DRIFT_CHECKED = (("mass_inside_kg", "M", "{:.4g} kg"), ("base_force_per_silo_area_Pa", "base F/As", "{:.0f} Pa"),
+DRIFT_CHECKED = (("Q_kg_per_s", "Q", "{:.4g} kg/s"), ("mass_inside_kg", "M", "{:.4g} kg"),
+                 ("base_force_per_silo_area_Pa", "base F/As", "{:.0f} Pa"),
                  ("bottom_sigma_zz_grains_Pa", "bottom σzz", "{:.0f} Pa"), ("wall_sigma_rr_mean_Pa", "⟨σrr⟩", "{:.0f} Pa"))
 
 
@@ -386,7 +388,7 @@ def _drifting(st: dict) -> list:
     """What of a steady summary is still moving over its window (``steady.drift``): 'name a → b (z)'."""
     out = []
     for key, label, fmt in DRIFT_CHECKED:
-        e = st.get(key) if key == "mass_inside_kg" else (st.get("pressures") or {}).get(key)
+        e = st.get(key) if key in ("Q_kg_per_s", "mass_inside_kg") else (st.get("pressures") or {}).get(key)
         d = (e or {}).get("drift") or {}
         if d.get("drifting"):
             out.append(f"{label} {fmt.format(d['first_third'])} → {fmt.format(d['last_third'])} (z = {d['z']:+.1f})")
@@ -506,8 +508,10 @@ def _render_mu_I_steady(f):
         return _num(None if v is None else v * scale, fmt, err=None if e is None else e * scale)
     def wall(x):
         d = x.get("tan_phi_measured_drift") or {}
+        if x.get("tan_phi_measured") is None:
+            return "–"
         return g(x, "tan_phi_measured") + (f" drifting ({d['first_third']:.3f} → {d['last_third']:.3f})"
-                                           if d.get("drifting") else "")
+                                           if d.get("drifting") else "" if d.get("judged") else " (drift not judged)")
     for n, x in rows.items():
         lines.append(f"| `{n}` | {x['mu']:g} | {g(x, 'Q_kg_per_s', '.2f', 1e3)} | {g(x, 'Q_over_Q_beverloo')} | "
                      f"{g(x, 'rho_ratio')} | {wall(x)} | "
@@ -515,13 +519,21 @@ def _render_mu_I_steady(f):
                      f"{g(x, 'wd_over_budget_model_rho')} | {g(x, 'wd_over_budget_measured_rho')} |")
     moving = [(n, x["drifting"]) for n, x in rows.items() if x.get("drifting")]
     if moving:
-        lines += ["", "Still moving over the steady window (first third → last third, more than "
-                  f"{steady.DRIFT_Z:g} errors apart), while Q is steady: their means are averages along a relaxation:"]
+        lines += ["", "Still moving over the steady window after their own transients (first third → last third, "
+                  f"more than {steady.DRIFT_Z:g} errors apart; Q, M and the pressures checked): their means are "
+                  "averages along a relaxation:"]
         lines += [f"- `{n}`: " + "; ".join(d) for n, d in moving]
     best = f.get("best_rule")
-    lines += ["", f"Best rule (fits the most rows, then the smallest rms of ln(tanφ ÷ wall) over the rows whose wall "
-              "friction is steady): "
-              f"**{best or 'none (no row with a measured wall friction)'}**", "",
+    steady_walls = [n for n, x in rows.items() if x.get("tan_phi_measured") is not None
+                    and not (x.get("tan_phi_measured_drift") or {}).get("drifting")]
+    if best:
+        verdict = f"**{best}** (the wall friction of {len(steady_walls)} of {len(rows)} rows judges it)"
+    elif any(x.get("tan_phi_measured") is not None for x in rows.values()):
+        verdict = "none: every row's measured wall friction drifts over its window"
+    else:
+        verdict = "none (no row with a measured wall friction)"
+    lines += ["", "Best rule (fits the most rows, then the smallest rms of ln(tanφ ÷ wall) over the rows whose wall "
+              f"friction does not drift): {verdict}", "",
               "| rule | row | μ(I) [measured ρo] | tanφ ÷ wall | ⟨σrr⟩ measured ÷ rule's Walters | W_d/Q ÷ (wd) meas. σ |",
               "|---|---|---|---|---|---|"]
     for rule, v in f["rules"].items():
@@ -670,9 +682,10 @@ def _render_q_of_head(o):
               "system), the fed grains' landing included (at most m g feed_gap each)."]
     moving = [(r["run"], r["drifting"]) for r in o.get("q_of_head", []) if r.get("drifting")]
     if moving:
-        lines += ["", f"Still moving over the steady window (first third → last third, more than {steady.DRIFT_Z:g} "
-                  "errors apart) while Q is steady: the pressures' means above are averages along a relaxation "
-                  "(the fill's stress state, carried by grains the window has not yet renewed):"]
+        lines += ["", "Still moving over the steady window after their own transients (first third → last third, "
+                  f"more than {steady.DRIFT_Z:g} errors apart; Q, M and the pressures checked): the means above are "
+                  "averages along a relaxation (the fill's stress state, carried by grains the window has not yet "
+                  "renewed):"]
         lines += [f"- `{n}`: " + "; ".join(d) for n, d in moving]
     val = o.get("validation") or []
     if val:

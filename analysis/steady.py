@@ -13,8 +13,11 @@ error, not a curve over M:
   against Walters at H, and the wall's sigma_rr(z) band by band against Walters' profile.
 
 Every mean starts where Q's start-up transient ends (MSER-5 on the exits per sample,
-``measure.steady``) and takes its error from its own block means (blocks of at least five of its
-own correlation times), so a slowly fluctuating pressure gets the larger error it should.
+``measure.steady``), then where its own signal's transient ends (MSER-5 on its own samples, at most
+half the window: the stresses relax for longer than Q, the wall's load by 0.25 s at mu = 0.5),
+takes its error from its own block means (blocks of at least five of its own correlation times),
+so a slowly fluctuating pressure gets the larger error it should, and says whether it is still
+moving after that (``drift``).
 
 The free discharge side of the head study: ``free_flow_at_heads`` gives Q of a free discharge
 while its column passes given heights, for the validation of steady Q(H).
@@ -24,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from yade_scripts.measure.steady import autocorrelation_time, steady_flow_rate, steady_mean
+from yade_scripts.measure.steady import autocorrelation_time, mser_start, steady_flow_rate, steady_mean
 
 from . import fits, pressure, theory
 from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
@@ -36,7 +39,9 @@ FALLBACK_TAUS = 10
 
 
 def _estimate(values) -> dict:
-    """Steady mean of a sampled signal (its samples after Q's transient) with its standard error.
+    """Steady mean of a sampled signal (its samples after Q's transient) with its standard error,
+    over the samples after its own transient (``measure.steady.mser_start``, at most half of them;
+    ``start_sample`` of ``samples``).
 
     From block means (``measure.steady.steady_mean``: blocks of at least 5 of the signal's own
     integrated autocorrelation times tau) when at least ``MIN_BLOCKS`` fit; otherwise from tau
@@ -45,7 +50,9 @@ def _estimate(values) -> dict:
     FALLBACK_TAUS tau; else no error (NaN).  ``error_from`` says which; ``drift`` whether the signal
     is still moving over the window (``drift``).
     """
-    y = np.asarray(values, float)
+    whole = np.asarray(values, float)
+    start = mser_start(whole) if np.all(np.isfinite(whole)) else 0
+    y = whole[start:]
     est = steady_mean(y, start=0, min_blocks=MIN_BLOCKS)
     if est.blocks >= MIN_BLOCKS:
         se, how = est.stderr, f"{est.blocks} block means"
@@ -53,7 +60,8 @@ def _estimate(values) -> dict:
         se, how = float(y.std(ddof=1) * np.sqrt(est.tau / len(y))), f"sd sqrt(tau/n), tau = {est.tau:.1f} samples"
     else:
         se, how = float("nan"), f"none: {len(y)} samples for tau = {est.tau:.1f} (fewer than {FALLBACK_TAUS} tau)"
-    return {"value": est.mean, "stderr": se, "error_from": how, "tau_samples": est.tau, "drift": drift(y)}
+    return {"value": est.mean, "stderr": se, "error_from": how, "tau_samples": est.tau, "drift": drift(y),
+            "start_sample": int(start), "samples": int(len(whole))}
 
 
 #: a steady window's signal drifts when its last third's mean differs from its first third's by more than
@@ -67,32 +75,38 @@ def drift(values) -> dict:
     """Whether a signal sampled over a steady window is still moving: the means of its first and last
     thirds, their difference over its standard error, and ``drifting`` when that exceeds ``DRIFT_Z``.
 
-    The error of a third's mean is sd sqrt(tau / n) of the signal's fluctuations about a straight
-    line through the window (a trend, left in, would inflate tau and hide itself); the two thirds
-    are a third apart, so taken as independent.  Judged only where a third holds ``DRIFT_TAUS`` of
-    the estimated tau (``judged``).  Measured on AR(1) noise without a trend (225 samples, as a
-    0.56-s row holds; 400 series each): |z| > 4 in 0 % of series at tau = 1 and 3 samples, 1 % at
-    9, 2.8 % at 19 and 7.5 % at 39 (Sokal's tau of a short series is low, so z runs wide at long
-    tau; at 3 errors these were 1.8, 4, 8 and 20 %).  A trend of 10 % (20 %) of the mean over the
-    window under 10 % white noise is flagged in 59 % (100 %) of series.  The wall friction of the
-    mu = 0.1 friction row: z = -8.1 at tau = 8 samples.  A mean over a drifting window is an average along a
-    relaxation, not a steady value (the wall's friction force at mu = 0.1: 0.030 -> 0.008 N over
-    0.6 s of constant Q)."""
+    The error of a third's mean is sd sqrt(tau / n) of the signal's fluctuations about a parabola
+    fitted through the window (a trend or a smooth relaxation left in would inflate tau and hide
+    itself: about a straight line, an exponential relaxation under 3 % noise was never flagged); the
+    two thirds are a third apart, so taken as independent.  Judged (``judged``) only for a finite
+    signal whose thirds hold ``DRIFT_TAUS`` of the estimated tau.  z is approximate: Sokal's tau of
+    a short detrended series runs low, so z runs wide at long tau.  Measured (225 samples, as a
+    0.56-s row holds; AR(1) noise without a trend, 300-400 series each, two seeds): |z| > 4 in 0 %
+    of series at tau = 1 sample, 0-0.3 % at 3, 1.5 % at 9, 3-5 % at 19 and 11-12 % at 39; flagged:
+    100 % of exponential relaxations (time constant 0.2 or 0.4 s, falling by 3/4 of the signal)
+    under 3-10 % noise, 71-85 % under 30 %, and 80-88 % (21-23 %) of linear trends of 10 % of the
+    mean under 5 % (10 %) noise.  The wall
+    friction of the mu = 0.1 friction row: z = -8.1.  A mean over a drifting window is an average
+    along a relaxation, not a steady value (the wall's friction force at mu = 0.1: 0.030 -> 0.008 N
+    over 0.6 s of constant Q)."""
     y = np.asarray(values, float)
     n = len(y) // 3
     out = {"first_third": float("nan"), "last_third": float("nan"), "z": float("nan"), "drifting": False,
-           "judged": False}
-    if n < 4:
+           "judged": False, "tau_samples": float("nan")}
+    if n < 4 or not np.all(np.isfinite(y)):
         return out
     x = np.arange(len(y), dtype=float)
-    resid = y - np.polyval(np.polyfit(x, y, 1), x)
+    resid = y - np.polyval(np.polyfit(x, y, 2), x)
     tau = autocorrelation_time(resid)
     a, b = float(y[:n].mean()), float(y[-n:].mean())
     out.update(first_third=a, last_third=b, tau_samples=float(tau))
     if n < DRIFT_TAUS * tau:             # a third of a few tau: its error, and so z, is not to be trusted
         return out
-    se = float(resid.std(ddof=2) * np.sqrt(tau / n))
-    z = (b - a) / (np.sqrt(2.0) * se) if se > 0 else (0.0 if a == b else float("inf"))
+    se = float(resid.std(ddof=3) * np.sqrt(tau / n))
+    if se > 0:
+        z = (b - a) / (np.sqrt(2.0) * se)
+    else:                                # a parabola through every sample: moving exactly when the thirds differ
+        z = 0.0 if a == b else float(np.copysign(np.inf, b - a))
     out.update(z=float(z), drifting=bool(abs(z) > DRIFT_Z), judged=True)
     return out
 
@@ -138,7 +152,9 @@ def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
     q = q_est.mean
     out = {"steady_from_s": t0, "steady_duration_s": float(ts["time_s"].iloc[-1] - t0),
            "mass_inside_kg": mass, "head_m": head, "head_over_Ds": head / p.silo_diameter,
-           "Q_kg_per_s": {"value": q, "stderr": q_est.stderr, "blocks": q_est.blocks, "tau_samples": q_est.tau},
+           "Q_kg_per_s": {"value": q, "stderr": q_est.stderr, "blocks": q_est.blocks, "tau_samples": q_est.tau,
+                          "drift": drift(np.diff(ts["discharged_mass_kg"].to_numpy()[after])
+                                         / np.diff(ts["time_s"].to_numpy()[after]))},
            "Q_over_Q_beverloo": q / theory.beverloo(silo),
            "ode_Q_kg_per_s": float(theory.flow_rate(np.array([mass["value"]]), silo, model, warn=False)[0]),
            "ode_Q_inf_kg_per_s": float(theory.asymptotic_flow_rate(np.array([mass["value"]]), silo, model)[0])}

@@ -406,6 +406,23 @@ def test_a_drifting_signal_is_flagged_and_a_stationary_one_rarely():
     d = trend[0]
     assert d["first_third"] == pytest.approx(0.967, abs=0.02) and d["last_third"] == pytest.approx(0.833, abs=0.02)
     assert steady.drift(np.ones(9))["judged"] is False             # three samples a third: nothing judged
+    t = np.linspace(0.0, 0.56, n)                 # a smooth relaxation (a straight line would leave it in tau)
+    for _ in range(20):
+        d = steady.drift(0.008 + 0.022 * np.exp(-t / 0.3) + 0.002 * rng.standard_normal(n))
+        assert d["drifting"] and d["judged"]
+    gap = np.r_[np.ones(100), np.nan, np.ones(124)]
+    assert steady.drift(gap)["judged"] is False and not steady.drift(gap)["drifting"]
+
+
+def test_drift_is_not_judged_where_a_third_holds_few_correlation_times(monkeypatch):
+    from analysis import steady
+    y = np.linspace(1.0, 0.5, 225)
+    assert steady.drift(y + 0.01 * np.random.default_rng(1).standard_normal(225))["drifting"]
+    monkeypatch.setattr(steady, "autocorrelation_time", lambda r: 20.0)       # 75 samples a third < 5 x 20
+    d = steady.drift(y)
+    assert not d["judged"] and not d["drifting"] and d["tau_samples"] == 20.0
+    monkeypatch.setattr(steady, "autocorrelation_time", lambda r: 1.0)
+    assert steady.drift(y)["z"] < -1e6 and steady.drift(np.ones(30))["z"] == 0.0    # no noise: rounding's or none
 
 
 def test_a_wall_friction_still_relaxing_over_the_window_is_marked_and_judges_no_rule(tmp_path):
@@ -445,3 +462,27 @@ def test_a_wall_friction_still_relaxing_over_the_window_is_marked_and_judges_no_
     text = (tmp_path / "out" / "report.md").read_text()
     assert "| `mu0.1` | 0.1 |" in text and "drifting (" in text.split("| `mu0.1` | 0.1 |")[1].splitlines()[0]
     assert "(wall drifting)" in text and "- `mu0.1`: base F/As 3" in text
+
+
+def test_when_every_rows_wall_friction_drifts_no_rule_is_named_and_the_report_says_why(tmp_path):
+    from analysis import cli, theory
+    from synthetic import RHO_B
+    ds, do, h = 24e-3, 10e-3, 36e-3
+    silo = theory.Silo(ds, do, 1e-3, RHO_B)
+    mass = RHO_B * silo.silo_area * h
+    rng = np.random.default_rng(9)
+    t = np.arange(0, 1.5, 2.5e-3)
+    for mu in (0.1, 0.5):
+        p = theory.apply_low_friction_rule(theory.ModelParams(mu_wall=mu), 0.1 + 0.1 * mu, "fixed")
+        q = float(theory.flow_rate(np.array([mass]), silo, p)[0])
+        wall = 0.7 * float(theory.mean_sigma_rr(h, silo, p.B_value, p.tan_phi_value))
+        fz = (p.tan_phi_value * wall * math.pi * ds * h * np.linspace(1.6, 0.4, len(t))
+              * (1 + 0.02 * rng.standard_normal(len(t))))
+        _steady_run(tmp_path / "runs", f"mu{mu:g}", h, q * 2.5e-3 / 1.3e-6, rng, wd=0.3, ds=ds, do=do, mu=mu,
+                    pressures=0.204, log_energy=True,
+                    columns_extra={"wall_sigma_rr_mean_Pa": np.full(len(t), wall), "wall_force_z_N": fz,
+                                   "column_height_m": np.full(len(t), h)})
+    doc = cli.analyse(str(tmp_path / "runs"), str(tmp_path / "out"))
+    fr = doc["across_runs"]["friction_series"]
+    assert fr["best_rule"] is None and all(v["tan_phi_log_rms"] is None for v in fr["rules"].values())
+    assert "none: every row's measured wall friction drifts over its window" in (tmp_path / "out" / "report.md").read_text()
