@@ -277,6 +277,9 @@ class Queue:
             lock = self.row_lock(p)
             if not lock.acquire(_name(core)):
                 continue
+            if status(self.results, p) == schema.COMPLETE:     # finished by another worker since we looked
+                lock.release()
+                continue
             if fill_command(p, self.cache, 1, self.code):
                 plock = self.packing_lock(p)
                 if not plock.acquire(f"{_name(core)} for {p.name}"):

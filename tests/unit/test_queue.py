@@ -350,3 +350,27 @@ def test_a_row_the_queue_itself_ran_is_not_taken_for_one_running_elsewhere(tmp_p
     assert study.status(results, first) == "interrupted"
     again = queue.Queue(rows, results, [0])                 # a queue restarted at once takes it again
     assert again.next_row(0)[0] == first
+
+
+def test_a_row_finished_while_a_worker_took_its_lock_is_not_run_again(tmp_path, monkeypatch):
+    """Status is read before the lock is taken: a row another worker completes in between (it held the
+    lock, marked the row complete, let go) must not start a second time (found as a flaky CI failure)."""
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot"])
+    first = rows[0][2]
+    _cache(results, first)
+    real = queue.Lock.acquire
+
+    def acquire(self, note=""):
+        ok = real(self, note)
+        if ok and self.path.endswith(f"{first.name}.lock"):
+            _mark(results, first, "complete")            # the other worker's run ended just now
+        return ok
+    monkeypatch.setattr(queue.Lock, "acquire", acquire)
+    q = queue.Queue(rows, results, [0])
+    p, lock = q.next_row(0)
+    try:
+        assert p.name == rows[1][2].name
+        assert q.row_lock(first).holder() is None       # the finished row's lock was let go
+    finally:
+        lock.release()
