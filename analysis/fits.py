@@ -658,3 +658,35 @@ def steady_dissipation_ratio(run: Run, column: str = "dissipated_all_cum_J") -> 
     if not res.enough:
         raise ValueError(f"{run.path}: only {res.blocks} blocks for the W_d/Q error: run longer")
     return Estimate(r, float(res.stderr / dm.mean()), f"W_d/Q from t index {est.start}, {res.blocks} blocks")
+
+
+def steady_energy_terms(run: Run, steady_summary: dict, rho_ratio: float = 0.5, k: float = theory.K_PAPER) -> dict:
+    """The measured terms of a steady row's energy budget per kg discharged, beside the model's [J/kg].
+
+    Over the window of W_d/Q (``steady_dissipation_ratio``): ``gravity_work`` W_g/Q and ``kinetic_out``
+    W_out/Q of the paper's system, and ``entry_height_m``, the mass-weighted mean height z_in at which
+    the feed put grains back (W_in / (g x mass put back)).  The model's budget
+    (``steady_energy_budget``) is g H - v^2/2 with H the mass's column height and v = Q / (rho_o rho_b Ao):
+    ``model_gravity`` g H and ``model_kinetic_out`` v^2/2 are its two terms, so W_d/Q over the budget
+    splits into where the grains enter (z_in against H) and what they carry out (W_out/Q against v^2/2)."""
+    ts = run.timeseries
+    for col in ("gravity_work_cum_J", "kinetic_out_cum_J", "potential_in_cum_J", "grains_put_back"):
+        if col not in ts.columns:
+            raise ValueError(f"{run.path}: no {col} (a steady run with log_energy on has it)")
+    est, _ = _steady_blocks(run)
+    window = slice(est.start, None)
+
+    def per_kg(col):
+        return float(np.diff(ts[col].to_numpy())[window].sum() / dm)
+    dm = float(np.diff(ts["discharged_mass_kg"].to_numpy())[window].sum())
+    put_back = float(np.diff(ts["grains_put_back"].to_numpy())[window].sum()) * run.params.grain_mass
+    if dm <= 0 or put_back <= 0:
+        raise ValueError(f"{run.path}: no grains left or were put back in the steady window")
+    silo = run.silo()
+    g = silo.gravity
+    head = float(silo.column_height(float(steady_summary["mass_inside_kg"]["value"])))
+    win = float(np.diff(ts["potential_in_cum_J"].to_numpy())[window].sum())
+    v = float(steady_summary["Q_kg_per_s"]["value"]) / (rho_ratio * silo.bulk_density * silo.orifice_area(k))
+    return {"gravity_work": per_kg("gravity_work_cum_J"), "kinetic_out": per_kg("kinetic_out_cum_J"),
+            "entry_height_m": win / (g * put_back), "head_m": head,
+            "model_gravity": g * head, "model_kinetic_out": 0.5 * v * v}

@@ -438,6 +438,11 @@ def _fit_mu_I_steady(group, per_run):
                     row["wd_over_budget_measured_rho_stderr"] = None if e is None else e / budget
             if rho:
                 row["rho_ratio"], row["rho_ratio_stderr"] = rho["value"], _f(rho["stderr"])
+            if wd:
+                try:
+                    row["energy_terms"] = fits.steady_energy_terms(r, st, rho["value"] if rho else 0.5)
+                except ValueError as exc:
+                    row["energy_terms_error"] = str(exc)
             row["drifting"] = _drifting(st)
         else:
             row["steady_error"] = per_run[r.name].get("steady_error", "no steady summary")
@@ -483,6 +488,27 @@ def _num(x, fmt=".3f", err=None):
     return f"{x:{fmt}}" + ("" if err is None or not math.isfinite(err) else f" ± {err:{fmt}}")
 
 
+def _energy_terms_lines(rows) -> list:
+    """Where a steady row's W_d/Q stands against the model's budget g H - v^2/2 (``fits.steady_energy_terms``)."""
+    terms = {n: x["energy_terms"] for n, x in rows.items() if x.get("energy_terms")}
+    if not terms:
+        return []
+    lines = ["", "The budget's two terms, measured (per kg discharged, over the window of W_d/Q): gravity works on a "
+             "grain from where the feed puts it back, at the mean height z_in, not from the head H of the mass "
+             "inside at the settled ρb; the grains carry W_out/Q across the orifice, not the model's v²/2 with "
+             "v = Q/(ρo ρb Ao) (ρo/ρb measured, Ao of Do − k d). W_d/Q over W_g/Q − W_out/Q is the balance "
+             "closing (elastic and kinetic energy inside do not grow in a steady window).", "",
+             "| row | H [mm] | z_in [mm] | z_in/H | W_g/Q ÷ g H | W_out/Q ÷ v²/2 | W_d/Q ÷ (W_g − W_out)/Q |",
+             "|---|---|---|---|---|---|---|"]
+    for n, t in terms.items():
+        wd = rows[n]["wd_measured_J_per_kg"]
+        lines.append(f"| `{n}` | {1e3 * t['head_m']:.2f} | {1e3 * t['entry_height_m']:.2f} | "
+                     f"{t['entry_height_m'] / t['head_m']:.3f} | {t['gravity_work'] / t['model_gravity']:.3f} | "
+                     f"{t['kinetic_out'] / t['model_kinetic_out']:.3f} | "
+                     f"{wd / (t['gravity_work'] - t['kinetic_out']):.3f} |")
+    return lines
+
+
 def _render_mu_I_steady(f):
     rows = f["rows"]
     names = list(rows)
@@ -517,6 +543,7 @@ def _render_mu_I_steady(f):
                      f"{g(x, 'rho_ratio')} | {wall(x)} | "
                      f"{_num(x.get('wd_measured_J_per_kg'), err=x.get('wd_measured_stderr_J_per_kg'))} | "
                      f"{g(x, 'wd_over_budget_model_rho')} | {g(x, 'wd_over_budget_measured_rho')} |")
+    lines += _energy_terms_lines(rows)
     moving = [(n, x["drifting"]) for n, x in rows.items() if x.get("drifting")]
     if moving:
         lines += ["", "Still moving over the steady window after their own transients (first third → last third, "

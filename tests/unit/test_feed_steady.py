@@ -486,3 +486,41 @@ def test_when_every_rows_wall_friction_drifts_no_rule_is_named_and_the_report_sa
     fr = doc["across_runs"]["friction_series"]
     assert fr["best_rule"] is None and all(v["tan_phi_log_rms"] is None for v in fr["rules"].values())
     assert "none: every row's measured wall friction drifts over its window" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_carry_out(tmp_path):
+    """A steady row whose grains enter at 1.1 H and carry out 0.8 of the model's v^2/2: the terms say so, and
+    the report's table sets them beside the model's (the 9-13 % by which the friction rows' W_d/Q exceeded
+    the budget g H - v^2/2 is these two terms, not dissipation the balance misses)."""
+    from analysis import fits, report, steady
+    from analysis.io import load_run
+    g, h, ds, do = 9.81, 36e-3, 24e-3, 10e-3
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 1.5, 2.5e-3)
+    path = _steady_run(tmp_path, "row", h, 30.0, rng, ds=ds, do=do, log_energy=True)
+    run = load_run(path)
+    st = steady.summary(run)
+    silo = run.silo()
+    head = float(silo.column_height(st["mass_inside_kg"]["value"]))
+    v = st["Q_kg_per_s"]["value"] / (0.5 * silo.bulk_density * silo.orifice_area(1.72))
+    cum = run.timeseries["discharged_mass_kg"].to_numpy()
+    put_back = run.timeseries["grains_put_back"].to_numpy() * run.params.grain_mass
+    path = _steady_run(tmp_path, "row2", h, 30.0, np.random.default_rng(3), ds=ds, do=do, log_energy=True,
+                       wd=g * 1.1 * head - 0.4 * v * v,
+                       columns_extra={"potential_in_cum_J": g * 1.1 * head * put_back,
+                                      "gravity_work_cum_J": g * 1.1 * head * cum,
+                                      "kinetic_out_cum_J": 0.4 * v * v * cum})
+    run = load_run(path)
+    st = steady.summary(run)
+    terms = fits.steady_energy_terms(run, st)
+    assert terms["head_m"] == pytest.approx(head, rel=1e-9)
+    assert terms["entry_height_m"] / terms["head_m"] == pytest.approx(1.1, rel=1e-9)
+    assert terms["gravity_work"] / terms["model_gravity"] == pytest.approx(1.1, rel=1e-9)
+    assert terms["kinetic_out"] / terms["model_kinetic_out"] == pytest.approx(0.8, rel=1e-6)
+    rows = {"row2": {"energy_terms": terms, "wd_measured_J_per_kg": st["dissipation_per_mass_J_per_kg"]["value"]}}
+    line = report._energy_terms_lines(rows)[-1]
+    assert line == f"| `row2` | {1e3 * head:.2f} | {1.1e3 * head:.2f} | 1.100 | 1.100 | 0.800 | 1.000 |"
+    no_feed = run.timeseries.drop(columns=["potential_in_cum_J"])
+    run.timeseries = no_feed
+    with pytest.raises(ValueError, match="no potential_in_cum_J"):
+        fits.steady_energy_terms(run, st)
