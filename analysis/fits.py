@@ -77,10 +77,36 @@ class OrificeDensity:
     mean_velocity: float    # v_o, area average of the downward velocity over the orifice [m/s]
     density: float          # rho_o [kg/m^3]
     ratio: float            # rho_o / rho_b
+    grain_mean_velocity: float = float("nan")   # v_o as the mean over the grains in the slab (the paper's example)
+    ratio_grain_mean: float = float("nan")      # rho_o / rho_b with that v_o
 
     def as_dict(self) -> dict:
         return {"orifice_flow_rate_kg_per_s": self.flow_rate, "orifice_mean_velocity_m_per_s": self.mean_velocity,
-                "orifice_density_kg_per_m3": self.density, "orifice_density_ratio": self.ratio}
+                "orifice_density_kg_per_m3": self.density, "orifice_density_ratio": self.ratio,
+                "orifice_grain_mean_velocity_m_per_s": self.grain_mean_velocity,
+                "orifice_density_ratio_grain_mean": self.ratio_grain_mean}
+
+
+#: how v_o is averaged over the orifice (``orifice_velocity``)
+ORIFICE_MEANS = ("area", "grains")
+
+
+def orifice_velocity(sum_v, count, area_bin, mean: str = "area") -> float:
+    """v_o from per-ring sums of the grains' downward velocity and their counts (rings inside the orifice).
+
+    ``area``: the area mean of the profile v_o(r) (the paper's Appendix C, "the mean value of v_o(r)"):
+    sum(v(r) A_bin) / sum(A_bin), v(r) = sum_v / count per ring.  ``grains``: the mean over the grains in
+    the slab, sum(sum_v) / sum(count) (the paper's worked example: v_o "averaged over a cylindrical region
+    that fits exactly in the orifice and has a height of d", 0.1353 m/s at Do = 6 mm).  The grains are
+    sparser at the rim, where they are slower, so the grain mean is the larger."""
+    sum_v, count, area_bin = (np.asarray(x, float) for x in (sum_v, count, area_bin))
+    if mean == "area":
+        v = np.divide(sum_v, count, out=np.zeros_like(sum_v), where=count > 0)
+        return float(np.sum(v * area_bin) / np.sum(area_bin))
+    if mean == "grains":
+        n = float(count.sum())
+        return float(sum_v.sum() / n) if n > 0 else 0.0
+    raise ValueError(f"mean = {mean!r}: allowed {', '.join(ORIFICE_MEANS)}")
 
 
 def orifice_density(run: Run) -> OrificeDensity:
@@ -113,7 +139,11 @@ def orifice_density(run: Run) -> OrificeDensity:
     if not (q_w > 0 and v_mean > 0):
         raise ValueError(f"{run.path}: no flow at the orifice (Q_w = {q_w:.3g} kg/s, v_o = {v_mean:.3g} m/s)")
     rho_o = q_w / (v_mean * p.orifice_area)
-    return OrificeDensity(q_w, v_mean, rho_o, rho_o / run.bulk_density)
+    count = prof["grain_samples"].to_numpy()[inside]
+    v_grains = orifice_velocity(prof["velocity_z_down_m_per_s"].to_numpy()[inside] * count, count,
+                                area_bin[inside], "grains")
+    ratio_grains = q_w / (v_grains * p.orifice_area) / run.bulk_density if v_grains > 0 else float("nan")
+    return OrificeDensity(q_w, v_mean, rho_o, rho_o / run.bulk_density, v_grains, ratio_grains)
 
 
 def plateau_window(run: Run, window=DEFAULT_WINDOW) -> tuple[float, float]:
@@ -585,14 +615,17 @@ def _steady_blocks(run: Run):
 MIN_RING_BLOCKS = 6
 
 
-def steady_orifice_density(run: Run) -> Estimate:
+def steady_orifice_density(run: Run, mean: str = "area") -> Estimate:
     """rho_o/rho_b over the steady window, with the standard error of its block values.
 
     Each block (the blocks of Q's error, ``measure.steady``) gives Q_b from its exits and
     v_o,b from the ring sums of the orifice profile sampled in it (``snapshots.npz``
-    ``orifice_ring_*``); rho_o,b = Q_b / (v_o,b Ao).  The value is that of the whole window
-    (all rings summed), the error sd(block values) / sqrt(blocks).  Circle only.
+    ``orifice_ring_*``), averaged as ``mean`` says (``orifice_velocity``: the area mean of v_o(r),
+    or the mean over the grains in the slab); rho_o,b = Q_b / (v_o,b Ao).  The value is that of
+    the whole window (all rings summed), the error sd(block values) / sqrt(blocks).  Circle only.
     """
+    if mean not in ORIFICE_MEANS:
+        raise ValueError(f"mean = {mean!r}: allowed {', '.join(ORIFICE_MEANS)}")
     p = run.params
     snaps = run.snapshots or {}
     if "orifice_ring_sum_v" not in snaps:
@@ -618,8 +651,7 @@ def steady_orifice_density(run: Run) -> Estimate:
         if not sel.any():
             return float("nan")
         sv, c = sum_v[sel].sum(axis=0), count[sel].sum(axis=0)
-        v = np.divide(sv, c, out=np.zeros_like(sv), where=c > 0)
-        v_o = float(np.sum(v[inside] * area_bin[inside]) / p.orifice_area)
+        v_o = orifice_velocity(sv[inside], c[inside], area_bin[inside], mean)
         q = (out[rows[-1] + 1] - out[rows[0]]) / (t1 - t0)
         return q / (v_o * p.orifice_area) / run.bulk_density if v_o > 0 else float("nan")
     # the rings are sampled inside the run's profile_window only: blocks before its first ring sample

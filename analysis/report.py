@@ -76,9 +76,10 @@ def run_summary(run: Run, window=None) -> dict:
            "bulk_density_kg_per_m3": run.bulk_density, "flags": run.flags,
            "bulk_packing_fraction": _f(m.get("bulk_packing_fraction")), "core_packing_fraction": _f(m.get("core_packing_fraction"))}
     try:
-        out["orifice_density_ratio"] = fits.orifice_density(run).ratio
+        od = fits.orifice_density(run)
+        out["orifice_density_ratio"], out["orifice_density_ratio_grain_mean"] = od.ratio, _f(od.ratio_grain_mean)
     except ValueError as exc:
-        out["orifice_density_ratio"] = None
+        out["orifice_density_ratio"] = out["orifice_density_ratio_grain_mean"] = None
         out["orifice_density_error"] = str(exc)
     out.update({"wall_time_s": _f(run.meta.get("wall_time_s")), "grain_steps_per_s": _f(run.meta.get("grain_steps_per_s"))})
     ts = run.timeseries
@@ -231,8 +232,10 @@ def _fit_orifice_rows(group, per_run):
         if "Q_kg_per_s" not in s:
             continue
         rho = (s.get("steady") or {}).get("orifice_density_ratio") or {}
+        rho_g = (s.get("steady") or {}).get("orifice_density_ratio_grain_mean") or {}
         if rho.get("value") is None:
             rho = {"value": s.get("orifice_density_ratio"), "stderr": None}
+            rho_g = {"value": s.get("orifice_density_ratio_grain_mean"), "stderr": None}
         rows.append({"run": r.name, "Do_m": r.params.orifice_diameter, "grains": s.get("grains"),
                      "head_over_Ds": (s.get("steady") or {}).get("head_over_Ds"),
                      "Q_kg_per_s": s["Q_kg_per_s"], "Q_stderr_kg_per_s": s.get("Q_stderr_kg_per_s"),
@@ -241,6 +244,7 @@ def _fit_orifice_rows(group, per_run):
                                                   or s.get("Q_over_Q_beverloo") is None
                                                   else s["Q_over_Q_beverloo"] * s["Q_stderr_kg_per_s"] / s["Q_kg_per_s"]),
                      "rho_ratio": rho["value"], "rho_ratio_stderr": rho.get("stderr"),
+                     "rho_ratio_grain_mean": rho_g.get("value"), "rho_ratio_grain_mean_stderr": rho_g.get("stderr"),
                      "bulk_density_kg_per_m3": s.get("bulk_density_kg_per_m3"),
                      "bulk_packing_fraction": s.get("bulk_packing_fraction"),
                      "core_packing_fraction": s.get("core_packing_fraction"),
@@ -256,19 +260,28 @@ def _render_orifice_rows(o):
     rows = o.get("orifice_rows") or []
     if not rows:
         return []
-    lines = ["| Do [mm] | grains | H / Ds | Q [g/s] | Q/Q_Bev | ρo/ρb | ρb [kg/m³] | φ bulk | φ core |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["ρo/ρb = Q/(v_o Ao ρb), Ao = π Do²/4, with v_o the area mean of the profile v_o(r) (the paper's "
+             "Appendix C) and, beside it, the mean over the grains in the slab of height d on the orifice (the "
+             "paper's worked example, which gives its 0.55): the grains are sparser and slower at the rim, so "
+             "the grain mean is the larger v_o and the smaller ρo/ρb.", "",
+             "| Do [mm] | grains | H / Ds | Q [g/s] | Q/Q_Bev | ρo/ρb (area mean v_o) | ρo/ρb (grain mean v_o) | "
+             "ρb [kg/m³] | φ bulk | φ core |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for x in rows:
         lines.append(f"| {1e3 * x['Do_m']:g} | {x['grains'] or '–'} | {_num(x['head_over_Ds'], '.2f')} | "
                      f"{_num(1e3 * x['Q_kg_per_s'], '.3f', None if x['Q_stderr_kg_per_s'] is None else 1e3 * x['Q_stderr_kg_per_s'])} | "
                      f"{_num(x['Q_over_Q_beverloo'], err=x['Q_over_Q_beverloo_stderr'])} | "
                      f"{_num(x['rho_ratio'], err=x['rho_ratio_stderr'])} | "
+                     f"{_num(x.get('rho_ratio_grain_mean'), err=x.get('rho_ratio_grain_mean_stderr'))} | "
                      f"{_num(x['bulk_density_kg_per_m3'], '.0f')} | {_num(x['bulk_packing_fraction'])} | "
                      f"{_num(x['core_packing_fraction'])} |")
     rho = [x["rho_ratio"] for x in rows if x["rho_ratio"] is not None]
+    rho_g = [x["rho_ratio_grain_mean"] for x in rows if x.get("rho_ratio_grain_mean") is not None]
     rb = [x["bulk_density_kg_per_m3"] for x in rows if x["bulk_density_kg_per_m3"]]
-    paper = [f"paper: ρo/ρb = {PAPER.rho_ratio:g} (ours {min(rho):.3f}–{max(rho):.3f})" if rho else
-             f"paper: ρo/ρb = {PAPER.rho_ratio:g}",
+    ours = [f"area mean {min(rho):.3f}–{max(rho):.3f}" if rho else "",
+            f"grain mean {min(rho_g):.3f}–{max(rho_g):.3f}" if rho_g else ""]
+    ours = ", ".join(x for x in ours if x)
+    paper = [f"paper: ρo/ρb = {PAPER.rho_ratio:g}" + (f" (ours {ours})" if ours else ""),
              f"ρb = {PAPER.bulk_density:g} kg/m³ (ours {min(rb):.0f}–{max(rb):.0f})" if rb else ""]
     moving = [(x["run"], x["drifting"]) for x in rows if x.get("drifting")]
     q6 = o.get("Q_at_6mm")
@@ -438,6 +451,9 @@ def _fit_mu_I_steady(group, per_run):
                     row["wd_over_budget_measured_rho_stderr"] = None if e is None else e / budget
             if rho:
                 row["rho_ratio"], row["rho_ratio_stderr"] = rho["value"], _f(rho["stderr"])
+            rho_g = st.get("orifice_density_ratio_grain_mean")
+            if rho_g:
+                row["rho_ratio_grain_mean"], row["rho_ratio_grain_mean_stderr"] = rho_g["value"], _f(rho_g["stderr"])
             if wd:
                 try:
                     row["energy_terms"] = fits.steady_energy_terms(r, st, rho["value"] if rho else 0.5)
@@ -525,8 +541,10 @@ def _render_mu_I_steady(f):
               "row's own ρb), the budget ratios' W_d's alone. A wall tanφ marked 'drifting (a → b)' is still moving "
               f"over the window (its first third's mean a, its last third's b, more than {steady.DRIFT_Z:g} errors "
               "apart): an average along a relaxation, not a steady value, so it judges no rule.", "",
-              "| row | μ | Q [g/s] | Q/Q_Bev | ρo/ρb | wall tanφ (measured) | W_d/Q [J/kg] | ÷ budget (ρo/ρb 0.5) | "
-              "÷ budget (measured ρo) |",
+              "ρo/ρb: v_o the area mean of v_o(r) [the mean over the grains in the slab on the orifice, as the paper's "
+              "worked example], see the orifice series.", "",
+              "| row | μ | Q [g/s] | Q/Q_Bev | ρo/ρb [grain mean] | wall tanφ (measured) | W_d/Q [J/kg] | "
+              "÷ budget (ρo/ρb 0.5) | ÷ budget (measured ρo) |",
               "|---|---|---|---|---|---|---|---|---|"]
 
     def g(x, k, fmt=".3f", scale=1.0):
@@ -540,7 +558,8 @@ def _render_mu_I_steady(f):
                                            if d.get("drifting") else "" if d.get("judged") else " (drift not judged)")
     for n, x in rows.items():
         lines.append(f"| `{n}` | {x['mu']:g} | {g(x, 'Q_kg_per_s', '.2f', 1e3)} | {g(x, 'Q_over_Q_beverloo')} | "
-                     f"{g(x, 'rho_ratio')} | {wall(x)} | "
+                     f"{g(x, 'rho_ratio')}" + (f" [{g(x, 'rho_ratio_grain_mean')}]" if x.get('rho_ratio_grain_mean') else "")
+                     + f" | {wall(x)} | "
                      f"{_num(x.get('wd_measured_J_per_kg'), err=x.get('wd_measured_stderr_J_per_kg'))} | "
                      f"{g(x, 'wd_over_budget_model_rho')} | {g(x, 'wd_over_budget_measured_rho')} |")
     lines += _energy_terms_lines(rows)
@@ -635,6 +654,9 @@ def _fit_q_of_head(group, per_run):
                "steady_duration_s": st["steady_duration_s"], "grains": s.get("grains")}
         if "orifice_density_ratio" in st:
             row["rho_ratio"], row["rho_ratio_stderr"] = st["orifice_density_ratio"]["value"], st["orifice_density_ratio"]["stderr"]
+        if "orifice_density_ratio_grain_mean" in st:
+            x = st["orifice_density_ratio_grain_mean"]
+            row["rho_ratio_grain_mean"], row["rho_ratio_grain_mean_stderr"] = x["value"], x["stderr"]
         wd = st.get("dissipation_per_mass_J_per_kg")
         if wd:
             row.update(wd_J_per_kg=wd["value"], wd_stderr_J_per_kg=wd["stderr"], wd_over_model=wd["ratio_walters"],
@@ -692,15 +714,16 @@ def _pm(r: dict, key: str, fmt: str = "{:.3f}") -> str:
 
 def _render_q_of_head(o):
     lines = ["| run | grains | H / Ds | steady s | Q [g/s] | Q / Q(tallest) | ODE: Q / Q(tallest) | ODE: Q / Q_inf | "
-             "Q/Q_Bev | ρo/ρb | W_d/Q ÷ (wd) | W_d/Q ÷ (wd, measured σ) | ⟨σrr⟩ ÷ Walters | base F/As ÷ Walters |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "Q/Q_Bev | ρo/ρb | ρo/ρb (grain mean v_o) | W_d/Q ÷ (wd) | W_d/Q ÷ (wd, measured σ) | ⟨σrr⟩ ÷ Walters | "
+             "base F/As ÷ Walters |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in o.get("q_of_head", []):
         wdm = r.get("wd_over_model_measured_pressures")
         lines.append(f"| {r['run']} | {r.get('grains')} | {r['head_over_Ds']:.2f} | {r['steady_duration_s']:.2f} | "
                      f"{1e3 * r['Q_kg_per_s']:.3f} ± {1e3 * r['Q_stderr_kg_per_s']:.3f} | "
                      f"{_pm(r, 'Q_over_Q_tallest')} | {r['ode_Q_over_Q_ode_tallest']:.3f} | {r['ode_Q_over_Q_inf']:.3f} | "
                      f"{r['Q_over_Q_beverloo']:.3f} | "
-                     f"{_pm(r, 'rho_ratio')} | {_pm(r, 'wd_over_model')} | {'–' if wdm is None else f'{wdm:.3f}'} | "
+                     f"{_pm(r, 'rho_ratio')} | {_pm(r, 'rho_ratio_grain_mean')} | {_pm(r, 'wd_over_model')} | {'–' if wdm is None else f'{wdm:.3f}'} | "
                      f"{_pm(r, 'wall_sigma_rr_mean_Pa_over_walters')} | {_pm(r, 'base_force_per_silo_area_Pa_over_walters')} |")
     lines += ["", "H: the mean column height M/(ρb As) over the steady window (after the start-up transient, MSER-5); "
               "errors: block means of at least 5 correlation times (pressures: sd √(τ/n) where fewer than "

@@ -162,6 +162,8 @@ def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
     try:
         rho = fits.steady_orifice_density(run)
         out["orifice_density_ratio"] = {"value": rho.value, "stderr": rho.stderr}
+        rho = fits.steady_orifice_density(run, mean="grains")      # v_o as the paper's worked example averages it
+        out["orifice_density_ratio_grain_mean"] = {"value": rho.value, "stderr": rho.stderr}
     except ValueError as exc:
         out["orifice_density_error"] = str(exc)
     B, tphi = pressure.walters_closure(run, tan_delta)

@@ -260,3 +260,38 @@ def test_a_run_whose_orifice_clogged_at_once_is_readable_with_empty_event_tables
     run = load_run(folder)
     assert len(run.crossings) == 0 and len(run.removals) == 0
     assert list(run.crossings.columns) == schema.CROSSINGS.columns()
+
+
+def test_v_o_as_the_area_mean_of_the_profile_and_as_the_grains_mean():
+    """Two rings, the outer of three times the inner's area: v = 1 m/s on 10 grains inside, 0.5 m/s on 5
+    outside.  Area mean (1 x 1 + 0.5 x 3) / 4 = 0.625; grain mean (10 + 2.5) / 15 = 0.833: sparse slow grains at
+    the rim pull the area mean down, so rho_o/rho_b from it is the larger."""
+    area = np.array([1.0, 3.0])
+    count = np.array([10.0, 5.0])
+    sum_v = np.array([10.0, 2.5])
+    assert fits.orifice_velocity(sum_v, count, area, "area") == pytest.approx(0.625, rel=1e-12)
+    assert fits.orifice_velocity(sum_v, count, area, "grains") == pytest.approx(12.5 / 15, rel=1e-12)
+    assert fits.orifice_velocity(sum_v, np.array([10.0, 0.0]), area, "area") == pytest.approx(0.25)   # an empty ring: v 0
+    with pytest.raises(ValueError, match="allowed area, grains"):
+        fits.orifice_velocity(sum_v, count, area, "volume")
+
+
+def test_orifice_density_with_the_grains_mean_velocity(tmp_path):
+    """A profile whose outer rings inside the orifice hold half the grains at half the speed: the grain mean v_o
+    is the count-weighted mean, larger than the area mean, and rho_o/rho_b from it smaller by their ratio."""
+    q, do = 2e-3, 6e-3
+    rows = _profile(0.1)
+    for x in rows:
+        if 2e-3 < x["r_high_m"] <= do / 2 + 1e-12:
+            x["velocity_z_down_m_per_s"], x["grain_samples"] = 0.05, 5
+    run = load_run(write_run(str(tmp_path / "r"), q=q, orifice=do, log_orifice_profile=True,
+                             tables={"orifice_profile.csv": rows}))
+    od = fits.orifice_density(run)
+    inside = [x for x in rows if x["r_high_m"] <= do / 2 + 1e-12]
+    a = np.array([math.pi * (x["r_high_m"] ** 2 - x["r_low_m"] ** 2) for x in inside])
+    v = np.array([x["velocity_z_down_m_per_s"] for x in inside])
+    c = np.array([x["grain_samples"] for x in inside], float)
+    assert od.mean_velocity == pytest.approx((v * a).sum() / a.sum(), rel=1e-9)
+    assert od.grain_mean_velocity == pytest.approx((v * c).sum() / c.sum(), rel=1e-9)
+    assert od.grain_mean_velocity > od.mean_velocity
+    assert od.ratio_grain_mean == pytest.approx(od.ratio * od.mean_velocity / od.grain_mean_velocity, rel=1e-9)

@@ -174,3 +174,28 @@ def test_steady_orifice_density_uses_the_blocks_its_profile_window_sampled(tmp_p
     run.snapshots = {k: (np.asarray(v)[keep] if k != "orifice_ring_edges" else v) for k, v in late.items()}
     with pytest.raises(ValueError, match="blocks of the steady window hold orifice samples"):
         fits.steady_orifice_density(run)
+
+
+def test_steady_orifice_density_by_the_grains_mean_weights_the_crowded_rings(tmp_path):
+    """Steady rings where the outer three hold half as many grains at half the speed of the inner three:
+    the block estimate follows ``fits.orifice_velocity`` for both means (rho_o/rho_b in the ratio of the v_o)."""
+    run = _steady_run(tmp_path)
+    s = dict(run.snapshots)
+    count = np.array(s["orifice_ring_count"], float)
+    sum_v = np.array(s["orifice_ring_sum_v"], float)
+    count[:, 3:] *= 0.5
+    sum_v[:, 3:] *= 0.25                       # half the grains, each at half the speed
+    s["orifice_ring_count"], s["orifice_ring_sum_v"] = count, sum_v
+    run.snapshots = s
+    area = fits.steady_orifice_density(run, mean="area")
+    grains = fits.steady_orifice_density(run, mean="grains")
+    e = np.asarray(s["orifice_ring_edges"])
+    ab = math.pi * (e[1:] ** 2 - e[:-1] ** 2)
+    va = fits.orifice_velocity(sum_v.sum(0), count.sum(0), ab, "area")
+    vg = fits.orifice_velocity(sum_v.sum(0), count.sum(0), ab, "grains")
+    assert vg / va == pytest.approx((12 * 1 + 6 * 0.5) / 18 / ((9 * 1 + 27 * 0.5) / 36), rel=0.01)  # 1.33
+    # the window's blocks leave out the start-up samples, so the ratio holds to their noise (5 % per sample)
+    assert grains.value == pytest.approx(area.value * va / vg, rel=2e-3)
+    assert 0 < grains.stderr < 0.05 * grains.value
+    with pytest.raises(ValueError, match="allowed area, grains"):
+        fits.steady_orifice_density(run, mean="median")
