@@ -216,10 +216,18 @@ def _fit_k(group, per_run):
     return {"k_with_C_fixed": k.as_dict(), "C_fixed": PAPER.C}
 
 
+def _against(value, stderr, ref, ref_stderr=0.0, fmt=".3f") -> str:
+    """How far a value is from a reference: the difference and, where errors are known, in combined errors."""
+    diff = value - ref
+    err = math.hypot(stderr or 0.0, ref_stderr or 0.0)
+    return f"{diff:+{fmt}}" + (f", {diff / err:+.1f} combined errors" if err > 0 and math.isfinite(err) else "")
+
+
 def _render_k(o):
     k = o["k_with_C_fixed"]
     return [f"- k with C = π√2/8 fixed: **{k['value']:.3f} ± {k['stderr']:.3f}** "
-            f"(paper {PAPER.k:g} ± {PAPER.k_stderr:g}), from {len(o['runs'])} runs (refused runs excluded)"]
+            f"(paper {PAPER.k:g} ± {PAPER.k_stderr:g}: {_against(k['value'], k['stderr'], PAPER.k, PAPER.k_stderr)}), "
+            f"from {len(o['runs'])} runs (refused runs excluded)"]
 
 
 def _fit_orifice_rows(group, per_run):
@@ -287,7 +295,9 @@ def _render_orifice_rows(o):
     q6 = o.get("Q_at_6mm")
     if q6:
         paper.append(f"Q(Do = 6 mm) = {1e3 * q6['paper']:.2f} g/s (ours {_num(1e3 * q6['value'], '.3f', None if q6['stderr'] is None else 1e3 * q6['stderr'])} g/s, "
-                     f"{100 * (q6['value'] / q6['paper'] - 1):+.1f} %)")
+                     f"{100 * (q6['value'] / q6['paper'] - 1):+.1f} %"
+                     + (f", {(q6['value'] - q6['paper']) / q6['stderr']:+.1f} of our errors; the paper quotes none"
+                        if q6.get("stderr") else "") + ")")
     lines += ["", "- " + "; ".join(x for x in paper if x)]
     if moving:
         lines += ["", "Still moving over the steady window after their own transients (first third → last third, "
@@ -309,8 +319,10 @@ def _fit_C_k(group, per_run):
 def _render_C_k(o):
     if "C_free" not in o:
         return []
-    return [f"- C and k free: C = {o['C_free']['value']:.3f} ± {o['C_free']['stderr']:.3f}, "
-            f"k = {o['k_free']['value']:.2f} ± {o['k_free']['stderr']:.2f}"]
+    C, k = o["C_free"], o["k_free"]
+    return [f"- C and k free: C = {C['value']:.3f} ± {C['stderr']:.3f} (π√2/8 = {theory.C_CIRCLE:.3f}: "
+            f"{_against(C['value'], C['stderr'], theory.C_CIRCLE)}), k = {k['value']:.2f} ± {k['stderr']:.2f} "
+            f"(paper {PAPER.k:g}: {_against(k['value'], k['stderr'], PAPER.k, PAPER.k_stderr, '.2f')})"]
 
 
 def _fit_tan_delta(group, per_run):

@@ -75,6 +75,12 @@ def test_rows_of_the_papers_silo_are_tabled_beside_the_papers_q_at_6_mm(tmp_path
     assert series["Q_at_6mm"]["value"] == pytest.approx(q[6e-3], rel=0.02) and series["Q_at_6mm"]["paper"] == 3.12e-3
     text = (tmp_path / "out" / "report.md").read_text()
     assert "Q(Do = 6 mm) = 3.12 g/s (ours " in text and "| 6 | " in text and "| 7 | " in text
+    # each comparison with the paper says by how much, in errors where there are errors
+    k = series["k_with_C_fixed"]
+    z = (k["value"] - 1.72) / math.hypot(k["stderr"], 0.02)
+    assert f"(paper 1.72 ± 0.02: {k['value'] - 1.72:+.3f}, {z:+.1f} combined errors)" in text
+    q6 = series["Q_at_6mm"]
+    assert f"{(q6['value'] - 3.12e-3) / q6['stderr']:+.1f} of our errors; the paper quotes none" in text
     for r in series["orifice_rows"]:                        # Q/Q_Bev carries Q's relative error
         assert r["Q_over_Q_beverloo_stderr"] == pytest.approx(r["Q_over_Q_beverloo"] * r["Q_stderr_kg_per_s"]
                                                               / r["Q_kg_per_s"], rel=1e-9)
