@@ -698,9 +698,11 @@ def steady_energy_terms(run: Run, steady_summary: dict, rho_ratio: float = 0.5, 
     Over the window of W_d/Q (``steady_dissipation_ratio``): ``gravity_work`` W_g/Q and ``kinetic_out``
     W_out/Q of the paper's system, and ``entry_height_m``, the mass-weighted mean height z_in at which
     the feed put grains back (W_in / (g x mass put back)).  The model's budget
-    (``steady_energy_budget``) is g H - v^2/2 with H the mass's column height and v = Q / (rho_o rho_b Ao):
-    ``model_gravity`` g H and ``model_kinetic_out`` v^2/2 are its two terms, so W_d/Q over the budget
-    splits into where the grains enter (z_in against H) and what they carry out (W_out/Q against v^2/2)."""
+    (``steady_energy_budget``) is g H - v^2/2 with H the mass's column height and v = Q / (rho_o rho_b Ao),
+    Ao of Do - k d: ``model_gravity`` g H and ``model_kinetic_out`` v^2/2 are its two terms, so W_d/Q over
+    the budget splits into where the grains enter (z_in against H) and what they carry out (W_out/Q, the
+    translational and rotational energy of each crossing, against v^2/2).  A measured rho_o/rho_b is defined
+    on the full orifice area: pass k = 0 with it, and v is the measured v_o."""
     ts = run.timeseries
     for col in ("gravity_work_cum_J", "kinetic_out_cum_J", "potential_in_cum_J", "grains_put_back"):
         if col not in ts.columns:

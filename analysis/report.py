@@ -220,7 +220,9 @@ def _against(value, stderr, ref, ref_stderr=0.0, fmt=".3f") -> str:
     """How far a value is from a reference: the difference and, where errors are known, in combined errors."""
     diff = value - ref
     err = math.hypot(stderr or 0.0, ref_stderr or 0.0)
-    return f"{diff:+{fmt}}" + (f", {diff / err:+.1f} combined errors" if err > 0 and math.isfinite(err) else "")
+    if not (err > 0 and math.isfinite(err)):
+        return f"{diff:+{fmt}}"
+    return f"{diff:+{fmt}}, {diff / err:+.1f} " + ("combined errors" if ref_stderr else "of our errors")
 
 
 def _render_k(o):
@@ -269,9 +271,10 @@ def _render_orifice_rows(o):
     if not rows:
         return []
     lines = ["ρo/ρb = Q/(v_o Ao ρb), Ao = π Do²/4, with v_o the area mean of the profile v_o(r) (the paper's "
-             "Appendix C) and, beside it, the mean over the grains in the slab of height d on the orifice (the "
-             "paper's worked example, which gives its 0.55): the grains are sparser and slower at the rim, so "
-             "the grain mean is the larger v_o and the smaller ρo/ρb.", "",
+             "Appendix C) and, beside it, the mean over the grains in the slab of height d on the orifice (one "
+             "reading of the paper's worked example, which gives its 0.55; a volume average of the slab is the "
+             "other). Where the grains are sparser and slower at the rim the grain mean is the larger v_o and the "
+             "smaller ρo/ρb.", "",
              "| Do [mm] | grains | H / Ds | Q [g/s] | Q/Q_Bev | ρo/ρb (area mean v_o) | ρo/ρb (grain mean v_o) | "
              "ρb [kg/m³] | φ bulk | φ core |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -286,8 +289,9 @@ def _render_orifice_rows(o):
     rho = [x["rho_ratio"] for x in rows if x["rho_ratio"] is not None]
     rho_g = [x["rho_ratio_grain_mean"] for x in rows if x.get("rho_ratio_grain_mean") is not None]
     rb = [x["bulk_density_kg_per_m3"] for x in rows if x["bulk_density_kg_per_m3"]]
-    ours = [f"area mean {min(rho):.3f}–{max(rho):.3f}" if rho else "",
-            f"grain mean {min(rho_g):.3f}–{max(rho_g):.3f}" if rho_g else ""]
+    def span(v):
+        return f"{min(v):.3f}" if f"{min(v):.3f}" == f"{max(v):.3f}" else f"{min(v):.3f}–{max(v):.3f}"
+    ours = [f"area mean {span(rho)}" if rho else "", f"grain mean {span(rho_g)}" if rho_g else ""]
     ours = ", ".join(x for x in ours if x)
     paper = [f"paper: ρo/ρb = {PAPER.rho_ratio:g}" + (f" (ours {ours})" if ours else ""),
              f"ρb = {PAPER.bulk_density:g} kg/m³ (ours {min(rb):.0f}–{max(rb):.0f})" if rb else ""]
@@ -458,7 +462,9 @@ def _fit_mu_I_steady(group, per_run):
                 e = _f(wd["stderr"])
                 row["wd_over_budget_model_rho_stderr"] = None if e is None else e / budget     # W_d's error only
                 if rho:
-                    budget = fits.steady_energy_budget(r, st, rho["value"])
+                    # the measured rho_o/rho_b is Q / (v_o Ao rho_b) on the full orifice area: paired with it
+                    # (k = 0), v = Q / (rho_o Ao) is the measured v_o, not 1/(1 - k d/Do)^2 of it
+                    budget = fits.steady_energy_budget(r, st, rho["value"], k=0.0)
                     row["wd_over_budget_measured_rho"] = wd["value"] / budget
                     row["wd_over_budget_measured_rho_stderr"] = None if e is None else e / budget
             if rho:
@@ -468,7 +474,9 @@ def _fit_mu_I_steady(group, per_run):
                 row["rho_ratio_grain_mean"], row["rho_ratio_grain_mean_stderr"] = rho_g["value"], _f(rho_g["stderr"])
             if wd:
                 try:
-                    row["energy_terms"] = fits.steady_energy_terms(r, st, rho["value"] if rho else 0.5)
+                    row["energy_terms"] = fits.steady_energy_terms(r, st)          # the model's: 0.5, Ao of Do - k d
+                    if rho:
+                        row["energy_terms_measured_rho"] = fits.steady_energy_terms(r, st, rho["value"], k=0.0)
                 except ValueError as exc:
                     row["energy_terms_error"] = str(exc)
             row["drifting"] = _drifting(st)
@@ -517,23 +525,30 @@ def _num(x, fmt=".3f", err=None):
 
 
 def _energy_terms_lines(rows) -> list:
-    """Where a steady row's W_d/Q stands against the model's budget g H - v^2/2 (``fits.steady_energy_terms``)."""
-    terms = {n: x["energy_terms"] for n, x in rows.items() if x.get("energy_terms")}
+    """Where a steady row's W_d/Q stands against the model's budget g H - v^2/2, term by term
+    (``fits.steady_energy_terms``)."""
+    terms = {n: x for n, x in rows.items() if x.get("energy_terms")}
     if not terms:
         return []
-    lines = ["", "The budget's two terms, measured (per kg discharged, over the window of W_d/Q): gravity works on a "
-             "grain from where the feed puts it back, at the mean height z_in, not from the head H of the mass "
-             "inside at the settled ρb; the grains carry W_out/Q across the orifice, not the model's v²/2 with "
-             "v = Q/(ρo ρb Ao) (ρo/ρb measured, Ao of Do − k d). W_d/Q over W_g/Q − W_out/Q is the balance "
-             "closing (elastic and kinetic energy inside do not grow in a steady window).", "",
-             "| row | H [mm] | z_in [mm] | z_in/H | W_g/Q ÷ g H | W_out/Q ÷ v²/2 | W_d/Q ÷ (W_g − W_out)/Q |",
-             "|---|---|---|---|---|---|---|"]
-    for n, t in terms.items():
-        wd = rows[n]["wd_measured_J_per_kg"]
+    lines = ["", "The budget's two terms, measured (per kg discharged, over the window of W_d/Q). Gravity works on a "
+             "grain from where the feed puts it back, at the mean height z_in, where the model has the head H of "
+             "the mass inside at the settled ρb. The grains carry W_out/Q across the orifice (translational and "
+             "rotational kinetic energy of each crossing), where the model has v²/2 with v = Q/(ρo Ao): with the "
+             "model's ρo/ρb = 0.5 and Ao of Do − k d (the ODE as the paper runs it), or with the measured ρo/ρb and "
+             "the full Ao it is defined on, which makes v the measured v_o (the area mean of v_o(r)). W_d/Q is "
+             "W_g/Q − W_out/Q up to the change of the energy inside (the paper's Approach 2 defines it so), so the "
+             "two columns of W_g/Q and W_out/Q are the whole of W_d/Q's difference from a budget.", "",
+             "| row | H [mm] | z_in [mm] | W_g/Q ÷ g H | W_out/Q [J/kg] | ÷ v²/2 (ρo/ρb 0.5, Do − k d) | "
+             "÷ v_o²/2 (measured) | W_d/Q ÷ (g H − v_o²/2) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for n, x in terms.items():
+        t, m = x["energy_terms"], x.get("energy_terms_measured_rho")
+        wd = x["wd_measured_J_per_kg"]
+        meas = (f"{t['kinetic_out'] / m['model_kinetic_out']:.3f} | "
+                f"{wd / (m['model_gravity'] - m['model_kinetic_out']):.3f}") if m else "– | –"
         lines.append(f"| `{n}` | {1e3 * t['head_m']:.2f} | {1e3 * t['entry_height_m']:.2f} | "
-                     f"{t['entry_height_m'] / t['head_m']:.3f} | {t['gravity_work'] / t['model_gravity']:.3f} | "
-                     f"{t['kinetic_out'] / t['model_kinetic_out']:.3f} | "
-                     f"{wd / (t['gravity_work'] - t['kinetic_out']):.3f} |")
+                     f"{t['gravity_work'] / t['model_gravity']:.3f} | {t['kinetic_out']:.4f} | "
+                     f"{t['kinetic_out'] / t['model_kinetic_out']:.3f} | {meas} |")
     return lines
 
 
@@ -553,10 +568,13 @@ def _render_mu_I_steady(f):
               "row's own ρb), the budget ratios' W_d's alone. A wall tanφ marked 'drifting (a → b)' is still moving "
               f"over the window (its first third's mean a, its last third's b, more than {steady.DRIFT_Z:g} errors "
               "apart): an average along a relaxation, not a steady value, so it judges no rule.", "",
-              "ρo/ρb: v_o the area mean of v_o(r) [the mean over the grains in the slab on the orifice, as the paper's "
-              "worked example], see the orifice series.", "",
-              "| row | μ | Q [g/s] | Q/Q_Bev | ρo/ρb [grain mean] | wall tanφ (measured) | W_d/Q [J/kg] | "
-              "÷ budget (ρo/ρb 0.5) | ÷ budget (measured ρo) |",
+              "ρo/ρb: v_o the area mean of v_o(r) [the mean over the grains in the slab on the orifice, one reading of "
+              "the paper's worked example], see the orifice series. Budget: g H − v²/2, v = Q/(ρo Ao), with the "
+              "model's ρo/ρb = 0.5 on Ao of Do − k d, or with the measured ρo/ρb on the full Ao it is defined on "
+              "(v = v_o). The bracketed μ(I) with the measured ρo/ρb puts it in the ODE in place of 0.5 on Do − k d, "
+              "as the paper sets its measured 0.55 beside the model's 0.5.", "",
+              "| row | μ | Q [g/s] | Q/Q_Bev | ρo/ρb area mean [grain mean] | wall tanφ (measured) | W_d/Q [J/kg] | "
+              "÷ budget (ρo/ρb 0.5, Do − k d) | ÷ budget (measured ρo, Do) |",
               "|---|---|---|---|---|---|---|---|---|"]
 
     def g(x, k, fmt=".3f", scale=1.0):

@@ -103,3 +103,12 @@ def test_quick_names_a_run_it_cannot_read(tmp_path, capsys):
     write_run(str(tmp_path / "r"), status="failed", meta={"error": "boom"})
     assert cli.main(["quick", str(tmp_path)]) == 1
     assert "run status is 'failed', not 'complete' (boom)" in capsys.readouterr().err
+
+
+def test_the_free_c_and_k_are_set_beside_theory_and_the_paper_in_errors():
+    """C has no reference error (pi sqrt2/8 is theory): its distance is in our errors; k's in combined errors."""
+    from analysis import report
+    line = report._render_C_k({"C_free": {"value": 0.60, "stderr": 0.02}, "k_free": {"value": 1.5, "stderr": 0.1}})[0]
+    assert "C = 0.600 ± 0.020 (π√2/8 = 0.555: +0.045, +2.2 of our errors)" in line
+    assert f"k = 1.50 ± 0.10 (paper 1.72: -0.22, {-0.22 / math.hypot(0.1, 0.02):+.1f} combined errors)" in line
+    assert report._render_C_k({"C_k_free_error": "too few rows"}) == []

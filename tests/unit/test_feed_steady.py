@@ -489,38 +489,61 @@ def test_when_every_rows_wall_friction_drifts_no_rule_is_named_and_the_report_sa
 
 
 def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_carry_out(tmp_path):
-    """A steady row whose grains enter at 1.1 H and carry out 0.8 of the model's v^2/2: the terms say so, and
-    the report's table sets them beside the model's (the 9-13 % by which the friction rows' W_d/Q exceeded
-    the budget g H - v^2/2 is these two terms, not dissipation the balance misses)."""
+    """A steady row whose grains enter at 1.1 H and carry out 0.8 of the model's v^2/2 over the steady window,
+    after a start-up whose terms are 3x those (left out, as W_d/Q's window leaves it out): the terms say so, and
+    the report's table sets them beside the model's (the friction rows' W_d/Q against g H - v^2/2)."""
     from analysis import fits, report, steady
     from analysis.io import load_run
     g, h, ds, do = 9.81, 36e-3, 24e-3, 10e-3
-    rng = np.random.default_rng(3)
-    t = np.arange(0, 1.5, 2.5e-3)
-    path = _steady_run(tmp_path, "row", h, 30.0, rng, ds=ds, do=do, log_energy=True)
+    path = _steady_run(tmp_path, "row", h, 30.0, np.random.default_rng(3), ds=ds, do=do, log_energy=True)
     run = load_run(path)
     st = steady.summary(run)
     silo = run.silo()
     head = float(silo.column_height(st["mass_inside_kg"]["value"]))
     v = st["Q_kg_per_s"]["value"] / (0.5 * silo.bulk_density * silo.orifice_area(1.72))
-    cum = run.timeseries["discharged_mass_kg"].to_numpy()
-    put_back = run.timeseries["grains_put_back"].to_numpy() * run.params.grain_mass
+    exits = np.diff(run.timeseries["grains_put_back"].to_numpy())
+    exits[:80] = np.round(0.3 * exits[:80])                 # a slow start-up the steady window leaves out
+    grains = np.concatenate([[0], np.cumsum(exits)])
+    cum = grains * 1.3e-6                                   # _steady_run's grain mass
+    mass_put_back = grains * run.params.grain_mass
+
+    def per_kg(x, c, start):      # c J/kg from the window's start on, 3c before it
+        return np.where(np.arange(len(x)) <= start, 3 * c * x, 3 * c * x[start] + c * (x - x[start]))
+    extra = {"discharged_mass_kg": cum, "grains_put_back": grains}
+    path = _steady_run(tmp_path, "row1", h, 30.0, np.random.default_rng(3), ds=ds, do=do, log_energy=True,
+                       columns_extra=extra)
+    run1 = load_run(path)
+    start = fits._steady_blocks(run1)[0].start
+    assert start >= 40                                      # MSER cuts the start-up
+    st1 = steady.summary(run1)
+    head = float(silo.column_height(st1["mass_inside_kg"]["value"]))
+    v = st1["Q_kg_per_s"]["value"] / (0.5 * silo.bulk_density * silo.orifice_area(1.72))
     path = _steady_run(tmp_path, "row2", h, 30.0, np.random.default_rng(3), ds=ds, do=do, log_energy=True,
-                       wd=g * 1.1 * head - 0.4 * v * v,
-                       columns_extra={"potential_in_cum_J": g * 1.1 * head * put_back,
-                                      "gravity_work_cum_J": g * 1.1 * head * cum,
-                                      "kinetic_out_cum_J": 0.4 * v * v * cum})
+                       columns_extra=dict(extra, potential_in_cum_J=per_kg(mass_put_back, g * 1.1 * head, start),
+                                          gravity_work_cum_J=per_kg(cum, g * 1.1 * head, start),
+                                          kinetic_out_cum_J=per_kg(cum, 0.4 * v * v, start),
+                                          dissipated_cum_J=per_kg(cum, g * 1.1 * head - 0.4 * v * v, start)))
     run = load_run(path)
     st = steady.summary(run)
+    assert fits._steady_blocks(run)[0].start == start
     terms = fits.steady_energy_terms(run, st)
     assert terms["head_m"] == pytest.approx(head, rel=1e-9)
     assert terms["entry_height_m"] / terms["head_m"] == pytest.approx(1.1, rel=1e-9)
     assert terms["gravity_work"] / terms["model_gravity"] == pytest.approx(1.1, rel=1e-9)
     assert terms["kinetic_out"] / terms["model_kinetic_out"] == pytest.approx(0.8, rel=1e-6)
-    rows = {"row2": {"energy_terms": terms, "wd_measured_J_per_kg": st["dissipation_per_mass_J_per_kg"]["value"]}}
+    # with a measured rho_o/rho_b of 0.7 on the full orifice area (k = 0), v is Q / (0.7 rho_b pi Do^2 / 4)
+    full = fits.steady_energy_terms(run, st, 0.7, k=0.0)
+    v_o = st["Q_kg_per_s"]["value"] / (0.7 * silo.bulk_density * math.pi * do ** 2 / 4)
+    assert full["model_kinetic_out"] == pytest.approx(0.5 * v_o ** 2, rel=1e-9)
+    wd = st["dissipation_per_mass_J_per_kg"]["value"]
+    rows = {"row2": {"energy_terms": terms, "energy_terms_measured_rho": full, "wd_measured_J_per_kg": wd}}
     line = report._energy_terms_lines(rows)[-1]
-    assert line == f"| `row2` | {1e3 * head:.2f} | {1.1e3 * head:.2f} | 1.100 | 1.100 | 0.800 | 1.000 |"
-    no_feed = run.timeseries.drop(columns=["potential_in_cum_J"])
-    run.timeseries = no_feed
-    with pytest.raises(ValueError, match="no potential_in_cum_J"):
-        fits.steady_energy_terms(run, st)
+    assert line == (f"| `row2` | {1e3 * head:.2f} | {1.1e3 * head:.2f} | 1.100 | {0.4 * v * v:.4f} | 0.800 | "
+                    f"{0.4 * v * v / (0.5 * v_o ** 2):.3f} | {wd / (g * head - 0.5 * v_o ** 2):.3f} |")
+    rows["row2"].pop("energy_terms_measured_rho")
+    assert report._energy_terms_lines(rows)[-1].endswith("| 0.800 | – | – |")
+    for col in ("potential_in_cum_J", "gravity_work_cum_J", "kinetic_out_cum_J", "grains_put_back"):
+        bare = load_run(path)
+        bare.timeseries = bare.timeseries.drop(columns=[col])
+        with pytest.raises(ValueError, match=f"no {col}"):
+            fits.steady_energy_terms(bare, st)

@@ -183,8 +183,9 @@ def test_steady_orifice_density_by_the_grains_mean_weights_the_crowded_rings(tmp
     s = dict(run.snapshots)
     count = np.array(s["orifice_ring_count"], float)
     sum_v = np.array(s["orifice_ring_sum_v"], float)
-    count[:, 3:] *= 0.5
-    sum_v[:, 3:] *= 0.25                       # half the grains, each at half the speed
+    f = np.random.default_rng(7).uniform(0.2, 0.8, len(count))[:, None]
+    count[:, 3:] *= f
+    sum_v[:, 3:] *= 0.5 * f                    # fewer grains (a share that varies by sample), each at half the speed
     s["orifice_ring_count"], s["orifice_ring_sum_v"] = count, sum_v
     run.snapshots = s
     area = fits.steady_orifice_density(run, mean="area")
@@ -193,7 +194,8 @@ def test_steady_orifice_density_by_the_grains_mean_weights_the_crowded_rings(tmp
     ab = math.pi * (e[1:] ** 2 - e[:-1] ** 2)
     va = fits.orifice_velocity(sum_v.sum(0), count.sum(0), ab, "area")
     vg = fits.orifice_velocity(sum_v.sum(0), count.sum(0), ab, "grains")
-    assert vg / va == pytest.approx((12 * 1 + 6 * 0.5) / 18 / ((9 * 1 + 27 * 0.5) / 36), rel=0.01)  # 1.33
+    n_out = 12 * float(f.mean())                              # the outer rings' grains per sample, pooled
+    assert vg / va == pytest.approx((12 + 0.5 * n_out) / (12 + n_out) / ((9 * 1 + 27 * 0.5) / 36), rel=0.01)
     # the window's blocks leave out the start-up samples, so the ratio holds to their noise (5 % per sample)
     assert grains.value == pytest.approx(area.value * va / vg, rel=2e-3)
     assert 0 < grains.stderr < 0.05 * grains.value
