@@ -393,10 +393,15 @@ def fig_orifice_profile(run: Run):
     ax.axvline(0.5 * run.params.orifice_diameter * 1e3, color="gray", ls=":")
     ax.set_xlabel("r [mm]")
     try:
-        ratio = fits.orifice_density(run).ratio
+        od = fits.orifice_density(run)
+        ratio, ratio_g, v_a, v_g = od.ratio, od.ratio_grain_mean, od.mean_velocity, od.grain_mean_velocity
     except ValueError:
-        ratio = float("nan")
-    ax.set_title(f"orifice plane, {_label(run)}; ρo/ρb = {ratio:.3f}", fontsize=8)
+        ratio = ratio_g = v_a = v_g = float("nan")
+    for v, ls, what in ((v_a, "--", "area mean"), (v_g, "-.", "grain mean")):
+        if np.isfinite(v):
+            ax.axhline(v, color="C0", ls=ls, lw=0.8, label=f"v_o, {what}: {v:.3f} m/s")
+    ax.set_title(f"orifice plane, {_label(run)}\nρo/ρb = {ratio:.3f} (area mean v_o), {ratio_g:.3f} (grain mean)",
+                 fontsize=8)
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
