@@ -568,11 +568,17 @@ def steady_energy_budget(run: Run, steady_summary: dict, rho_ratio: float = 0.5,
     This is [wd] with Walters' pressures at whatever mu(I) makes the ODE give that Q (every rule, every
     alpha): the ODE is the energy balance W_d = W_g - W_out.  Measured W_d/Q over it checks that budget
     (with the model's rho_o/rho_b = 0.5 or the run's measured one), not a closure."""
+    t = model_budget_terms(run, steady_summary, rho_ratio, k)
+    return t["model_gravity"] - t["model_kinetic_out"]
+
+
+def model_budget_terms(run: Run, steady_summary: dict, rho_ratio: float = 0.5, k: float = theory.K_PAPER) -> dict:
+    """The model's budget terms at a steady row's mass and Q [J/kg]: ``model_gravity`` g H (H the column
+    height of the mass inside), ``model_kinetic_out`` v^2/2 with v = Q / (rho_o rho_b Ao), Ao of Do - k d."""
     silo = run.silo()
-    z = float(silo.column_height(float(steady_summary["mass_inside_kg"]["value"])))
-    q = float(steady_summary["Q_kg_per_s"]["value"])
-    v = q / (rho_ratio * silo.bulk_density * silo.orifice_area(k))
-    return silo.gravity * z - 0.5 * v * v
+    head = float(silo.column_height(float(steady_summary["mass_inside_kg"]["value"])))
+    v = float(steady_summary["Q_kg_per_s"]["value"]) / (rho_ratio * silo.bulk_density * silo.orifice_area(k))
+    return {"head_m": head, "model_gravity": silo.gravity * head, "model_kinetic_out": 0.5 * v * v}
 
 
 def steady_wall_friction(run: Run, steady_summary: dict) -> Estimate:
@@ -716,11 +722,7 @@ def steady_energy_terms(run: Run, steady_summary: dict, rho_ratio: float = 0.5, 
     put_back = float(np.diff(ts["grains_put_back"].to_numpy())[window].sum()) * run.params.grain_mass
     if dm <= 0 or put_back <= 0:
         raise ValueError(f"{run.path}: no grains left or were put back in the steady window")
-    silo = run.silo()
-    g = silo.gravity
-    head = float(silo.column_height(float(steady_summary["mass_inside_kg"]["value"])))
     win = float(np.diff(ts["potential_in_cum_J"].to_numpy())[window].sum())
-    v = float(steady_summary["Q_kg_per_s"]["value"]) / (rho_ratio * silo.bulk_density * silo.orifice_area(k))
-    return {"gravity_work": per_kg("gravity_work_cum_J"), "kinetic_out": per_kg("kinetic_out_cum_J"),
-            "entry_height_m": win / (g * put_back), "head_m": head,
-            "model_gravity": g * head, "model_kinetic_out": 0.5 * v * v}
+    return dict(model_budget_terms(run, steady_summary, rho_ratio, k),
+                gravity_work=per_kg("gravity_work_cum_J"), kinetic_out=per_kg("kinetic_out_cum_J"),
+                entry_height_m=win / (run.silo().gravity * put_back))

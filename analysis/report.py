@@ -475,8 +475,9 @@ def _fit_mu_I_steady(group, per_run):
             if wd:
                 try:
                     row["energy_terms"] = fits.steady_energy_terms(r, st)          # the model's: 0.5, Ao of Do - k d
-                    if rho:
-                        row["energy_terms_measured_rho"] = fits.steady_energy_terms(r, st, rho["value"], k=0.0)
+                    if rho:          # the same measured terms; only the model's change with rho_o and Ao
+                        row["energy_terms_measured_rho"] = dict(row["energy_terms"], **fits.model_budget_terms(
+                            r, st, rho["value"], k=0.0))
                 except ValueError as exc:
                     row["energy_terms_error"] = str(exc)
             row["drifting"] = _drifting(st)
