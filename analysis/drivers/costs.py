@@ -15,6 +15,8 @@ The rows left are predicted from the complete ones:
   correlated exits give more), at Q = the Beverloo value x the median Q/Q_Beverloo of the complete rows, but
   at least the 10 blocks of 50 ms a quoted error needs (``measure.steady``), plus the median
   start-up transient; capped by ``stop_time``;
+* two threads: the median ratio of complete steady rows run on two threads (one ``--cores 0+1``
+  worker) to the one-thread law at their size; with it, each row left's wall hours on two threads;
 * free discharges: the ODE's discharge time to ``stop_discharged_fraction`` (Walters closure);
 * fills: nothing where the packing is cached or a row that shares it has run, about a minute
   per 10 000 grains where it is committed (restored), else wall seconds per grain of the largest
@@ -219,8 +221,18 @@ def predict(rows: list, cache: str, notes: dict) -> dict:
         r.update(predicted_grains=round(_grains(p)), predicted_simulated_s=sim,
                  predicted_run_cpu_h=run_h * (1.0 - done_frac), predicted_fill_cpu_h=fill,
                  predicted_cpu_h=run_h * (1.0 - done_frac) + fill)
+    # two threads: the measured speed of complete steady rows run on two, over the one-thread law at their size
+    # (a free discharge's rate is its last stretch's, on a drained column, and its stretches' threads may differ)
+    two = [r for r in rows if r["status"] == schema.COMPLETE and r.get("threads") == 2 and r["params"].feed
+           and r.get("grain_steps_per_s") and r.get("grains")]
+    speedup = (float(np.median([r["grain_steps_per_s"] / (math.exp(loga) * r["grains"] ** b) for r in two]))
+               if two else None)
+    for r in rows:
+        if "predicted_run_cpu_h" in r and speedup:
+            r["predicted_wall_h_2_threads"] = r["predicted_run_cpu_h"] / speedup + r["predicted_fill_cpu_h"]
     return {"speed_law": (f"grain-steps/s = {math.exp(loga):.3g} N^{b:.3f} (one thread; {len(done)} complete rows and "
                           f"{len(n) - len(done)} fills' settle phases)"),
+            "two_thread_speedup": speedup, "two_thread_rows": len(two),
             "exits_constant": c, "transient_s": transient, "Q_over_Q_beverloo": ratio,
             "fill_s_per_grain": per_grain, "steady_rows": len(steady)}
 
@@ -231,7 +243,8 @@ def write(rows: list, model: dict, out: str) -> None:
     cols = ["study", "size", "row", "run", "status", "silo_diameter_mm", "orifice_diameter_mm", "fill_height_mm",
             "friction", "feed", "grains", "simulated_s", "transient_s", "steady_s", "exits", "Q_relative_error",
             "wall_time_h", "cpu_h", "fill_cpu_h", "grain_steps_per_s", "checkpoint_at_s", "predicted_grains",
-            "predicted_simulated_s", "predicted_run_cpu_h", "predicted_fill_cpu_h", "predicted_cpu_h"]
+            "predicted_simulated_s", "predicted_run_cpu_h", "predicted_fill_cpu_h", "predicted_cpu_h",
+            "predicted_wall_h_2_threads"]
     df = pd.DataFrame([{k: r.get(k) for k in cols} for r in rows])
     df.to_csv(os.path.join(out, "costs.csv"), index=False, float_format="%.4g")
     once = df.drop_duplicates("run")          # a run two tables name (pilot orifice Do5mm = friction mu0.5) once
@@ -252,10 +265,16 @@ def write(rows: list, model: dict, out: str) -> None:
              f"{model['steady_rows']} complete steady rows; Poisson counting would be 1), after a start-up of "
              f"{model['transient_s']:.3f} s, at Q = {model['Q_over_Q_beverloo']:.2f} × Beverloo (C = π√2/8, "
              f"k = {theory.PAPER.k:g})",
+             (f"- two threads (one `--cores 0+1` worker): {model['two_thread_speedup']:.2f} × the one-thread law's "
+              f"grain-steps/s at the row's size (median over {model['two_thread_rows']} complete steady rows run on two); "
+              "the rows left at that speed: the last column (wall hours, the fill on one thread)"
+              if model.get("two_thread_speedup") else
+              "- two threads: no complete steady row ran on two yet; the rows left are predicted on one"),
              f"- a fill: {model['fill_s_per_grain']:.3f} s of one core per grain (the largest fill on record), "
              "nothing when cached, about a minute per 10 000 grains when restored from `results/packings`", "",
              "| study | row | run | status | grains | steady s (or discharge s) | Q rel. SE | wall h | CPU h | "
-             "fill CPU h (reused) | predicted CPU h |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "fill CPU h (reused) | predicted CPU h | predicted wall h, 2 threads |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def f(v, fmt):
         return "" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
@@ -266,7 +285,7 @@ def write(rows: list, model: dict, out: str) -> None:
                      f"{f(r.get('grains') or r.get('predicted_grains'), '{:.0f}')} | {f(sim, '{:.3f}')} | "
                      f"{f(r.get('Q_relative_error'), '{:.3f}')} | {f(r.get('wall_time_h'), '{:.2f}')} | "
                      f"{f(r.get('cpu_h'), '{:.2f}')} | {f(r.get('fill_cpu_h'), '{:.2f}')} | "
-                     f"{f(r.get('predicted_cpu_h'), '{:.1f}')} |")
+                     f"{f(r.get('predicted_cpu_h'), '{:.1f}')} | {f(r.get('predicted_wall_h_2_threads'), '{:.1f}')} |")
     with open(os.path.join(out, "README.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     print(f"wrote {out}/README.md and costs.csv: {spent:.1f} CPU h spent, {left:.1f} predicted for the rows left")

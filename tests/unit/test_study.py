@@ -395,3 +395,27 @@ def test_every_committed_packing_is_this_fill_codes_and_every_paper_size_row_has
     for name in ("orifice", "friction"):
         for row in study.read_table(studies.get(name).table_path("full"))[1]:
             assert study.row_params(row).packing_key() in committed, (name, row["description"])
+
+
+def test_two_thread_rows_give_the_speedup_and_the_wall_hours_of_the_rows_left(tmp_path):
+    from analysis.drivers import costs
+    from yade_scripts.contract.params import SiloParams
+    law = lambda n: 2.8e6 * n ** -0.25
+    one = [{"status": "complete", "grains": n, "threads": 1, "grain_steps_per_s": law(n),
+            "params": SiloParams()} for n in (1000, 4000, 16000)]
+    steady2 = [{"status": "complete", "grains": n, "threads": 2, "grain_steps_per_s": f * law(n),
+                "params": SiloParams(feed=True)} for n, f in ((8000, 1.5), (20000, 1.7), (30000, 1.8))]
+    free2 = {"status": "complete", "grains": 8000, "threads": 2, "grain_steps_per_s": 0.5 * law(8000),
+             "params": SiloParams()}                          # a free discharge's mixed stretches: not counted
+    left = [{"status": "missing", "params": SiloParams(feed=True)}]
+    model = costs.predict(one + steady2 + [free2] + left, str(tmp_path / "cache"), {})
+    assert model["two_thread_rows"] == 3 and abs(model["two_thread_speedup"] - 1.7) < 1e-9     # the median
+    r = left[0]
+    assert abs(r["predicted_wall_h_2_threads"] - (r["predicted_run_cpu_h"] / 1.7 + r["predicted_fill_cpu_h"])) < 1e-12
+    none = costs.predict(one + [free2] + [{"status": "missing", "params": SiloParams(feed=True)}],
+                         str(tmp_path / "cache"), {})
+    assert none["two_thread_speedup"] is None
+    for i, x in enumerate(one + steady2 + left):
+        x.update(study="orifice", size="full", row=f"r{i}", run=f"run{i}")
+    costs.write(one + steady2 + left, model, str(tmp_path / "out"))
+    assert "1.70 × the one-thread law" in (tmp_path / "out" / "README.md").read_text()
