@@ -50,14 +50,19 @@ def _jsonable(o):
     return o
 
 
-def _fig_beverloo(group, result, summary):
-    from . import figures, report
+def _fig_beverloo(group, result, summary, runs=()):
+    from . import figures, report, studies
     table = report.orifice_table(group, summary["runs"])
     ck = (result["C_free"]["value"], result["k_free"]["value"]) if "C_free" in result else None
-    return figures.fig_beverloo(table, result["k_with_C_fixed"]["value"], ck)
+    others = []       # the smaller series, each drawn on its own (fitted apart, never mixed into the main one)
+    for o in summary["across_runs"].get(report.series_key(studies.get("orifice")) + "_other") or []:
+        t = report.orifice_table([r for r in runs if r.name in o["runs"]], summary["runs"])
+        if len(t):
+            others.append((t, o["silo_diameter_m"]))
+    return figures.fig_beverloo(table, result["k_with_C_fixed"]["value"], ck, result["silo_diameter_m"], others)
 
 
-def _fig_friction(group, result, summary):
+def _fig_friction(group, result, summary, runs=()):
     from . import figures
     rule = result.get("best_rule")
     if result.get("steady"):
@@ -68,7 +73,7 @@ def _fig_friction(group, result, summary):
     return figures.fig_friction(group, mu_fits, rule)
 
 
-def _fig_q_of_head(group, result, summary):
+def _fig_q_of_head(group, result, summary, runs=()):
     """The head study: (a) Q / Q(tallest head) beside the ODE's (and its Q / Q_inf); (b) Q against the head, steady
     and, where there is one, a free discharge of the same silo while its column passes each head;
     (c) W_d/Q against (wd) at each head; (d) the wall's sigma_rr(z) at each head against Walters."""
@@ -139,7 +144,7 @@ def _fig_q_of_head(group, result, summary):
 
 
 #: figure name (as in ``studies.Study.figures``, also the file name) -> builder(series runs, the study's
-#: across-run results, the whole summary) -> Figure or None
+#: across-run results, the whole summary, every run) -> Figure or None
 STUDY_FIGURES = {"fig6_beverloo": _fig_beverloo, "fig8_friction": _fig_friction, "fig_q_of_head": _fig_q_of_head}
 
 
@@ -191,7 +196,7 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
         result = across.get(report.series_key(study))
         if result and not result.get("fits_skipped"):
             group = [r for r in runs if r.name in result["runs"]]
-            jobs += [(name, functools.partial(STUDY_FIGURES[name], group, result, summary)) for name in study.figures]
+            jobs += [(name, functools.partial(STUDY_FIGURES[name], group, result, summary, runs)) for name in study.figures]
     along = [r for r in runs if summary["runs"][r.name].get("ode_along_discharge")]
     if along:       # the ODE along the tallest real discharge
         tall = max(along, key=lambda r: r.initial_column_height)

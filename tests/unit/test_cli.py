@@ -87,6 +87,27 @@ def test_rows_of_the_papers_silo_are_tabled_beside_the_papers_q_at_6_mm(tmp_path
         assert f"{r['Q_over_Q_beverloo']:.3f} ± {r['Q_over_Q_beverloo_stderr']:.3f}" in text
 
 
+def test_fig6_gets_the_smaller_orifice_series_apart_from_the_papers_silo(tmp_path, monkeypatch):
+    from analysis import figures
+    runs = tmp_path / "runs"
+    for ds, dos in ((30e-3, (6e-3, 7e-3)), (10e-3, (3e-3, 4e-3))):
+        for do in dos:
+            q = theory.beverloo(theory.Silo(ds, do, 1e-3, RHO_B))
+            write_run(str(runs / f"Ds{ds * 1e3:g}Do{do * 1e3:g}"), q=q, m0=20e-3 * ds / 30e-3, noise=1e-7, orifice=do,
+                      silo_diameter=ds, seed=int(do * 1e4))
+    seen = {}
+    real = figures.fig_beverloo
+
+    def spy(table, k_fit=None, Ck_fit=None, silo_diameter=None, others=()):
+        seen.update(main=list(table["Do"]), ds=silo_diameter, others=[(list(t["Do"]), s) for t, s in others])
+        return real(table, k_fit, Ck_fit, silo_diameter, others)
+    monkeypatch.setattr(figures, "fig_beverloo", spy)
+    doc = cli.analyse(str(runs), str(tmp_path / "out"))
+    assert seen == {"main": [6e-3, 7e-3], "ds": 30e-3, "others": [([3e-3, 4e-3], 10e-3)]}
+    assert doc["across_runs"]["orifice_series"]["silo_diameter_m"] == 30e-3
+    assert "fig6_beverloo.png" in doc["figures"]
+
+
 def test_quick_prints_the_numbers_of_the_run(tmp_path, capsys):
     q, do = theory.beverloo(theory.Silo(20e-3, 6e-3, 1e-3, RHO_B)), 6e-3
     v0 = q / (0.55 * RHO_B * math.pi * do ** 2 / 4)

@@ -96,3 +96,20 @@ def test_a_smaller_silos_series_is_fitted_apart_and_labelled_by_its_size(tmp_pat
     assert other["k_with_C_fixed"]["value"] == pytest.approx(1.2, abs=1e-3)
     text = report.markdown(summary, [])
     assert "## Orifice series, Ds = 20 mm" in text and "### Orifice series, Ds = 10 mm: another series" in text
+
+
+def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():
+    import pandas as pd
+    from analysis import figures, theory
+    def table(dos, ratio):
+        d = 1e-3
+        q = theory.beverloo_array(np.array(dos), d, 1450.0, theory.C_CIRCLE, theory.PAPER.k) * ratio
+        return pd.DataFrame({"Do": dos, "Q": q, "Q_err": 0.01 * q, "rho_b": 1450.0, "d": d})
+    main, small = table([6e-3, 8e-3, 10e-3], 1.05), table([3e-3, 4e-3], 0.8)
+    fig = figures.fig_beverloo(main, 1.6, None, 0.03, [(small, 0.01)])
+    a, b = fig.axes
+    labels = b.get_legend_handles_labels()[1]
+    assert "DEM, Ds = 30 mm" in labels and "DEM, Ds = 10 mm (own fits)" in labels
+    ys = [c[0].get_ydata() for c in b.containers]          # Q / Q_Beverloo of each series, at the paper's k
+    assert np.allclose(ys[0], 1.05) and np.allclose(ys[1], 0.8)
+    assert len(a.containers) == 1                            # panel (a): the main series only
