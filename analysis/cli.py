@@ -148,6 +148,16 @@ def _fig_q_of_head(group, result, summary, runs=()):
 STUDY_FIGURES = {"fig6_beverloo": _fig_beverloo, "fig8_friction": _fig_friction, "fig_q_of_head": _fig_q_of_head}
 
 
+#: every figure ``analyse`` draws (file names without extension), for the stale ones it removes
+FIGURES = ("fig3_energy_budget", "fig4_pressures", "fig5_dissipation", "fig7_flow_rate", "fig7_ode_along_discharge",
+           "fig_pressure_ratio", "grains_slice", "orifice_profile") + tuple(STUDY_FIGURES)
+
+
+def _known_figure_files() -> set:
+    return ({f"{n}.{ext}" for n in FIGURES for ext in ("png", "pdf")}
+            | {"discharge_slice.gif", "discharge_slice_frame.png"})
+
+
 def _is_default_scene(run) -> bool:
     """The run's parameters are SiloParams' defaults (but for its name)."""
     from yade_scripts.contract.params import SiloParams
@@ -218,6 +228,12 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
     if rep.snapshots and "slice_times" in rep.snapshots:     # the representative run's slice, moving
         from .animation import animate
         written += animate(rep, os.path.join(out_dir, "discharge_slice"), fps=fps, frames=frames)
+    # a figure this command writes but did not this time (its series lost a run, say) is stale: removed
+    stale = [os.path.join(out_dir, f) for f in os.listdir(out_dir) if f in _known_figure_files()
+             and os.path.join(out_dir, f) not in written]
+    for path in stale:
+        os.remove(path)
+        print(f"removed {path}: not drawn from these runs", file=sys.stderr)
     doc = _jsonable(dict(summary, skipped=[{"path": p, "reason": r} for p, r in skipped],
                          figures=[os.path.relpath(p, out_dir) for p in written]))
     _atomic_text(os.path.join(out_dir, "summary.json"), json.dumps(doc, indent=1))

@@ -1,5 +1,6 @@
 """The console command on synthetic runs: files written, bad runs skipped and named."""
 import json
+import shutil
 import math
 
 import numpy as np
@@ -44,6 +45,15 @@ def test_analyse_writes_summary_report_and_figures(tmp_path):
     assert text.count("| Do [mm] | grains |") == 1
     assert saved["series_refusal_criteria"]["max_block_cv"] == 0.4
     assert saved["paper"]["k"] == [theory.PAPER.k, theory.PAPER.k_stderr]
+    # a figure no longer drawn from what is there is removed, not left stale beside the new report
+    (out / "notes.png").write_bytes(b"x")                          # not one of ours: kept
+    shutil.rmtree(runs / "Do6")
+    shutil.rmtree(runs / "Do7")
+    again = cli.analyse(str(runs), str(out))
+    assert "fig6_beverloo.png" not in again["figures"]
+    assert not (out / "fig6_beverloo.png").exists() and not (out / "fig6_beverloo.pdf").exists()
+    assert (out / "notes.png").exists() and (out / "fig7_flow_rate.png").exists()
+    assert set(saved["figures"]) <= cli._known_figure_files()
 
 
 def test_analyse_draws_the_friction_study(tmp_path):
