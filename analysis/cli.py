@@ -62,6 +62,15 @@ def _fig_beverloo(group, result, summary, runs=()):
     return figures.fig_beverloo(table, result["k_with_C_fixed"]["value"], ck, result["silo_diameter_m"], others)
 
 
+def _fig_orifice_profiles(group, result, summary, runs=()):
+    from . import figures
+    profiled = [r for r in group if r.orifice_profile is not None]
+    if len(profiled) < 2:
+        return None
+    return figures.fig_orifice_profiles(profiled, {r.name: summary["runs"][r.name].get("orifice_mean_density_ratio")
+                                                   for r in profiled})
+
+
 def _fig_friction(group, result, summary, runs=()):
     from . import figures
     rule = result.get("best_rule")
@@ -145,7 +154,8 @@ def _fig_q_of_head(group, result, summary, runs=()):
 
 #: figure name (as in ``studies.Study.figures``, also the file name) -> builder(series runs, the study's
 #: across-run results, the whole summary, every run) -> Figure or None
-STUDY_FIGURES = {"fig6_beverloo": _fig_beverloo, "fig8_friction": _fig_friction, "fig_q_of_head": _fig_q_of_head}
+STUDY_FIGURES = {"fig6_beverloo": _fig_beverloo, "fig8_friction": _fig_friction, "fig_q_of_head": _fig_q_of_head,
+                 "fig_orifice_profiles": _fig_orifice_profiles}
 
 
 #: every figure ``analyse`` draws (file names without extension), for the stale ones it removes

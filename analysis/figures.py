@@ -7,6 +7,7 @@ is drawn (see ``analysis.pressure`` for which pressure is compared with which).
 """
 from __future__ import annotations
 
+import math
 import warnings
 
 import matplotlib
@@ -417,6 +418,42 @@ def fig_orifice_profile(run: Run):
     ax.set_title(f"orifice plane, {_label(run)}\nρo/ρb = {ratio:.3f} (area mean v_o), {ratio_g:.3f} (grain mean)",
                  fontsize=8)
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def fig_orifice_profiles(runs, mean_density: dict | None = None):
+    """Appendix C for a series: (a) v_o(r) / sqrt(g Do) and (b) rho(r) / rho_b = phi(r) rho_grain / rho_b
+    against r / (Do/2) on the orifice plane, one line per run (its profile window's average);
+    ``mean_density``: {run name: <rho(r)>/rho_b over the orifice}, drawn as each run's level in (b)."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    runs = sorted((r for r in runs if r.orifice_profile is not None), key=lambda r: r.params.orifice_diameter)
+    if not runs:
+        raise ValueError("no run of the series logged an orifice profile")
+    for i, run in enumerate(runs):
+        prof, p = run.orifice_profile, run.params
+        ro = 0.5 * p.orifice_diameter
+        x = 0.5 * (prof["r_low_m"] + prof["r_high_m"]) / ro
+        keep = x <= 1.5
+        label = f"Do = {p.orifice_diameter * 1e3:g} mm"
+        ax.plot(x[keep], prof["velocity_z_down_m_per_s"][keep] / math.sqrt(9.81 * p.orifice_diameter), "o-", ms=3,
+                color=f"C{i}", label=label)
+        bx.plot(x[keep], prof["packing_fraction"][keep] * p.grain_density / run.bulk_density, "o-", ms=3,
+                color=f"C{i}", label=label)
+        md = (mean_density or {}).get(run.name)
+        if md is not None and np.isfinite(md):
+            bx.plot([0, 1], [md, md], ":", color=f"C{i}", lw=1)
+    for a in (ax, bx):
+        a.axvline(1.0, color="gray", ls="--", lw=0.8)
+        a.set_xlabel("r / (Do/2)")
+        a.legend(fontsize=7)
+    ax.set_ylabel(r"$v_o(r) / \sqrt{g D_o}$")
+    ax.set_title("(a) downward velocity on the orifice plane", fontsize=9)
+    bx.axhline(1.0 / 3.0, color="k", ls="-.", lw=0.8, label="ρb/3 (the paper's mean)")
+    bx.set_ylabel("ρ(r) / ρb  (slab of height d)")
+    bx.set_title("(b) density on the orifice plane; dotted: its mean over the orifice", fontsize=9)
+    bx.legend(fontsize=7)
+    fig.suptitle(f"Orifice profiles, {_label(runs[0]).split(', ', 1)[1]}", fontsize=9)
     fig.tight_layout()
     return fig
 

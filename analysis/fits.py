@@ -79,12 +79,17 @@ class OrificeDensity:
     ratio: float            # rho_o / rho_b
     grain_mean_velocity: float = float("nan")   # v_o as the mean over the grains in the slab (the paper's example)
     ratio_grain_mean: float = float("nan")      # rho_o / rho_b with that v_o
+    # the area mean of the density profile rho(r) = phi(r) rho_grain over the orifice, over rho_b: the
+    # paper's "mean value for the packing fraction at the orifice" (about rho_b/3, its Appendix C), not
+    # the effective rho_o that makes Q = rho_o v_o Ao
+    mean_density_ratio: float = float("nan")
 
     def as_dict(self) -> dict:
         return {"orifice_flow_rate_kg_per_s": self.flow_rate, "orifice_mean_velocity_m_per_s": self.mean_velocity,
                 "orifice_density_kg_per_m3": self.density, "orifice_density_ratio": self.ratio,
                 "orifice_grain_mean_velocity_m_per_s": self.grain_mean_velocity,
-                "orifice_density_ratio_grain_mean": self.ratio_grain_mean}
+                "orifice_density_ratio_grain_mean": self.ratio_grain_mean,
+                "orifice_mean_density_ratio": self.mean_density_ratio}
 
 
 #: how v_o is averaged over the orifice (``orifice_velocity``)
@@ -116,7 +121,8 @@ def orifice_density(run: Run) -> OrificeDensity:
     of the initial mass is within ``params.profile_window`` (the window the profile was
     averaged over; 3 rows or more).  v_o = sum(v(r) A_bin) / Ao over the rings inside the
     orifice (r_high <= Do/2), A_bin = pi (r_high^2 - r_low^2); circle only.
-    rho_o = Q_w / (v_o Ao).  Raises ValueError (with the reason) where it cannot be computed.
+    rho_o = Q_w / (v_o Ao).  Beside it the mean density, sum(phi(r) A_bin) rho_grain / Ao (over rho_b:
+    ``mean_density_ratio``).  Raises ValueError (with the reason) where it cannot be computed.
     """
     p = run.params
     prof = run.orifice_profile
@@ -143,7 +149,9 @@ def orifice_density(run: Run) -> OrificeDensity:
     v_grains = orifice_velocity(prof["velocity_z_down_m_per_s"].to_numpy()[inside] * count, count,
                                 area_bin[inside], "grains")
     ratio_grains = q_w / (v_grains * p.orifice_area) / run.bulk_density if v_grains > 0 else float("nan")
-    return OrificeDensity(q_w, v_mean, rho_o, rho_o / run.bulk_density, v_grains, ratio_grains)
+    phi_mean = float(np.sum(prof["packing_fraction"].to_numpy()[inside] * area_bin[inside]) / p.orifice_area)
+    return OrificeDensity(q_w, v_mean, rho_o, rho_o / run.bulk_density, v_grains, ratio_grains,
+                          phi_mean * p.grain_density / run.bulk_density)
 
 
 def plateau_window(run: Run, window=DEFAULT_WINDOW) -> tuple[float, float]:

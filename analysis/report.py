@@ -78,8 +78,10 @@ def run_summary(run: Run, window=None) -> dict:
     try:
         od = fits.orifice_density(run)
         out["orifice_density_ratio"], out["orifice_density_ratio_grain_mean"] = od.ratio, _f(od.ratio_grain_mean)
+        out["orifice_mean_density_ratio"] = _f(od.mean_density_ratio)
     except ValueError as exc:
         out["orifice_density_ratio"] = out["orifice_density_ratio_grain_mean"] = None
+        out["orifice_mean_density_ratio"] = None
         out["orifice_density_error"] = str(exc)
     out.update({"wall_time_s": _f(run.meta.get("wall_time_s")), "grain_steps_per_s": _f(run.meta.get("grain_steps_per_s"))})
     ts = run.timeseries
@@ -255,6 +257,7 @@ def _fit_orifice_rows(group, per_run):
                                                   else s["Q_over_Q_beverloo"] * s["Q_stderr_kg_per_s"] / s["Q_kg_per_s"]),
                      "rho_ratio": rho["value"], "rho_ratio_stderr": rho.get("stderr"),
                      "rho_ratio_grain_mean": rho_g.get("value"), "rho_ratio_grain_mean_stderr": rho_g.get("stderr"),
+                     "mean_density_ratio": s.get("orifice_mean_density_ratio"),
                      "bulk_density_kg_per_m3": s.get("bulk_density_kg_per_m3"),
                      "bulk_packing_fraction": s.get("bulk_packing_fraction"),
                      "core_packing_fraction": s.get("core_packing_fraction"),
@@ -275,26 +278,32 @@ def _render_orifice_rows(o):
              "reading of the paper's worked example, which gives its 0.55; a volume average of the slab is the "
              "other). Where the grains are sparser and slower at the rim the grain mean is the larger v_o and the "
              "smaller ρo/ρb.", "",
+             "⟨ρ(r)⟩/ρb is the other quantity of the paper's Appendix C: the area mean of the density profile "
+             "itself over the orifice (the paper: \"about ρb/3\"), the sparser packing that a Q = ρo v_o Ao with "
+             "mean values would miss.", "",
              "| Do [mm] | grains | H / Ds | Q [g/s] | Q/Q_Bev | ρo/ρb (area mean v_o) | ρo/ρb (grain mean v_o) | "
-             "ρb [kg/m³] | φ bulk | φ core |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "⟨ρ(r)⟩/ρb | ρb [kg/m³] | φ bulk | φ core |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for x in rows:
         lines.append(f"| {1e3 * x['Do_m']:g} | {x['grains'] or '–'} | {_num(x['head_over_Ds'], '.2f')} | "
                      f"{_num(1e3 * x['Q_kg_per_s'], '.3f', None if x['Q_stderr_kg_per_s'] is None else 1e3 * x['Q_stderr_kg_per_s'])} | "
                      f"{_num(x['Q_over_Q_beverloo'], err=x['Q_over_Q_beverloo_stderr'])} | "
                      f"{_num(x['rho_ratio'], err=x['rho_ratio_stderr'])} | "
                      f"{_num(x.get('rho_ratio_grain_mean'), err=x.get('rho_ratio_grain_mean_stderr'))} | "
+                     f"{_num(x.get('mean_density_ratio'))} | "
                      f"{_num(x['bulk_density_kg_per_m3'], '.0f')} | {_num(x['bulk_packing_fraction'])} | "
                      f"{_num(x['core_packing_fraction'])} |")
     rho = [x["rho_ratio"] for x in rows if x["rho_ratio"] is not None]
     rho_g = [x["rho_ratio_grain_mean"] for x in rows if x.get("rho_ratio_grain_mean") is not None]
     rb = [x["bulk_density_kg_per_m3"] for x in rows if x["bulk_density_kg_per_m3"]]
-    def span(v):
-        return f"{min(v):.3f}" if f"{min(v):.3f}" == f"{max(v):.3f}" else f"{min(v):.3f}–{max(v):.3f}"
+    def span(v, fmt=".3f"):
+        return f"{min(v):{fmt}}" if f"{min(v):{fmt}}" == f"{max(v):{fmt}}" else f"{min(v):{fmt}}–{max(v):{fmt}}"
     ours = [f"area mean {span(rho)}" if rho else "", f"grain mean {span(rho_g)}" if rho_g else ""]
     ours = ", ".join(x for x in ours if x)
+    md = [x["mean_density_ratio"] for x in rows if x.get("mean_density_ratio") is not None]
     paper = [f"paper: ρo/ρb = {PAPER.rho_ratio:g}" + (f" (ours {ours})" if ours else ""),
-             f"ρb = {PAPER.bulk_density:g} kg/m³ (ours {min(rb):.0f}–{max(rb):.0f})" if rb else ""]
+             f"⟨ρ(r)⟩/ρb about 1/3 (ours {span(md)})" if md else "",
+             f"ρb = {PAPER.bulk_density:g} kg/m³ (ours {span(rb, '.0f')})" if rb else ""]
     moving = [(x["run"], x["drifting"]) for x in rows if x.get("drifting")]
     q6 = o.get("Q_at_6mm")
     if q6:

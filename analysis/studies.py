@@ -103,7 +103,7 @@ def _params(item) -> SiloParams:
 STUDIES = (
     Study(name="orifice", title="Orifice series", varies=("orifice_diameter",),
           tables=(("mini", "orifice-mini.table"), ("pilot", "orifice-pilot.table"), ("full", "orifice.table")),
-          fits=("orifice_rows", "k_with_C_fixed", "C_and_k_free", "tan_delta", "dissipation"), figures=("fig6_beverloo",),
+          fits=("orifice_rows", "k_with_C_fixed", "C_and_k_free", "tan_delta", "dissipation"), figures=("fig6_beverloo", "fig_orifice_profiles"),
           where=(("orifice_shape", "circle"),), overview=True),
     Study(name="friction", title="Friction series", varies=("friction_grain", "friction_wall"),
           tables=(("pilot", "friction-pilot.table"), ("full", "friction.table")),

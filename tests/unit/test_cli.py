@@ -78,13 +78,17 @@ def test_rows_of_the_papers_silo_are_tabled_beside_the_papers_q_at_6_mm(tmp_path
     q = {do: theory.beverloo(theory.Silo(30e-3, do, 1e-3, RHO_B)) for do in (6e-3, 7e-3)}
     for do in q:
         write_run(str(runs / f"Do{do * 1e3:g}"), q=q[do], m0=20e-3, noise=1e-7, orifice=do, silo_diameter=30e-3,
-                  seed=int(do * 1e4))
+                  seed=int(do * 1e4), log_orifice_profile=True, tables={"orifice_profile.csv": _profile(0.1, do=do)})
     doc = cli.analyse(str(runs), str(tmp_path / "out"))
     series = doc["across_runs"]["orifice_series"]
     assert [r["Do_m"] for r in series["orifice_rows"]] == [6e-3, 7e-3]
+    mean_rho = 0.3 * 2500.0 / RHO_B                        # the profiles' phi = 0.3 throughout
+    assert [r["mean_density_ratio"] for r in series["orifice_rows"]] == pytest.approx([mean_rho] * 2, rel=1e-9)
     assert series["Q_at_6mm"]["value"] == pytest.approx(q[6e-3], rel=0.02) and series["Q_at_6mm"]["paper"] == 3.12e-3
     text = (tmp_path / "out" / "report.md").read_text()
     assert "Q(Do = 6 mm) = 3.12 g/s (ours " in text and "| 6 | " in text and "| 7 | " in text
+    assert f"⟨ρ(r)⟩/ρb about 1/3 (ours {mean_rho:.3f})" in text and text.count(f"| {mean_rho:.3f} | ") == 2
+    assert "fig_orifice_profiles.png" in doc["figures"]           # the series' profiles side by side
     # each comparison with the paper says by how much, in errors where there are errors
     k = series["k_with_C_fixed"]
     z = (k["value"] - 1.72) / math.hypot(k["stderr"], 0.02)

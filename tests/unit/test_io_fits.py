@@ -199,6 +199,8 @@ def test_orifice_density_from_the_profile_and_the_plateau(tmp_path):
     assert od.mean_velocity == pytest.approx(v0, rel=1e-6)      # the rings outside the orifice are left out
     assert od.density == pytest.approx(0.55 * RHO_B, rel=1e-6)
     assert od.ratio == pytest.approx(0.55, rel=1e-6)
+    # the mean density over the orifice: phi = 0.3 everywhere, whatever the velocity
+    assert od.mean_density_ratio == pytest.approx(0.3 * run.params.grain_density / RHO_B, rel=1e-9)
 
 
 def test_orifice_density_is_refused_with_the_reason(tmp_path):
@@ -295,3 +297,10 @@ def test_orifice_density_with_the_grains_mean_velocity(tmp_path):
     assert od.grain_mean_velocity == pytest.approx((v * c).sum() / c.sum(), rel=1e-9)
     assert od.grain_mean_velocity > od.mean_velocity
     assert od.ratio_grain_mean == pytest.approx(od.ratio * od.mean_velocity / od.grain_mean_velocity, rel=1e-9)
+    for x in rows:                                    # a sparser rim (and denser outside): the area mean inside
+        x["packing_fraction"] = 0.15 if 2e-3 < x["r_high_m"] <= do / 2 + 1e-12 else (0.4 if x["r_high_m"] <= 2e-3 else 0.6)
+    run = load_run(write_run(str(tmp_path / "r2"), q=q, orifice=do, log_orifice_profile=True,
+                             tables={"orifice_profile.csv": rows}))
+    phi = np.array([x["packing_fraction"] for x in inside])
+    assert fits.orifice_density(run).mean_density_ratio == pytest.approx(
+        (phi * a).sum() / a.sum() * run.params.grain_density / run.bulk_density, rel=1e-9)

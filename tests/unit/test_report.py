@@ -113,3 +113,25 @@ def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():
     ys = [c[0].get_ydata() for c in b.containers]          # Q / Q_Beverloo of each series, at the paper's k
     assert np.allclose(ys[0], 1.05) and np.allclose(ys[1], 0.8)
     assert len(a.containers) == 1                            # panel (a): the main series only
+
+
+def test_the_orifice_profiles_figure_scales_each_run_by_its_own_orifice(tmp_path):
+    from analysis import figures
+    from test_io_fits import _profile
+    runs = []
+    for do, v in ((6e-3, 0.1), (8e-3, 0.2)):
+        runs.append(load_run(write_run(str(tmp_path / f"Do{do * 1e3:g}"), orifice=do, silo_diameter=30e-3,
+                                       log_orifice_profile=True, tables={"orifice_profile.csv": _profile(v, do=do)})))
+    fig = figures.fig_orifice_profiles(runs[::-1], {runs[0].name: 0.4})
+    a, b = fig.axes
+    lines = [l for l in a.get_lines() if l.get_label().startswith("Do =")]
+    assert [l.get_label() for l in lines] == ["Do = 6 mm", "Do = 8 mm"]          # ordered by Do
+    for line, (do, v) in zip(lines, ((6e-3, 0.1), (8e-3, 0.2))):
+        x, y = line.get_xdata(), line.get_ydata()
+        inside = x < 1.0
+        assert np.allclose(y[inside], v / np.sqrt(9.81 * do)) and x.max() <= 1.5
+    dens = [l for l in b.get_lines() if l.get_label().startswith("Do =")]
+    assert np.allclose(dens[0].get_ydata(), 0.3 * 2500.0 / runs[0].bulk_density)
+    assert any(len(l.get_ydata()) == 2 and np.allclose(l.get_ydata(), 0.4) for l in b.get_lines())   # its mean level
+    with pytest.raises(ValueError, match="no run of the series logged an orifice profile"):
+        figures.fig_orifice_profiles([load_run(write_run(str(tmp_path / "plain")))])
