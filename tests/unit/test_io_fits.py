@@ -304,3 +304,25 @@ def test_orifice_density_with_the_grains_mean_velocity(tmp_path):
     phi = np.array([x["packing_fraction"] for x in inside])
     assert fits.orifice_density(run).mean_density_ratio == pytest.approx(
         (phi * a).sum() / a.sum() * run.params.grain_density / run.bulk_density, rel=1e-9)
+
+
+def test_the_grain_mean_rho_o_is_the_mean_density_when_q_is_the_slabs_flux(tmp_path):
+    """Q/(v_o Ao) with v_o the grain mean equals the orifice's mean density times Q / (the slab's flux): the
+    profile's phi counts centres in a slab of height d, so both come from the same grains."""
+    do, d, samples = 6e-3, 1e-3, 40
+    rows = _profile(0.1, do=do)
+    rng = np.random.default_rng(3)
+    vol, m = math.pi / 6 * d ** 3, math.pi / 6 * d ** 3 * 2500.0
+    flux = 0.0
+    for x in rows:
+        c = int(rng.integers(20, 200))
+        v = float(rng.uniform(0.02, 0.3))
+        area = math.pi * (x["r_high_m"] ** 2 - x["r_low_m"] ** 2)
+        x.update(grain_samples=c, velocity_z_down_m_per_s=v, packing_fraction=c * vol / (area * d * samples))
+        if x["r_high_m"] <= do / 2 + 1e-12:
+            flux += c * v * m / (d * samples)
+    run = load_run(write_run(str(tmp_path / "r"), q=2e-3, orifice=do, log_orifice_profile=True,
+                             tables={"orifice_profile.csv": rows}))
+    od = fits.orifice_density(run)
+    assert od.mean_density_ratio == pytest.approx(od.ratio_grain_mean * flux / od.flow_rate, rel=1e-9)
+    assert abs(od.mean_density_ratio - od.ratio) > 0.01           # the area mean's rho_o is another number
