@@ -58,8 +58,15 @@ def _fig_beverloo(group, result, summary, runs=()):
     for o in summary["across_runs"].get(report.series_key(studies.get("orifice")) + "_other") or []:
         t = report.orifice_table([r for r in runs if r.name in o["runs"]], summary["runs"])
         if len(t):
-            others.append((t, o["silo_diameter_m"]))
-    return figures.fig_beverloo(table, result["k_with_C_fixed"]["value"], ck, result["silo_diameter_m"], others)
+            others.append((t, _series_label(o, runs)))
+    return figures.fig_beverloo(table, result["k_with_C_fixed"]["value"], ck, _series_label(result, runs), others)
+
+
+def _series_label(fits: dict, runs) -> str:
+    """A series by its silo and friction: 'Ds = 10 mm, μ = 0.5'."""
+    first = next(r for r in runs if r.name in fits["runs"]) if fits["runs"] else None
+    mu = f", μ = {first.params.friction_grain:g}" if first is not None else ""
+    return f"Ds = {fits['silo_diameter_m'] * 1e3:g} mm{mu}"
 
 
 def _fig_orifice_profiles(group, result, summary, runs=()):
@@ -165,7 +172,7 @@ FIGURES = ("fig3_energy_budget", "fig4_pressures", "fig5_dissipation", "fig7_flo
 
 def _known_figure_files() -> set:
     return ({f"{n}.{ext}" for n in FIGURES for ext in ("png", "pdf")}
-            | {"discharge_slice.gif", "discharge_slice_frame.png"})
+            | {"discharge_slice.gif", "discharge_slice.mp4", "discharge_slice_frame.png"})
 
 
 def _is_default_scene(run) -> bool:
@@ -320,7 +327,8 @@ def predict_cmd(words, out_dir: str) -> int:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="silo-analysis", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    a = sub.add_parser("analyse", help="figures, summary.json and report.md from every complete run")
+    a = sub.add_parser("analyse", help="figures, summary.json and report.md from every complete run; in --out, "
+                       "the figures it draws but did not draw from these runs are removed (keep one --out per runs dir)")
     a.add_argument("runs_dir")
     a.add_argument("--out", default="results/analysis")
     a.add_argument("--fps", type=float, default=10.0, help="frame rate of the slice animation")

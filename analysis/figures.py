@@ -145,12 +145,13 @@ def fig_dissipation(runs, mu_alpha_fit=None, params: theory.ModelParams = theory
     return fig
 
 
-def fig_beverloo(table, k_fit=None, Ck_fit=None, silo_diameter=None, others=()):
+def fig_beverloo(table, k_fit=None, Ck_fit=None, label=None, others=()):
     """Fig. 6: (a) Q against (Do/d - k)^{5/2} with Beverloo, C = pi sqrt2/8, for the main series (the
     largest silo); (b) Q / Q_Beverloo (C = pi sqrt2/8, the paper's k) against Do for it and for each
-    of ``others`` ((table, silo diameter) of the smaller series, fitted on their own, never mixed)."""
+    of ``others`` ((table, label) of the smaller series, fitted on their own, never mixed).  ``label``:
+    the main series' (its silo, say)."""
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11.5, 4.4))
-    ds = f"Ds = {silo_diameter * 1e3:g} mm" if silo_diameter else "main series"
+    ds = label or "main series"
     k = k_fit if k_fit is not None else theory.PAPER.k
     x = (table["Do"] / table["d"] - k) ** 2.5
     ax.errorbar(x, table["Q"] * 1e3, yerr=table["Q_err"] * 1e3, fmt="o", label=f"DEM, {ds}")
@@ -169,15 +170,15 @@ def fig_beverloo(table, k_fit=None, Ck_fit=None, silo_diameter=None, others=()):
     ax.set_ylabel("Q [g/s]")
     ax.set_title(f"(a) {ds}", fontsize=9)
     ax.legend(fontsize=8)
-    series = [(table, ds)] + [(t, f"Ds = {s * 1e3:g} mm") for t, s in others]
-    for i, (t, label) in enumerate(series):
+    for i, (t, name) in enumerate([(table, ds)] + list(others)):
         qb = theory.beverloo_array(t["Do"], t["d"], t["rho_b"], theory.C_CIRCLE, theory.PAPER.k)
-        bx.errorbar(t["Do"] * 1e3, t["Q"] / qb, yerr=t["Q_err"] / qb, fmt="os^v"[i % 4], capsize=3, color=f"C{i}",
-                    label=f"DEM, {label}" + (" (own fits)" if i else ""))
+        ok = np.asarray(qb) > 0                       # an orifice at or below k d has no Beverloo flow
+        bx.errorbar(t["Do"][ok] * 1e3, (t["Q"] / qb)[ok], yerr=(t["Q_err"] / qb)[ok], fmt="os^v"[i % 4], capsize=3,
+                    color=f"C{i}", label=f"DEM, {name}")
     bx.axhline(1.0, color="gray", ls=":", label=f"Beverloo, C = π√2/8, k = {theory.PAPER.k:g} (paper)")
     bx.set_xlabel("Do [mm]")
     bx.set_ylabel("Q / Q_Beverloo")
-    bx.set_title("(b) every orifice series, each at its own ρb", fontsize=9)
+    bx.set_title("(b) every orifice series, each at its own ρb (fitted apart)", fontsize=9)
     bx.legend(fontsize=8)
     fig.tight_layout()
     return fig

@@ -279,10 +279,11 @@ def _render_orifice_rows(o):
              "other). Where the grains are sparser and slower at the rim the grain mean is the larger v_o and the "
              "smaller ρo/ρb.", "",
              "⟨ρ(r)⟩/ρb is the other quantity of the paper's Appendix C: the area mean of the density profile "
-             "itself over the orifice (the paper: \"about ρb/3\", below its effective 0.55). With v_o the grain "
-             "mean, Q/(v_o Ao) is that same mean density wherever Q equals the slab's flux (Σ m v_i / d per "
-             "sample), so those two columns differ only by how Q is measured (exits against the slab): the "
-             "grain-mean reading of the paper's example cannot give 0.55 and ρb/3 at once.", "",
+             "itself over the orifice (the paper: \"about ρb/3\", below its effective 0.55), counted as the "
+             "profile counts it: grain centres in the slab of height d. With v_o the grain mean, Q/(v_o Ao) is "
+             "that same mean density wherever Q equals the slab's flux (Σ m v_i / d per sample), so those two "
+             "columns differ only by how Q is measured (exits against the slab): counted so, the grain-mean "
+             "reading of the paper's example cannot give 0.55 and ρb/3 at once.", "",
              "| Do [mm] | grains | H / Ds | Q [g/s] | Q/Q_Bev | ρo/ρb (area mean v_o) | ρo/ρb (grain mean v_o) | "
              "⟨ρ(r)⟩/ρb | ρb [kg/m³] | φ bulk | φ core |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -15,8 +15,9 @@ The rows left are predicted from the complete ones:
   correlated exits give more), at Q = the Beverloo value x the median Q/Q_Beverloo of the complete rows, but
   at least the 10 blocks of 50 ms a quoted error needs (``measure.steady``), plus the median
   start-up transient; capped by ``stop_time``;
-* two threads: the median ratio of complete steady rows run on two threads (one ``--cores 0+1``
-  worker) to the one-thread law at their size; with it, each row left's wall hours on two threads;
+* two threads: the median ratio of complete constant-head rows run on two threads in one stretch (one
+  ``--cores 0+1`` worker; a resumed row's meta keeps only its last stretch's threads) to the fitted
+  one-thread law at their size; with it, each row left's wall hours on two threads;
 * free discharges: the ODE's discharge time to ``stop_discharged_fraction`` (Walters closure);
 * fills: nothing where the packing is cached or a row that shares it has run, about a minute
   per 10 000 grains where it is committed (restored), else wall seconds per grain of the largest
@@ -221,10 +222,12 @@ def predict(rows: list, cache: str, notes: dict) -> dict:
         r.update(predicted_grains=round(_grains(p)), predicted_simulated_s=sim,
                  predicted_run_cpu_h=run_h * (1.0 - done_frac), predicted_fill_cpu_h=fill,
                  predicted_cpu_h=run_h * (1.0 - done_frac) + fill)
-    # two threads: the measured speed of complete steady rows run on two, over the one-thread law at their size
-    # (a free discharge's rate is its last stretch's, on a drained column, and its stretches' threads may differ)
+    # two threads: the measured speed of complete constant-head rows run on two in one stretch, over the fitted
+    # one-thread law at their size.  A resumed row's rate spans its stretches, and its meta keeps only the last
+    # stretch's threads; a free discharge drains (its grains are the start's).
+    fitted = len(n) >= 2 and np.ptp(np.log(n)) > 0.1
     two = [r for r in rows if r["status"] == schema.COMPLETE and r.get("threads") == 2 and r["params"].feed
-           and r.get("grain_steps_per_s") and r.get("grains")]
+           and not r.get("resumes") and r.get("grain_steps_per_s") and r.get("grains")] if fitted else []
     speedup = (float(np.median([r["grain_steps_per_s"] / (math.exp(loga) * r["grains"] ** b) for r in two]))
                if two else None)
     for r in rows:
@@ -266,10 +269,11 @@ def write(rows: list, model: dict, out: str) -> None:
              f"{model['transient_s']:.3f} s, at Q = {model['Q_over_Q_beverloo']:.2f} × Beverloo (C = π√2/8, "
              f"k = {theory.PAPER.k:g})",
              (f"- two threads (one `--cores 0+1` worker): {model['two_thread_speedup']:.2f} × the one-thread law's "
-              f"grain-steps/s at the row's size (median over {model['two_thread_rows']} complete steady rows run on two); "
-              "the rows left at that speed: the last column (wall hours, the fill on one thread)"
+              f"grain-steps/s at the row's size (median over {model['two_thread_rows']} complete constant-head rows run "
+              "on two in one stretch); every row left at that speed: the last column (wall hours, the fill on one thread)"
               if model.get("two_thread_speedup") else
-              "- two threads: no complete steady row ran on two yet; the rows left are predicted on one"),
+              "- two threads: no complete constant-head row ran on two in one stretch yet (a resumed row's rate spans "
+              "stretches whose threads its meta does not keep); the rows left are predicted on one"),
              f"- a fill: {model['fill_s_per_grain']:.3f} s of one core per grain (the largest fill on record), "
              "nothing when cached, about a minute per 10 000 grains when restored from `results/packings`", "",
              "| study | row | run | status | grains | steady s (or discharge s) | Q rel. SE | wall h | CPU h | "

@@ -112,12 +112,12 @@ def test_fig6_gets_the_smaller_orifice_series_apart_from_the_papers_silo(tmp_pat
     seen = {}
     real = figures.fig_beverloo
 
-    def spy(table, k_fit=None, Ck_fit=None, silo_diameter=None, others=()):
-        seen.update(main=list(table["Do"]), ds=silo_diameter, others=[(list(t["Do"]), s) for t, s in others])
-        return real(table, k_fit, Ck_fit, silo_diameter, others)
+    def spy(table, k_fit=None, Ck_fit=None, label=None, others=()):
+        seen.update(main=list(table["Do"]), label=label, others=[(list(t["Do"]), s) for t, s in others])
+        return real(table, k_fit, Ck_fit, label, others)
     monkeypatch.setattr(figures, "fig_beverloo", spy)
     doc = cli.analyse(str(runs), str(tmp_path / "out"))
-    assert seen == {"main": [6e-3, 7e-3], "ds": 30e-3, "others": [([3e-3, 4e-3], 10e-3)]}
+    assert seen == {"main": [6e-3, 7e-3], "label": "Ds = 30 mm, μ = 0.5", "others": [([3e-3, 4e-3], "Ds = 10 mm, μ = 0.5")]}
     assert doc["across_runs"]["orifice_series"]["silo_diameter_m"] == 30e-3
     assert "fig6_beverloo.png" in doc["figures"]
 
@@ -147,3 +147,12 @@ def test_the_free_c_and_k_are_set_beside_theory_and_the_paper_in_errors():
     assert "C = 0.600 ± 0.020 (π√2/8 = 0.555: +0.045, +2.2 of our errors)" in line
     assert f"k = 1.50 ± 0.10 (paper 1.72: -0.22, {-0.22 / math.hypot(0.1, 0.02):+.1f} combined errors)" in line
     assert report._render_C_k({"C_k_free_error": "too few rows"}) == []
+
+
+def test_every_figure_analyse_draws_is_one_it_knows_to_remove_when_stale():
+    """The stale-figure removal knows the figures by name: a figure added to ``analyse`` must be named there."""
+    import inspect
+    import re
+    names = set(re.findall(r'jobs\.append\(\("([a-z0-9_]+)"', inspect.getsource(cli.analyse)))
+    assert names and names <= set(cli.FIGURES)
+    assert set(cli.STUDY_FIGURES) <= set(cli.FIGURES)

@@ -308,21 +308,30 @@ def test_orifice_density_with_the_grains_mean_velocity(tmp_path):
 
 def test_the_grain_mean_rho_o_is_the_mean_density_when_q_is_the_slabs_flux(tmp_path):
     """Q/(v_o Ao) with v_o the grain mean equals the orifice's mean density times Q / (the slab's flux): the
-    profile's phi counts centres in a slab of height d, so both come from the same grains."""
-    do, d, samples = 6e-3, 1e-3, 40
-    rows = _profile(0.1, do=do)
+    profile (built here by the YADE side's own ``OrificeProfile``) counts centres in a slab of height d, so
+    both come from the same grains."""
+    from yade_scripts.contract.params import SiloParams
+    from yade_scripts.measure.profile import OrificeProfile
+    p = SiloParams(orifice_diameter=6e-3)
+    d, ro, m = p.grain_diameter, 0.5 * p.orifice_diameter, p.grain_mass
+    prof = OrificeProfile(p.orifice_diameter, "circle", d)
     rng = np.random.default_rng(3)
-    vol, m = math.pi / 6 * d ** 3, math.pi / 6 * d ** 3 * 2500.0
     flux = 0.0
-    for x in rows:
-        c = int(rng.integers(20, 200))
-        v = float(rng.uniform(0.02, 0.3))
-        area = math.pi * (x["r_high_m"] ** 2 - x["r_low_m"] ** 2)
-        x.update(grain_samples=c, velocity_z_down_m_per_s=v, packing_fraction=c * vol / (area * d * samples))
-        if x["r_high_m"] <= do / 2 + 1e-12:
-            flux += c * v * m / (d * samples)
-    run = load_run(write_run(str(tmp_path / "r"), q=2e-3, orifice=do, log_orifice_profile=True,
-                             tables={"orifice_profile.csv": rows}))
+    samples = 40
+    for _ in range(samples):
+        n = 300
+        r = ro * 1.3 * np.sqrt(rng.uniform(size=n))        # some grains beyond the rim and outside the slab
+        th = rng.uniform(0, 2 * np.pi, n)
+        pos = np.column_stack([r * np.cos(th), r * np.sin(th), rng.uniform(-d, d, n)])
+        vel = np.zeros((n, 3))
+        vel[:, 2] = -0.3 * (1.0 - (r / (1.3 * ro)) ** 2) * rng.uniform(0.5, 1.5, n)
+        prof.add(pos, vel)
+        sel = (np.abs(pos[:, 2]) < 0.5 * d) & (r < ro)
+        flux += float(np.sum(-vel[sel, 2])) * m / d
+    flux /= samples
+    run = load_run(write_run(str(tmp_path / "r"), q=2e-3, orifice=p.orifice_diameter, log_orifice_profile=True,
+                             tables={"orifice_profile.csv": prof.rows()}))
+    assert run.params.grain_mass == m and run.params.grain_diameter == d
     od = fits.orifice_density(run)
     assert od.mean_density_ratio == pytest.approx(od.ratio_grain_mean * flux / od.flow_rate, rel=1e-9)
     assert abs(od.mean_density_ratio - od.ratio) > 0.01           # the area mean's rho_o is another number

@@ -106,12 +106,13 @@ def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():
         q = theory.beverloo_array(np.array(dos), d, 1450.0, theory.C_CIRCLE, theory.PAPER.k) * ratio
         return pd.DataFrame({"Do": dos, "Q": q, "Q_err": 0.01 * q, "rho_b": 1450.0, "d": d})
     main, small = table([6e-3, 8e-3, 10e-3], 1.05), table([3e-3, 4e-3], 0.8)
-    fig = figures.fig_beverloo(main, 1.6, None, 0.03, [(small, 0.01)])
+    small.loc[0, "Do"] = 1.5e-3                               # below k d: no Beverloo flow, left out
+    fig = figures.fig_beverloo(main, 1.6, None, "Ds = 30 mm", [(small, "Ds = 10 mm")])
     a, b = fig.axes
     labels = b.get_legend_handles_labels()[1]
-    assert "DEM, Ds = 30 mm" in labels and "DEM, Ds = 10 mm (own fits)" in labels
+    assert "DEM, Ds = 30 mm" in labels and "DEM, Ds = 10 mm" in labels
     ys = [c[0].get_ydata() for c in b.containers]          # Q / Q_Beverloo of each series, at the paper's k
-    assert np.allclose(ys[0], 1.05) and np.allclose(ys[1], 0.8)
+    assert np.allclose(ys[0], 1.05) and len(ys[1]) == 1 and np.allclose(ys[1], 0.8)
     assert len(a.containers) == 1                            # panel (a): the main series only
 
 

@@ -406,15 +406,19 @@ def test_two_thread_rows_give_the_speedup_and_the_wall_hours_of_the_rows_left(tm
     steady2 = [{"status": "complete", "grains": n, "threads": 2, "grain_steps_per_s": f * law(n),
                 "params": SiloParams(feed=True)} for n, f in ((8000, 1.5), (20000, 1.7), (30000, 1.8))]
     free2 = {"status": "complete", "grains": 8000, "threads": 2, "grain_steps_per_s": 0.5 * law(8000),
-             "params": SiloParams()}                          # a free discharge's mixed stretches: not counted
+             "params": SiloParams()}                          # a free discharge's draining column: not counted
+    resumed = {"status": "complete", "grains": 8000, "threads": 2, "grain_steps_per_s": 0.9 * law(8000), "resumes": 1,
+               "params": SiloParams(feed=True)}                # its stretches may have had other threads
     left = [{"status": "missing", "params": SiloParams(feed=True)}]
-    model = costs.predict(one + steady2 + [free2] + left, str(tmp_path / "cache"), {})
+    model = costs.predict(one + steady2 + [free2, resumed] + left, str(tmp_path / "cache"), {})
     assert model["two_thread_rows"] == 3 and abs(model["two_thread_speedup"] - 1.7) < 1e-9     # the median
     r = left[0]
     assert abs(r["predicted_wall_h_2_threads"] - (r["predicted_run_cpu_h"] / 1.7 + r["predicted_fill_cpu_h"])) < 1e-12
     none = costs.predict(one + [free2] + [{"status": "missing", "params": SiloParams(feed=True)}],
                          str(tmp_path / "cache"), {})
     assert none["two_thread_speedup"] is None
+    unfitted = costs.predict(one[:1] + steady2, str(tmp_path / "cache"), {})     # one point: no law to compare with
+    assert unfitted["two_thread_speedup"] is None
     for i, x in enumerate(one + steady2 + left):
         x.update(study="orifice", size="full", row=f"r{i}", run=f"run{i}")
     costs.write(one + steady2 + left, model, str(tmp_path / "out"))
