@@ -350,10 +350,13 @@ def fig_friction_steady(result: dict):
         meas = [(x["mu"], x["mu_I_measured_rho"]) for x in xs if x.get("mu_I_measured_rho") is not None]
         if meas:
             axes[1].plot(*zip(*meas), "o--", mfc="none", color=c, lw=0.8)
+        one = [(x["mu"], x["mu_I_one_area"]) for x in xs if x.get("mu_I_one_area") is not None]
+        if one:
+            axes[1].plot(*zip(*one), "^:", mfc="none", color=c, lw=0.8)
         axes[2].plot([x["mu"] for x in xs], [x["tan_phi"] for x in xs], "o-", color=c, label=f"{rule}: its tanφ")
     axes[1].axhline(theory.PAPER.mu_I, ls=":", color="gray", label=f"paper μ(I) = {theory.PAPER.mu_I:g} for μ > 0.4")
     axes[1].set_xlabel("friction μ")
-    axes[1].set_ylabel("μ(I) from the row's Q (open: measured ρo/ρb)")
+    axes[1].set_ylabel("μ(I) from the row's Q\n(open: measured ρo/ρb on Do − k d; △: on Do)")
     axes[1].legend(fontsize=7)
     axes[2].set_xlabel("friction μ")
     axes[2].set_ylabel("tanφ (wall yield locus)")

@@ -509,14 +509,18 @@ def _fit_mu_I_steady(group, per_run):
                 failed[r.name] = str(exc)
                 continue
             f = {k: (_f(v) if isinstance(v, float) else v) for k, v in f.items()}
-            f["mu_I_measured_rho"] = f["mu_I_measured_rho_stderr"] = None
+            # the measured rho_o/rho_b (defined on the full orifice area): on Do - k d as the paper sets its 0.55
+            # beside the model's 0.5, and on the full Do it is defined on (k = 0: one area throughout)
             rho = st.get("orifice_density_ratio")
-            if rho:
-                try:
-                    g = fits.fit_mu_I_steady(r, rule, st, rho_ratio=rho["value"])
-                    f["mu_I_measured_rho"], f["mu_I_measured_rho_stderr"] = g["mu_I"], _f(g["mu_I_stderr"])
-                except ValueError as exc:
-                    f["mu_I_measured_rho_error"] = str(exc)
+            for key, params in (("mu_I_measured_rho", theory.ModelParams()),
+                                ("mu_I_one_area", theory.ModelParams(k=0.0))):
+                f[key] = f[f"{key}_stderr"] = None
+                if rho:
+                    try:
+                        g = fits.fit_mu_I_steady(r, rule, st, params=params, rho_ratio=rho["value"])
+                        f[key], f[f"{key}_stderr"] = g["mu_I"], _f(g["mu_I_stderr"])
+                    except ValueError as exc:
+                        f[f"{key}_error"] = str(exc)
             tm = rows[r.name].get("tan_phi_measured")
             f["tan_phi_over_measured"] = f["tan_phi"] / tm if tm and tm > 0 else None
             f["wall_drifting"] = bool((rows[r.name].get("tan_phi_measured_drift") or {}).get("drifting"))
@@ -570,7 +574,8 @@ def _render_mu_I_steady(f):
     names = list(rows)
     lines = ["Steady rows (one Q per friction coefficient at one head). μ(I): the value that makes the ODE's Q "
              "(Walters closure) at the row's mass equal its Q, ± from Q's error, with the model's ρo/ρb = 0.5 and "
-             "[in brackets] with the row's measured ρo/ρb (* : Q within 2 errors beyond what the rule reaches, "
+             "[in brackets] with the row's measured ρo/ρb on Do − k d, {in braces} with it on the full Do it is defined on "
+             "(k = 0: one area throughout, as the budget's measured column) (* : Q within 2 errors beyond what the rule reaches, "
              "fitted at the bound). Every rule that reaches a row's Q fits it exactly, and with Walters' pressures "
              "(wd) gives W_d/Q = g z − Q²/(2ρo²Ao²) whatever μ(I), α, tanφ and B (the ODE is the energy balance): "
              "Q and that W_d/Q cannot tell the rules apart on one head. What a rule fixes is tanφ (and B, α): "
@@ -585,7 +590,9 @@ def _render_mu_I_steady(f):
               "the paper's worked example], see the orifice series. Budget: g H − v²/2, v = Q/(ρo Ao), with the "
               "model's ρo/ρb = 0.5 on Ao of Do − k d, or with the measured ρo/ρb on the full Ao it is defined on "
               "(v = v_o). The bracketed μ(I) with the measured ρo/ρb puts it in the ODE in place of 0.5 on Do − k d, "
-              "as the paper sets its measured 0.55 beside the model's 0.5.", "",
+              "as the paper sets its measured 0.55 beside the model's 0.5, mixing two areas; the braced one keeps the "
+              "full Do throughout (ρo's own area, k = 0, the ODE's convergent-zone Do too): the self-consistent "
+              "pairing.", "",
               "| row | μ | Q [g/s] | Q/Q_Bev | ρo/ρb area mean [grain mean] | wall tanφ (measured) | W_d/Q [J/kg] | "
               "÷ budget (ρo/ρb 0.5, Do − k d) | ÷ budget (measured ρo, Do) |",
               "|---|---|---|---|---|---|---|---|---|"]
@@ -623,7 +630,7 @@ def _render_mu_I_steady(f):
         verdict = "none (no row with a measured wall friction)"
     lines += ["", "Best rule (fits the most rows, then the smallest rms of ln(tanφ ÷ wall) over the rows whose wall "
               f"friction does not drift): {verdict}", "",
-              "| rule | row | μ(I) [measured ρo] | tanφ ÷ wall | ⟨σrr⟩ measured ÷ rule's Walters | W_d/Q ÷ (wd) meas. σ |",
+              "| rule | row | μ(I) [measured ρo] {on Do} | tanφ ÷ wall | ⟨σrr⟩ measured ÷ rule's Walters | W_d/Q ÷ (wd) meas. σ |",
               "|---|---|---|---|---|---|"]
     for rule, v in f["rules"].items():
         for n in names:
@@ -633,6 +640,8 @@ def _render_mu_I_steady(f):
                     lines.append(f"| {rule} | `{n}` | no μ(I) gives the row's Q | – | – | – |")
                 continue
             meas = "" if x.get("mu_I_measured_rho") is None else f" [{x['mu_I_measured_rho']:.3f}]"
+            if x.get("mu_I_one_area") is not None:
+                meas += f" {{{x['mu_I_one_area']:.3f}}}"
             lines.append(f"| {rule} | `{n}` | {_num(x['mu_I'], err=x.get('mu_I_stderr'))}{'*' if x.get('at_bound') else ''}{meas} | "
                          f"{_num(x.get('tan_phi_over_measured'))}{' (wall drifting)' if x.get('wall_drifting') else ''} | "
                          f"{_num(x.get('sigma_rr_ratio'))} | "

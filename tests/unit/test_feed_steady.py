@@ -1,5 +1,6 @@
 """Steady flow: where grains are put back (never overlapping) and the steady mean's error."""
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -338,6 +339,35 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
         line = next(x for x in text.splitlines() if x.startswith(f"| `{name}` | {row['mu']:g} |"))
         assert f"{row['Q_over_Q_beverloo']:.3f} ± {row['Q_over_Q_beverloo_stderr']:.3f}" in line
         assert f"{1e3 * row['Q_kg_per_s']:.2f} ± {1e3 * row['Q_stderr_kg_per_s']:.2f}" in line
+
+
+def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_ode_made(tmp_path, monkeypatch):
+    """Rows whose Q is the ODE's with rho_o/rho_b = 0.45 on the full Do (k = 0) at mu(I) = 0.2 (rule fixed): the
+    braced fit (measured rho_o on Do, k = 0) recovers 0.2; the bracketed one (the same rho_o on the smaller
+    Do - k d) needs less dissipation for the same Q and lands lower; the report's table carries both."""
+    from analysis import cli, steady as asteady, theory
+    ds, do, h, rho, true = 24e-3, 10e-3, 36e-3, 0.45, 0.2
+    from synthetic import RHO_B
+    silo = theory.Silo(ds, do, 1e-3, RHO_B)
+    rng = np.random.default_rng(21)
+    for name, mu in (("a", 0.3), ("b", 0.5)):           # a friction series: two values of mu
+        p = theory.ModelParams(mu_I=true, mu_wall=mu, rho_ratio=rho, k=0.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")               # mu(I) < tan(phi): no plateau, none needed at one head
+            q = float(theory.flow_rate(np.array([RHO_B * silo.silo_area * h]), silo, p)[0])
+        _steady_run(tmp_path / "runs", name, h, q * 2.5e-3 / 1.3e-6, rng, ds=ds, do=do, mu=mu)
+    real = asteady.summary
+    monkeypatch.setattr(asteady, "summary", lambda run, *a, **kw: dict(
+        real(run, *a, **kw), orifice_density_ratio={"value": rho, "stderr": 0.003}))
+    doc = cli.analyse(str(tmp_path / "runs"), str(tmp_path / "out"))
+    per = doc["across_runs"]["friction_series"]["rules"]["fixed"]["per_run"]
+    assert sorted(per) == ["a", "b"], (sorted(per), doc["across_runs"]["friction_series"]["rules"]["fixed"]["failed"])
+    for name, x in per.items():
+        assert x["mu_I_one_area"] == pytest.approx(true, abs=4 * x["mu_I_one_area_stderr"]), name
+        assert 0 < x["mu_I_one_area_stderr"] < 0.01
+        assert x["mu_I_measured_rho"] < true - 10 * x["mu_I_measured_rho_stderr"], name
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert f"[{per['a']['mu_I_measured_rho']:.3f}] {{{per['a']['mu_I_one_area']:.3f}}}" in text
 
 
 def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_further_out_refused(tmp_path):
