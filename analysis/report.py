@@ -519,8 +519,18 @@ def _fit_mu_I_steady(group, per_run):
                     try:
                         g = fits.fit_mu_I_steady(r, rule, st, params=params, rho_ratio=rho["value"])
                         f[key], f[f"{key}_stderr"] = g["mu_I"], _f(g["mu_I_stderr"])
+                        # a = 1 - mu(I)/tan(phi), the head's coefficient in the ODE's bracket: below 0, Q falls
+                        # with the head and stops at a finite one: no plateau is consistent with that mu(I)
+                        f[f"{key}_plateau_a"] = 1.0 - g["mu_I"] / g["tan_phi"]
                     except ValueError as exc:
                         f[f"{key}_error"] = str(exc)
+            if rho and "one_area_Q_ode_over_Q" not in rows[r.name]:
+                # the ODE with the paper's mu(I), alpha and the measured rho_o on the full Do, over the row's Q
+                pm = theory.ModelParams(mu_wall=r.params.friction_wall, rho_ratio=rho["value"], k=0.0)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    qm = theory.flow_rate(np.array([st["mass_inside_kg"]["value"]]), r.silo(), pm, warn=False)[0]
+                rows[r.name]["one_area_Q_ode_over_Q"] = float(qm) / float(st["Q_kg_per_s"]["value"])
             tm = rows[r.name].get("tan_phi_measured")
             f["tan_phi_over_measured"] = f["tan_phi"] / tm if tm and tm > 0 else None
             f["wall_drifting"] = bool((rows[r.name].get("tan_phi_measured_drift") or {}).get("drifting"))
@@ -641,12 +651,26 @@ def _render_mu_I_steady(f):
                 continue
             meas = "" if x.get("mu_I_measured_rho") is None else f" [{x['mu_I_measured_rho']:.3f}]"
             if x.get("mu_I_one_area") is not None:
-                meas += f" {{{x['mu_I_one_area']:.3f}}}"
+                meas += f" {{{x['mu_I_one_area']:.3f}{'†' if x['mu_I_one_area_plateau_a'] < 0 else ''}}}"
             lines.append(f"| {rule} | `{n}` | {_num(x['mu_I'], err=x.get('mu_I_stderr'))}{'*' if x.get('at_bound') else ''}{meas} | "
                          f"{_num(x.get('tan_phi_over_measured'))}{' (wall drifting)' if x.get('wall_drifting') else ''} | "
                          f"{_num(x.get('sigma_rr_ratio'))} | "
                          f"{_num(x.get('wd_ratio_measured_pressures'), err=x.get('wd_ratio_measured_pressures_stderr'))} |")
         lines.append(f"| {rule} | rms ln(tanφ ÷ wall) | {_num(v['tan_phi_log_rms'])} | | | |")
+    falling = sorted({x["mu"] for v in f["rules"].values() for x in v["per_run"].values()
+                      if (x.get("mu_I_one_area_plateau_a") or 0) < 0})
+    if falling:
+        a = [x["mu_I_one_area_plateau_a"] for v in f["rules"].values() for x in v["per_run"].values()
+             if (x.get("mu_I_one_area_plateau_a") or 0) < 0]
+        lines += ["", f"†: at the braced μ(I) (μ = {', '.join(f'{m:g}' for m in falling)}) the head's coefficient in the "
+                  f"ODE's bracket, a = 1 − μ(I)/tanφ, is {min(a):.2f} to {max(a):.2f}, below 0: the ODE's Q would fall "
+                  "as the head rises and stop at a finite head, so no plateau is consistent with it."]
+    ratio = [x["one_area_Q_ode_over_Q"] for x in rows.values() if x.get("one_area_Q_ode_over_Q")]
+    if ratio:
+        lines += ["", f"With the measured ρo/ρb on the full Do and the paper's μ(I) = {theory.PAPER.mu_I:g}, α = "
+                  f"{theory.PAPER.alpha:g}, the ODE gives {min(ratio):.2f} to {max(ratio):.2f} × the rows' Q: the "
+                  "velocity the ODE puts at the orifice is the one it pairs with 0.5 on Do − k d, faster than the "
+                  "grains' v_o; with the denser measured ρo on the larger area only a larger μ(I) brings Q down."]
     failed = {(rule, n): why for rule, v in f["rules"].items() for n, why in v["failed"].items()}
     if failed:
         lines += [""] + [f"- {rule}, `{n}`: {why}" for (rule, n), why in failed.items()]

@@ -342,32 +342,45 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
 
 
 def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_ode_made(tmp_path, monkeypatch):
-    """Rows whose Q is the ODE's with rho_o/rho_b = 0.45 on the full Do (k = 0) at mu(I) = 0.2 (rule fixed): the
-    braced fit (measured rho_o on Do, k = 0) recovers 0.2; the bracketed one (the same rho_o on the smaller
-    Do - k d) needs less dissipation for the same Q and lands lower; the report's table carries both."""
+    """Rows whose Q is the ODE's with rho_o/rho_b = 0.45 on the full Do (k = 0) at mu(I) = 0.15 and 0.23 (rule
+    fixed, tan(phi) 0.2): the braced fit (measured rho_o on Do, k = 0) recovers them; the bracketed one (the same
+    rho_o on the smaller Do - k d) needs less dissipation for the same Q and lands lower; the row whose mu(I)
+    passes tan(phi) (a = 1 - mu(I)/tan(phi) < 0: Q falls with the head) is marked, the other not; the ODE's Q at
+    the paper's mu(I) = 0.2 with that rho_o over the row's Q is reported."""
     from analysis import cli, steady as asteady, theory
-    ds, do, h, rho, true = 24e-3, 10e-3, 36e-3, 0.45, 0.2
     from synthetic import RHO_B
+    ds, do, h, rho = 24e-3, 10e-3, 36e-3, 0.45
+    truth = {"a": (0.3, 0.15), "b": (0.5, 0.23)}          # a friction series: two values of mu
     silo = theory.Silo(ds, do, 1e-3, RHO_B)
+    mass = np.array([RHO_B * silo.silo_area * h])
     rng = np.random.default_rng(21)
-    for name, mu in (("a", 0.3), ("b", 0.5)):           # a friction series: two values of mu
-        p = theory.ModelParams(mu_I=true, mu_wall=mu, rho_ratio=rho, k=0.0)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")               # mu(I) < tan(phi): no plateau, none needed at one head
-            q = float(theory.flow_rate(np.array([RHO_B * silo.silo_area * h]), silo, p)[0])
-        _steady_run(tmp_path / "runs", name, h, q * 2.5e-3 / 1.3e-6, rng, ds=ds, do=do, mu=mu)
+    qs = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")                   # mu(I) != tan(phi): no plateau, none needed at one head
+        for name, (mu, mu_i) in truth.items():
+            qs[name] = float(theory.flow_rate(mass, silo, theory.ModelParams(mu_I=mu_i, mu_wall=mu, rho_ratio=rho,
+                                                                             k=0.0))[0])
+            _steady_run(tmp_path / "runs", name, h, qs[name] * 2.5e-3 / 1.3e-6, rng, ds=ds, do=do, mu=mu)
+        q_paper = {n: float(theory.flow_rate(mass, silo, theory.ModelParams(mu_wall=mu, rho_ratio=rho, k=0.0))[0])
+                   for n, (mu, _) in truth.items()}
     real = asteady.summary
     monkeypatch.setattr(asteady, "summary", lambda run, *a, **kw: dict(
         real(run, *a, **kw), orifice_density_ratio={"value": rho, "stderr": 0.003}))
     doc = cli.analyse(str(tmp_path / "runs"), str(tmp_path / "out"))
-    per = doc["across_runs"]["friction_series"]["rules"]["fixed"]["per_run"]
-    assert sorted(per) == ["a", "b"], (sorted(per), doc["across_runs"]["friction_series"]["rules"]["fixed"]["failed"])
+    fr = doc["across_runs"]["friction_series"]
+    per = fr["rules"]["fixed"]["per_run"]
+    assert sorted(per) == ["a", "b"], (sorted(per), fr["rules"]["fixed"]["failed"])
     for name, x in per.items():
-        assert x["mu_I_one_area"] == pytest.approx(true, abs=4 * x["mu_I_one_area_stderr"]), name
+        assert x["mu_I_one_area"] == pytest.approx(truth[name][1], abs=4 * x["mu_I_one_area_stderr"]), name
         assert 0 < x["mu_I_one_area_stderr"] < 0.01
-        assert x["mu_I_measured_rho"] < true - 10 * x["mu_I_measured_rho_stderr"], name
+        assert x["mu_I_measured_rho"] < truth[name][1] - 10 * x["mu_I_measured_rho_stderr"], name
+        # the row's Q is Poisson about qs: a few per mille
+        assert fr["rows"][name]["one_area_Q_ode_over_Q"] == pytest.approx(q_paper[name] / qs[name], rel=0.01)
+    assert per["a"]["mu_I_one_area_plateau_a"] > 0.2 and per["b"]["mu_I_one_area_plateau_a"] < -0.1
     text = (tmp_path / "out" / "report.md").read_text()
-    assert f"[{per['a']['mu_I_measured_rho']:.3f}] {{{per['a']['mu_I_one_area']:.3f}}}" in text
+    assert f"[{per['a']['mu_I_measured_rho']:.3f}] {{{per['a']['mu_I_one_area']:.3f}}} |" in text
+    assert f"[{per['b']['mu_I_measured_rho']:.3f}] {{{per['b']['mu_I_one_area']:.3f}†}} |" in text
+    assert "†: at the braced μ(I) (μ = 0.5)" in text
 
 
 def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_further_out_refused(tmp_path):
