@@ -339,6 +339,7 @@ def fig_friction_steady(result: dict):
             d = x["tan_phi_measured_drift"]
             axes[2].plot([x["mu"]] * 2, [d["first_third"], d["last_third"]], color="gray", lw=2, marker="v",
                          markevery=[1], label="drifting wall: first → last third of the window" if i == 0 else None)
+    labelled = set()
     for i, (rule, v) in enumerate(result["rules"].items()):
         xs = sorted(v["per_run"].values(), key=lambda x: x["mu"])
         if not xs:
@@ -347,16 +348,17 @@ def fig_friction_steady(result: dict):
         label = rule + (" (best)" if rule == result.get("best_rule") else "")
         axes[1].errorbar([x["mu"] for x in xs], [x["mu_I"] for x in xs], yerr=[x.get("mu_I_stderr") or 0 for x in xs],
                          fmt="o-", color=c, capsize=2, label=label)
-        meas = [(x["mu"], x["mu_I_measured_rho"]) for x in xs if x.get("mu_I_measured_rho") is not None]
-        if meas:
-            axes[1].plot(*zip(*meas), "o--", mfc="none", color=c, lw=0.8)
-        one = [(x["mu"], x["mu_I_one_area"]) for x in xs if x.get("mu_I_one_area") is not None]
-        if one:
-            axes[1].plot(*zip(*one), "^:", mfc="none", color=c, lw=0.8)
+        for key, style, what in (("mu_I_measured_rho", "o--", "○: measured ρo/ρb on Do − k d"),
+                                 ("mu_I_one_area", "^:", "△: measured ρo/ρb on Do (k = 0)")):
+            pts = [(x["mu"], x[key]) for x in xs if x.get(key) is not None]
+            if pts:
+                axes[1].plot(*zip(*pts), style, mfc="none", color=c, lw=0.8,
+                             label=what if what not in labelled else None)
+                labelled.add(what)
         axes[2].plot([x["mu"] for x in xs], [x["tan_phi"] for x in xs], "o-", color=c, label=f"{rule}: its tanφ")
     axes[1].axhline(theory.PAPER.mu_I, ls=":", color="gray", label=f"paper μ(I) = {theory.PAPER.mu_I:g} for μ > 0.4")
     axes[1].set_xlabel("friction μ")
-    axes[1].set_ylabel("μ(I) from the row's Q\n(open: measured ρo/ρb on Do − k d; △: on Do)")
+    axes[1].set_ylabel("μ(I) from the row's Q")
     axes[1].legend(fontsize=7)
     axes[2].set_xlabel("friction μ")
     axes[2].set_ylabel("tanφ (wall yield locus)")

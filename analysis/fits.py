@@ -509,7 +509,8 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
     reaches within ``bounds`` (under a rule that sets tan(phi) = mu(I), below 0.999 tan(delta)) is
     fitted at the bound (``at_bound``); further out, ValueError names the ODE's range.
 
-    Returns {mu_I, mu_I_stderr, at_bound, tan_phi, B, alpha, sigma_rr_ratio (measured over the rule's
+    Returns {mu_I, mu_I_stderr, at_bound, tan_phi, B, alpha, bracket_a and bracket_b (the ODE's bracket,
+    ``theory.bracket_coefficients``), head_slope (d ln Q / d ln M at the row's mass), sigma_rr_ratio (measured over the rule's
     Walters), wd_measured_pressures_J_per_kg, wd_ratio_measured_pressures (measured W_d/Q over it) and
     its stderr}; the last ones None where the run logged no pressures or no energy.
     """
@@ -548,8 +549,10 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
     dq = (model_q(b_) - model_q(a_)) / (b_ - a_)
     mu_err = abs(q_err / dq) if dq else float("nan")
     p = rule_params(mu)
+    a, b = theory.bracket_coefficients(silo, p)
     out = {"mu_I": mu, "mu_I_stderr": mu_err, "at_bound": at_bound, "tan_phi": p.tan_phi_value, "B": p.B_value,
-           "alpha": p.alpha, "sigma_rr_ratio": None, "wd_measured_pressures_J_per_kg": None,
+           "alpha": p.alpha, "bracket_a": a, "bracket_b": b, "head_slope": _head_slope(mass, silo, p),
+           "sigma_rr_ratio": None, "wd_measured_pressures_J_per_kg": None,
            "wd_ratio_measured_pressures": None, "wd_ratio_measured_pressures_stderr": None}
     press = steady_summary.get("pressures") or {}
     srr, szz = press.get("wall_sigma_rr_mean_Pa"), press.get("bottom_sigma_zz_grains_Pa")
@@ -568,6 +571,13 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
                    wd_ratio_measured_pressures_stderr=ratio * math.hypot(float(wd["stderr"]) / float(wd["value"]),
                                                                          model_err / model))
     return out
+
+
+def _head_slope(mass: float, silo: theory.Silo, params: theory.ModelParams, eps: float = 1e-3) -> float:
+    """d ln Q / d ln M of the ODE (Walters closure) at ``mass``: about 0 on a plateau (a = 0), 1/2 where Q grows
+    as the root of the head (a > 0, tall columns), below 0 where it falls with the head (a < 0 past F's peak)."""
+    q = theory.flow_rate(np.array([mass * (1 - eps), mass * (1 + eps)]), silo, params, warn=False)
+    return float(np.log(q[1] / q[0]) / np.log((1 + eps) / (1 - eps))) if np.all(q > 0) else float("nan")
 
 
 def steady_energy_budget(run: Run, steady_summary: dict, rho_ratio: float = 0.5, k: float = theory.K_PAPER) -> float:

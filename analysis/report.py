@@ -446,7 +446,10 @@ def _fit_mu_I_steady(group, per_run):
     """A steady friction series.  Per row (any rule): the wall's measured friction tan(phi)
     (``fits.steady_wall_friction``), measured W_d/Q over the model's energy budget with rho_o/rho_b = 0.5
     and with the row's measured value (``fits.steady_energy_budget``).  Per rule and row: mu(I) from the
-    row's Q (``fits.fit_mu_I_steady``; also with the measured rho_o/rho_b), the rule's tan(phi) over the
+    row's Q (``fits.fit_mu_I_steady``; also with the measured rho_o/rho_b, on Do - k d as the paper pairs its
+    0.55 and on the full Do it is defined on (``ONE_AREA``), with the ODE's d ln Q / d ln M there), the
+    ODE's Q at the paper's mu(I) with the measured rho_o on the full Do over the row's Q
+    (``one_area_Q_ode_over_Q``, the ODE's orifice velocity over v_o), the rule's tan(phi) over the
     measured one, its Walters <sigma_rr> against the measured one, [wd] with the measured pressures
     against the measured W_d/Q.  The best rule fits the most rows, then has the smallest rms of
     ln(rule's tan(phi) / measured tan(phi)) over them: a rule is a statement about tan(phi) (and alpha)."""
@@ -481,6 +484,11 @@ def _fit_mu_I_steady(group, per_run):
                     row["wd_over_budget_measured_rho_stderr"] = None if e is None else e / budget
             if rho:
                 row["rho_ratio"], row["rho_ratio_stderr"] = rho["value"], _f(rho["stderr"])
+                # the ODE at the paper's mu(I) and alpha with the measured rho_o on its own area, over the row's Q:
+                # v_ODE / v_o (rule-free: the paper's constants, Jenike's tan(phi) from the row's wall friction)
+                pm = ONE_AREA.replace(mu_wall=r.params.friction_wall, rho_ratio=rho["value"])
+                qm = theory.flow_rate(np.array([st["mass_inside_kg"]["value"]]), r.silo(), pm, warn=False)[0]
+                row["one_area_Q_ode_over_Q"] = float(qm) / float(st["Q_kg_per_s"]["value"])
             rho_g = st.get("orifice_density_ratio_grain_mean")
             if rho_g:
                 row["rho_ratio_grain_mean"], row["rho_ratio_grain_mean_stderr"] = rho_g["value"], _f(rho_g["stderr"])
@@ -510,27 +518,17 @@ def _fit_mu_I_steady(group, per_run):
                 continue
             f = {k: (_f(v) if isinstance(v, float) else v) for k, v in f.items()}
             # the measured rho_o/rho_b (defined on the full orifice area): on Do - k d as the paper sets its 0.55
-            # beside the model's 0.5, and on the full Do it is defined on (k = 0: one area throughout)
+            # beside the model's 0.5, and on the full Do it is defined on (ONE_AREA: k = 0 throughout)
             rho = st.get("orifice_density_ratio")
-            for key, params in (("mu_I_measured_rho", theory.ModelParams()),
-                                ("mu_I_one_area", theory.ModelParams(k=0.0))):
+            for key, params in (("mu_I_measured_rho", theory.ModelParams()), ("mu_I_one_area", ONE_AREA)):
                 f[key] = f[f"{key}_stderr"] = None
                 if rho:
                     try:
                         g = fits.fit_mu_I_steady(r, rule, st, params=params, rho_ratio=rho["value"])
-                        f[key], f[f"{key}_stderr"] = g["mu_I"], _f(g["mu_I_stderr"])
-                        # a = 1 - mu(I)/tan(phi), the head's coefficient in the ODE's bracket: below 0, Q falls
-                        # with the head and stops at a finite one: no plateau is consistent with that mu(I)
-                        f[f"{key}_plateau_a"] = 1.0 - g["mu_I"] / g["tan_phi"]
+                        f[key], f[f"{key}_stderr"], f[f"{key}_at_bound"] = g["mu_I"], _f(g["mu_I_stderr"]), g["at_bound"]
+                        f[f"{key}_head_slope"], f[f"{key}_bracket_a"] = _f(g["head_slope"]), g["bracket_a"]
                     except ValueError as exc:
                         f[f"{key}_error"] = str(exc)
-            if rho and "one_area_Q_ode_over_Q" not in rows[r.name]:
-                # the ODE with the paper's mu(I), alpha and the measured rho_o on the full Do, over the row's Q
-                pm = theory.ModelParams(mu_wall=r.params.friction_wall, rho_ratio=rho["value"], k=0.0)
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    qm = theory.flow_rate(np.array([st["mass_inside_kg"]["value"]]), r.silo(), pm, warn=False)[0]
-                rows[r.name]["one_area_Q_ode_over_Q"] = float(qm) / float(st["Q_kg_per_s"]["value"])
             tm = rows[r.name].get("tan_phi_measured")
             f["tan_phi_over_measured"] = f["tan_phi"] / tm if tm and tm > 0 else None
             f["wall_drifting"] = bool((rows[r.name].get("tan_phi_measured_drift") or {}).get("drifting"))
@@ -579,6 +577,28 @@ def _energy_terms_lines(rows) -> list:
     return lines
 
 
+#: the model with the measured rho_o/rho_b on the orifice area it is defined on: the full Do (k = 0) throughout,
+#: in the prefactor's area and in the convergent zone's Do, against the paper's 0.5 on Do - k d
+ONE_AREA = theory.ModelParams(k=0.0)
+
+
+def _falls(x, key) -> bool:
+    return (x.get(f"{key}_head_slope") or 0.0) < 0.0
+
+
+def _mu_I_cell(x, key) -> str:
+    """A fitted mu(I) in a table cell: '*' fitted at the bound, '†' where the ODE's Q falls with the head there,
+    '–' where no mu(I) gives the row's Q."""
+    if x.get(key) is None:
+        return "–"
+    return f"{x[key]:.3f}{'*' if x.get(f'{key}_at_bound') else ''}{'†' if _falls(x, key) else ''}"
+
+
+def _span(v, fmt=".3f") -> str:
+    lo, hi = f"{min(v):{fmt}}", f"{max(v):{fmt}}"
+    return lo if lo == hi else f"{lo} to {hi}"
+
+
 def _render_mu_I_steady(f):
     rows = f["rows"]
     names = list(rows)
@@ -600,9 +620,8 @@ def _render_mu_I_steady(f):
               "the paper's worked example], see the orifice series. Budget: g H − v²/2, v = Q/(ρo Ao), with the "
               "model's ρo/ρb = 0.5 on Ao of Do − k d, or with the measured ρo/ρb on the full Ao it is defined on "
               "(v = v_o). The bracketed μ(I) with the measured ρo/ρb puts it in the ODE in place of 0.5 on Do − k d, "
-              "as the paper sets its measured 0.55 beside the model's 0.5, mixing two areas; the braced one keeps the "
-              "full Do throughout (ρo's own area, k = 0, the ODE's convergent-zone Do too): the self-consistent "
-              "pairing.", "",
+              "as the paper sets its measured 0.55 beside the model's 0.5, mixing two areas; the braced one keeps ρo's "
+              "own area, the full Do, throughout (k = 0 in the prefactor and in the convergent zone's Do alike).", "",
               "| row | μ | Q [g/s] | Q/Q_Bev | ρo/ρb area mean [grain mean] | wall tanφ (measured) | W_d/Q [J/kg] | "
               "÷ budget (ρo/ρb 0.5, Do − k d) | ÷ budget (measured ρo, Do) |",
               "|---|---|---|---|---|---|---|---|---|"]
@@ -649,28 +668,30 @@ def _render_mu_I_steady(f):
                 if n in v["failed"]:
                     lines.append(f"| {rule} | `{n}` | no μ(I) gives the row's Q | – | – | – |")
                 continue
-            meas = "" if x.get("mu_I_measured_rho") is None else f" [{x['mu_I_measured_rho']:.3f}]"
-            if x.get("mu_I_one_area") is not None:
-                meas += f" {{{x['mu_I_one_area']:.3f}{'†' if x['mu_I_one_area_plateau_a'] < 0 else ''}}}"
+            meas = (f" [{_mu_I_cell(x, 'mu_I_measured_rho')}] {{{_mu_I_cell(x, 'mu_I_one_area')}}}"
+                    if x.get("mu_I_measured_rho") is not None or x.get("mu_I_one_area") is not None else "")
             lines.append(f"| {rule} | `{n}` | {_num(x['mu_I'], err=x.get('mu_I_stderr'))}{'*' if x.get('at_bound') else ''}{meas} | "
                          f"{_num(x.get('tan_phi_over_measured'))}{' (wall drifting)' if x.get('wall_drifting') else ''} | "
                          f"{_num(x.get('sigma_rr_ratio'))} | "
                          f"{_num(x.get('wd_ratio_measured_pressures'), err=x.get('wd_ratio_measured_pressures_stderr'))} |")
         lines.append(f"| {rule} | rms ln(tanφ ÷ wall) | {_num(v['tan_phi_log_rms'])} | | | |")
-    falling = sorted({x["mu"] for v in f["rules"].values() for x in v["per_run"].values()
-                      if (x.get("mu_I_one_area_plateau_a") or 0) < 0})
+    falling = [(rule, x["mu"], x["mu_I_one_area_head_slope"], x["mu_I_one_area_bracket_a"])
+               for rule, v in f["rules"].items() for x in v["per_run"].values() if _falls(x, "mu_I_one_area")]
     if falling:
-        a = [x["mu_I_one_area_plateau_a"] for v in f["rules"].values() for x in v["per_run"].values()
-             if (x.get("mu_I_one_area_plateau_a") or 0) < 0]
-        lines += ["", f"†: at the braced μ(I) (μ = {', '.join(f'{m:g}' for m in falling)}) the head's coefficient in the "
-                  f"ODE's bracket, a = 1 − μ(I)/tanφ, is {min(a):.2f} to {max(a):.2f}, below 0: the ODE's Q would fall "
-                  "as the head rises and stop at a finite head, so no plateau is consistent with it."]
+        lines += ["", "†: at this μ(I) the ODE's Q falls as the head rises, at the row's own head (d ln Q/d ln M "
+                  "there: " + ", ".join(f"{rule} μ = {m:g}: {sl:+.2f}" for rule, m, sl, _ in falling) + "; 0 on a "
+                  "plateau, +1/2 for Q ∝ √H). With a = 1 − μ(I)/tanφ < 0 (here "
+                  + ", ".join(sorted({f"{a:.2f}" for *_, a in falling})) + ") the bracket F = (Ds/4B)[a x + "
+                  "b (1 − e^{−x})] peaks at x = ln(−b/a) and the flow stops at a finite head. A row at one head cannot "
+                  "test that; the head study's rows compare Q across heads."]
     ratio = [x["one_area_Q_ode_over_Q"] for x in rows.values() if x.get("one_area_Q_ode_over_Q")]
     if ratio:
+        side = ("above" if min(ratio) > 1 else "below" if max(ratio) < 1 else "on both sides of")
         lines += ["", f"With the measured ρo/ρb on the full Do and the paper's μ(I) = {theory.PAPER.mu_I:g}, α = "
-                  f"{theory.PAPER.alpha:g}, the ODE gives {min(ratio):.2f} to {max(ratio):.2f} × the rows' Q: the "
-                  "velocity the ODE puts at the orifice is the one it pairs with 0.5 on Do − k d, faster than the "
-                  "grains' v_o; with the denser measured ρo on the larger area only a larger μ(I) brings Q down."]
+                  f"{theory.PAPER.alpha:g}, the ODE gives {_span(ratio, '.2f')} × the rows' Q ({side} 1): that ratio is "
+                  "the ODE's orifice velocity over the grains' measured v_o (Q = ρo v_o Ao by ρo's definition)"
+                  + ("; to bring it down to the rows' Q the ODE needs more dissipation (a larger μ(I) or α)."
+                     if min(ratio) > 1 else ".")]
     failed = {(rule, n): why for rule, v in f["rules"].items() for n, why in v["failed"].items()}
     if failed:
         lines += [""] + [f"- {rule}, `{n}`: {why}" for (rule, n), why in failed.items()]

@@ -342,27 +342,23 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
 
 
 def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_ode_made(tmp_path, monkeypatch):
-    """Rows whose Q is the ODE's with rho_o/rho_b = 0.45 on the full Do (k = 0) at mu(I) = 0.15 and 0.23 (rule
-    fixed, tan(phi) 0.2): the braced fit (measured rho_o on Do, k = 0) recovers them; the bracketed one (the same
-    rho_o on the smaller Do - k d) needs less dissipation for the same Q and lands lower; the row whose mu(I)
-    passes tan(phi) (a = 1 - mu(I)/tan(phi) < 0: Q falls with the head) is marked, the other not; the ODE's Q at
-    the paper's mu(I) = 0.2 with that rho_o over the row's Q is reported."""
+    """Rows whose Q is the ODE's with rho_o/rho_b = 0.45 on the full Do (k = 0), rule fixed: mu = 0.15 (Jenike's
+    tan(phi) 0.15) at mu(I) = 0.13, mu = 0.5 (tan(phi) 0.1999) at mu(I) = 0.23.  The braced fit (measured rho_o on
+    Do, k = 0) recovers them; the bracketed one (the same rho_o on the smaller Do - k d) needs less dissipation
+    for the same Q and lands lower; the row whose mu(I) passes tan(phi) (a < 0), where the ODE's Q falls with
+    the head at the row's head, is marked, the other not; the ODE's Q at the paper's mu(I) = 0.2 with that rho_o
+    and the row's own wall friction, over the row's Q, is reported with the side of 1 it is on."""
     from analysis import cli, steady as asteady, theory
     from synthetic import RHO_B
     ds, do, h, rho = 24e-3, 10e-3, 36e-3, 0.45
-    truth = {"a": (0.3, 0.15), "b": (0.5, 0.23)}          # a friction series: two values of mu
+    truth = {"a": (0.15, 0.13), "b": (0.5, 0.23)}          # a friction series: two values of mu
     silo = theory.Silo(ds, do, 1e-3, RHO_B)
     mass = np.array([RHO_B * silo.silo_area * h])
     rng = np.random.default_rng(21)
-    qs = {}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")                   # mu(I) != tan(phi): no plateau, none needed at one head
-        for name, (mu, mu_i) in truth.items():
-            qs[name] = float(theory.flow_rate(mass, silo, theory.ModelParams(mu_I=mu_i, mu_wall=mu, rho_ratio=rho,
-                                                                             k=0.0))[0])
-            _steady_run(tmp_path / "runs", name, h, qs[name] * 2.5e-3 / 1.3e-6, rng, ds=ds, do=do, mu=mu)
-        q_paper = {n: float(theory.flow_rate(mass, silo, theory.ModelParams(mu_wall=mu, rho_ratio=rho, k=0.0))[0])
-                   for n, (mu, _) in truth.items()}
+    for name, (mu, mu_i) in truth.items():
+        q = float(theory.flow_rate(mass, silo, theory.ModelParams(mu_I=mu_i, mu_wall=mu, rho_ratio=rho, k=0.0),
+                                   warn=False)[0])
+        _steady_run(tmp_path / "runs", name, h, q * 2.5e-3 / 1.3e-6, rng, ds=ds, do=do, mu=mu)
     real = asteady.summary
     monkeypatch.setattr(asteady, "summary", lambda run, *a, **kw: dict(
         real(run, *a, **kw), orifice_density_ratio={"value": rho, "stderr": 0.003}))
@@ -370,17 +366,27 @@ def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_
     fr = doc["across_runs"]["friction_series"]
     per = fr["rules"]["fixed"]["per_run"]
     assert sorted(per) == ["a", "b"], (sorted(per), fr["rules"]["fixed"]["failed"])
+    ratios = []
     for name, x in per.items():
-        assert x["mu_I_one_area"] == pytest.approx(truth[name][1], abs=4 * x["mu_I_one_area_stderr"]), name
+        mu, mu_i = truth[name]
+        assert x["mu_I_one_area"] == pytest.approx(mu_i, abs=4 * x["mu_I_one_area_stderr"]), name
         assert 0 < x["mu_I_one_area_stderr"] < 0.01
-        assert x["mu_I_measured_rho"] < truth[name][1] - 10 * x["mu_I_measured_rho_stderr"], name
-        # the row's Q is Poisson about qs: a few per mille
-        assert fr["rows"][name]["one_area_Q_ode_over_Q"] == pytest.approx(q_paper[name] / qs[name], rel=0.01)
-    assert per["a"]["mu_I_one_area_plateau_a"] > 0.2 and per["b"]["mu_I_one_area_plateau_a"] < -0.1
+        assert x["mu_I_measured_rho"] < mu_i - 10 * x["mu_I_measured_rho_stderr"], name
+        row = fr["rows"][name]
+        q_paper = theory.flow_rate(np.array([RHO_B * silo.silo_area * h]), silo,
+                                   theory.ModelParams(mu_wall=mu, rho_ratio=rho, k=0.0), warn=False)[0]
+        # the mass inside is the synthetic column's up to grains in flight (a few of ~20k)
+        assert row["one_area_Q_ode_over_Q"] == pytest.approx(q_paper / row["Q_kg_per_s"], rel=2e-4), name
+        ratios.append(row["one_area_Q_ode_over_Q"])
+    assert min(ratios) < 1 < max(ratios)                  # 0.49 (mu = 0.15) and 1.4 (mu = 0.5)
+    a, b = per["a"], per["b"]
+    assert a["mu_I_one_area_bracket_a"] > 0.1 and a["mu_I_one_area_head_slope"] > 0
+    assert b["mu_I_one_area_bracket_a"] < -0.1 and b["mu_I_one_area_head_slope"] < 0
     text = (tmp_path / "out" / "report.md").read_text()
-    assert f"[{per['a']['mu_I_measured_rho']:.3f}] {{{per['a']['mu_I_one_area']:.3f}}} |" in text
-    assert f"[{per['b']['mu_I_measured_rho']:.3f}] {{{per['b']['mu_I_one_area']:.3f}†}} |" in text
-    assert "†: at the braced μ(I) (μ = 0.5)" in text
+    assert f"[{a['mu_I_measured_rho']:.3f}] {{{a['mu_I_one_area']:.3f}}} |" in text
+    assert f"[{b['mu_I_measured_rho']:.3f}] {{{b['mu_I_one_area']:.3f}†}} |" in text
+    assert f"fixed μ = 0.5: {b['mu_I_one_area_head_slope']:+.2f}" in text and "fixed μ = 0.15" not in text
+    assert "the rows' Q (on both sides of 1)" in text and "needs more dissipation" not in text
 
 
 def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_further_out_refused(tmp_path):
