@@ -685,6 +685,11 @@ def _render_mu_I_steady(f):
                   "b (1 − e^{−x})] peaks at x = ln(−b/a) and the flow stops at a finite head. A row at one head cannot "
                   "test that; the head study's rows compare Q across heads."]
     ratio = [x["one_area_Q_ode_over_Q"] for x in rows.values() if x.get("one_area_Q_ode_over_Q")]
+    stopped = [x["mu"] for x in rows.values() if x.get("one_area_Q_ode_over_Q") == 0.0]
+    if stopped:
+        lines += ["", f"With the measured ρo/ρb on the full Do and the paper's μ(I) = {theory.PAPER.mu_I:g}, the ODE "
+                  f"gives no flow at μ = {', '.join(f'{m:g}' for m in stopped)} (the bracket F ≤ 0 at the row's "
+                  "head)."]
     if ratio:
         side = ("above" if min(ratio) > 1 else "below" if max(ratio) < 1 else "on both sides of")
         lines += ["", f"With the measured ρo/ρb on the full Do and the paper's μ(I) = {theory.PAPER.mu_I:g}, α = "

@@ -347,11 +347,12 @@ def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_
     Do, k = 0) recovers them; the bracketed one (the same rho_o on the smaller Do - k d) needs less dissipation
     for the same Q and lands lower; the row whose mu(I) passes tan(phi) (a < 0), where the ODE's Q falls with
     the head at the row's head, is marked, the other not; the ODE's Q at the paper's mu(I) = 0.2 with that rho_o
-    and the row's own wall friction, over the row's Q, is reported with the side of 1 it is on."""
+    and the row's own wall friction, over the row's Q, is reported with the side of 1 it is on; at mu = 0.1
+    (tan(phi) 0.1, mu(I) = 0.09) that ODE gives no flow, said so and kept out of the ratios."""
     from analysis import cli, steady as asteady, theory
     from synthetic import RHO_B
     ds, do, h, rho = 24e-3, 10e-3, 36e-3, 0.45
-    truth = {"a": (0.15, 0.13), "b": (0.5, 0.23)}          # a friction series: two values of mu
+    truth = {"a": (0.15, 0.13), "b": (0.5, 0.23), "c": (0.1, 0.09)}     # a friction series: three values of mu
     silo = theory.Silo(ds, do, 1e-3, RHO_B)
     mass = np.array([RHO_B * silo.silo_area * h])
     rng = np.random.default_rng(21)
@@ -365,9 +366,11 @@ def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_
     doc = cli.analyse(str(tmp_path / "runs"), str(tmp_path / "out"))
     fr = doc["across_runs"]["friction_series"]
     per = fr["rules"]["fixed"]["per_run"]
-    assert sorted(per) == ["a", "b"], (sorted(per), fr["rules"]["fixed"]["failed"])
+    assert sorted(per) == ["a", "b", "c"], (sorted(per), fr["rules"]["fixed"]["failed"])
+    # at the paper's mu(I) = 0.2 the mu = 0.1 row's tan(phi) (0.1) leaves the ODE no flow: reported, not a ratio
+    assert fr["rows"]["c"]["one_area_Q_ode_over_Q"] == 0.0
     ratios = []
-    for name, x in per.items():
+    for name, x in ((n, per[n]) for n in ("a", "b")):
         mu, mu_i = truth[name]
         assert x["mu_I_one_area"] == pytest.approx(mu_i, abs=4 * x["mu_I_one_area_stderr"]), name
         assert 0 < x["mu_I_one_area_stderr"] < 0.01
@@ -387,6 +390,7 @@ def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_
     assert f"[{b['mu_I_measured_rho']:.3f}] {{{b['mu_I_one_area']:.3f}†}} |" in text
     assert f"fixed μ = 0.5: {b['mu_I_one_area_head_slope']:+.2f}" in text and "fixed μ = 0.15" not in text
     assert "the rows' Q (on both sides of 1)" in text and "needs more dissipation" not in text
+    assert "gives no flow at μ = 0.1 (" in text
 
 
 def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_further_out_refused(tmp_path):
