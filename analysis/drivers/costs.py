@@ -4,7 +4,8 @@
 
 For every row of the study tables (``analysis.studies``, every size) and of ``single/``: its
 status; for a complete row its grains, the steady seconds (after the start-up transient) or the
-discharge time, the wall time and CPU hours (threads x wall), the grain-steps per second and the
+discharge time, the wall time and CPU hours (threads x wall of each stretch where the meta records them,
+else the last stretch's threads x wall), the grain-steps per second and the
 exits its Q's relative standard error cost; for an unfinished row how far its checkpoint got.
 The rows left are predicted from the complete ones:
 
@@ -15,9 +16,10 @@ The rows left are predicted from the complete ones:
   correlated exits give more), at Q = the Beverloo value x the median Q/Q_Beverloo of the complete rows, but
   at least the 10 blocks of 50 ms a quoted error needs (``measure.steady``), plus the median
   start-up transient; capped by ``stop_time``;
-* two threads: the median ratio of complete constant-head rows run on two threads in one stretch (one
-  ``--cores 0+1`` worker; a resumed row's meta keeps only its last stretch's threads) to the fitted
-  one-thread law at their size; with it, each row left's wall hours on two threads;
+* two threads: the median ratio of complete constant-head rows run on two threads in every stretch (one
+  ``--cores 0+1`` worker; a resumed row counts where its meta records each stretch's threads, older metas
+  keep only the last stretch's) to the fitted one-thread law at their size; with it, each row left's wall
+  hours on two threads;
 * free discharges: the ODE's discharge time to ``stop_discharged_fraction`` (Walters closure);
 * fills: nothing where the packing is cached or a row that shares it has run, about a minute
   per 10 000 grains where it is committed (restored), else wall seconds per grain of the largest
@@ -90,6 +92,18 @@ def tables() -> list:
     return out
 
 
+def stretches(meta: dict) -> list | None:
+    """[(threads, discharge wall seconds)] of each stretch of a run, from its meta: the first stretch's threads
+    (``first_stretch_threads``) and each resume's (its threads and the discharge wall clock it started at,
+    the checkpoint's); None where the meta does not record them (runs before they were kept)."""
+    res = meta.get("resumes") or []
+    first, total = meta.get("first_stretch_threads"), meta.get("discharge_wall_time_s")
+    if first is None or total is None or any("threads" not in x or "wall_time_at_resume_s" not in x for x in res):
+        return None
+    starts = [0.0] + [float(x["wall_time_at_resume_s"]) for x in res]
+    return [(int(t), e - s) for t, s, e in zip([first] + [x["threads"] for x in res], starts, starts[1:] + [total])]
+
+
 def measured_row(folder: str, p: SiloParams) -> dict:
     """What a complete row cost and bought (from its meta.json and time series)."""
     import pandas as pd
@@ -103,7 +117,16 @@ def measured_row(folder: str, p: SiloParams) -> dict:
            "fill_wall_time_h": (meta.get("fill_wall_time_s") or 0.0) / 3600.0,
            "packing_reused": bool(meta.get("packing_reused")),
            "grain_steps_per_s": meta.get("grain_steps_per_s")}
-    out["cpu_h"] = out["wall_time_h"] * out["threads"]
+    parts = stretches(meta)
+    if parts and sum(w for _, w in parts) > 0:
+        # threads x wall of each stretch; the wall outside the discharge (fill, start-up) at their weighted mean
+        out["threads_mean"] = sum(t * w for t, w in parts) / sum(w for _, w in parts)
+        out["threads_all"] = parts[0][0] if len({t for t, _ in parts}) == 1 else None     # None: mixed
+    else:
+        # not recorded: the last stretch's threads stand for every stretch (a resumed row may have mixed)
+        out["threads_mean"] = out["threads_all"] = out["threads"]
+    out["stretches_recorded"] = parts is not None
+    out["cpu_h"] = out["wall_time_h"] * out["threads_mean"]
     try:
         ts = pd.read_csv(os.path.join(folder, schema.TIMESERIES.file))
     except (OSError, ValueError):
@@ -173,7 +196,7 @@ def predict(rows: list, cache: str, notes: dict) -> dict:
     a packing counts as cached (nothing to pay); ``notes``: the fills on record (``packing_notes``)."""
     # the model is one thread's: a row run on more threads (even for part of it) says nothing about one thread
     done = [r for r in rows if r["status"] == schema.COMPLETE and r.get("grain_steps_per_s") and r.get("grains")
-            and r["threads"] == 1]
+            and r.get("threads_all", r["threads"]) == 1]
     n = [r["grains"] for r in done]
     rate = [r["grain_steps_per_s"] for r in done]
     # one-thread fills only (a note that does not say: one, as the queue fills)
@@ -222,12 +245,14 @@ def predict(rows: list, cache: str, notes: dict) -> dict:
         r.update(predicted_grains=round(_grains(p)), predicted_simulated_s=sim,
                  predicted_run_cpu_h=run_h * (1.0 - done_frac), predicted_fill_cpu_h=fill,
                  predicted_cpu_h=run_h * (1.0 - done_frac) + fill)
-    # two threads: the measured speed of complete constant-head rows run on two in one stretch, over the fitted
-    # one-thread law at their size.  A resumed row's rate spans its stretches, and its meta keeps only the last
-    # stretch's threads; a free discharge drains (its grains are the start's).
+    # two threads: the measured speed of complete constant-head rows run on two in every stretch, over the
+    # fitted one-thread law at their size.  A resumed row's rate spans its stretches: it counts where its meta
+    # records every stretch's threads (older metas keep only the last stretch's); a free discharge drains (its
+    # grains are the start's).
     fitted = len(n) >= 2 and np.ptp(np.log(n)) > 0.1
-    two = [r for r in rows if r["status"] == schema.COMPLETE and r.get("threads") == 2 and r["params"].feed
-           and not r.get("resumes") and r.get("grain_steps_per_s") and r.get("grains")] if fitted else []
+    two = [r for r in rows if r["status"] == schema.COMPLETE and r.get("threads_all", r.get("threads")) == 2
+           and r["params"].feed and (not r.get("resumes") or r.get("stretches_recorded"))
+           and r.get("grain_steps_per_s") and r.get("grains")] if fitted else []
     speedup = (float(np.median([r["grain_steps_per_s"] / (math.exp(loga) * r["grains"] ** b) for r in two]))
                if two else None)
     for r in rows:
@@ -258,7 +283,8 @@ def write(rows: list, model: dict, out: str) -> None:
     lines = ["# Study rows: what they cost, what is left", "",
              "Generated by `python -m analysis.drivers.costs` from the run folders in `results/runs` and the tables "
              "of `yade_scripts/studies` (every size). Complete rows: measured (CPU hours = threads × wall time of "
-             "the discharge and of a fill it paid for). Rows left: predicted by the model below (a model, not a "
+             "the discharge, stretch by stretch where the meta records each stretch's threads, and of a fill it "
+             "paid for). Rows left: predicted by the model below (a model, not a "
              "measurement).", "",
              f"- CPU hours spent on complete rows: **{spent:.1f}** ({spent_rows:.1f} in their runs, {fills:.1f} in the fills "
              "they reused, from the packings' notes); predicted for the rows left: "
@@ -270,10 +296,11 @@ def write(rows: list, model: dict, out: str) -> None:
              f"k = {theory.PAPER.k:g})",
              (f"- two threads (one `--cores 0+1` worker): {model['two_thread_speedup']:.2f} × the one-thread law's "
               f"grain-steps/s at the row's size (median over {model['two_thread_rows']} complete constant-head rows run "
-              "on two in one stretch); every row left at that speed: the last column (wall hours, the fill on one thread)"
+              "on two in every stretch); every row left at that speed: the last column (wall hours, the fill on one thread)"
               if model.get("two_thread_speedup") else
-              "- two threads: no complete constant-head row ran on two in one stretch yet (a resumed row's rate spans "
-              "stretches whose threads its meta does not keep); the rows left are predicted on one"),
+              "- two threads: no complete constant-head row ran on two in every stretch yet, as far as the metas say "
+              "(a resumed row's counts where its meta records each stretch's threads; older ones keep only the "
+              "last stretch's); the rows left are predicted on one"),
              f"- a fill: {model['fill_s_per_grain']:.3f} s of one core per grain (the largest fill on record), "
              "nothing when cached, about a minute per 10 000 grains when restored from `results/packings`", "",
              "| study | row | run | status | grains | steady s (or discharge s) | Q rel. SE | wall h | CPU h | "

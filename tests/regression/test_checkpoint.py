@@ -102,6 +102,9 @@ def test_sigkill_after_a_checkpoint_then_resume_gives_the_same_bytes(reference):
         meta = json.load(fh)
     assert meta["status"] == "complete" and len(meta["resumes"]) == 1
     assert meta["resumes"][0]["checkpoint"] == cur["dir"] or meta["resumes"][0]["discharge_time_s"] >= cur["discharge_time_s"]
+    # each stretch's threads, and where the second starts on the discharge's wall clock (the checkpoint's)
+    assert meta["first_stretch_threads"] == 1 and meta["resumes"][0]["threads"] == 1
+    assert 0 < meta["resumes"][0]["wall_time_at_resume_s"] < meta["discharge_wall_time_s"]
 
 
 def test_sigterm_writes_a_checkpoint_marks_interrupted_and_resumes(reference):

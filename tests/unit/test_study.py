@@ -423,3 +423,36 @@ def test_two_thread_rows_give_the_speedup_and_the_wall_hours_of_the_rows_left(tm
         x.update(study="orifice", size="full", row=f"r{i}", run=f"run{i}")
     costs.write(one + steady2 + left, model, str(tmp_path / "out"))
     assert "1.70 × the one-thread law" in (tmp_path / "out" / "README.md").read_text()
+
+
+def test_a_resumed_rows_cpu_hours_count_each_stretchs_threads_where_its_meta_records_them(tmp_path):
+    """Stretches: 1000 s on one thread, then 2000 s on two (resumed at the checkpoint's wall clock 1000 s):
+    5000 thread-seconds over 3000 s of discharge; a row whose stretches all ran on two counts for the
+    two-thread speed-up though resumed; an older meta (no stretch threads) keeps its last stretch's."""
+    from analysis.drivers import costs
+    from yade_scripts.contract.params import SiloParams
+    meta = {"threads": 2, "first_stretch_threads": 1, "discharge_wall_time_s": 3000.0, "wall_time_s": 3000.0,
+            "resumes": [{"threads": 2, "wall_time_at_resume_s": 1000.0}]}
+    assert costs.stretches(meta) == [(1, 1000.0), (2, 2000.0)]
+    folder = tmp_path / "row"
+    folder.mkdir()
+    (folder / "meta.json").write_text(json.dumps(meta))
+    r = costs.measured_row(str(folder), SiloParams(feed=True))
+    assert r["cpu_h"] == pytest.approx(5000.0 / 3600.0) and r["threads_all"] is None and r["stretches_recorded"]
+    old = dict(meta, first_stretch_threads=None)
+    assert costs.stretches(old) is None
+    (folder / "meta.json").write_text(json.dumps(old))
+    r = costs.measured_row(str(folder), SiloParams(feed=True))
+    assert r["cpu_h"] == pytest.approx(2 * 3000.0 / 3600.0) and r["threads_all"] == 2 and not r["stretches_recorded"]
+    law = lambda n: 2.8e6 * n ** -0.25
+    one = [{"status": "complete", "grains": n, "threads": 1, "grain_steps_per_s": law(n),
+            "params": SiloParams()} for n in (1000, 4000, 16000)]
+    two = {"status": "complete", "grains": 8000, "threads": 2, "threads_all": 2, "stretches_recorded": True,
+           "resumes": 1, "grain_steps_per_s": 1.6 * law(8000), "params": SiloParams(feed=True)}
+    mixed = dict(two, threads_all=None, grain_steps_per_s=1.1 * law(8000))      # one and two threads: not counted
+    older = dict(two, stretches_recorded=False, grain_steps_per_s=0.9 * law(8000))   # threads not known
+    model = costs.predict(one + [two, mixed, older], str(tmp_path / "cache"), {})
+    assert model["two_thread_rows"] == 1 and model["two_thread_speedup"] == pytest.approx(1.6)
+    # a row whose last stretch ran on one thread but an earlier on two is not one thread's: the law leaves it out
+    slow = dict(mixed, threads=1, grains=2000, grain_steps_per_s=0.1 * law(2000))
+    assert costs.predict(one + [slow], str(tmp_path / "cache"), {})["speed_law"] == model["speed_law"]

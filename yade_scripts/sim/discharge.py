@@ -569,18 +569,23 @@ def run_from_params(p, options: dict, run_class=None) -> tuple[str, dict]:
         if cur is not None:
             progress = _read_json(os.path.join(out_dir, schema.PROGRESS))
             lost = max(0.0, progress.get("wall_clock", cur["wall_clock"]) - cur["wall_clock"])
-            for k in ("start_time", "packing_file", "packing_reused", "fill_wall_time_s", "grains"):
+            for k in ("start_time", "packing_file", "packing_reused", "fill_wall_time_s", "grains",
+                      "first_stretch_threads"):
                 if k in old_meta:
                     meta[k] = old_meta[k]
             run = run_class.resume(p, out_dir, ck, cur, timing=timing)
+            # each stretch's threads and where it starts on the discharge's wall clock (the checkpoint's, which
+            # the run reloaded): the cost of a row resumed across thread counts is their sum of threads x wall
             run.resumes.append({"time": sidecar.iso_now(), "checkpoint": cur["dir"],
                                 "discharge_time_s": cur["discharge_time_s"],
-                                "wall_time_lost_s": lost, "commit": meta["git"].get("commit")})
+                                "wall_time_lost_s": lost, "commit": meta["git"].get("commit"),
+                                "threads": meta["threads"], "wall_time_at_resume_s": run.wall_time})
             print(f"[resume] from {cur['dir']} (discharge t = {cur['discharge_time_s']:.4f} s, written {cur['written']}; about "
                   f"{lost:.0f} s of wall time since it was lost)", flush=True)
             write_meta(out_dir, dict(meta, resumes=run.resumes))
             reason = run.advance(checkpointer=ck)
         else:
+            meta["first_stretch_threads"] = meta["threads"]
             write_meta(out_dir, meta)
             packing, cached = load_or_build_packing(p, options["cache_dir"])
             meta.update({"packing_file": os.path.relpath(packing, sidecar.REPO_ROOT), "packing_reused": cached,
