@@ -342,10 +342,15 @@ def _render_C_k(o):
 
 
 def _fit_tan_delta(group, per_run):
-    press = [r for r in group if r.has(PRESSURE_COLUMNS)]
+    # Walters against M: a steady row holds one M (its pressures are held against Walters at its head in
+    # the steady tables), so only free discharges enter this fit
+    press = [r for r in group if r.has(PRESSURE_COLUMNS) and not r.params.feed]
     if not press:
         return {}
-    out = {"tan_delta_all_runs": fits.fit_tan_delta(press).as_dict()}
+    try:
+        out = {"tan_delta_all_runs": fits.fit_tan_delta(press).as_dict()}
+    except ValueError as exc:
+        return {"tan_delta_all_runs": {"error": str(exc)}}
     for key in ("wall", "base"):
         try:
             out[f"tan_delta_all_runs_{key}"] = fits.fit_tan_delta(press, pressures=TAN_DELTA_FITS[key]).as_dict()
