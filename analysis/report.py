@@ -379,7 +379,9 @@ def _render_tan_delta(o):
 
 
 def _fit_dissipation(group, per_run):
-    en = [r for r in group if r.has(ENERGY_COLUMNS)]
+    # [wd] against M over a discharged-fraction window: free discharges only (a steady row holds one M; its
+    # W_d/Q is held against [wd] at its head in the steady tables)
+    en = [r for r in group if r.has(ENERGY_COLUMNS) and not r.params.feed]
     if not en:
         return {}
     wins = [tuple(per_run[r.name]["plateau_window_discharged_fraction"]) for r in en]

@@ -600,3 +600,23 @@ def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_car
         bare.timeseries = bare.timeseries.drop(columns=[col])
         with pytest.raises(ValueError, match=f"no {col}"):
             fits.steady_energy_terms(bare, st)
+
+
+def test_an_orifice_series_of_steady_rows_fits_k_and_leaves_the_fits_against_m_to_free_discharges(tmp_path):
+    """Steady rows hold one M each: tan(delta) (Walters against M) and [wd] (against M over a discharged-
+    fraction window) are fitted to free discharges only; the series' k comes from the rows' Q (the Ds = 30 mm
+    rows crashed ``analyse`` once: no pressure sample in a window of discharged fractions)."""
+    from analysis import report, theory
+    from analysis.io import find_runs
+    from synthetic import RHO_B
+    ds, h = 30e-3, 30e-3
+    rng = np.random.default_rng(8)
+    for do in (8e-3, 10e-3):
+        q = theory.beverloo(theory.Silo(ds, do, 1e-3, RHO_B))
+        _steady_run(tmp_path / "runs", f"Do{do * 1e3:g}", h, q * 2.5e-3 / 1.3e-6, rng, wd=0.3, ds=ds, do=do, mu=0.5,
+                    pressures=0.204, log_energy=True)
+    runs, _ = find_runs(str(tmp_path / "runs"))
+    o = report.build_summary(runs)["across_runs"]["orifice_series"]
+    k = o["k_with_C_fixed"]
+    assert 0 < k["stderr"] < 0.1 and k["value"] == pytest.approx(theory.PAPER.k, abs=4 * k["stderr"])
+    assert "tan_delta_all_runs" not in o and "dissipation_fit_all_runs" not in o
