@@ -181,6 +181,18 @@ def _is_default_scene(run) -> bool:
     return run.params.replace(run_name="") == SiloParams()
 
 
+def _series_result(across: dict, study, group) -> dict:
+    """The fits of the series of ``study`` that holds the runs of ``group`` (the main one or a smaller
+    silo's, ``report.across_runs``); {} when none does."""
+    from . import report
+    names = {r.name for r in group}
+    key = report.series_key(study)
+    for res in [across.get(key)] + list(across.get(f"{key}_other") or []):
+        if res and names & (set(res.get("runs") or []) | set(res.get("refused") or {})):
+            return res
+    return {}
+
+
 def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, allow_flagged: bool = False) -> dict:
     from . import figures, report, studies
     from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, find_runs
@@ -196,11 +208,12 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
     across = summary["across_runs"]
     # one representative run: the default scene (make run-yade's) if present, else the one with most grains
     rep = max(runs, key=lambda r: (_is_default_scene(r), r.params.friction_grain == 0.5, r.measured.get("grains", 0)))
-    # figures 4, 5 and 7 show the largest series of the overview study (and the representative run)
+    # figures 4, 5 and 7 show the largest series of free discharges of the overview study (and the
+    # representative run): they are drawn against M, and a steady row holds one M (its series has fig. 6)
     overview = next((s for s in studies.STUDIES if s.overview), None)
-    main_runs = list(overview.main_series(runs)) if overview else []
-    main_fits = across.get(report.series_key(overview), {}) if overview else {}
-    if rep not in main_runs:
+    main_runs = [r for r in overview.main_series([r for r in runs if not r.params.feed])] if overview else []
+    main_fits = _series_result(across, overview, main_runs) if overview else {}
+    if rep not in main_runs and not rep.params.feed:
         main_runs.insert(0, rep)
     jobs = []       # (figure name, builder); drawn in the order of their names (the paper's numbering)
     if rep.has(ENERGY_COLUMNS):
@@ -218,7 +231,8 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
             (fit["mu_I"], fit["alpha"]) if fit else None)
         jobs.append(("fig5_dissipation", lambda: figures.fig_dissipation(en, mf)))
     flowing = [r for r in main_runs if not summary["runs"][r.name].get("clogged")] or main_runs
-    jobs.append(("fig7_flow_rate", lambda: figures.fig_flow_rate(flowing)))
+    if flowing:
+        jobs.append(("fig7_flow_rate", lambda: figures.fig_flow_rate(flowing)))
     for study in studies.STUDIES:
         result = across.get(report.series_key(study))
         if result and not result.get("fits_skipped"):

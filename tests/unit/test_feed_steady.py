@@ -620,3 +620,29 @@ def test_an_orifice_series_of_steady_rows_fits_k_and_leaves_the_fits_against_m_t
     k = o["k_with_C_fixed"]
     assert 0 < k["stderr"] < 0.1 and k["value"] == pytest.approx(theory.PAPER.k, abs=4 * k["stderr"])
     assert "tan_delta_all_runs" not in o and "dissipation_fit_all_runs" not in o
+
+
+def test_the_figures_against_m_show_the_largest_series_of_free_discharges_not_the_steady_rows(tmp_path, monkeypatch):
+    """Figs. 4, 5 and 7 are drawn against M: with a paper-size series of steady rows (one M each) and a smaller
+    silo's series of free discharges, they show the free discharges (and tan(delta) from their fit)."""
+    from analysis import cli, figures, theory
+    from synthetic import RHO_B, write_run
+    rng = np.random.default_rng(12)
+    for do in (8e-3, 10e-3):
+        q = theory.beverloo(theory.Silo(30e-3, do, 1e-3, RHO_B))
+        _steady_run(tmp_path / "runs", f"steady{do * 1e3:g}", 30e-3, q * 2.5e-3 / 1.3e-6, rng, wd=0.3, ds=30e-3,
+                    do=do, mu=0.5, pressures=0.204, log_energy=True)
+    for do in (4e-3, 5e-3):
+        write_run(str(tmp_path / "runs" / f"free{do * 1e3:g}"), q=theory.beverloo(theory.Silo(12.5e-3, do, 1e-3, RHO_B)),
+                  m0=4e-3, orifice=do, silo_diameter=12.5e-3, pressures=0.204, log_energy=True, seed=int(do * 1e4))
+    seen = {}
+    for name in ("fig_pressures", "fig_dissipation", "fig_flow_rate"):
+        real = getattr(figures, name)
+        monkeypatch.setattr(figures, name, lambda runs, *a, _real=real, _n=name: (
+            seen.__setitem__(_n, (sorted(r.name for r in runs), a)), _real(runs, *a))[1])
+    doc = cli.analyse(str(tmp_path / "runs"), str(tmp_path / "out"))
+    for name in ("fig_pressures", "fig_dissipation", "fig_flow_rate"):
+        assert [n for n in seen[name][0] if n.startswith("steady")] == [], name
+        assert {"free4", "free5"} <= set(seen[name][0]), name
+    free = doc["across_runs"]["orifice_series_other"][0]
+    assert seen["fig_pressures"][1][0] == free["tan_delta_all_runs"]["value"]     # the free series' own fit
