@@ -682,11 +682,12 @@ def _render_mu_I_steady(f):
                          f"{_num(x.get('sigma_rr_ratio'))} | "
                          f"{_num(x.get('wd_ratio_measured_pressures'), err=x.get('wd_ratio_measured_pressures_stderr'))} |")
         lines.append(f"| {rule} | rms ln(tanφ ÷ wall) | {_num(v['tan_phi_log_rms'])} | | | |")
-    falling = [(rule, x["mu"], x["mu_I_one_area_head_slope"], x["mu_I_one_area_bracket_a"])
-               for rule, v in f["rules"].items() for x in v["per_run"].values() if _falls(x, "mu_I_one_area")]
+    falling = [(f"{rule} μ = {x['mu']:g} {br[0]}{br[1]}", x[f"{key}_head_slope"], x[f"{key}_bracket_a"])
+               for rule, v in f["rules"].items() for x in v["per_run"].values()
+               for key, br in (("mu_I_measured_rho", "[]"), ("mu_I_one_area", "{}")) if _falls(x, key)]
     if falling:
         lines += ["", "†: at this μ(I) the ODE's Q falls as the head rises, at the row's own head (d ln Q/d ln M "
-                  "there: " + ", ".join(f"{rule} μ = {m:g}: {sl:+.2f}" for rule, m, sl, _ in falling) + "; 0 on a "
+                  "there: " + ", ".join(f"{what}: {sl:+.2f}" for what, sl, _ in falling) + "; 0 on a "
                   "plateau, +1/2 for Q ∝ √H). With a = 1 − μ(I)/tanφ < 0 (here "
                   + ", ".join(sorted({f"{a:.2f}" for *_, a in falling})) + ") the bracket F = (Ds/4B)[a x + "
                   "b (1 − e^{−x})] peaks at x = ln(−b/a) and the flow stops at a finite head. A row at one head cannot "

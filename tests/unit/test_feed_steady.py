@@ -388,7 +388,7 @@ def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_
     text = (tmp_path / "out" / "report.md").read_text()
     assert f"[{a['mu_I_measured_rho']:.3f}] {{{a['mu_I_one_area']:.3f}}} |" in text
     assert f"[{b['mu_I_measured_rho']:.3f}] {{{b['mu_I_one_area']:.3f}†}} |" in text
-    assert f"fixed μ = 0.5: {b['mu_I_one_area_head_slope']:+.2f}" in text and "fixed μ = 0.15" not in text
+    assert f"fixed μ = 0.5 {{}}: {b['mu_I_one_area_head_slope']:+.2f}" in text and "fixed μ = 0.15 {}" not in text
     assert "the rows' Q (on both sides of 1)" in text and "needs more dissipation" not in text
     assert "gives no flow at μ = 0.1 (" in text
 
