@@ -227,7 +227,7 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
     if en:
         fit = summary["runs"][en[0].name].get("dissipation_fit")
         allfit = main_fits.get("dissipation_fit_all_runs")
-        mf = (allfit["mu_I"]["value"], allfit["alpha"]["value"]) if allfit else (
+        mf = (allfit["mu_I"]["value"], allfit["alpha"]["value"]) if allfit and "mu_I" in allfit else (
             (fit["mu_I"], fit["alpha"]) if fit else None)
         jobs.append(("fig5_dissipation", lambda: figures.fig_dissipation(en, mf)))
     flowing = [r for r in main_runs if not summary["runs"][r.name].get("clogged")] or main_runs

@@ -434,6 +434,9 @@ def fit_dissipation(runs, params: theory.ModelParams = theory.ModelParams(), win
     data = []
     for r in runs:
         m, wq = dissipation_samples(r, window)
+        if len(m) < 3:          # least squares would return its starting point: the paper's values
+            raise ValueError(f"{r.path}: {len(m)} dissipation samples in the window {window} of discharged "
+                             "fractions (need 3)")
         data.append((r.silo(), m, wq, r.params.friction_wall))
 
     def resid(x):

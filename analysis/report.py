@@ -100,7 +100,9 @@ def run_summary(run: Run, window=None) -> dict:
     except ValueError as exc:
         out["Q_error"] = str(exc)
     out["series_refusal"] = series_refusal(out)
-    if run.has(PRESSURE_COLUMNS):
+    # the fits over a window of discharged fractions (Walters and [wd] against M) are a free discharge's:
+    # a steady row holds one M, its pressures and W_d/Q are held against the model at its head (``steady``)
+    if run.has(PRESSURE_COLUMNS) and not p.feed:
         out["tan_delta_fits"] = {}
         for key, which in TAN_DELTA_FITS.items():
             try:
@@ -159,6 +161,8 @@ def run_summary(run: Run, window=None) -> dict:
         else:
             out["energy_residual"] = None
             out["energy_residual_note"] = "Approach 1 off; Approach 2 closes the balance by construction"
+        if p.feed:
+            return out
         try:
             mass, wq = fits.dissipation_samples(run, window)
             model = theory.dissipated_power_per_flow(mass, run.silo(), theory.ModelParams(mu_wall=p.friction_wall))
@@ -386,7 +390,10 @@ def _fit_dissipation(group, per_run):
         return {}
     wins = [tuple(per_run[r.name]["plateau_window_discharged_fraction"]) for r in en]
     window = (max(w[0] for w in wins), min(w[1] for w in wins))
-    mu, al = fits.fit_dissipation(en, window=window)
+    try:
+        mu, al = fits.fit_dissipation(en, window=window)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return {"dissipation_fit_all_runs": {"error": str(exc)}}
     return {"dissipation_fit_all_runs": {"mu_I": mu.as_dict(), "alpha": al.as_dict()}}
 
 
@@ -394,6 +401,8 @@ def _render_dissipation(o):
     if "dissipation_fit_all_runs" not in o:
         return []
     d = o["dissipation_fit_all_runs"]
+    if "error" in d:
+        return [f"- dissipation fit: not fitted ({d['error']})"]
     loose = any(not (x["stderr"] is not None and x["stderr"] < abs(x["value"])) for x in (d["mu_I"], d["alpha"]))
     return [f"- dissipation fit: μ(I) = {d['mu_I']['value']:.3f} ± {d['mu_I']['stderr']:.3f}, "
             f"α = {d['alpha']['value']:.2f} ± {d['alpha']['stderr']:.2f} (paper {PAPER.mu_I:g}, {PAPER.alpha:g})"

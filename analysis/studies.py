@@ -39,7 +39,7 @@ class Study:
     figures: tuple           # names of analysis.cli.STUDY_FIGURES (also the figure file names)
     together: bool = False   # the varied fields take one common value in every run
     where: tuple = ()        # ((field, value), ...) a run must have to belong to the study
-    overview: bool = False   # its largest series is what figures 4, 5 and 7 show
+    overview: bool = False   # its largest series of free discharges is what figures 4, 5 and 7 show
 
     def __post_init__(self):
         known = {f.name for f in fields(SiloParams)}

@@ -115,7 +115,9 @@ def measured_row(folder: str, p: SiloParams) -> dict:
            "threads": meta.get("threads") or 1, "resumes": len(meta.get("resumes") or []),
            "wall_time_h": wall / 3600.0,
            "fill_wall_time_h": (meta.get("fill_wall_time_s") or 0.0) / 3600.0,
-           "packing_reused": bool(meta.get("packing_reused")),
+           # None where the meta lost it (a first stretch killed before its end wrote it): not known to have
+           # filled, so the fill on record is charged (not known to be in its wall time)
+           "packing_reused": meta.get("packing_reused"),
            "grain_steps_per_s": meta.get("grain_steps_per_s")}
     parts = stretches(meta)
     if parts and sum(w for _, w in parts) > 0:
@@ -182,7 +184,7 @@ def collect(results: str, notes: dict = None) -> list:
                     row["checkpoint_at_s"] = cur.get("discharge_time_s")
             rows.append(row)
     done = [r for r in rows if r["status"] == schema.COMPLETE]
-    charged = {r["params"].packing_key() for r in done if not r.get("packing_reused")}   # paid in their wall time
+    charged = {r["params"].packing_key() for r in done if r.get("packing_reused") is False}   # paid in their wall time
     for r in done:
         key = r["params"].packing_key()
         if key not in charged and key in notes:

@@ -348,6 +348,16 @@ def test_a_fill_paid_in_a_rows_own_wall_time_is_not_charged_again_whatever_the_t
                                                      "packing_reused": reused}))
     out = costs.collect(str(tmp_path / "runs"), costs.packing_notes(str(tmp_path / "cache")))
     assert not any(r.get("fill_cpu_h") for r in out)
+    # a meta that lost packing_reused (its first stretch killed before it was written) is not known to have
+    # filled: the fill on record is charged once, on the first row
+    for p, reused in zip(orifice, (None, None, True)):
+        meta = {"status": "complete", "threads": 1, "wall_time_s": 3600.0}
+        if reused is not None:
+            meta["packing_reused"] = reused
+        (tmp_path / "runs" / p.name / "meta.json").write_text(json.dumps(meta))
+    out = costs.collect(str(tmp_path / "runs"), costs.packing_notes(str(tmp_path / "cache")))
+    assert [r["run"] for r in out if r.get("fill_cpu_h")] == [orifice[0].name]
+    assert sum(r.get("fill_cpu_h") or 0 for r in out) == pytest.approx(900.0 / 3600.0)
 
 
 def test_run_yade_restores_a_committed_packing_only_when_the_cache_lacks_it(tmp_path, monkeypatch, capsys):

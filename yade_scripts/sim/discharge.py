@@ -582,7 +582,8 @@ def run_from_params(p, options: dict, run_class=None) -> tuple[str, dict]:
                                 "threads": meta["threads"], "wall_time_at_resume_s": run.wall_time})
             print(f"[resume] from {cur['dir']} (discharge t = {cur['discharge_time_s']:.4f} s, written {cur['written']}; about "
                   f"{lost:.0f} s of wall time since it was lost)", flush=True)
-            write_meta(out_dir, dict(meta, resumes=run.resumes))
+            # the wall time of the processes before (a kill leaves only this meta to carry it on)
+            write_meta(out_dir, dict(meta, resumes=run.resumes, wall_time_s=old_meta.get("wall_time_s", 0.0)))
             reason = run.advance(checkpointer=ck)
         else:
             meta["first_stretch_threads"] = meta["threads"]
@@ -592,6 +593,7 @@ def run_from_params(p, options: dict, run_class=None) -> tuple[str, dict]:
                          "fill_wall_time_s": time.time() - w0})
             run = run_class(p, out_dir, packing, timing=timing)
             meta["grains"] = run.n0
+            write_meta(out_dir, meta)            # the packing and the fill's wall time survive a kill
             reason = run.run(checkpointer=ck)
         meta.update({"stop_reason": reason, "steps": run.steps, "discharge_wall_time_s": run.wall_time,
                      "python_sampling_time_s": run.python_time, "engine_times_s": run.engine_times,
