@@ -265,6 +265,8 @@ def _fit_orifice_rows(group, per_run):
                      "bulk_density_kg_per_m3": s.get("bulk_density_kg_per_m3"),
                      "bulk_packing_fraction": s.get("bulk_packing_fraction"),
                      "core_packing_fraction": s.get("core_packing_fraction"),
+                     "rho_ratio_error": ((s.get("steady") or {}).get("orifice_density_error")
+                                         if rho.get("stderr") is None else None),
                      "drifting": _drifting(s["steady"]) if s.get("steady") else []})
     paper_silo = group and all(abs(r.params.silo_diameter - PAPER.silo_diameter) < 1e-9
                                and abs(r.params.grain_diameter - 1e-3) < 1e-12 for r in group)
@@ -312,6 +314,7 @@ def _render_orifice_rows(o):
              f"⟨ρ(r)⟩/ρb about 1/3 (ours {span(md)})" if md else "",
              f"ρb = {PAPER.bulk_density:g} kg/m³ (ours {span(rb, '.0f')})" if rb else ""]
     moving = [(x["run"], x["drifting"]) for x in rows if x.get("drifting")]
+    no_err = [(x["run"], x["rho_ratio_error"]) for x in rows if x.get("rho_ratio_error")]
     q6 = o.get("Q_at_6mm")
     if q6:
         paper.append(f"Q(Do = 6 mm) = {1e3 * q6['paper']:.2f} g/s (ours {_num(1e3 * q6['value'], '.3f', None if q6['stderr'] is None else 1e3 * q6['stderr'])} g/s, "
@@ -319,6 +322,9 @@ def _render_orifice_rows(o):
                      + (f", {(q6['value'] - q6['paper']) / q6['stderr']:+.1f} of our errors; the paper quotes none"
                         if q6.get("stderr") else "") + ")")
     lines += ["", "- " + "; ".join(x for x in paper if x)]
+    if no_err:
+        lines += ["", "ρo/ρb without a block error (the value is the whole window's):"]
+        lines += [f"- `{n}`: {why.split(': ', 1)[-1]}" for n, why in no_err]
     if moving:
         lines += ["", "Still moving over the steady window after their own transients (first third → last third, "
                   f"more than {steady.DRIFT_Z:g} errors apart; Q, M and the pressures checked): averages along a "

@@ -620,6 +620,10 @@ def test_an_orifice_series_of_steady_rows_fits_k_and_leaves_the_fits_against_m_t
     k = o["k_with_C_fixed"]
     assert 0 < k["stderr"] < 0.1 and k["value"] == pytest.approx(theory.PAPER.k, abs=4 * k["stderr"])
     assert "tan_delta_all_runs" not in o and "dissipation_fit_all_runs" not in o
+    # these synthetic rows log no orifice rings: no block error of rho_o/rho_b, and the report says why
+    text = "\n".join(report.STUDY_FITS["orifice_rows"][1](o))
+    assert all("no per-sample orifice rings" in x["rho_ratio_error"] for x in o["orifice_rows"])
+    assert "ρo/ρb without a block error" in text and "`Do8`: no per-sample orifice rings" in text
 
 
 def test_the_figures_against_m_show_the_largest_series_of_free_discharges_not_the_steady_rows(tmp_path, monkeypatch):
