@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import curve_fit, least_squares, minimize_scalar
 
-from yade_scripts.measure.steady import steady_flow_rate
+from yade_scripts.measure.steady import BLOCK_TAUS, steady_flow_rate
 
 from . import theory
 from .energy import DEFAULT_WINDOW_S, powers, smoothed_derivative
@@ -640,6 +640,26 @@ def _steady_blocks(run: Run):
 
 #: blocks with orifice samples needed for the block error of a steady rho_o/rho_b
 MIN_RING_BLOCKS = 6
+#: where fewer of Q's blocks hold orifice samples (a profile window that opens late), the error comes from
+#: MIN_RING_BLOCKS shorter blocks of the ring window, if they are at least this long [s] (and 5 tau of the
+#: exits): the steady bench found 12.5-ms blocks' Q errors a median 1.15x below 100-ms ones, 50-ms within 5 %
+MIN_SHORT_RING_BLOCK_S = 0.025
+
+
+def _short_ring_blocks(t, first: float, est, tol: float) -> list:
+    """MIN_RING_BLOCKS blocks of increments (as long as fit) over the steady window's part that holds rings."""
+    n_inc = len(t) - 1
+    idx = np.arange(est.start, n_inc)
+    idx = idx[t[idx] >= first - tol - float(np.median(np.diff(t)))]
+    length = len(idx) // MIN_RING_BLOCKS
+    dt = float(np.median(np.diff(t)))
+    need = max(int(math.ceil(MIN_SHORT_RING_BLOCK_S / dt - 1e-9)), int(math.ceil(BLOCK_TAUS * est.tau)))
+    if length < need:
+        raise ValueError(f"only {len(idx)} samples of the steady window hold orifice samples (from t = {first:.3f} s): "
+                         f"{MIN_RING_BLOCKS} blocks of at least {need} samples ({MIN_SHORT_RING_BLOCK_S * 1e3:g} ms and "
+                         f"{BLOCK_TAUS:g} tau) need {MIN_RING_BLOCKS * need}: no block error for rho_o/rho_b")
+    skip = len(idx) - MIN_RING_BLOCKS * length                      # the oldest remainder is left out
+    return [idx[skip + k * length: skip + (k + 1) * length] for k in range(MIN_RING_BLOCKS)]
 
 
 def steady_orifice_density(run: Run, mean: str = "area") -> Estimate:
@@ -649,7 +669,10 @@ def steady_orifice_density(run: Run, mean: str = "area") -> Estimate:
     v_o,b from the ring sums of the orifice profile sampled in it (``snapshots.npz``
     ``orifice_ring_*``), averaged as ``mean`` says (``orifice_velocity``: the area mean of v_o(r),
     or the mean over the grains in the slab); rho_o,b = Q_b / (v_o,b Ao).  The value is that of
-    the whole window (all rings summed), the error sd(block values) / sqrt(blocks).  Circle only.
+    the whole window (all rings summed), the error sd(block values) / sqrt(blocks).  Where fewer than
+    MIN_RING_BLOCKS of Q's blocks hold rings (a profile window that opened late), the blocks are
+    MIN_RING_BLOCKS shorter ones over the part that does, at least MIN_SHORT_RING_BLOCK_S long (the
+    note says "short blocks"; such errors may be somewhat low, see the constant).  Circle only.
     """
     if mean not in ORIFICE_MEANS:
         raise ValueError(f"mean = {mean!r}: allowed {', '.join(ORIFICE_MEANS)}")
@@ -685,15 +708,22 @@ def steady_orifice_density(run: Run, mean: str = "area") -> Estimate:
     # (a window that opens after a discharged fraction) are left out, blocks inside must all have some
     first = ring_t.min() if len(ring_t) else float("inf")
     blocks = [rows for rows in blocks if t[rows[0]] >= first - tol - p.sample_interval]
+    kind = f"blocks of {est.block} samples"
     if len(blocks) < MIN_RING_BLOCKS:
-        raise ValueError(f"{run.path}: only {len(blocks)} blocks of the steady window hold orifice samples "
-                         f"(from t = {first:.3f} s; need {MIN_RING_BLOCKS}): no block error for rho_o/rho_b")
+        if not len(ring_t):
+            raise ValueError(f"{run.path}: no orifice ring samples in the steady window: no block error for rho_o/rho_b")
+        try:
+            blocks = _short_ring_blocks(t, first, est, tol)
+        except ValueError as exc:
+            raise ValueError(f"{run.path}: only {len(blocks)} of Q's blocks hold orifice samples (need "
+                             f"{MIN_RING_BLOCKS}), and {exc}") from None
+        kind = f"short blocks of {len(blocks[0])} samples (Q's: {est.block})"
     vals = np.array([ratio(rows) for rows in blocks])
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"{run.path}: a block without orifice samples or flow: no block error for rho_o/rho_b")
     whole = ratio(np.concatenate(blocks))
     return Estimate(whole, float(vals.std(ddof=1) / math.sqrt(len(vals))),
-                    f"rho_o/rho_b over {len(vals)} blocks of {est.block} samples from t = {t[blocks[0][0]]:.3f} s")
+                    f"rho_o/rho_b over {len(vals)} {kind} from t = {t[blocks[0][0]]:.3f} s")
 
 
 def steady_dissipation_ratio(run: Run, column: str = "dissipated_all_cum_J") -> Estimate:

@@ -267,6 +267,8 @@ def _fit_orifice_rows(group, per_run):
                      "core_packing_fraction": s.get("core_packing_fraction"),
                      "rho_ratio_error": ((s.get("steady") or {}).get("orifice_density_error")
                                          if rho.get("stderr") is None else None),
+                     "rho_ratio_short_blocks": (rho.get("error_from") if "short blocks" in (rho.get("error_from") or "")
+                                                else None),
                      "drifting": _drifting(s["steady"]) if s.get("steady") else []})
     paper_silo = group and all(abs(r.params.silo_diameter - PAPER.silo_diameter) < 1e-9
                                and abs(r.params.grain_diameter - 1e-3) < 1e-12 for r in group)
@@ -315,6 +317,7 @@ def _render_orifice_rows(o):
              f"ρb = {PAPER.bulk_density:g} kg/m³ (ours {span(rb, '.0f')})" if rb else ""]
     moving = [(x["run"], x["drifting"]) for x in rows if x.get("drifting")]
     no_err = [(x["run"], x["rho_ratio_error"]) for x in rows if x.get("rho_ratio_error")]
+    short = [(x["run"], x["rho_ratio_short_blocks"]) for x in rows if x.get("rho_ratio_short_blocks")]
     q6 = o.get("Q_at_6mm")
     if q6:
         paper.append(f"Q(Do = 6 mm) = {1e3 * q6['paper']:.2f} g/s (ours {_num(1e3 * q6['value'], '.3f', None if q6['stderr'] is None else 1e3 * q6['stderr'])} g/s, "
@@ -325,6 +328,12 @@ def _render_orifice_rows(o):
     if no_err:
         lines += ["", "ρo/ρb without a block error (the value is the whole window's):"]
         lines += [f"- `{n}`: {why.split(': ', 1)[-1]}" for n, why in no_err]
+    if short:
+        lines += ["", f"ρo/ρb with its error from {fits.MIN_RING_BLOCKS} blocks shorter than Q's (fewer than "
+                  f"{fits.MIN_RING_BLOCKS} of Q's blocks hold orifice samples: the profile window opened late; blocks of "
+                  f"at least {1e3 * fits.MIN_SHORT_RING_BLOCK_S:g} ms, where the steady bench found Q's error from "
+                  "12.5-ms blocks a median 1.15× below that from 100-ms ones, so such an error may be somewhat low):"]
+        lines += [f"- `{n}`: {note.replace('rho_o/rho_b over ', '')}" for n, note in short]
     if moving:
         lines += ["", "Still moving over the steady window after their own transients (first third → last third, "
                   f"more than {steady.DRIFT_Z:g} errors apart; Q, M and the pressures checked): averages along a "

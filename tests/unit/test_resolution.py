@@ -170,10 +170,31 @@ def test_steady_orifice_density_uses_the_blocks_its_profile_window_sampled(tmp_p
     nblocks = [int(e.note.split(" over ")[1].split(" blocks")[0]) for e in (whole, part)]
     assert part.note.endswith(("from t = 0.5", "s")) and " from t = 0.5" in part.note and nblocks[1] < nblocks[0]
     assert part.value == pytest.approx(whole.value, abs=4 * part.stderr)
-    keep = np.asarray(late["orifice_ring_times"]) >= 1.9            # too few blocks left: refused, naming the count
+    keep = np.asarray(late["orifice_ring_times"]) >= 1.9     # too few samples even for short blocks: refused
     run.snapshots = {k: (np.asarray(v)[keep] if k != "orifice_ring_edges" else v) for k, v in late.items()}
-    with pytest.raises(ValueError, match="blocks of the steady window hold orifice samples"):
+    with pytest.raises(ValueError, match=r"of Q's blocks hold orifice samples .*need 60: no block error"):
         fits.steady_orifice_density(run)
+
+
+def _rings_from(run, t0):
+    s = run.snapshots
+    keep = np.asarray(s["orifice_ring_times"]) >= t0
+    run.snapshots = {k: (np.asarray(v)[keep] if k != "orifice_ring_edges" else v) for k, v in s.items()}
+    return run
+
+
+def test_a_late_profile_window_gets_its_rho_o_error_from_short_blocks_that_scatter_as_they_say(tmp_path):
+    """Rings from t = 1.6 s of 2 s: fewer than 6 of Q's blocks (39 samples) hold them, so the error comes from
+    6 blocks of 26 samples (65 ms >= 25 ms) over the ring window; over 12 seeds the values scatter as those
+    errors say (within a factor 2) and sit on the whole-window value within 4 errors."""
+    run = _rings_from(_steady_run(tmp_path), 1.6)
+    whole = fits.steady_orifice_density(_steady_run(tmp_path))
+    part = fits.steady_orifice_density(run)
+    assert "6 short blocks of 26 samples (Q's: 39)" in part.note and part.stderr > whole.stderr
+    assert part.value == pytest.approx(whole.value, abs=4 * part.stderr)
+    vals = [fits.steady_orifice_density(_rings_from(_steady_run(tmp_path, seed=s), 1.6)) for s in range(1, 13)]
+    spread = np.std([v.value for v in vals], ddof=1)
+    assert 0.5 < spread / np.mean([v.stderr for v in vals]) < 2.0
 
 
 def test_steady_orifice_density_by_the_grains_mean_weights_the_crowded_rings(tmp_path):
