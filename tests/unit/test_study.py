@@ -442,18 +442,25 @@ def test_a_resumed_rows_cpu_hours_count_each_stretchs_threads_where_its_meta_rec
     from analysis.drivers import costs
     from yade_scripts.contract.params import SiloParams
     meta = {"threads": 2, "first_stretch_threads": 1, "discharge_wall_time_s": 3000.0, "wall_time_s": 3000.0,
-            "resumes": [{"threads": 2, "wall_time_at_resume_s": 1000.0}]}
+            "resumes": [{"threads": 2, "wall_time_at_resume_s": 1000.0, "wall_time_lost_s": 360.0}]}
     assert costs.stretches(meta) == [(1, 1000.0), (2, 2000.0)]
     folder = tmp_path / "row"
     folder.mkdir()
     (folder / "meta.json").write_text(json.dumps(meta))
     r = costs.measured_row(str(folder), SiloParams(feed=True))
     assert r["cpu_h"] == pytest.approx(5000.0 / 3600.0) and r["threads_all"] is None and r["stretches_recorded"]
+    assert r["lost_cpu_h"] == pytest.approx(360.0 / 3600.0)      # lost by the first stretch, on its one thread
     old = dict(meta, first_stretch_threads=None)
     assert costs.stretches(old) is None
     (folder / "meta.json").write_text(json.dumps(old))
     r = costs.measured_row(str(folder), SiloParams(feed=True))
     assert r["cpu_h"] == pytest.approx(2 * 3000.0 / 3600.0) and r["threads_all"] == 2 and not r["stretches_recorded"]
+    assert r["lost_cpu_h"] == pytest.approx(2 * 360.0 / 3600.0)  # threads not known: the last stretch's
+    r.update(study="orifice", size="full", row="Do6mm", run="row", status="complete", params=SiloParams(feed=True))
+    costs.write([r], {"speed_law": "x", "exits_constant": 1.0, "steady_rows": 1, "transient_s": 0.0,
+                      "Q_over_Q_beverloo": 1.0, "fill_s_per_grain": 0.0}, str(tmp_path / "out"))
+    assert "**1.9** (1.7 in their runs, 0.0 in the fills they reused, from the packings' notes, 0.20 lost" in \
+        (tmp_path / "out" / "README.md").read_text()
     law = lambda n: 2.8e6 * n ** -0.25
     one = [{"status": "complete", "grains": n, "threads": 1, "grain_steps_per_s": law(n),
             "params": SiloParams()} for n in (1000, 4000, 16000)]
