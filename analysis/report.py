@@ -308,7 +308,7 @@ def _render_orifice_rows(o):
     rho_g = [x["rho_ratio_grain_mean"] for x in rows if x.get("rho_ratio_grain_mean") is not None]
     rb = [x["bulk_density_kg_per_m3"] for x in rows if x["bulk_density_kg_per_m3"]]
     def span(v, fmt=".3f"):
-        return f"{min(v):{fmt}}" if f"{min(v):{fmt}}" == f"{max(v):{fmt}}" else f"{min(v):{fmt}}–{max(v):{fmt}}"
+        return _span(v, fmt, sep="–")
     ours = [f"area mean {span(rho)}" if rho else "", f"grain mean {span(rho_g)}" if rho_g else ""]
     ours = ", ".join(x for x in ours if x)
     md = [x["mean_density_ratio"] for x in rows if x.get("mean_density_ratio") is not None]
@@ -625,9 +625,10 @@ def _mu_I_cell(x, key) -> str:
     return f"{x[key]:.3f}{'*' if x.get(f'{key}_at_bound') else ''}{'†' if _falls(x, key) else ''}"
 
 
-def _span(v, fmt=".3f") -> str:
+def _span(v, fmt=".3f", sep=" to ") -> str:
+    """'lo to hi' of values as formatted (one value where they print alike)."""
     lo, hi = f"{min(v):{fmt}}", f"{max(v):{fmt}}"
-    return lo if lo == hi else f"{lo} to {hi}"
+    return lo if lo == hi else f"{lo}{sep}{hi}"
 
 
 def _render_mu_I_steady(f):
