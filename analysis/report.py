@@ -79,9 +79,12 @@ def run_summary(run: Run, window=None) -> dict:
         od = fits.orifice_density(run)
         out["orifice_density_ratio"], out["orifice_density_ratio_grain_mean"] = od.ratio, _f(od.ratio_grain_mean)
         out["orifice_mean_density_ratio"] = _f(od.mean_density_ratio)
+        out["orifice_velocity_m_per_s"] = _f(od.mean_velocity)
+        out["orifice_velocity_grain_mean_m_per_s"] = _f(od.grain_mean_velocity)
     except ValueError as exc:
         out["orifice_density_ratio"] = out["orifice_density_ratio_grain_mean"] = None
         out["orifice_mean_density_ratio"] = None
+        out["orifice_velocity_m_per_s"] = out["orifice_velocity_grain_mean_m_per_s"] = None
         out["orifice_density_error"] = str(exc)
     out.update({"wall_time_s": _f(run.meta.get("wall_time_s")), "grain_steps_per_s": _f(run.meta.get("grain_steps_per_s"))})
     ts = run.timeseries
@@ -273,8 +276,14 @@ def _fit_orifice_rows(group, per_run):
     paper_silo = group and all(abs(r.params.silo_diameter - PAPER.silo_diameter) < 1e-9
                                and abs(r.params.grain_diameter - 1e-3) < 1e-12 for r in group)
     six = [x for x in rows if abs(x["Do_m"] - 6e-3) < 1e-9] if paper_silo else []     # the paper's Q is at Ds = 30 mm
-    return {"orifice_rows": rows, "Q_at_6mm": ({"value": six[0]["Q_kg_per_s"], "stderr": six[0]["Q_stderr_kg_per_s"],
-                                                "paper": PAPER.Q_6mm_kg_per_s} if six else None)}
+    q6 = None
+    if six:
+        s6 = per_run[six[0]["run"]]
+        q6 = {"value": six[0]["Q_kg_per_s"], "stderr": six[0]["Q_stderr_kg_per_s"], "paper": PAPER.Q_6mm_kg_per_s,
+              # v_o of the orifice profile over its window: the paper's worked example's other number
+              "v_o_grain_mean_m_per_s": s6.get("orifice_velocity_grain_mean_m_per_s"),
+              "v_o_area_mean_m_per_s": s6.get("orifice_velocity_m_per_s"), "v_o_paper_m_per_s": PAPER.v_o_6mm_m_per_s}
+    return {"orifice_rows": rows, "Q_at_6mm": q6}
 
 
 def _render_orifice_rows(o):
@@ -324,6 +333,11 @@ def _render_orifice_rows(o):
                      f"{100 * (q6['value'] / q6['paper'] - 1):+.1f} %"
                      + (f", {(q6['value'] - q6['paper']) / q6['stderr']:+.1f} of our errors; the paper quotes none"
                         if q6.get("stderr") else "") + ")")
+        if q6.get("v_o_grain_mean_m_per_s") is not None:
+            paper.append(f"v_o(Do = 6 mm) = {q6['v_o_paper_m_per_s']:.4f} m/s over the slab of height d on the orifice "
+                         f"(ours {q6['v_o_grain_mean_m_per_s']:.4f} m/s the grain mean, "
+                         f"{100 * (q6['v_o_grain_mean_m_per_s'] / q6['v_o_paper_m_per_s'] - 1):+.1f} %; "
+                         f"{q6['v_o_area_mean_m_per_s']:.4f} m/s the area mean)")
     lines += ["", "- " + "; ".join(x for x in paper if x)]
     if no_err:
         lines += ["", "ρo/ρb without a block error (the value is the whole window's):"]

@@ -39,13 +39,15 @@ class PaperValues:
     alpha: float = 2.5                  # converging-zone factor
     rho_ratio: float = 0.55             # measured rho_o/rho_b at the orifice
     Q_6mm_kg_per_s: float = 3.12e-3     # Q at Do = 6 mm
+    v_o_6mm_m_per_s: float = 0.1353     # v_o at Do = 6 mm, over the slab of height d on the orifice (App. C)
     bulk_density: float = 1475.0        # rho_b [kg/m^3]
     silo_diameter: float = 30.0e-3      # Ds [m]
 
     def as_dict(self) -> dict:
         """For ``summary.json`` (k as (value, stderr))."""
         return {"k": (self.k, self.k_stderr), "rho_ratio": self.rho_ratio, "tan_delta": self.tan_delta,
-                "mu_I": self.mu_I, "alpha": self.alpha, "Q_6mm_kg_per_s": self.Q_6mm_kg_per_s, "C": self.C,
+                "mu_I": self.mu_I, "alpha": self.alpha, "Q_6mm_kg_per_s": self.Q_6mm_kg_per_s,
+                "v_o_6mm_m_per_s": self.v_o_6mm_m_per_s, "C": self.C,
                 "bulk_density_kg_per_m3": self.bulk_density, "silo_diameter_m": self.silo_diameter}
 
 

@@ -95,6 +95,10 @@ def test_rows_of_the_papers_silo_are_tabled_beside_the_papers_q_at_6_mm(tmp_path
     assert f"(paper 1.72 ± 0.02: {k['value'] - 1.72:+.3f}, {z:+.1f} combined errors)" in text
     q6 = series["Q_at_6mm"]
     assert f"{(q6['value'] - 3.12e-3) / q6['stderr']:+.1f} of our errors; the paper quotes none" in text
+    # the worked example's v_o beside the Do = 6 mm row's (the profile's 0.1 m/s throughout the orifice)
+    assert q6["v_o_grain_mean_m_per_s"] == pytest.approx(0.1) and q6["v_o_area_mean_m_per_s"] == pytest.approx(0.1)
+    assert ("v_o(Do = 6 mm) = 0.1353 m/s over the slab of height d on the orifice (ours 0.1000 m/s the grain mean, "
+            "-26.1 %; 0.1000 m/s the area mean)") in text
     for r in series["orifice_rows"]:                        # Q/Q_Bev carries Q's relative error
         assert r["Q_over_Q_beverloo_stderr"] == pytest.approx(r["Q_over_Q_beverloo"] * r["Q_stderr_kg_per_s"]
                                                               / r["Q_kg_per_s"], rel=1e-9)
