@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import curve_fit, least_squares, minimize_scalar
@@ -25,6 +25,7 @@ class Estimate:
     value: float
     stderr: float
     note: str = ""
+    blocks: dict = field(default_factory=dict)      # how the error was made, where it says (block count, length)
 
     def as_dict(self) -> dict:
         return {"value": self.value, "stderr": self.stderr, "note": self.note}
@@ -641,24 +642,28 @@ def _steady_blocks(run: Run):
 #: blocks with orifice samples needed for the block error of a steady rho_o/rho_b
 MIN_RING_BLOCKS = 6
 #: where fewer of Q's blocks hold orifice samples (a profile window that opens late), the error comes from
-#: MIN_RING_BLOCKS shorter blocks of the ring window, if they are at least this long [s] (and 5 tau of the
-#: exits): the steady bench found 12.5-ms blocks' Q errors a median 1.15x below 100-ms ones, 50-ms within 5 %
+#: MIN_RING_BLOCKS shorter blocks of the ring window, at least this long [s] and 5 tau of the ratio's residual
+#: q_i - R rho_b Ao v_o,i (per sample).  Measured on the Ds = 30 mm rows (Do = 9, 10 mm, their ring windows cut
+#: at 0.392 s as Do = 8 mm's opened): 13-sample (32.5 ms) blocks gave 1.8x and 0.85x the error of Q's 21-sample
+#: ones over the same samples; the residual's tau was 1 sample on all three (v_o's own, 2-7, is slower but small).
 MIN_SHORT_RING_BLOCK_S = 0.025
 
 
-def _short_ring_blocks(t, first: float, est, tol: float) -> list:
-    """MIN_RING_BLOCKS blocks of increments (as long as fit) over the steady window's part that holds rings."""
-    n_inc = len(t) - 1
-    idx = np.arange(est.start, n_inc)
-    idx = idx[t[idx] >= first - tol - float(np.median(np.diff(t)))]
-    length = len(idx) // MIN_RING_BLOCKS
+def _short_ring_blocks(t, first: float, est, tau_residual: float) -> list:
+    """MIN_RING_BLOCKS blocks of increments, as long as fit, over the steady window's increments from the one
+    that ends on the first ring sample (``first``); the oldest remainder is left out."""
     dt = float(np.median(np.diff(t)))
-    need = max(int(math.ceil(MIN_SHORT_RING_BLOCK_S / dt - 1e-9)), int(math.ceil(BLOCK_TAUS * est.tau)))
+    idx = np.arange(est.start, len(t) - 1)
+    idx = idx[t[idx + 1] >= first - 0.25 * dt]
+    length = len(idx) // MIN_RING_BLOCKS
+    need = max(int(math.ceil(MIN_SHORT_RING_BLOCK_S / dt * (1 - 1e-3))), int(math.ceil(BLOCK_TAUS * est.tau)),
+               int(math.ceil(BLOCK_TAUS * tau_residual)))
     if length < need:
         raise ValueError(f"only {len(idx)} samples of the steady window hold orifice samples (from t = {first:.3f} s): "
-                         f"{MIN_RING_BLOCKS} blocks of at least {need} samples ({MIN_SHORT_RING_BLOCK_S * 1e3:g} ms and "
-                         f"{BLOCK_TAUS:g} tau) need {MIN_RING_BLOCKS * need}: no block error for rho_o/rho_b")
-    skip = len(idx) - MIN_RING_BLOCKS * length                      # the oldest remainder is left out
+                         f"{MIN_RING_BLOCKS} blocks of at least {need} samples ({MIN_SHORT_RING_BLOCK_S * 1e3:g} ms, "
+                         f"{BLOCK_TAUS:g} tau of the exits and {BLOCK_TAUS:g} tau = {tau_residual:.1f} samples of "
+                         f"rho_o's residual) need {MIN_RING_BLOCKS * need}: no block error for rho_o/rho_b")
+    skip = len(idx) - MIN_RING_BLOCKS * length
     return [idx[skip + k * length: skip + (k + 1) * length] for k in range(MIN_RING_BLOCKS)]
 
 
@@ -669,10 +674,11 @@ def steady_orifice_density(run: Run, mean: str = "area") -> Estimate:
     v_o,b from the ring sums of the orifice profile sampled in it (``snapshots.npz``
     ``orifice_ring_*``), averaged as ``mean`` says (``orifice_velocity``: the area mean of v_o(r),
     or the mean over the grains in the slab); rho_o,b = Q_b / (v_o,b Ao).  The value is that of
-    the whole window (all rings summed), the error sd(block values) / sqrt(blocks).  Where fewer than
-    MIN_RING_BLOCKS of Q's blocks hold rings (a profile window that opened late), the blocks are
-    MIN_RING_BLOCKS shorter ones over the part that does, at least MIN_SHORT_RING_BLOCK_S long (the
-    note says "short blocks"; such errors may be somewhat low, see the constant).  Circle only.
+    the blocks used, all their rings summed (from the t the note gives: the partial block before them
+    is left out), the error sd(block values) / sqrt(blocks).  Where fewer than MIN_RING_BLOCKS of Q's
+    blocks hold rings (a profile window that opened late), the blocks are MIN_RING_BLOCKS shorter ones
+    over the part that does (``blocks["short"]``; see MIN_SHORT_RING_BLOCK_S; with 6 blocks the error is
+    itself good to about +-30 %).  Circle only.
     """
     if mean not in ORIFICE_MEANS:
         raise ValueError(f"mean = {mean!r}: allowed {', '.join(ORIFICE_MEANS)}")
@@ -708,22 +714,42 @@ def steady_orifice_density(run: Run, mean: str = "area") -> Estimate:
     # (a window that opens after a discharged fraction) are left out, blocks inside must all have some
     first = ring_t.min() if len(ring_t) else float("inf")
     blocks = [rows for rows in blocks if t[rows[0]] >= first - tol - p.sample_interval]
-    kind = f"blocks of {est.block} samples"
-    if len(blocks) < MIN_RING_BLOCKS:
+    short = len(blocks) < MIN_RING_BLOCKS
+    if short:
         if not len(ring_t):
             raise ValueError(f"{run.path}: no orifice ring samples in the steady window: no block error for rho_o/rho_b")
         try:
-            blocks = _short_ring_blocks(t, first, est, tol)
+            blocks = _short_ring_blocks(t, first, est, _ratio_residual_tau(t, out, ring_t, sum_v, count, area_bin,
+                                                                         inside, mean, p, run.bulk_density))
         except ValueError as exc:
             raise ValueError(f"{run.path}: only {len(blocks)} of Q's blocks hold orifice samples (need "
                              f"{MIN_RING_BLOCKS}), and {exc}") from None
-        kind = f"short blocks of {len(blocks[0])} samples (Q's: {est.block})"
     vals = np.array([ratio(rows) for rows in blocks])
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"{run.path}: a block without orifice samples or flow: no block error for rho_o/rho_b")
     whole = ratio(np.concatenate(blocks))
+    n = len(blocks[0])
+    block_s = float(t[blocks[0][-1] + 1] - t[blocks[0][0]])
+    kind = (f"short blocks of {1e3 * block_s:.1f} ms (Q's: {est.block} samples)" if short
+            else f"blocks of {est.block} samples")
     return Estimate(whole, float(vals.std(ddof=1) / math.sqrt(len(vals))),
-                    f"rho_o/rho_b over {len(vals)} {kind} from t = {t[blocks[0][0]]:.3f} s")
+                    f"rho_o/rho_b over {len(vals)} {kind} from t = {t[blocks[0][0]]:.3f} s",
+                    {"short": short, "count": len(vals), "samples": n, "block_s": block_s,
+                     "q_block_samples": est.block, "from_s": float(t[blocks[0][0]])})
+
+
+def _ratio_residual_tau(t, out, ring_t, sum_v, count, area_bin, inside, mean, p, bulk_density) -> float:
+    """Integrated autocorrelation time [samples] of rho_o's linearised residual per ring sample,
+    q_i - R rho_b Ao v_o,i (q_i: the exits of the increment that ends on the sample, R: the pooled ratio)."""
+    from yade_scripts.measure.steady import autocorrelation_time
+    j = np.clip(np.searchsorted(t, ring_t - 0.25 * p.sample_interval), 1, len(t) - 1)
+    q = (out[j] - out[j - 1]) / (t[j] - t[j - 1])
+    v = np.array([orifice_velocity(sum_v[i][inside], count[i][inside], area_bin[inside], mean)
+                  for i in range(len(ring_t))])
+    if v.sum() <= 0:
+        return 1.0
+    r = q.sum() / (v.sum() * p.orifice_area * bulk_density)
+    return autocorrelation_time(q - r * bulk_density * p.orifice_area * v)
 
 
 def steady_dissipation_ratio(run: Run, column: str = "dissipated_all_cum_J") -> Estimate:

@@ -13,6 +13,7 @@ sigma_zz^o in the dissipation term) and the wall's <s_rr>.
 """
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
@@ -270,7 +271,7 @@ def _fit_orifice_rows(group, per_run):
                      "core_packing_fraction": s.get("core_packing_fraction"),
                      "rho_ratio_error": ((s.get("steady") or {}).get("orifice_density_error")
                                          if rho.get("stderr") is None else None),
-                     "rho_ratio_short_blocks": (rho.get("error_from") if "short blocks" in (rho.get("error_from") or "")
+                     "rho_ratio_short_blocks": ((rho.get("blocks") or {}) if (rho.get("blocks") or {}).get("short")
                                                 else None),
                      "drifting": _drifting(s["steady"]) if s.get("steady") else []})
     paper_silo = group and all(abs(r.params.silo_diameter - PAPER.silo_diameter) < 1e-9
@@ -316,8 +317,7 @@ def _render_orifice_rows(o):
     rho = [x["rho_ratio"] for x in rows if x["rho_ratio"] is not None]
     rho_g = [x["rho_ratio_grain_mean"] for x in rows if x.get("rho_ratio_grain_mean") is not None]
     rb = [x["bulk_density_kg_per_m3"] for x in rows if x["bulk_density_kg_per_m3"]]
-    def span(v, fmt=".3f"):
-        return _span(v, fmt, sep="–")
+    span = functools.partial(_span, sep="–")
     ours = [f"area mean {span(rho)}" if rho else "", f"grain mean {span(rho_g)}" if rho_g else ""]
     ours = ", ".join(x for x in ours if x)
     md = [x["mean_density_ratio"] for x in rows if x.get("mean_density_ratio") is not None]
@@ -337,17 +337,21 @@ def _render_orifice_rows(o):
             paper.append(f"v_o(Do = 6 mm) = {q6['v_o_paper_m_per_s']:.4f} m/s over the slab of height d on the orifice "
                          f"(ours {q6['v_o_grain_mean_m_per_s']:.4f} m/s the grain mean, "
                          f"{100 * (q6['v_o_grain_mean_m_per_s'] / q6['v_o_paper_m_per_s'] - 1):+.1f} %; "
-                         f"{q6['v_o_area_mean_m_per_s']:.4f} m/s the area mean)")
+                         f"{q6['v_o_area_mean_m_per_s']:.4f} m/s the area mean; at each one's own Q, so the gap holds "
+                         "Q's gap and ρo's)")
     lines += ["", "- " + "; ".join(x for x in paper if x)]
     if no_err:
         lines += ["", "ρo/ρb without a block error (the value is the whole window's):"]
         lines += [f"- `{n}`: {why.split(': ', 1)[-1]}" for n, why in no_err]
     if short:
         lines += ["", f"ρo/ρb with its error from {fits.MIN_RING_BLOCKS} blocks shorter than Q's (fewer than "
-                  f"{fits.MIN_RING_BLOCKS} of Q's blocks hold orifice samples: the profile window opened late; blocks of "
-                  f"at least {1e3 * fits.MIN_SHORT_RING_BLOCK_S:g} ms, where the steady bench found Q's error from "
-                  "12.5-ms blocks a median 1.15× below that from 100-ms ones, so such an error may be somewhat low):"]
-        lines += [f"- `{n}`: {note.replace('rho_o/rho_b over ', '')}" for n, note in short]
+                  f"{fits.MIN_RING_BLOCKS} of Q's blocks hold orifice samples: the profile window opened late). Each block "
+                  f"is at least {1e3 * fits.MIN_SHORT_RING_BLOCK_S:g} ms and 5 correlation times of ρo's residual; on "
+                  "the Ds = 30 mm Do = 9 and 10 mm rows, cut to the same late window, 13-sample blocks gave 1.8 and 0.85 × the "
+                  f"error of Q's 21-sample ones, and from {fits.MIN_RING_BLOCKS} blocks an error is itself good to "
+                  "about ± 30 %:"]
+        lines += [f"- `{n}`: {b['count']} blocks of {1e3 * b['block_s']:.1f} ms (Q's: {b['q_block_samples']} samples) "
+                  f"from t = {b['from_s']:.3f} s" for n, b in short]
     if moving:
         lines += ["", "Still moving over the steady window after their own transients (first third → last third, "
                   f"more than {steady.DRIFT_Z:g} errors apart; Q, M and the pressures checked): averages along a "

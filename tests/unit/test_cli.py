@@ -76,9 +76,13 @@ def test_analyse_draws_the_friction_study(tmp_path):
 def test_rows_of_the_papers_silo_are_tabled_beside_the_papers_q_at_6_mm(tmp_path):
     runs = tmp_path / "runs"
     q = {do: theory.beverloo(theory.Silo(30e-3, do, 1e-3, RHO_B)) for do in (6e-3, 7e-3)}
+    prof = {do: _profile(0.1, do=do) for do in q}
+    for ring in prof[6e-3]:                     # Do = 6 mm: the outer rings sparser and slower, as at the rim
+        if ring["r_low_m"] >= 2e-3 - 1e-12:
+            ring.update(velocity_z_down_m_per_s=0.05 if ring["r_high_m"] <= 3e-3 + 1e-12 else 50.0, grain_samples=5)
     for do in q:
         write_run(str(runs / f"Do{do * 1e3:g}"), q=q[do], m0=20e-3, noise=1e-7, orifice=do, silo_diameter=30e-3,
-                  seed=int(do * 1e4), log_orifice_profile=True, tables={"orifice_profile.csv": _profile(0.1, do=do)})
+                  seed=int(do * 1e4), log_orifice_profile=True, tables={"orifice_profile.csv": prof[do]})
     doc = cli.analyse(str(runs), str(tmp_path / "out"))
     series = doc["across_runs"]["orifice_series"]
     assert [r["Do_m"] for r in series["orifice_rows"]] == [6e-3, 7e-3]
@@ -95,10 +99,12 @@ def test_rows_of_the_papers_silo_are_tabled_beside_the_papers_q_at_6_mm(tmp_path
     assert f"(paper 1.72 ± 0.02: {k['value'] - 1.72:+.3f}, {z:+.1f} combined errors)" in text
     q6 = series["Q_at_6mm"]
     assert f"{(q6['value'] - 3.12e-3) / q6['stderr']:+.1f} of our errors; the paper quotes none" in text
-    # the worked example's v_o beside the Do = 6 mm row's (the profile's 0.1 m/s throughout the orifice)
-    assert q6["v_o_grain_mean_m_per_s"] == pytest.approx(0.1) and q6["v_o_area_mean_m_per_s"] == pytest.approx(0.1)
-    assert ("v_o(Do = 6 mm) = 0.1353 m/s over the slab of height d on the orifice (ours 0.1000 m/s the grain mean, "
-            "-26.1 %; 0.1000 m/s the area mean)") in text
+    # the worked example's v_o beside the Do = 6 mm row's: rings of 0.5 mm, 0.1 m/s and 10 grains inside r = 2 mm,
+    # 0.05 m/s and 5 grains from 2 to 3 mm: area mean (0.1 x 4 + 0.05 x 5) / 9, grain mean (0.1 x 40 + 0.05 x 10) / 50
+    va, vg = (0.1 * 4 + 0.05 * 5) / 9, (0.1 * 40 + 0.05 * 10) / 50
+    assert q6["v_o_area_mean_m_per_s"] == pytest.approx(va) and q6["v_o_grain_mean_m_per_s"] == pytest.approx(vg)
+    assert (f"v_o(Do = 6 mm) = 0.1353 m/s over the slab of height d on the orifice (ours {vg:.4f} m/s the grain mean, "
+            f"{100 * (vg / 0.1353 - 1):+.1f} %; {va:.4f} m/s the area mean") in text
     for r in series["orifice_rows"]:                        # Q/Q_Bev carries Q's relative error
         assert r["Q_over_Q_beverloo_stderr"] == pytest.approx(r["Q_over_Q_beverloo"] * r["Q_stderr_kg_per_s"]
                                                               / r["Q_kg_per_s"], rel=1e-9)

@@ -625,9 +625,6 @@ def test_an_orifice_series_of_steady_rows_fits_k_and_leaves_the_fits_against_m_t
     assert all("no per-sample orifice rings" in x["rho_ratio_error"] for x in o["orifice_rows"])
     assert "ρo/ρb without a block error" in text and "`Do8`: no per-sample orifice rings" in text
     assert "shorter than Q's" not in text
-    o["orifice_rows"][0]["rho_ratio_short_blocks"] = "rho_o/rho_b over 6 short blocks of 13 samples (Q's: 21) from t = 0.4 s"
-    text = "\n".join(report.STUDY_FITS["orifice_rows"][1](o))
-    assert "error from 6 blocks shorter than Q's" in text and "- `Do8`: 6 short blocks of 13 samples (Q's: 21)" in text
 
 
 def test_the_figures_against_m_show_the_largest_series_of_free_discharges_not_the_steady_rows(tmp_path, monkeypatch):

@@ -190,11 +190,48 @@ def test_a_late_profile_window_gets_its_rho_o_error_from_short_blocks_that_scatt
     run = _rings_from(_steady_run(tmp_path), 1.6)
     whole = fits.steady_orifice_density(_steady_run(tmp_path))
     part = fits.steady_orifice_density(run)
-    assert "6 short blocks of 26 samples (Q's: 39)" in part.note and part.stderr > whole.stderr
+    assert "6 short blocks of 65.0 ms (Q's: 39 samples)" in part.note
+    assert part.blocks["short"] and part.blocks["samples"] == 26 and not whole.blocks["short"]
     assert part.value == pytest.approx(whole.value, abs=4 * part.stderr)
     vals = [fits.steady_orifice_density(_rings_from(_steady_run(tmp_path, seed=s), 1.6)) for s in range(1, 13)]
     spread = np.std([v.value for v in vals], ddof=1)
     assert 0.5 < spread / np.mean([v.stderr for v in vals]) < 2.0
+
+
+def test_short_blocks_start_on_the_increment_that_ends_on_the_first_ring_and_cover_the_rest(tmp_path):
+    """Rings from sample 638 on (of 800): increments 637..798 (162 = 6 x 27) make the blocks, nothing skipped."""
+    run = _steady_run(tmp_path)
+    t = run.timeseries["time_s"].to_numpy()
+    est, _ = fits._steady_blocks(run)
+    blocks = fits._short_ring_blocks(t, t[638], est, 1.0)
+    assert [len(b) for b in blocks] == [27] * 6 and blocks[0][0] == 637 and blocks[-1][-1] == len(t) - 2
+    assert np.all(np.diff(np.concatenate(blocks)) == 1)
+    with pytest.raises(ValueError, match=r"5 tau = 6\.0 samples of rho_o's residual\) need 180"):
+        fits._short_ring_blocks(t, t[638], est, 6.0)           # 30-sample blocks do not fit 6 times in 162
+
+
+def test_short_blocks_refuse_a_ring_window_whose_residual_is_slower_than_they_are(tmp_path):
+    """v_o that wanders slowly (AR(1), phi = 0.95: tau about 39 samples) while the exits stay white: Q's own
+    tau would allow 26-sample blocks, rho_o's residual does not."""
+    run = _rings_from(_steady_run(tmp_path), 1.6)
+    s = dict(run.snapshots)
+    rng = np.random.default_rng(3)
+    x = np.zeros(len(s["orifice_ring_times"]))
+    for i in range(1, len(x)):
+        x[i] = 0.95 * x[i - 1] + 0.1 * rng.standard_normal()
+    s["orifice_ring_sum_v"] = np.asarray(s["orifice_ring_sum_v"]) * (1 + x)[:, None]
+    run.snapshots = s
+    with pytest.raises(ValueError, match="of rho_o's residual.*no block error"):
+        fits.steady_orifice_density(run)
+
+
+def test_a_short_block_error_reaches_the_orifice_series_report(tmp_path):
+    from analysis import report
+    run = _rings_from(_steady_run(tmp_path), 1.6)
+    o = report._fit_orifice_rows([run], {run.name: report.run_summary(run)})
+    assert o["orifice_rows"][0]["rho_ratio_short_blocks"]["samples"] == 26
+    text = "\n".join(report.STUDY_FITS["orifice_rows"][1](o))
+    assert "error from 6 blocks shorter than Q's" in text and "- `steady0`: 6 blocks of 65.0 ms (Q's: 39 samples)" in text
 
 
 def test_steady_orifice_density_by_the_grains_mean_weights_the_crowded_rings(tmp_path):

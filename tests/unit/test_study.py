@@ -456,11 +456,15 @@ def test_a_resumed_rows_cpu_hours_count_each_stretchs_threads_where_its_meta_rec
     r = costs.measured_row(str(folder), SiloParams(feed=True))
     assert r["cpu_h"] == pytest.approx(2 * 3000.0 / 3600.0) and r["threads_all"] == 2 and not r["stretches_recorded"]
     assert r["lost_cpu_h"] == pytest.approx(2 * 360.0 / 3600.0)  # threads not known: the last stretch's
+    for wall_s, held in ((3500.0, 0.0), (3200.0, 160.0)):           # processes that ended cleanly hold their lost work
+        (folder / "meta.json").write_text(json.dumps(dict(old, wall_time_s=wall_s)))
+        assert costs.measured_row(str(folder), SiloParams(feed=True))["lost_cpu_h"] == pytest.approx(2 * held / 3600.0)
     r.update(study="orifice", size="full", row="Do6mm", run="row", status="complete", params=SiloParams(feed=True))
     costs.write([r], {"speed_law": "x", "exits_constant": 1.0, "steady_rows": 1, "transient_s": 0.0,
                       "Q_over_Q_beverloo": 1.0, "fill_s_per_grain": 0.0}, str(tmp_path / "out"))
-    assert "**1.9** (1.7 in their runs, 0.0 in the fills they reused, from the packings' notes, 0.20 lost" in \
-        (tmp_path / "out" / "README.md").read_text()
+    text = (tmp_path / "out" / "README.md").read_text()
+    assert "**1.9** (1.7 in their runs; 0.0 in the fills they reused, from the packings' notes; 0.20 lost" in text
+    assert "| complete |  |  |  | 0.83 | 1.67 | 0.20 |  |" in text
     law = lambda n: 2.8e6 * n ** -0.25
     one = [{"status": "complete", "grains": n, "threads": 1, "grain_steps_per_s": law(n),
             "params": SiloParams()} for n in (1000, 4000, 16000)]
