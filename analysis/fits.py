@@ -25,10 +25,10 @@ class Estimate:
     value: float
     stderr: float
     note: str = ""
-    blocks: dict = field(default_factory=dict)      # how the error was made, where it says (block count, length)
+    details: dict = field(default_factory=dict)     # how it was made, where it says (blocks; a fit's chi^2)
 
     def as_dict(self) -> dict:
-        return {"value": self.value, "stderr": self.stderr, "note": self.note}
+        return {"value": self.value, "stderr": self.stderr, "note": self.note, **self.details}
 
 
 def flow_rate_fit(t, discharged, blocks: int = 5, min_rows: int = 3, where: str = "") -> Estimate:
@@ -221,7 +221,17 @@ def fit_k(orifice, q, q_err, bulk_density, grain_diameter: float, C: float = the
     idx = np.arange(len(orifice))
     popt, pcov = curve_fit(model, idx, q, p0=[1.5], sigma=sigma, absolute_sigma=sigma is not None)
     se = float(np.sqrt(pcov[0, 0])) if np.isfinite(pcov[0, 0]) else float("nan")
-    return Estimate(float(popt[0]), se, f"C = {C:.5f} fixed, {len(orifice)} runs")
+    return Estimate(float(popt[0]), se, f"C = {C:.5f} fixed, {len(orifice)} runs",
+                    details=_goodness(q - model(idx, *popt), sigma, 1))
+
+
+def _goodness(residual, sigma, params: int) -> dict:
+    """chi^2, degrees of freedom and each point's residual in its errors, of a weighted fit (none unweighted).
+    The errors quoted are the fit's with the points' errors as given (absolute), not scaled by chi^2/dof."""
+    if sigma is None:
+        return {}
+    z = np.asarray(residual, float) / np.asarray(sigma, float)
+    return {"chi2": float(z @ z), "dof": int(len(z) - params), "residuals_in_errors": [float(x) for x in z]}
 
 
 def fit_C_k(orifice, q, q_err, bulk_density, grain_diameter: float, gravity: float = 9.81):
@@ -240,7 +250,9 @@ def fit_C_k(orifice, q, q_err, bulk_density, grain_diameter: float, gravity: flo
     popt, pcov = curve_fit(model, np.arange(len(q)), q, p0=[0.58, 1.4], sigma=sigma,
                            absolute_sigma=sigma is not None)
     err = np.sqrt(np.diag(pcov))
-    return Estimate(float(popt[0]), float(err[0]), "C free"), Estimate(float(popt[1]), float(err[1]), "k free")
+    good = _goodness(q - model(np.arange(len(q)), *popt), sigma, 2)
+    return (Estimate(float(popt[0]), float(err[0]), "C free", details=good),
+            Estimate(float(popt[1]), float(err[1]), "k free", details=good))
 
 
 # ------------------------------------------------------------------------------ pressures
@@ -677,7 +689,7 @@ def steady_orifice_density(run: Run, mean: str = "area") -> Estimate:
     the blocks used, all their rings summed (from the t the note gives: the partial block before them
     is left out), the error sd(block values) / sqrt(blocks).  Where fewer than MIN_RING_BLOCKS of Q's
     blocks hold rings (a profile window that opened late), the blocks are MIN_RING_BLOCKS shorter ones
-    over the part that does (``blocks["short"]``; see MIN_SHORT_RING_BLOCK_S; with 6 blocks the error is
+    over the part that does (``details["short"]``; see MIN_SHORT_RING_BLOCK_S; with 6 blocks the error is
     itself good to about +-30 %).  Circle only.
     """
     if mean not in ORIFICE_MEANS:
@@ -734,7 +746,7 @@ def steady_orifice_density(run: Run, mean: str = "area") -> Estimate:
             else f"blocks of {est.block} samples")
     return Estimate(whole, float(vals.std(ddof=1) / math.sqrt(len(vals))),
                     f"rho_o/rho_b over {len(vals)} {kind} from t = {t[blocks[0][0]]:.3f} s",
-                    {"short": short, "count": len(vals), "samples": n, "block_s": block_s,
+                    details={"short": short, "count": len(vals), "samples": n, "block_s": block_s,
                      "q_block_samples": est.block, "from_s": float(t[blocks[0][0]])})
 
 

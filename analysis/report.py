@@ -223,7 +223,12 @@ def orifice_table(group, per_run: dict) -> pd.DataFrame:
 def _fit_k(group, per_run):
     tab = orifice_table(group, per_run)
     k = fits.fit_k(tab["Do"], tab["Q"], tab["Q_err"], tab["rho_b"], float(tab["d"].iloc[0]))
-    return {"k_with_C_fixed": k.as_dict(), "C_fixed": PAPER.C}
+    out = {"k_with_C_fixed": dict(k.as_dict(), Do_m=[float(x) for x in tab["Do"]]), "C_fixed": PAPER.C}
+    if tab["Do"].nunique() >= 3:            # the same fit without the smallest orifice (where (Do - k d) is least sure)
+        rest = tab[tab["Do"] > tab["Do"].min()]
+        k2 = fits.fit_k(rest["Do"], rest["Q"], rest["Q_err"], rest["rho_b"], float(tab["d"].iloc[0]))
+        out["k_with_C_fixed_without_smallest"] = dict(k2.as_dict(), without_Do_m=float(tab["Do"].min()))
+    return out
 
 
 def _against(value, stderr, ref, ref_stderr=0.0, fmt=".3f") -> str:
@@ -235,11 +240,31 @@ def _against(value, stderr, ref, ref_stderr=0.0, fmt=".3f") -> str:
     return f"{diff:+{fmt}}, {diff / err:+.1f} " + ("combined errors" if ref_stderr else "of our errors")
 
 
+def _goodness_text(fit, do=None) -> str:
+    """'χ²/dof = …' of a weighted fit, with each row's residual in its errors where the Do are given."""
+    if not fit.get("dof"):
+        return ""
+    text = f"χ²/dof = {fit['chi2']:.1f}/{fit['dof']}"
+    if do is not None:
+        text += "; Q − fit in Q's errors: " + ", ".join(f"{1e3 * d:g} mm {z:+.1f}"
+                                                        for d, z in sorted(zip(do, fit["residuals_in_errors"])))
+    return f" ({text})"
+
+
 def _render_k(o):
     k = o["k_with_C_fixed"]
-    return [f"- k with C = π√2/8 fixed: **{k['value']:.3f} ± {k['stderr']:.3f}** "
-            f"(paper {PAPER.k:g} ± {PAPER.k_stderr:g}: {_against(k['value'], k['stderr'], PAPER.k, PAPER.k_stderr)}), "
-            f"from {len(o['runs'])} runs (refused runs excluded)"]
+    lines = [f"- k with C = π√2/8 fixed: **{k['value']:.3f} ± {k['stderr']:.3f}** "
+             f"(paper {PAPER.k:g} ± {PAPER.k_stderr:g}: {_against(k['value'], k['stderr'], PAPER.k, PAPER.k_stderr)}), "
+             f"from {len(o['runs'])} runs (refused runs excluded)" + _goodness_text(k, k.get("Do_m"))]
+    k2 = o.get("k_with_C_fixed_without_smallest")
+    if k2:
+        lines.append(f"- without Do = {1e3 * k2['without_Do_m']:g} mm (the smallest): k = {k2['value']:.3f} ± "
+                     f"{k2['stderr']:.3f} ({_against(k2['value'], k2['stderr'], PAPER.k, PAPER.k_stderr)})"
+                     + _goodness_text(k2))
+    if k.get("dof") and k["chi2"] > k["dof"] + 3 * math.sqrt(2 * k["dof"]):
+        lines.append(f"- χ² is past its 3σ range for {k['dof']} degrees of freedom: one k does not fit every row "
+                     "within Q's errors (the errors above are the fit's with Q's errors as given, not scaled up)")
+    return lines
 
 
 def _fit_orifice_rows(group, per_run):
@@ -364,18 +389,34 @@ def _fit_C_k(group, per_run):
     tab = orifice_table(group, per_run)
     try:
         C, k2 = fits.fit_C_k(tab["Do"], tab["Q"], tab["Q_err"], tab["rho_b"], float(tab["d"].iloc[0]))
-        return {"C_free": C.as_dict(), "k_free": k2.as_dict()}
+        out = {"C_free": C.as_dict(), "k_free": k2.as_dict()}
     except (ValueError, RuntimeError) as exc:
         return {"C_k_free_error": str(exc)}
+    if tab["Do"].nunique() >= 4:
+        rest = tab[tab["Do"] > tab["Do"].min()]
+        try:
+            C3, k3 = fits.fit_C_k(rest["Do"], rest["Q"], rest["Q_err"], rest["rho_b"], float(tab["d"].iloc[0]))
+            out.update(C_free_without_smallest=C3.as_dict(), k_free_without_smallest=k3.as_dict(),
+                       free_without_Do_m=float(tab["Do"].min()))
+        except (ValueError, RuntimeError):
+            pass
+    return out
 
 
 def _render_C_k(o):
     if "C_free" not in o:
         return []
-    C, k = o["C_free"], o["k_free"]
-    return [f"- C and k free: C = {C['value']:.3f} ± {C['stderr']:.3f} (π√2/8 = {theory.C_CIRCLE:.3f}: "
-            f"{_against(C['value'], C['stderr'], theory.C_CIRCLE)}), k = {k['value']:.2f} ± {k['stderr']:.2f} "
-            f"(paper {PAPER.k:g}: {_against(k['value'], k['stderr'], PAPER.k, PAPER.k_stderr, '.2f')})"]
+    lines = []
+    for C, k, head in ((o["C_free"], o["k_free"], "C and k free"),
+                       (o.get("C_free_without_smallest"), o.get("k_free_without_smallest"),
+                        f"C and k free without Do = {1e3 * (o.get('free_without_Do_m') or 0):g} mm")):
+        if C is None:
+            continue
+        lines.append(f"- {head}: C = {C['value']:.3f} ± {C['stderr']:.3f} (π√2/8 = {theory.C_CIRCLE:.3f}: "
+                     f"{_against(C['value'], C['stderr'], theory.C_CIRCLE)}), k = {k['value']:.2f} ± {k['stderr']:.2f} "
+                     f"(paper {PAPER.k:g}: {_against(k['value'], k['stderr'], PAPER.k, PAPER.k_stderr, '.2f')})"
+                     + _goodness_text(C))
+    return lines
 
 
 def _fit_tan_delta(group, per_run):

@@ -162,10 +162,10 @@ def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
     try:
         rho = fits.steady_orifice_density(run)
         out["orifice_density_ratio"] = {"value": rho.value, "stderr": rho.stderr, "error_from": rho.note,
-                                        "blocks": rho.blocks}
+                                        "blocks": rho.details}
         rho = fits.steady_orifice_density(run, mean="grains")      # v_o as the paper's worked example averages it
         out["orifice_density_ratio_grain_mean"] = {"value": rho.value, "stderr": rho.stderr, "error_from": rho.note,
-                                                   "blocks": rho.blocks}
+                                                   "blocks": rho.details}
     except ValueError as exc:
         out["orifice_density_error"] = str(exc)
     B, tphi = pressure.walters_closure(run, tan_delta)

@@ -335,3 +335,29 @@ def test_the_grain_mean_rho_o_is_the_mean_density_when_q_is_the_slabs_flux(tmp_p
     od = fits.orifice_density(run)
     assert od.mean_density_ratio == pytest.approx(od.ratio_grain_mean * flux / od.flow_rate, rel=1e-9)
     assert abs(od.mean_density_ratio - od.ratio) > 0.01           # the area mean's rho_o is another number
+
+
+def test_a_beverloo_fit_says_how_well_it_fits_and_the_report_refits_without_the_smallest_orifice():
+    """Five exact Beverloo rows (1 % errors) but the smallest 9 % high, as the Ds = 30 mm row at Do = 6 mm: the
+    fit's chi^2 and the residual in errors name it, the report flags chi^2 and, without that row, gets k back."""
+    from types import SimpleNamespace
+    from analysis import report
+    do = np.array([6, 7, 8, 9, 10]) * 1e-3
+    q = theory.beverloo_array(do, D, 1450.0, theory.C_CIRCLE, 1.72)
+    clean = fits.fit_k(do, q, 0.01 * q, 1450.0, D)
+    assert clean.details["chi2"] == pytest.approx(0.0, abs=1e-8) and clean.details["dof"] == 4
+    q[0] *= 1.09
+    k = fits.fit_k(do, q, 0.01 * q, 1450.0, D)
+    z = k.details["residuals_in_errors"]
+    assert z[0] > 4 and max(abs(x) for x in z[1:]) < z[0] and k.details["chi2"] == pytest.approx(sum(x * x for x in z))
+    runs = [SimpleNamespace(name=f"Do{x * 1e3:g}", params=SimpleNamespace(grain_diameter=D)) for x in do]
+    per_run = {r.name: {"orifice_diameter_m": x, "Q_kg_per_s": y, "Q_stderr_kg_per_s": 0.01 * y,
+                        "bulk_density_kg_per_m3": 1450.0} for r, x, y in zip(runs, do, q)}
+    o = dict(report._fit_k(runs, per_run), **report._fit_C_k(runs, per_run), runs=[r.name for r in runs])
+    assert o["k_with_C_fixed_without_smallest"]["value"] == pytest.approx(1.72, abs=1e-6)
+    assert o["k_free_without_smallest"]["value"] == pytest.approx(1.72, abs=1e-4)
+    text = "\n".join(report._render_k(o) + report._render_C_k(o))
+    assert f"6 mm {z[0]:+.1f}, 7 mm {z[1]:+.1f}" in text and "without Do = 6 mm (the smallest): k = 1.720" in text
+    assert "one k does not fit every row" in text and "C and k free without Do = 6 mm: C = 0.555" in text
+    o["k_with_C_fixed"] = dict(clean.as_dict(), Do_m=list(do))           # a fit within its errors: no flag
+    assert "one k does not fit every row" not in "\n".join(report._render_k(o))

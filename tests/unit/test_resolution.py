@@ -191,7 +191,7 @@ def test_a_late_profile_window_gets_its_rho_o_error_from_short_blocks_that_scatt
     whole = fits.steady_orifice_density(_steady_run(tmp_path))
     part = fits.steady_orifice_density(run)
     assert "6 short blocks of 65.0 ms (Q's: 39 samples)" in part.note
-    assert part.blocks["short"] and part.blocks["samples"] == 26 and not whole.blocks["short"]
+    assert part.details["short"] and part.details["samples"] == 26 and not whole.details["short"]
     assert part.value == pytest.approx(whole.value, abs=4 * part.stderr)
     vals = [fits.steady_orifice_density(_rings_from(_steady_run(tmp_path, seed=s), 1.6)) for s in range(1, 13)]
     spread = np.std([v.value for v in vals], ddof=1)

@@ -328,7 +328,7 @@ def test_a_reused_fill_is_charged_once_from_its_note_and_its_settle_phase_calibr
     costs.write(out, model, str(tmp_path / "out"))
     text = (tmp_path / "out" / "README.md").read_text()
     # five 1-h rows; fills 0.78 + 1.0 + 1.0 + 0.2 = 2.98 h
-    assert "**8.0** (5.0 in their runs, 3.0 in the fills they reused" in text
+    assert "**8.0** (5.0 in their runs; 3.0 in the fills they reused" in text
 
 
 def test_a_fill_paid_in_a_rows_own_wall_time_is_not_charged_again_whatever_the_table_order(tmp_path, monkeypatch):
