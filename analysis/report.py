@@ -226,8 +226,11 @@ def _fit_k(group, per_run):
     out = {"k_with_C_fixed": dict(k.as_dict(), Do_m=[float(x) for x in tab["Do"]]), "C_fixed": PAPER.C}
     if tab["Do"].nunique() >= 3:            # the same fit without the smallest orifice (where (Do - k d) is least sure)
         rest = tab[tab["Do"] > tab["Do"].min()]
-        k2 = fits.fit_k(rest["Do"], rest["Q"], rest["Q_err"], rest["rho_b"], float(tab["d"].iloc[0]))
-        out["k_with_C_fixed_without_smallest"] = dict(k2.as_dict(), without_Do_m=float(tab["Do"].min()))
+        try:
+            k2 = fits.fit_k(rest["Do"], rest["Q"], rest["Q_err"], rest["rho_b"], float(tab["d"].iloc[0]))
+            out["k_with_C_fixed_without_smallest"] = dict(k2.as_dict(), without_Do_m=float(tab["Do"].min()))
+        except (ValueError, RuntimeError):
+            pass
     return out
 
 
@@ -240,11 +243,30 @@ def _against(value, stderr, ref, ref_stderr=0.0, fmt=".3f") -> str:
     return f"{diff:+{fmt}}, {diff / err:+.1f} " + ("combined errors" if ref_stderr else "of our errors")
 
 
+#: a fit's chi^2 is flagged where its probability under the rows' errors is below that of a 3-sigma
+#: (two-sided) excursion: the one k (or C, k) does not describe every row within Q's errors
+CHI2_FLAG_P = 0.0027
+
+
+def _chi2_p(fit) -> float:
+    from scipy.stats import chi2
+    return float(chi2.sf(fit["chi2"], fit["dof"]))
+
+
+def _chi2_flag(fit, what: str) -> list:
+    if not fit.get("dof") or _chi2_p(fit) >= CHI2_FLAG_P:
+        return []
+    return [f"- the {what} fit's χ² has p = {_chi2_p(fit):.1g} for {fit['dof']} degrees of freedom (below "
+            f"{CHI2_FLAG_P:g}, a 3σ excursion): it does not describe every row within Q's errors; its errors are the "
+            f"fit's with Q's errors as given, × √(χ²/dof) = {math.sqrt(fit['chi2'] / fit['dof']):.1f} if the misfit "
+            "were noise"]
+
+
 def _goodness_text(fit, do=None) -> str:
     """'χ²/dof = …' of a weighted fit, with each row's residual in its errors where the Do are given."""
     if not fit.get("dof"):
         return ""
-    text = f"χ²/dof = {fit['chi2']:.1f}/{fit['dof']}"
+    text = f"χ²/dof = {fit['chi2']:.1f}/{fit['dof']}, p = {_chi2_p(fit):.2g}"
     if do is not None:
         text += "; Q − fit in Q's errors: " + ", ".join(f"{1e3 * d:g} mm {z:+.1f}"
                                                         for d, z in sorted(zip(do, fit["residuals_in_errors"])))
@@ -261,10 +283,7 @@ def _render_k(o):
         lines.append(f"- without Do = {1e3 * k2['without_Do_m']:g} mm (the smallest): k = {k2['value']:.3f} ± "
                      f"{k2['stderr']:.3f} ({_against(k2['value'], k2['stderr'], PAPER.k, PAPER.k_stderr)})"
                      + _goodness_text(k2))
-    if k.get("dof") and k["chi2"] > k["dof"] + 3 * math.sqrt(2 * k["dof"]):
-        lines.append(f"- χ² is past its 3σ range for {k['dof']} degrees of freedom: one k does not fit every row "
-                     "within Q's errors (the errors above are the fit's with Q's errors as given, not scaled up)")
-    return lines
+    return lines + _chi2_flag(k, "C-fixed k")
 
 
 def _fit_orifice_rows(group, per_run):
@@ -416,7 +435,7 @@ def _render_C_k(o):
                      f"{_against(C['value'], C['stderr'], theory.C_CIRCLE)}), k = {k['value']:.2f} ± {k['stderr']:.2f} "
                      f"(paper {PAPER.k:g}: {_against(k['value'], k['stderr'], PAPER.k, PAPER.k_stderr, '.2f')})"
                      + _goodness_text(C))
-    return lines
+    return lines + _chi2_flag(o["C_free"], "C-and-k")
 
 
 def _fit_tan_delta(group, per_run):

@@ -349,7 +349,7 @@ def test_a_beverloo_fit_says_how_well_it_fits_and_the_report_refits_without_the_
     q[0] *= 1.09
     k = fits.fit_k(do, q, 0.01 * q, 1450.0, D)
     z = k.details["residuals_in_errors"]
-    assert z[0] > 4 and max(abs(x) for x in z[1:]) < z[0] and k.details["chi2"] == pytest.approx(sum(x * x for x in z))
+    assert z[0] > 4 and max(abs(x) for x in z[1:]) < z[0]
     runs = [SimpleNamespace(name=f"Do{x * 1e3:g}", params=SimpleNamespace(grain_diameter=D)) for x in do]
     per_run = {r.name: {"orifice_diameter_m": x, "Q_kg_per_s": y, "Q_stderr_kg_per_s": 0.01 * y,
                         "bulk_density_kg_per_m3": 1450.0} for r, x, y in zip(runs, do, q)}
@@ -358,6 +358,10 @@ def test_a_beverloo_fit_says_how_well_it_fits_and_the_report_refits_without_the_
     assert o["k_free_without_smallest"]["value"] == pytest.approx(1.72, abs=1e-4)
     text = "\n".join(report._render_k(o) + report._render_C_k(o))
     assert f"6 mm {z[0]:+.1f}, 7 mm {z[1]:+.1f}" in text and "without Do = 6 mm (the smallest): k = 1.720" in text
-    assert "one k does not fit every row" in text and "C and k free without Do = 6 mm: C = 0.555" in text
-    o["k_with_C_fixed"] = dict(clean.as_dict(), Do_m=list(do))           # a fit within its errors: no flag
-    assert "one k does not fit every row" not in "\n".join(report._render_k(o))
+    assert "C and k free without Do = 6 mm: C = 0.555" in text
+    assert "the C-fixed k fit's χ² has p = " in text and "the C-and-k fit's χ² has p = " in text
+    assert o["C_free"]["dof"] == 3 and o["C_free_without_smallest"]["dof"] == 2
+    # the flag is at p = 0.0027 (3 sigma): chi^2 = 13.3 on 4 dof (p = 0.0099) passes, 16.5 (p = 0.0024) does not
+    for chi2, flagged in ((13.3, False), (16.5, True)):
+        o["k_with_C_fixed"] = dict(clean.as_dict(), chi2=chi2, Do_m=list(do))
+        assert ("the C-fixed k fit's χ² has p" in "\n".join(report._render_k(o))) is flagged
