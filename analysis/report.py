@@ -323,11 +323,22 @@ def _fit_orifice_rows(group, per_run):
     six = [x for x in rows if abs(x["Do_m"] - 6e-3) < 1e-9] if paper_silo else []     # the paper's Q is at Ds = 30 mm
     q6 = None
     if six:
-        s6 = per_run[six[0]["run"]]
-        q6 = {"value": six[0]["Q_kg_per_s"], "stderr": six[0]["Q_stderr_kg_per_s"], "paper": PAPER.Q_6mm_kg_per_s,
-              # v_o of the orifice profile over its window: the paper's worked example's other number
-              "v_o_grain_mean_m_per_s": s6.get("orifice_velocity_grain_mean_m_per_s"),
-              "v_o_area_mean_m_per_s": s6.get("orifice_velocity_m_per_s"), "v_o_paper_m_per_s": PAPER.v_o_6mm_m_per_s}
+        q = np.array([x["Q_kg_per_s"] for x in six], float)
+        se = np.array([x["Q_stderr_kg_per_s"] or np.nan for x in six], float)
+        if len(six) > 1 and np.all(np.isfinite(se) & (se > 0)):     # replicates: their weighted mean
+            w = 1.0 / se ** 2
+            value, stderr = float(np.sum(w * q) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))
+            chi2 = float(np.sum(w * (q - value) ** 2))
+        else:
+            value, stderr, chi2 = float(q.mean()), (float(se[0]) if len(six) == 1 else None), None
+        v_g = [per_run[x["run"]].get("orifice_velocity_grain_mean_m_per_s") for x in six]
+        v_a = [per_run[x["run"]].get("orifice_velocity_m_per_s") for x in six]
+        q6 = {"value": value, "stderr": stderr, "paper": PAPER.Q_6mm_kg_per_s, "rows": len(six),
+              "replicates_chi2": chi2,
+              # v_o of the orifice profile over its window (the rows' mean): the paper's worked example's other number
+              "v_o_grain_mean_m_per_s": float(np.mean(v_g)) if all(v is not None for v in v_g) else None,
+              "v_o_area_mean_m_per_s": float(np.mean(v_a)) if all(v is not None for v in v_a) else None,
+              "v_o_paper_m_per_s": PAPER.v_o_6mm_m_per_s}
     return {"orifice_rows": rows, "Q_at_6mm": q6}
 
 
@@ -373,7 +384,10 @@ def _render_orifice_rows(o):
     short = [(x["run"], x["rho_ratio_short_blocks"]) for x in rows if x.get("rho_ratio_short_blocks")]
     q6 = o.get("Q_at_6mm")
     if q6:
-        paper.append(f"Q(Do = 6 mm) = {1e3 * q6['paper']:.2f} g/s (ours {_num(1e3 * q6['value'], '.3f', None if q6['stderr'] is None else 1e3 * q6['stderr'])} g/s, "
+        reps = (f", the weighted mean of {q6['rows']} rows (χ² = {q6['replicates_chi2']:.1f} between them, "
+                f"{q6['rows'] - 1} dof)" if (q6.get("rows") or 1) > 1 and q6.get("replicates_chi2") is not None
+                else (f", the mean of {q6['rows']} rows" if (q6.get("rows") or 1) > 1 else ""))
+        paper.append(f"Q(Do = 6 mm) = {1e3 * q6['paper']:.2f} g/s (ours {_num(1e3 * q6['value'], '.3f', None if q6['stderr'] is None else 1e3 * q6['stderr'])} g/s{reps}, "
                      f"{100 * (q6['value'] / q6['paper'] - 1):+.1f} %"
                      + (f", {(q6['value'] - q6['paper']) / q6['stderr']:+.1f} of our errors; the paper quotes none"
                         if q6.get("stderr") else "") + ")")

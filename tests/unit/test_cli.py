@@ -166,3 +166,24 @@ def test_every_figure_analyse_draws_is_one_it_knows_to_remove_when_stale():
     names = set(re.findall(r'jobs\.append\(\("([a-z0-9_]+)"', inspect.getsource(cli.analyse)))
     assert names and names <= set(cli.FIGURES)
     assert set(cli.STUDY_FIGURES) <= set(cli.FIGURES)
+
+
+def test_replicate_rows_at_6_mm_give_their_weighted_mean_beside_the_papers_q(tmp_path):
+    """Two Do = 6 mm rows of the paper's silo (a replicate) and one at 7 mm: Q(6 mm) is the two rows' weighted mean
+    with its error 1/sqrt(sum w), and the report says how many rows and how far apart they are (chi^2)."""
+    runs = tmp_path / "runs"
+    q = {do: theory.beverloo(theory.Silo(30e-3, do, 1e-3, RHO_B)) for do in (6e-3, 7e-3)}
+    for name, do, f, seed in (("Do6", 6e-3, 1.0, 1), ("Do6b", 6e-3, 1.04, 2), ("Do7", 7e-3, 1.0, 3)):
+        write_run(str(runs / name), q=f * q[do], m0=20e-3, noise=1e-7, orifice=do, silo_diameter=30e-3, seed=seed,
+                  log_orifice_profile=True, tables={"orifice_profile.csv": _profile(0.1, do=do)})
+    doc = cli.analyse(str(runs), str(tmp_path / "out"))
+    series = doc["across_runs"]["orifice_series"]
+    six = [r for r in series["orifice_rows"] if r["Do_m"] == 6e-3]
+    w = np.array([1 / r["Q_stderr_kg_per_s"] ** 2 for r in six])
+    qs = np.array([r["Q_kg_per_s"] for r in six])
+    q6 = series["Q_at_6mm"]
+    assert q6["rows"] == 2 and q6["value"] == pytest.approx(np.sum(w * qs) / w.sum(), rel=1e-12)
+    assert q6["stderr"] == pytest.approx(1 / math.sqrt(w.sum()), rel=1e-12) and q6["stderr"] < min(r["Q_stderr_kg_per_s"] for r in six)
+    assert min(qs) < q6["value"] < max(qs)
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert f"the weighted mean of 2 rows (χ² = {q6['replicates_chi2']:.1f} between them, 1 dof)" in text
