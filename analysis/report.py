@@ -220,17 +220,25 @@ def orifice_table(group, per_run: dict) -> pd.DataFrame:
                          "d": [r.params.grain_diameter for r, _ in rows]})
 
 
+def _fit_without_smallest(tab, fit, min_sizes: int):
+    """``fit`` (fits.fit_k or fits.fit_C_k) on the series less its smallest orifice, where (Do - k d) is
+    least sure; None with fewer than ``min_sizes`` orifice sizes or where the fit fails."""
+    if tab["Do"].nunique() < min_sizes:
+        return None
+    rest = tab[tab["Do"] > tab["Do"].min()]
+    try:
+        return fit(rest["Do"], rest["Q"], rest["Q_err"], rest["rho_b"], float(tab["d"].iloc[0]))
+    except (ValueError, RuntimeError):
+        return None
+
+
 def _fit_k(group, per_run):
     tab = orifice_table(group, per_run)
     k = fits.fit_k(tab["Do"], tab["Q"], tab["Q_err"], tab["rho_b"], float(tab["d"].iloc[0]))
     out = {"k_with_C_fixed": dict(k.as_dict(), Do_m=[float(x) for x in tab["Do"]]), "C_fixed": PAPER.C}
-    if tab["Do"].nunique() >= 3:            # the same fit without the smallest orifice (where (Do - k d) is least sure)
-        rest = tab[tab["Do"] > tab["Do"].min()]
-        try:
-            k2 = fits.fit_k(rest["Do"], rest["Q"], rest["Q_err"], rest["rho_b"], float(tab["d"].iloc[0]))
-            out["k_with_C_fixed_without_smallest"] = dict(k2.as_dict(), without_Do_m=float(tab["Do"].min()))
-        except (ValueError, RuntimeError):
-            pass
+    k2 = _fit_without_smallest(tab, fits.fit_k, 3)
+    if k2 is not None:
+        out["k_with_C_fixed_without_smallest"] = dict(k2.as_dict(), without_Do_m=float(tab["Do"].min()))
     return out
 
 
@@ -315,8 +323,7 @@ def _fit_orifice_rows(group, per_run):
                      "core_packing_fraction": s.get("core_packing_fraction"),
                      "rho_ratio_error": ((s.get("steady") or {}).get("orifice_density_error")
                                          if rho.get("stderr") is None else None),
-                     "rho_ratio_short_blocks": ((rho.get("blocks") or {}) if (rho.get("blocks") or {}).get("short")
-                                                else None),
+                     "rho_ratio_short_blocks": rho["blocks"] if (rho.get("blocks") or {}).get("short") else None,
                      "drifting": _drifting(s["steady"]) if s.get("steady") else []})
     paper_silo = group and all(abs(r.params.silo_diameter - PAPER.silo_diameter) < 1e-9
                                and abs(r.params.grain_diameter - 1e-3) < 1e-12 for r in group)
@@ -425,14 +432,10 @@ def _fit_C_k(group, per_run):
         out = {"C_free": C.as_dict(), "k_free": k2.as_dict()}
     except (ValueError, RuntimeError) as exc:
         return {"C_k_free_error": str(exc)}
-    if tab["Do"].nunique() >= 4:
-        rest = tab[tab["Do"] > tab["Do"].min()]
-        try:
-            C3, k3 = fits.fit_C_k(rest["Do"], rest["Q"], rest["Q_err"], rest["rho_b"], float(tab["d"].iloc[0]))
-            out.update(C_free_without_smallest=C3.as_dict(), k_free_without_smallest=k3.as_dict(),
-                       free_without_Do_m=float(tab["Do"].min()))
-        except (ValueError, RuntimeError):
-            pass
+    ck = _fit_without_smallest(tab, fits.fit_C_k, 4)
+    if ck is not None:
+        out.update(C_free_without_smallest=ck[0].as_dict(), k_free_without_smallest=ck[1].as_dict(),
+                   free_without_Do_m=float(tab["Do"].min()))
     return out
 
 
