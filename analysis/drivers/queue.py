@@ -287,8 +287,10 @@ class Queue:
                     waiting = True
                     continue
                 try:
-                    self.say(core, f"packing {p.packing_key()} for {p.name}")
-                    made = self.make_packing(core, p, (lock, plock))
+                    made = True
+                    if fill_command(p, self.cache, 1, self.code):       # still missing now that we hold its lock
+                        self.say(core, f"packing {p.packing_key()} for {p.name}")
+                        made = self.make_packing(core, p, (lock, plock))
                 except BaseException:
                     lock.release()
                     raise

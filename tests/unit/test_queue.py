@@ -374,3 +374,28 @@ def test_a_row_finished_while_a_worker_took_its_lock_is_not_run_again(tmp_path, 
         assert q.row_lock(first).holder() is None       # the finished row's lock was let go
     finally:
         lock.release()
+
+
+def test_a_packing_made_while_a_worker_took_its_lock_is_not_made_again(tmp_path, monkeypatch):
+    """The cache is read before the packing lock is taken: a packing another worker finishes in between
+    must be used as it is, with no command run (found as a CI failure: an empty command was started)."""
+    results = str(tmp_path / "runs")
+    rows = queue.queued_rows(["orifice:pilot"])
+    first = rows[0][2]
+    real = queue.Lock.acquire
+
+    def acquire(self, note=""):
+        ok = real(self, note)
+        if ok and self.path.endswith(f"packing-{first.packing_key()}.lock"):
+            _cache(results, first)                      # the other worker's packing landed just now
+        return ok
+    monkeypatch.setattr(queue.Lock, "acquire", acquire)
+    fake = FakeRuns(results, rows=rows)
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
+    q = queue.Queue(rows, results, [0])
+    p, lock = q.next_row(0)
+    try:
+        assert p.name == first.name and fake.calls == []       # the row is taken, nothing was started
+        assert q.packing_lock(first).holder() is None
+    finally:
+        lock.release()
