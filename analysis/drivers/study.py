@@ -107,8 +107,10 @@ def progress(results_dir, p: SiloParams) -> str:
         out.append(f"checkpoint at discharge t = {cur.get('discharge_time_s', float('nan')):.4g} s "
                    f"(step {cur.get('iter')}, written {cur.get('written')}): resumes from there")
     if prog:
-        out.append(f"last seen at discharge t = {prog.get('time_s', float('nan')):.4g} s, "
-                   f"{100 * prog.get('discharged', 0.0):.1f} % discharged")
+        seen = f"last seen at discharge t = {prog.get('time_s', float('nan')):.4g} s"
+        if "discharged" in prog:         # a resume's own first record has no fraction yet
+            seen += f", {100 * prog['discharged']:.1f} % discharged"
+        out.append(seen)
     if resumes:
         out.append(f"resumed {resumes} time(s)")
     return "; ".join(out)

@@ -3,12 +3,14 @@ import glob
 import json
 import os
 import subprocess
+import time
 
 import numpy as np
 import pytest
 
 from analysis import cli, report, studies
 from analysis.drivers import study
+from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import split_words
 
@@ -477,3 +479,27 @@ def test_a_resumed_rows_cpu_hours_count_each_stretchs_threads_where_its_meta_rec
     # a row whose last stretch ran on one thread but an earlier on two is not one thread's: the law leaves it out
     slow = dict(mixed, threads=1, grains=2000, grain_steps_per_s=0.1 * law(2000))
     assert costs.predict(one + [slow], str(tmp_path / "cache"), {})["speed_law"] == model["speed_law"]
+
+
+def test_wall_time_lost_after_a_checkpoint_is_counted_once_however_many_resumes_die(tmp_path, monkeypatch):
+    """A dies 300 s past the checkpoint; B resumes and dies before its first progress write; C resumes:
+    A's 300 s are counted at B's resume and not again at C's.  D resumes after C died 50 s into its stretch."""
+    from yade_scripts.contract.runfiles import wall_time_lost, write_progress
+    clock = {"t": 1000.0}
+    monkeypatch.setattr(time, "time", lambda: clock["t"])
+    folder = str(tmp_path)
+    read = lambda: json.load(open(os.path.join(folder, schema.PROGRESS)))
+    checkpoint = 700.0                                       # written at 700 s by A, which began at 100 s
+    write_progress(folder, 100.0, time_s=0.2, iter=5, discharged=0.1)        # A's last record, at 1000 s
+    lost_b = wall_time_lost(read(), checkpoint)
+    clock["t"] = 1100.0
+    write_progress(folder, clock["t"], time_s=0.15, iter=4, resumed=True)    # B's resume record; B dies
+    clock["t"] = 1200.0
+    lost_c = wall_time_lost(read(), checkpoint)
+    write_progress(folder, clock["t"], time_s=0.15, iter=4, resumed=True)    # C's resume record
+    clock["t"] = 1250.0
+    write_progress(folder, 1201.0, time_s=0.16, iter=5, discharged=0.11)     # C's stretch, 49 s in; C dies
+    lost_d = wall_time_lost(read(), checkpoint)
+    assert (lost_b, lost_c, lost_d) == (300.0, 0.0, 49.0)
+    assert wall_time_lost({}, checkpoint) == 0.0                              # no record: nothing known lost
+    assert wall_time_lost({"wall_clock": 1000.0}, checkpoint) == 300.0        # a record of the old writer

@@ -50,3 +50,20 @@ def write_meta(folder: str, meta: dict) -> str:
     path = os.path.join(folder, schema.META)
     atomic_write_text(path, json.dumps(meta, indent=1, default=float))
     return path
+
+
+def write_progress(folder: str, stretch_start: float, **fields) -> None:
+    """``progress.json``: the wall clock now, when this process's stretch of the discharge began, and ``fields``."""
+    import time
+    atomic_write_text(os.path.join(folder, schema.PROGRESS),
+                      json.dumps({"wall_clock": time.time(), "stretch_start": stretch_start, **fields}))
+
+
+def wall_time_lost(progress: dict, checkpoint_wall_clock: float) -> float:
+    """Wall time [s] a dead process spent past the checkpoint a resume starts from: its last progress
+    write less the later of the checkpoint and that process's start.  A process that died before its
+    first progress write left the record of the process before it, whose loss was counted when it was
+    resumed: a resume writes ``progress.json`` at once, so that record names the resumed process's start."""
+    last = float(progress.get("wall_clock", checkpoint_wall_clock))
+    start = float(progress.get("stretch_start", float("-inf")))
+    return max(0.0, last - max(checkpoint_wall_clock, start))

@@ -19,7 +19,7 @@ from yade.minieigenHP import Vector3
 from yade.wrapper import Omega, VTKRecorder
 
 from ..contract import schema
-from ..contract.runfiles import atomic_write_bytes, atomic_write_text, write_meta, write_table
+from ..contract.runfiles import atomic_write_bytes, wall_time_lost, write_meta, write_progress, write_table
 from ..measure import feed, guard
 from ..measure.resolution import ResolutionLedger, flags as resolution_flags
 from ..measure.steady import MIN_BLOCK_S, MIN_BLOCKS, steady_flow_rate, time_to_target
@@ -410,8 +410,7 @@ class DischargeRun:
                 eta = spent * max(0.0, min((p.stop_discharged_fraction - frac) / max(frac, 1e-9),
                                            (p.stop_time - t) / max(t, 1e-9)))
                 rate = (O.iter - steps0) / max(now - w0, 1e-9)
-                atomic_write_text(os.path.join(self.out_dir, schema.PROGRESS),
-                                  json.dumps({"wall_clock": now, "time_s": t, "iter": O.iter, "discharged": frac}))
+                write_progress(self.out_dir, w0, time_s=t, iter=O.iter, discharged=frac)
                 if p.feed:       # steady flow: the fraction means nothing; show the flow rate so far
                     q = self._steady_estimate()
                     t_end = min(p.stop_time, time_to_target(q, t, p.sample_interval, p.stop_relative_error))
@@ -568,7 +567,8 @@ def run_from_params(p, options: dict, run_class=None) -> tuple[str, dict]:
     try:
         if cur is not None:
             progress = _read_json(os.path.join(out_dir, schema.PROGRESS))
-            lost = max(0.0, progress.get("wall_clock", cur["wall_clock"]) - cur["wall_clock"])
+            lost = wall_time_lost(progress, cur["wall_clock"])
+            write_progress(out_dir, time.time(), time_s=cur["discharge_time_s"], iter=cur["iter"], resumed=True)
             for k in ("start_time", "packing_file", "packing_reused", "fill_wall_time_s", "grains",
                       "first_stretch_threads"):
                 if k in old_meta:
