@@ -63,10 +63,11 @@ def _fig_beverloo(group, result, summary, runs=()):
 
 
 def _series_label(fits: dict, runs) -> str:
-    """A series by its silo and friction: 'Ds = 10 mm, μ = 0.5'."""
+    """A series by its silo, friction and flow mode: 'Ds = 10 mm, μ = 0.5, free'."""
     first = next(r for r in runs if r.name in fits["runs"]) if fits["runs"] else None
     mu = f", μ = {first.params.friction_grain:g}" if first is not None else ""
-    return f"Ds = {fits['silo_diameter_m'] * 1e3:g} mm{mu}"
+    mode = {True: ", steady", False: ", free"}.get(fits.get("steady_flow"), "")
+    return f"Ds = {fits['silo_diameter_m'] * 1e3:g} mm{mu}{mode}"
 
 
 def _fig_orifice_profiles(group, result, summary, runs=()):

@@ -1002,7 +1002,8 @@ def series_key(study: studies.Study) -> str:
 
 def _series_fits(study: studies.Study, group, per_run: dict) -> dict:
     accepted = [r for r in group if not per_run[r.name]["series_refusal"]]
-    o = {"silo_diameter_m": group[0].params.silo_diameter, "runs": [r.name for r in accepted],
+    o = {"silo_diameter_m": group[0].params.silo_diameter, "steady_flow": bool(group[0].params.feed),
+         "runs": [r.name for r in accepted],
          "refused": {r.name: per_run[r.name]["series_refusal"] for r in group if per_run[r.name]["series_refusal"]}}
     for name in study.fits:
         if name in ROW_TABLES:
@@ -1192,7 +1193,9 @@ def _ode_along_lines(summary: dict) -> list:
 
 
 def _ds_label(o: dict) -> str:
-    return f", Ds = {1e3 * o['silo_diameter_m']:g} mm" if o.get("silo_diameter_m") else ""
+    """The series' silo and, where the summary says, its flow mode."""
+    mode = {True: " (steady flow)", False: " (free discharges)"}.get(o.get("steady_flow"), "")
+    return (f", Ds = {1e3 * o['silo_diameter_m']:g} mm" if o.get("silo_diameter_m") else "") + mode
 
 
 def _series_lines(study: studies.Study, o: dict) -> list:

@@ -72,8 +72,9 @@ class Study:
         return values[0] if self.together or len(values) == 1 else values
 
     def key(self, params: SiloParams) -> tuple:
-        """The physics fields a series shares (every one except the varied ones)."""
-        return tuple((f, getattr(params, f)) for f in PHYSICS_FIELDS if f not in self.varies)
+        """The physics fields a series shares (every one except the varied ones), and the flow mode: a
+        steady-flow row (constant head) and a free discharge (a draining column) never share a series."""
+        return tuple((f, getattr(params, f)) for f in PHYSICS_FIELDS if f not in self.varies) + (("feed", params.feed),)
 
     def series(self, runs) -> list:
         """Groups of runs (or of ``SiloParams``) that differ only in what the study varies.

@@ -127,7 +127,7 @@ def test_fig6_gets_the_smaller_orifice_series_apart_from_the_papers_silo(tmp_pat
         return real(table, k_fit, Ck_fit, label, others)
     monkeypatch.setattr(figures, "fig_beverloo", spy)
     doc = cli.analyse(str(runs), str(tmp_path / "out"))
-    assert seen == {"main": [6e-3, 7e-3], "label": "Ds = 30 mm, μ = 0.5", "others": [([3e-3, 4e-3], "Ds = 10 mm, μ = 0.5")]}
+    assert seen == {"main": [6e-3, 7e-3], "label": "Ds = 30 mm, μ = 0.5, free", "others": [([3e-3, 4e-3], "Ds = 10 mm, μ = 0.5, free")]}
     assert doc["across_runs"]["orifice_series"]["silo_diameter_m"] == 30e-3
     assert "fig6_beverloo.png" in doc["figures"]
 

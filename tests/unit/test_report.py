@@ -95,7 +95,8 @@ def test_a_smaller_silos_series_is_fitted_apart_and_labelled_by_its_size(tmp_pat
     assert main["k_with_C_fixed"]["value"] == pytest.approx(theory.PAPER.k, abs=1e-3)     # not mixed
     assert other["k_with_C_fixed"]["value"] == pytest.approx(1.2, abs=1e-3)
     text = report.markdown(summary, [])
-    assert "## Orifice series, Ds = 20 mm" in text and "### Orifice series, Ds = 10 mm: another series" in text
+    assert "## Orifice series, Ds = 20 mm (free discharges)" in text
+    assert "### Orifice series, Ds = 10 mm (free discharges): another series" in text
 
 
 def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():

@@ -71,6 +71,9 @@ def test_series_group_by_every_physics_field_but_the_varied_ones():
     paper = [base.replace(silo_diameter=30e-3, fill_height=45e-3, orifice_diameter=do) for do in (6e-3, 7e-3)]
     assert orifice.main_series(ps + paper) == paper        # the paper's silo leads, though it has fewer rows
     assert orifice.series(ps + paper) == [ps, paper]       # and the smaller silo stays a series of its own
+    steady = [p.replace(feed=True) for p in ps]
+    assert orifice.series(ps + steady[:2] + steady[2:]) == [ps, steady]    # steady rows never join free discharges
+    assert orifice.series(ps[:1] + steady[2:]) == []                   # one Do of each mode: no series
     fr = [base.replace(friction_grain=mu, friction_wall=mu) for mu in (0.1, 0.3)]
     unlinked = [base.replace(friction_grain=0.2, friction_wall=0.5)]
     assert friction.series(fr + unlinked + ps[:2]) == [fr]          # other orifices: another series
