@@ -520,13 +520,8 @@ def _render_dissipation(o):
 
 
 def _fit_mu_I(group, per_run):
-    steady_rows = [r for r in group if r.params.feed]
-    if steady_rows:
-        out = _fit_mu_I_steady(steady_rows, per_run)
-        free = [r.name for r in group if not r.params.feed]
-        if free:
-            out["not_fitted"] = {n: "a free discharge in a series of steady rows: fitted with those only" for n in free}
-        return out
+    if group[0].params.feed:             # a series holds one flow mode (studies.Study.key)
+        return _fit_mu_I_steady(group, per_run)
     res = {}
     for rule in theory.LOW_FRICTION_RULES:
         per = {}
@@ -828,8 +823,6 @@ def _render_mu_I_steady(f):
     failed = {(rule, n): why for rule, v in f["rules"].items() for n, why in v["failed"].items()}
     if failed:
         lines += [""] + [f"- {rule}, `{n}`: {why}" for (rule, n), why in failed.items()]
-    for n, why in (f.get("not_fitted") or {}).items():
-        lines.append(f"- `{n}`: {why}")
     return lines
 
 

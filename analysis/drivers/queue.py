@@ -58,6 +58,10 @@ WAIT = "wait"
 #: a row whose run folder changed this recently, with no lock of the queue's, may be running outside it [s]
 RECENT_S = 900.0
 
+#: ``Lock.acquire`` tries this often, this far apart [s], before it calls a lock held: ``Lock.holder``
+#: probes with a shared lock for a moment, which must not turn a free row away
+ACQUIRE_TRIES, ACQUIRE_RETRY_S = 3, 0.02
+
 
 def resolve_item(item: str) -> str:
     """``study[:size]`` or a table path -> a table file."""
@@ -163,11 +167,15 @@ class Lock:
     def acquire(self, note: str = "") -> bool:
         os.makedirs(os.path.dirname(self.path), exist_ok=True)
         fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            return False
+        for attempt in range(ACQUIRE_TRIES):      # ``holder`` probes with a brief shared lock: try again
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if attempt == ACQUIRE_TRIES - 1:
+                    os.close(fd)
+                    return False
+                time.sleep(ACQUIRE_RETRY_S)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()} {note}\n".encode(), 0)
         self.fd = fd
@@ -277,7 +285,7 @@ class Queue:
             lock = self.row_lock(p)
             if not lock.acquire(_name(core)):
                 continue
-            if status(self.results, p) == schema.COMPLETE:     # finished by another worker since we looked
+            if p.name in self.failed or status(self.results, p) == schema.COMPLETE:    # ended by another worker since we looked
                 lock.release()
                 continue
             if fill_command(p, self.cache, 1, self.code):
@@ -288,7 +296,10 @@ class Queue:
                     continue
                 try:
                     made = True
-                    if fill_command(p, self.cache, 1, self.code):       # still missing now that we hold its lock
+                    if p.packing_key() in self.failed_packings:         # failed in another worker since we looked
+                        self.failed.add(p.name)
+                        made = False
+                    elif fill_command(p, self.cache, 1, self.code):     # still missing now that we hold its lock
                         self.say(core, f"packing {p.packing_key()} for {p.name}")
                         made = self.make_packing(core, p, (lock, plock))
                 except BaseException:

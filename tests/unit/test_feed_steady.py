@@ -302,11 +302,12 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
                     pressures=0.204, log_energy=True,
                     columns_extra={"wall_sigma_rr_mean_Pa": np.full(len(t), wall), "wall_force_z_N": fz,
                                    "column_height_m": np.full(len(t), h)})
-    # a free discharge of the same silo joins the series (feed is not a physics field) and is named, not fitted
+    # a free discharge of the same silo and friction is of another flow mode: not in the steady series
     write_run(str(tmp_path / "runs" / "free"), q=15e-3, m0=8e-3, silo_diameter=ds, orifice=do, mu=0.5, fill_height=h)
     doc = cli.analyse(str(tmp_path / "runs"), str(tmp_path / "out"))
     fr = doc["across_runs"]["friction_series"]
-    assert fr["steady"] and fr["best_rule"] == true and list(fr["not_fitted"]) == ["free"]
+    assert fr["steady"] and fr["steady_flow"] and fr["best_rule"] == true and "free" not in fr["runs"]
+    assert "friction_series_other" not in doc["across_runs"] and "free" not in fr["rows"]
     rules = fr["rules"]
     for name, x in rules[true]["per_run"].items():
         assert x["mu_I"] == pytest.approx(truth[x["mu"]], abs=4 * x["mu_I_stderr"]), name
@@ -330,7 +331,7 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
     assert "fig8_friction.png" in doc["figures"]
     text = (tmp_path / "out" / "report.md").read_text()
     assert "## Friction series" in text and f"**{true}**" in text and "cannot tell the rules apart" in text
-    assert "`free`: a free discharge in a series of steady rows" in text
+    assert "## Friction series, Ds = 24 mm (steady flow)" in text and "`free`" not in text.split("## Friction series")[1]
     for name, row in fr["rows"].items():                   # each row's Q/Q_Bev and W_d/Q carry their errors
         st = steady.summary(load_run(str(tmp_path / "runs" / name)))
         assert row["Q_over_Q_beverloo_stderr"] == pytest.approx(

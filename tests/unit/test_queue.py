@@ -31,9 +31,11 @@ def _cache(results, p):
 class FakeRuns:
     """Stands in for YADE: a run command marks its row with ``outcome(p)``; records every command."""
 
-    def __init__(self, results, outcome=lambda p: "complete", block=None, delay=0.0, fill_gate=None, fill_rc=0,
+    def __init__(self, results, outcome=lambda p: "complete", block=None, pair=False, fill_gate=None, fill_rc=0,
                  rows=()):
-        self.results, self.outcome, self.block, self.delay = results, outcome, block, delay
+        """``pair``: each run waits until a second run has started (two workers, however loaded the machine)."""
+        self.results, self.outcome, self.block = results, outcome, block
+        self.pair, self.runs_started = (threading.Event() if pair else None), 0
         self.fill_gate, self.fill_rc, self.rows = fill_gate, fill_rc, rows
         self.calls, self.lock, self.procs = [], threading.Lock(), []
 
@@ -57,18 +59,23 @@ class FakeRuns:
                     runs.calls.append((cmd, env))
                     if len(runs.calls) > 50:
                         raise AssertionError("the queue keeps starting rows")
+                    if not fill:
+                        runs.runs_started += 1
+                        if runs.pair is not None and runs.runs_started >= 2:
+                            runs.pair.set()
                 self.p = runs.packing_params(cmd) if fill and "restore" in cmd else runs.params(cmd)
 
             def wait(self):
                 if fill:
                     if runs.fill_gate is not None:
-                        runs.fill_gate.wait(5)
+                        runs.fill_gate.wait(30)
                     if runs.fill_rc == 0:
                         _cache(runs.results, self.p)
                     return runs.fill_rc
                 if runs.block is not None:
-                    runs.block.wait(5)
-                time.sleep(runs.delay)
+                    runs.block.wait(30)
+                if runs.pair is not None:
+                    runs.pair.wait(30)
                 st = runs.outcome(self.p) if not self.signals else "interrupted"
                 _mark(runs.results, self.p, st)
                 return 0 if st == "complete" else 1
@@ -88,7 +95,7 @@ def _stop_once_started(q, fake, gate, before_release=None):
     queue must end.  ``before_release``: checks made while the process is still held."""
     t = threading.Thread(target=q.run)
     t.start()
-    for _ in range(250):
+    for _ in range(1500):                  # bounds of 30 s: a loaded machine may stall a thread for seconds
         if fake.procs:
             break
         time.sleep(0.02)
@@ -96,7 +103,7 @@ def _stop_once_started(q, fake, gate, before_release=None):
     if before_release:
         before_release()
     gate.set()
-    t.join(5)
+    t.join(30)
     assert not t.is_alive()
 
 
@@ -275,7 +282,7 @@ def test_a_worker_waits_for_the_shared_packing_instead_of_leaving(tmp_path, monk
     results = str(tmp_path / "runs")
     rows = queue.queued_rows(["orifice:pilot"])
     gate = threading.Event()                                # the packing takes a while
-    fake = FakeRuns(results, delay=0.5, fill_gate=gate, rows=rows)     # a row runs far longer than a poll
+    fake = FakeRuns(results, pair=True, fill_gate=gate, rows=rows)     # a row runs until the other worker runs one
     monkeypatch.setattr(subprocess, "Popen", fake.popen)
     q = queue.Queue(rows, results, [0, 1])
     q.poll_s = 0.05
@@ -283,7 +290,7 @@ def test_a_worker_waits_for_the_shared_packing_instead_of_leaving(tmp_path, monk
     t.start()
     threading.Event().wait(0.5)
     gate.set()
-    t.join(10)
+    t.join(30)
     fills = [c for c, _ in fake.calls if "fill_only=1" in c or "restore" in c]
     assert not t.is_alive() and len(fills) == 1
     cores = {c[2] for c, _ in fake.calls if c not in fills}
@@ -399,3 +406,59 @@ def test_a_packing_made_while_a_worker_took_its_lock_is_not_made_again(tmp_path,
         assert q.packing_lock(first).holder() is None
     finally:
         lock.release()
+
+
+def test_a_row_or_packing_failed_while_a_worker_took_its_lock_is_not_tried_again(tmp_path, monkeypatch):
+    """Failure is read before the locks are taken: a row another worker failed in between, or a packing
+    whose fill failed in between, must not start again (each is a set the workers share)."""
+    rows = queue.queued_rows(["orifice:pilot"])
+    first, second = rows[0][2], rows[1][2]
+    real = queue.Lock.acquire
+
+    def queue_where(results, lock_name, fail):
+        q = queue.Queue(rows, results, [0])
+
+        def acquire(self, note=""):
+            ok = real(self, note)
+            if ok and self.path.endswith(lock_name):
+                fail(q)                                     # the other worker's run or fill failed just now
+            return ok
+        monkeypatch.setattr(queue.Lock, "acquire", acquire)
+        return q
+    fake = FakeRuns(str(tmp_path / "a" / "runs"), rows=rows)
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
+    _cache(fake.results, first)                              # the packing is there: only the row's lock matters
+    q = queue_where(fake.results, f"{first.name}.lock", lambda q: q.failed.add(first.name))
+    p, lock = q.next_row(0)
+    lock.release()
+    assert p.name == second.name and fake.calls == [] and q.row_lock(first).holder() is None
+    fake = FakeRuns(str(tmp_path / "b" / "runs"), rows=rows)
+    monkeypatch.setattr(subprocess, "Popen", fake.popen)
+    q = queue_where(fake.results, f"packing-{first.packing_key()}.lock",
+                    lambda q: q.failed_packings.add(first.packing_key()))
+    assert q.next_row(0) is None and fake.calls == []       # every pilot row shares the failed packing
+    assert {p.name for _, _, p in rows} <= q.failed
+    assert all(q.row_lock(p).holder() is None for _, _, p in rows) and q.packing_lock(first).holder() is None
+
+
+def test_a_lock_probed_by_holder_at_that_moment_is_still_acquired(tmp_path):
+    """``holder`` takes a shared lock for a moment; an acquire in that moment waits it out."""
+    path = str(tmp_path / "q" / "row.lock")
+    first = queue.Lock(path)
+    assert first.acquire("before")                         # the lock file exists, free
+    first.release()
+    fd = os.open(path, os.O_RDONLY)
+    import fcntl
+    fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)          # a probe in progress
+    threading.Timer(queue.ACQUIRE_RETRY_S / 2, os.close, (fd,)).start()
+    lk = queue.Lock(path)
+    try:
+        assert lk.acquire("worker")
+    finally:
+        lk.release()
+    held = queue.Lock(path)
+    assert held.acquire("holder")
+    try:
+        assert not queue.Lock(path).acquire("worker")          # an exclusive holder still refuses
+    finally:
+        held.release()
