@@ -256,10 +256,12 @@ class Queue:
         cmd = fill_command(p, self.cache, 1, self.code)       # one thread: a packing note does not say how many
         restore = bool(cmd) and cmd[5] == _in(self.code, PACKINGS_TOOL)
         rc = self._call(core, cmd, self.log(p), f"packing {p.packing_key()}", locks)
+        if self.stopping.is_set():            # stopped, not failed: nothing more starts, nothing is marked
+            return False
         if rc not in (0, None) and restore:
             self.say(core, f"restoring the committed packing {p.packing_key()} failed: filling it instead")
             rc = self._call(core, _fill(p, self.cache, 1, self.code), self.log(p), f"packing {p.packing_key()}", locks)
-        if rc not in (0, None):
+        if rc not in (0, None) and not self.stopping.is_set():
             self.say(core, f"the packing {p.packing_key()} for {p.name} failed (rc {rc}); log {self.log(p)}")
             self.failed_packings.add(p.packing_key())
         return rc == 0
@@ -410,11 +412,14 @@ def main(argv=None) -> int:
     if args.status:
         print("\n".join(q.status_lines()))
         return 0
-    signal.signal(signal.SIGTERM, q.stop)
-    signal.signal(signal.SIGINT, q.stop)
-    print(f"[queue] {len(rows)} rows, workers {', '.join(map(_name, cores))}, code {code}, results {q.results}",
-          flush=True)
-    return q.run()
+    before = {sig: signal.signal(sig, q.stop) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        print(f"[queue] {len(rows)} rows, workers {', '.join(map(_name, cores))}, code {code}, results {q.results}",
+              flush=True)
+        return q.run()
+    finally:
+        for sig, handler in before.items():         # a caller in the same process (tests) gets its own back
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

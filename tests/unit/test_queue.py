@@ -3,6 +3,7 @@ keep two workers off one row and one packing; a failed row is not retried; SIGTE
 import json
 import os
 import shutil
+import signal
 import subprocess
 import threading
 import time
@@ -69,6 +70,8 @@ class FakeRuns:
                 if fill:
                     if runs.fill_gate is not None:
                         runs.fill_gate.wait(30)
+                    if self.signals:                 # YADE stopped by SIGTERM ends with -15
+                        return -15
                     if runs.fill_rc == 0:
                         _cache(runs.results, self.p)
                     return runs.fill_rc
@@ -135,7 +138,9 @@ def test_every_row_not_complete_runs_once_pinned_with_the_chosen_code(tmp_path, 
     fake = FakeRuns(results, rows=rows)
     monkeypatch.setattr(subprocess, "Popen", fake.popen)
     monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    handlers = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     assert queue.main(["orifice:pilot", "--cores", "0,1", "--results", results, "--code", frozen]) == 0
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == handlers   # given back
     fills = [c for c, _ in fake.calls if "fill_only=1" in c or "restore" in c]
     runs = [(c, e) for c, e in fake.calls if c not in fills]
     assert len(fills) == 1                                      # the pilot rows share one packing, made once
@@ -329,7 +334,7 @@ def test_a_lock_is_exclusive_between_threads_and_processes_and_never_stale(tmp_p
     assert queue.Lock(path).holder() is None                # which ended with the child
 
 
-def test_stop_during_a_packing_starts_no_row(tmp_path, monkeypatch):
+def test_stop_during_a_packing_starts_no_row(tmp_path, monkeypatch, capsys):
     results = str(tmp_path / "runs")
     rows = queue.queued_rows(["orifice:pilot"])
     gate = threading.Event()
@@ -341,6 +346,8 @@ def test_stop_during_a_packing_starts_no_row(tmp_path, monkeypatch):
         assert fake.procs and fake.procs[0].signals         # the fill got SIGTERM
     _stop_once_started(q, fake, gate, fill_signalled)
     assert len(fake.procs) == 1                             # and no row started after it
+    assert not q.failed and not q.failed_packings           # stopped is not failed
+    assert "failed" not in capsys.readouterr().out
 
 
 def test_a_row_the_queue_itself_ran_is_not_taken_for_one_running_elsewhere(tmp_path, monkeypatch):
