@@ -91,7 +91,8 @@ def fill_hours_on_record(note: dict) -> float:
 def tables() -> list:
     """(study name, size, table path) of every registered table, then the single runs."""
     out = [(s.name, size, s.table_path(size)) for s in studies.STUDIES for size in s.sizes]
-    out += [("single", "", t) for t in sorted(glob.glob(os.path.join(studies.TABLE_DIR, "single", "*.table")))]
+    out += [("single", os.path.splitext(os.path.basename(t))[0], t)          # size: the table's own name
+            for t in sorted(glob.glob(os.path.join(studies.TABLE_DIR, "single", "*.table")))]
     return out
 
 
