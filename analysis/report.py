@@ -1013,7 +1013,7 @@ def _series_fits(study: studies.Study, group, per_run: dict) -> dict:
 
 def across_runs(runs, per_run: dict) -> dict:
     """For each study with a series: its main series (``Study.main_series``: the largest silo), the runs
-    refused from it and the fits; its other series (smaller silos, other materials) under
+    refused from it and the fits; its other series (smaller silos, other materials, the other flow mode) under
     ``<study>_series_other``, each fitted on its own, never mixed with the main one.
 
     A series' fits use only the runs that ``series_refusal`` accepts, and need two distinct values of

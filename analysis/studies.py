@@ -4,8 +4,8 @@ A study is a table of runs (one per size: ``mini``, ``pilot``, ``full``; the fil
 ``yade_scripts/studies/``) and one entry of ``STUDIES`` saying which parameter fields it
 varies, which across-run fits ``analysis.report`` makes of a series and which figures
 ``analysis.cli`` draws.  A *series* is a group of runs that agree on every field of
-``PHYSICS_FIELDS`` except the varied ones and that have at least two distinct values of
-the varied fields.  The study driver (``python -m analysis.drivers.study NAME``), the
+``PHYSICS_FIELDS`` except the varied ones, share one flow mode (steady flow at constant head, or
+free discharges) and have at least two distinct values of the varied fields.  The study driver (``python -m analysis.drivers.study NAME``), the
 report and the CLI iterate this registry; nothing else knows the studies by name.
 
 Standard library and the contract only, so the study driver imports it cheaply.
@@ -22,8 +22,8 @@ TABLE_DIR = os.path.join(REPO, "yade_scripts", "studies")
 SIZES = ("mini", "pilot", "full")
 
 #: the fields that define the physics of a run (material and geometry); runs of one series
-#: agree on all of these except the study's varied fields.  Seeds, numerics, stop
-#: criteria and logging may differ within a series.
+#: agree on all of these except the study's varied fields, and on the flow mode (``feed``).
+#: Seeds, numerics, stop criteria and logging may differ within a series.
 PHYSICS_FIELDS = ("grain_diameter", "grain_density", "young_modulus", "poisson_ratio", "restitution",
                   "friction_grain", "friction_wall", "gravity",
                   "silo_diameter", "orifice_diameter", "orifice_shape", "fill_height")

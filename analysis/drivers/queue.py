@@ -299,7 +299,6 @@ class Queue:
                 try:
                     made = True
                     if p.packing_key() in self.failed_packings:         # failed in another worker since we looked
-                        self.failed.add(p.name)
                         made = False
                     elif fill_command(p, self.cache, 1, self.code):     # still missing now that we hold its lock
                         self.say(core, f"packing {p.packing_key()} for {p.name}")
@@ -313,6 +312,7 @@ class Queue:
                     lock.release()
                     if self.stopping.is_set():
                         return None
+                    self.failed.add(p.name)        # its packing failed: the queue's exit status says so
                     continue
             if self.stopping.is_set():
                 lock.release()

@@ -448,7 +448,7 @@ def test_a_row_or_packing_failed_while_a_worker_took_its_lock_is_not_tried_again
     assert all(q.row_lock(p).holder() is None for _, _, p in rows) and q.packing_lock(first).holder() is None
 
 
-def test_a_lock_probed_by_holder_at_that_moment_is_still_acquired(tmp_path):
+def test_a_lock_probed_by_holder_at_that_moment_is_still_acquired(tmp_path, monkeypatch):
     """``holder`` takes a shared lock for a moment; an acquire in that moment waits it out."""
     path = str(tmp_path / "q" / "row.lock")
     first = queue.Lock(path)
@@ -457,10 +457,16 @@ def test_a_lock_probed_by_holder_at_that_moment_is_still_acquired(tmp_path):
     fd = os.open(path, os.O_RDONLY)
     import fcntl
     fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)          # a probe in progress
-    threading.Timer(queue.ACQUIRE_RETRY_S / 2, os.close, (fd,)).start()
+    slept = []
+
+    def sleep(s):                                           # the probe ends while acquire waits its first retry
+        if not slept:
+            os.close(fd)
+        slept.append(s)
+    monkeypatch.setattr(queue.time, "sleep", sleep)
     lk = queue.Lock(path)
     try:
-        assert lk.acquire("worker")
+        assert lk.acquire("worker") and slept == [queue.ACQUIRE_RETRY_S]
     finally:
         lk.release()
     held = queue.Lock(path)
@@ -469,3 +475,15 @@ def test_a_lock_probed_by_holder_at_that_moment_is_still_acquired(tmp_path):
         assert not queue.Lock(path).acquire("worker")          # an exclusive holder still refuses
     finally:
         held.release()
+
+
+def test_a_failed_packing_fails_the_queue_and_starts_none_of_its_rows(tmp_path, monkeypatch, capsys):
+    results = str(tmp_path / "runs")
+    for chosen in ([], ["Do5mm"]):                          # three rows on the packing, or one (the last scanned)
+        rows = queue.queued_rows(["orifice:pilot"], chosen)
+        fake = FakeRuns(results, fill_rc=3, rows=rows)
+        monkeypatch.setattr(subprocess, "Popen", fake.popen)
+        monkeypatch.setattr(os, "cpu_count", lambda: 2)
+        assert queue.main(["orifice:pilot", "--cores", "0", "--results", results, "--rows", ",".join(chosen)]) == 1
+        (fill, _), = fake.calls                             # the pilot rows' one packing (not committed): filled once
+        assert "fill_only=1" in fill and "failed (rc 3)" in capsys.readouterr().out

@@ -57,7 +57,7 @@ def test_every_fit_and_figure_the_registry_names_exists():
     assert sum(s.overview for s in studies.STUDIES) == 1
 
 
-def test_series_group_by_every_physics_field_but_the_varied_ones():
+def test_series_group_by_every_physics_field_but_the_varied_ones_and_by_flow_mode():
     orifice, friction = studies.get("orifice"), studies.get("friction")
     base = SiloParams()
     ps = [base.replace(orifice_diameter=do) for do in (4e-3, 5e-3, 6e-3)]
@@ -72,7 +72,7 @@ def test_series_group_by_every_physics_field_but_the_varied_ones():
     assert orifice.main_series(ps + paper) == paper        # the paper's silo leads, though it has fewer rows
     assert orifice.series(ps + paper) == [ps, paper]       # and the smaller silo stays a series of its own
     steady = [p.replace(feed=True) for p in ps]
-    assert orifice.series(ps + steady[:2] + steady[2:]) == [ps, steady]    # steady rows never join free discharges
+    assert orifice.series(ps + steady) == [ps, steady]                 # steady rows never join free discharges
     assert orifice.series(ps[:1] + steady[2:]) == []                   # one Do of each mode: no series
     fr = [base.replace(friction_grain=mu, friction_wall=mu) for mu in (0.1, 0.3)]
     unlinked = [base.replace(friction_grain=0.2, friction_wall=0.5)]
@@ -484,25 +484,35 @@ def test_a_resumed_rows_cpu_hours_count_each_stretchs_threads_where_its_meta_rec
     assert costs.predict(one + [slow], str(tmp_path / "cache"), {})["speed_law"] == model["speed_law"]
 
 
-def test_wall_time_lost_after_a_checkpoint_is_counted_once_however_many_resumes_die(tmp_path, monkeypatch):
-    """A dies 300 s past the checkpoint; B resumes and dies before its first progress write; C resumes:
-    A's 300 s are counted at B's resume and not again at C's.  D resumes after C died 50 s into its stretch."""
+def test_wall_time_lost_after_a_checkpoint_is_kept_once_however_many_resumes_die(tmp_path, monkeypatch):
+    """A dies 300 s past its checkpoint K; B resumes from K and dies before its first progress write; C
+    resumes from K and dies 49 s into its stretch; D resumes from K.  Each resume reloads K's resume list
+    (empty) and writes its own entry over the meta's: the last entry must hold all that was lost, 349 s,
+    neither A's 300 s twice nor the idle time between the processes."""
     from yade_scripts.contract.runfiles import wall_time_lost, write_progress
     clock = {"t": 1000.0}
     monkeypatch.setattr(time, "time", lambda: clock["t"])
     folder = str(tmp_path)
     read = lambda: json.load(open(os.path.join(folder, schema.PROGRESS)))
-    checkpoint = 700.0                                       # written at 700 s by A, which began at 100 s
+    checkpoint, meta = 700.0, []                             # K written at 700 s by A, which began at 100 s
+
+    def resume():                                            # what discharge.run_from_params does
+        progress = read()
+        write_progress(folder, clock["t"], time_s=0.15, iter=4, resumed=True)
+        lost = wall_time_lost(progress, checkpoint, meta, 0)
+        meta[:] = [{"wall_time_lost_s": lost}]               # K's reloaded list (empty) plus this entry
+        return lost
     write_progress(folder, 100.0, time_s=0.2, iter=5, discharged=0.1)        # A's last record, at 1000 s
-    lost_b = wall_time_lost(read(), checkpoint)
     clock["t"] = 1100.0
-    write_progress(folder, clock["t"], time_s=0.15, iter=4, resumed=True)    # B's resume record; B dies
+    lost_b = resume()                                                          # B dies at once
     clock["t"] = 1200.0
-    lost_c = wall_time_lost(read(), checkpoint)
-    write_progress(folder, clock["t"], time_s=0.15, iter=4, resumed=True)    # C's resume record
+    lost_c = resume()
     clock["t"] = 1250.0
     write_progress(folder, 1201.0, time_s=0.16, iter=5, discharged=0.11)     # C's stretch, 49 s in; C dies
-    lost_d = wall_time_lost(read(), checkpoint)
-    assert (lost_b, lost_c, lost_d) == (300.0, 0.0, 49.0)
+    clock["t"] = 1400.0
+    lost_d = resume()
+    assert (lost_b, lost_c, lost_d) == (300.0, 300.0, 349.0)
     assert wall_time_lost({}, checkpoint) == 0.0                              # no record: nothing known lost
     assert wall_time_lost({"wall_clock": 1000.0}, checkpoint) == 300.0        # a record of the old writer
+    # a resume from a later checkpoint reloads the entries before it: those are not added again
+    assert wall_time_lost({"wall_clock": 1000.0, "stretch_start": 900.0}, 950.0, [{"wall_time_lost_s": 5.0}], 1) == 50.0

@@ -53,17 +53,24 @@ def write_meta(folder: str, meta: dict) -> str:
 
 
 def write_progress(folder: str, stretch_start: float, **fields) -> None:
-    """``progress.json``: the wall clock now, when this process's stretch of the discharge began, and ``fields``."""
+    """``progress.json``: the wall clock now, ``stretch_start`` (when this process's stretch began: a resume
+    passes the moment it read the checkpoint's record, the discharge loop its own start; the checkpoint's
+    reload between the two is counted nowhere) and ``fields``."""
     import time
     atomic_write_text(os.path.join(folder, schema.PROGRESS),
                       json.dumps({"wall_clock": time.time(), "stretch_start": stretch_start, **fields}))
 
 
-def wall_time_lost(progress: dict, checkpoint_wall_clock: float) -> float:
-    """Wall time [s] a dead process spent past the checkpoint a resume starts from: its last progress
-    write less the later of the checkpoint and that process's start.  A process that died before its
-    first progress write left the record of the process before it, whose loss was counted when it was
-    resumed: a resume writes ``progress.json`` at once, so that record names the resumed process's start."""
+def wall_time_lost(progress: dict, checkpoint_wall_clock: float, recorded=(), reloaded: int = 0) -> float:
+    """Wall time [s] lost past the checkpoint a resume starts from, to record on this resume.
+
+    The dead process's own: its last progress write less the later of the checkpoint and its stretch's
+    start (a resume writes ``progress.json`` at once, so a process that died before its first progress
+    line leaves a record of nothing lost, not its predecessor's record again).  Plus what earlier resumes
+    from this same checkpoint recorded: the run's resume list is reloaded with the checkpoint
+    (``reloaded`` entries), so the entries of processes that resumed from it and died before writing
+    another (``recorded``, the meta's list, past those) would go with them."""
     last = float(progress.get("wall_clock", checkpoint_wall_clock))
     start = float(progress.get("stretch_start", float("-inf")))
-    return max(0.0, last - max(checkpoint_wall_clock, start))
+    dropped = sum(float(x.get("wall_time_lost_s") or 0.0) for x in list(recorded)[reloaded:])
+    return max(0.0, last - max(checkpoint_wall_clock, start)) + dropped

@@ -567,13 +567,13 @@ def run_from_params(p, options: dict, run_class=None) -> tuple[str, dict]:
     try:
         if cur is not None:
             progress = _read_json(os.path.join(out_dir, schema.PROGRESS))
-            lost = wall_time_lost(progress, cur["wall_clock"])
             write_progress(out_dir, time.time(), time_s=cur["discharge_time_s"], iter=cur["iter"], resumed=True)
             for k in ("start_time", "packing_file", "packing_reused", "fill_wall_time_s", "grains",
                       "first_stretch_threads"):
                 if k in old_meta:
                     meta[k] = old_meta[k]
             run = run_class.resume(p, out_dir, ck, cur, timing=timing)
+            lost = wall_time_lost(progress, cur["wall_clock"], old_meta.get("resumes") or [], len(run.resumes))
             # each stretch's threads and where it starts on the discharge's wall clock (the checkpoint's, which
             # the run reloaded): the cost of a row resumed across thread counts is their sum of threads x wall
             run.resumes.append({"time": sidecar.iso_now(), "checkpoint": cur["dir"],
