@@ -276,8 +276,9 @@ def _goodness_text(fit, do=None) -> str:
         return ""
     text = f"χ²/dof = {fit['chi2']:.1f}/{fit['dof']}, p = {_chi2_p(fit):.2g}"
     if do is not None:
-        text += "; Q − fit in Q's errors: " + ", ".join(f"{1e3 * d:g} mm {z:+.1f}"
-                                                        for d, z in sorted(zip(do, fit["residuals_in_errors"])))
+        # by Do, rows of one Do in the order of the fit's runs (the table's order)
+        text += "; Q − fit in Q's errors: " + ", ".join(
+            f"{1e3 * d:g} mm {z:+.1f}" for d, z in sorted(zip(do, fit["residuals_in_errors"]), key=lambda t: t[0]))
     return f" ({text})"
 
 
