@@ -11,6 +11,7 @@ import csv
 import io
 import json
 import os
+import time
 
 from . import schema
 
@@ -56,7 +57,6 @@ def write_progress(folder: str, stretch_start: float, **fields) -> None:
     """``progress.json``: the wall clock now, ``stretch_start`` (when this process's stretch began: a resume
     passes the moment it read the checkpoint's record, the discharge loop its own start; the checkpoint's
     reload between the two is counted nowhere) and ``fields``."""
-    import time
     atomic_write_text(os.path.join(folder, schema.PROGRESS),
                       json.dumps({"wall_clock": time.time(), "stretch_start": stretch_start, **fields}))
 
