@@ -17,7 +17,7 @@ checkpoint continues from it).
 
 The files of a run folder are those of ``yade_scripts/contract/schema.py``; a run is
 ``complete`` only when it reached its stop criterion.  Exit status: 0 done, 2 bad
-parameters or a refused checkpoint, 3 stopped by the stability guard, 4 interrupted by
+parameters, a refused checkpoint or a folder that holds another run, 3 stopped by the stability guard, 4 interrupted by
 SIGTERM (a checkpoint was written: run the same command again to resume).
 """
 import json
@@ -36,39 +36,44 @@ except ImportError:
 from yade.wrapper import Omega  # noqa: E402
 
 from yade_scripts.contract import ParameterError, SiloParams  # noqa: E402
+from yade_scripts.contract.identity import IdentityMismatch  # noqa: E402
 from yade_scripts.contract.words import split_words  # noqa: E402
 from yade_scripts.measure.guard import SimulationUnstable  # noqa: E402
 from yade_scripts.sim.checkpoint import CheckpointMismatch  # noqa: E402
 from yade_scripts.sim.discharge import STOP, print_result, run_from_params  # noqa: E402
 from yade_scripts.sim.packing import FILL_STOP, FillInterrupted, load_or_build_packing  # noqa: E402
 from yade_scripts.parallel.launch import ranks_launched  # noqa: E402
+from yade_scripts.command_words import default_options, params_from_words, read_command_line  # noqa: E402
 
 O = Omega()
-OPTIONS = {"results_dir": os.path.join(REPO_ROOT, "results", "runs"), "cache_dir": "", "timing": "0", "fill_only": "0",
-           "resume": "1", "mpi": "0", "mpi_count_every_step": "0",
-           "clear_contacts": "0"}
+OPTIONS = default_options(REPO_ROOT)     # the run options and their defaults (yade_scripts/command_words.py)
+
+
+def _table_row(values: dict, options: dict) -> tuple:
+    """A yade-batch job (table:line): its row, read by YADE, overrides the words' values and options."""
+    from yade.utils import readParamsFromTable
+    defaults = dict(SiloParams().to_dict(), **values, **options)
+    readParamsFromTable(noTableOk=True, **{k: (json.dumps(v) if isinstance(v, (list, tuple)) else v)
+                                           for k, v in defaults.items()})
+    from yade.params import table      # created by readParamsFromTable
+    values = {}
+    for k in SiloParams().to_dict():
+        v = getattr(table, k)
+        values[k] = json.loads(v) if isinstance(v, str) and v.startswith("[") else v
+    for k in options:
+        if getattr(table, k, ""):
+            options[k] = getattr(table, k)
+    return values, options
+
+
+def _batch_row():
+    """``_table_row`` under yade-batch, else None."""
+    return _table_row if os.environ.get("YADE_BATCH") or os.environ.get("PARAM_TABLE") else None
 
 
 def params_from_command_line(argv: list) -> tuple:
     """``name=value`` words -> (SiloParams, options); a yade-batch row overrides both."""
-    values, options = split_words(argv, OPTIONS)
-    if os.environ.get("YADE_BATCH") or os.environ.get("PARAM_TABLE"):   # a yade-batch job (table:line)
-        from yade.utils import readParamsFromTable
-        defaults = dict(SiloParams().to_dict(), **values, **options)
-        readParamsFromTable(noTableOk=True, **{k: (json.dumps(v) if isinstance(v, (list, tuple)) else v)
-                                               for k, v in defaults.items()})
-        from yade.params import table      # created by readParamsFromTable
-        values = {}
-        for k in SiloParams().to_dict():
-            v = getattr(table, k)
-            values[k] = json.loads(v) if isinstance(v, str) and v.startswith("[") else v
-        for k in options:
-            if getattr(table, k, ""):
-                options[k] = getattr(table, k)
-    params = SiloParams.from_dict(values)
-    if not options["cache_dir"]:
-        options["cache_dir"] = os.path.join(os.path.dirname(os.path.abspath(options["results_dir"])), "cache")
-    return params, options
+    return params_from_words(argv, OPTIONS, _batch_row())
 
 
 def _terminate(signum, frame):
@@ -78,16 +83,10 @@ def _terminate(signum, frame):
 
 def main(argv: list) -> int:
     signal.signal(signal.SIGTERM, _terminate)
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("ignore")
-            warnings.simplefilter("always", UserWarning)
-            p, options = params_from_command_line(argv)
-        for w in caught:
-            print(f"[params] warning: {w.message}", flush=True)
-    except ParameterError as exc:
-        print(f"[params] error: {exc}", file=sys.stderr, flush=True)
+    got = read_command_line(argv, OPTIONS, _batch_row())     # a bad word: one line [params] error: ..., exit 2
+    if got is None:
         return 2
+    p, options = got
     mpi = str(options["mpi"]) == "1"
     if mpi or ranks_launched() > 1:
         if not mpi:
@@ -129,6 +128,9 @@ def main(argv: list) -> int:
         return 3
     except CheckpointMismatch as exc:
         print(f"[resume] error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    except IdentityMismatch as exc:
+        print(f"[run] refused: {exc}", file=sys.stderr, flush=True)
         return 2
     except ParameterError as exc:
         print(f"[params] error: {exc}", file=sys.stderr, flush=True)

@@ -24,10 +24,12 @@ import os
 import shlex
 import subprocess
 import sys
+import warnings
 
-from yade_scripts.contract import schema
-from yade_scripts.contract.params import SiloParams
-from yade_scripts.contract.words import params_from_cells, to_words
+from yade_scripts.contract import identity, schema
+from yade_scripts.contract.params import ParameterError, SiloParams
+from yade_scripts.command_words import check_types
+from yade_scripts.contract.words import params_from_cells, parse_value, to_words
 
 from .. import studies
 
@@ -35,22 +37,74 @@ REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 SILO_RUN = os.path.join(REPO, "yade_scripts", "silo_run.py")
 
 
+class Row(dict):
+    """One row of a table, column -> cell text, that knows its line in the table file (``line``)."""
+    line = 0
+
+
 def read_table(path):
-    """(header, rows): a yade-batch table, rows as dicts column -> cell text."""
+    """(header, rows): a yade-batch table, rows as ``Row`` dicts column -> cell text.  A file that cannot be
+    read, a line shlex cannot split, a column named twice or a row of another length than the header is
+    refused (SystemExit naming the file and the line)."""
     rows, header = [], None
-    with open(path) as fh:
-        for line in fh:
-            line = line.strip()
-            if not line or line.startswith("#"):
-                continue
+    try:
+        with open(path, encoding="utf-8") as fh:
+            lines = fh.read().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SystemExit(f"{path}: cannot be read as a table ({getattr(exc, 'strerror', None) or exc})") from None
+    for number, line in enumerate(lines, start=1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        try:
             words = shlex.split(line)
-            if header is None:
-                header = words
-                continue
-            if len(words) != len(header):
-                raise SystemExit(f"{path}: row {words} has {len(words)} values for {len(header)} columns")
-            rows.append(dict(zip(header, words)))
-    return header, rows
+        except ValueError as exc:
+            raise SystemExit(f"{path}, line {number}: {exc}: {line}") from None
+        if header is None:
+            twice = sorted({w for w in words if words.count(w) > 1})
+            if twice:
+                raise SystemExit(f"{path}, line {number}: column(s) {', '.join(twice)} named twice")
+            header = words
+            continue
+        if len(words) != len(header):
+            raise SystemExit(f"{path}, line {number}: {len(words)} values for {len(header)} columns "
+                             f"({' '.join(header)}): {line}")
+        row = Row(zip(header, words))
+        row.line = number
+        rows.append(row)
+    return header, distinct_rows(path, rows)
+
+
+def distinct_rows(path, rows: list) -> list:
+    """``rows``, refused (SystemExit naming both rows) when two of them are one run: the same identity,
+    or the same folder (an explicit ``run_name``).  A row whose parameters are bad is left to ``row_params``."""
+    seen = {}
+    for row in rows:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                p = row_params(row)
+        except (ParameterError, TypeError, ValueError):
+            continue
+        for what, key in (("identity", p.identity()), ("folder", p.name)):
+            if (what, key) in seen:
+                raise SystemExit(f"{path}: rows {seen[what, key]!r} and {row.get('description', '?')!r} are one run "
+                                 f"({what} {key}): a study table's rows must differ in a field of the run's identity")
+            seen[what, key] = row.get("description", "?")
+    return rows
+
+
+def check_row(table: str, row) -> SiloParams:
+    """``row_params(row)``, or SystemExit naming the table, the row's line and description, and the value
+    (of the wrong type too: ``command_words.check_types``).  Its warnings are for the loop that lists it."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            check_types({k: parse_value(v) for k, v in row.items()})
+            return row_params(row)
+    except (ParameterError, TypeError, ValueError) as exc:
+        where = f"line {row.line}" if getattr(row, "line", 0) else "row"
+        raise SystemExit(f"{table}, {where} ({row.get('description', '?')}): {exc}") from None
 
 
 def row_params(row) -> SiloParams:
@@ -87,13 +141,27 @@ def read_json(path) -> dict:
         return {}
 
 
-def status(results_dir, p: SiloParams) -> str:
-    meta = os.path.join(results_dir, p.name, schema.META)
+def other_run_reason(results_dir, p: SiloParams) -> str:
+    """Why ``p``'s folder is refused (``status`` gave ``OTHER_RUN``): the fields that differ."""
     try:
-        with open(meta) as fh:
-            return json.load(fh).get("status", "unknown")
-    except (OSError, json.JSONDecodeError):
-        return "missing"
+        identity.check_folder(os.path.join(results_dir, p.name), p)
+    except identity.IdentityMismatch as exc:
+        return str(exc)
+    return "it holds this run now"
+
+
+#: the status of a row whose folder holds a run of another identity (never run over, never taken as done)
+OTHER_RUN = "another run"
+
+
+def status(results_dir, p: SiloParams) -> str:
+    """The status of ``p``'s run folder: its ``meta.json`` status when it holds ``p``'s run (its identity),
+    ``missing`` when there is none, ``OTHER_RUN`` when it holds another run."""
+    try:
+        meta = identity.check_folder(os.path.join(results_dir, p.name), p)
+    except identity.IdentityMismatch:
+        return OTHER_RUN
+    return "missing" if meta is None else str(meta.get("status", "unknown"))
 
 
 def progress(results_dir, p: SiloParams) -> str:
@@ -172,8 +240,15 @@ def make_packing(p: SiloParams, cache: str, jobs: int, code: str = REPO, prefix=
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (its own print the usage block before them)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see --help)\n")
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = _Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("study", help=f"a study ({', '.join(s.name for s in studies.STUDIES)}) or a table file")
     ap.add_argument("--size", default="pilot", choices=studies.SIZES, help="which table of the study (default pilot)")
     ap.add_argument("--jobs", type=int, default=2)
@@ -189,10 +264,16 @@ def main(argv=None):
     chosen = [r for r in args.rows.split(",") if r]
     if chosen:
         rows = select_rows(table, rows, chosen)
-    pending, held, locks = [], [], []      # locks: the rows this driver runs, held until it ends
+    for row in rows:                # every row's parameters, before anything is listed or run
+        check_row(table, row)
+    pending, held, locks, other = [], [], [], []      # locks: the rows this driver runs, held until it ends
     for row in rows:
         p = row_params(row)
         st = status(results, p)
+        if st == OTHER_RUN:
+            print(f"[study] {row.get('description', p.name)}: refused: {other_run_reason(results, p)}", file=sys.stderr)
+            other.append(p.name)
+            continue
         more = progress(results, p) if st != schema.COMPLETE else ""
         holder = None
         if st != schema.COMPLETE:
@@ -208,9 +289,12 @@ def main(argv=None):
         if st != schema.COMPLETE and holder is None:
             pending.append((row, p))
     note = f", {len(held)} held by the row queue" if held else ""
+    note += f", {len(other)} refused (their folders hold other runs)" if other else ""
     if args.status:
-        print(f"[study] {table}: {len(rows) - len(pending) - len(held)} of {len(rows)} rows complete{note}")
-        return 0
+        print(f"[study] {table}: {len(rows) - len(pending) - len(held) - len(other)} of {len(rows)} rows complete{note}")
+        return 2 if other else 0
+    if not pending and other:
+        return 2
     if not pending:
         print("[study] every run is complete; nothing to do" if not held else
               f"[study] nothing to run here: the rows left are held by the row queue ({', '.join(held)})")
@@ -246,5 +330,17 @@ def main(argv=None):
     return rc
 
 
+def command(argv=None) -> int:
+    """``main`` as a command: a refusal (a bad table, row, value or argument) is one line
+    ``[study] error: ...`` on stderr and exit status 2."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        if not isinstance(exc.code, str):
+            raise
+        print(f"[study] error: {exc.code}", file=sys.stderr)
+        return 2
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(command())

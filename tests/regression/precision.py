@@ -33,7 +33,7 @@ from scenes import REPO, yade_executable
 sys.path.insert(0, REPO)
 from analysis import fits  # noqa: E402
 from analysis.io import load_run  # noqa: E402
-from yade_scripts.contract import SiloParams  # noqa: E402
+from yade_scripts.contract import SiloParams, schema  # noqa: E402
 from yade_scripts.contract.words import to_words  # noqa: E402
 from yade_scripts.measure.steady import steady_flow_rate  # noqa: E402
 
@@ -53,9 +53,12 @@ GOLDEN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "golden", "pre
 
 
 def schema_digest() -> str:
-    """Digest of the output schema the golden numbers were measured with."""
-    with open(os.path.join(REPO, "yade_scripts", "contract", "schema.py"), "rb") as fh:
-        return hashlib.sha256(fh.read()).hexdigest()[:16]
+    """Digest of the output schema the golden numbers were measured with: its version, each table's file,
+    switch and column names, and the measured keys (what the schema says, not the text of schema.py)."""
+    content = {"version": schema.SCHEMA_VERSION, "measured": list(schema.MEASURED_KEYS),
+               "tables": [[t.file, t.switch, [[g.name, g.switch, [c.name for c in g.columns]] for g in t.groups]]
+                          for t in schema.TABLES]}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def words(seed: int, **changes) -> list[str]:

@@ -214,8 +214,9 @@ def wall_band_rows(t, mass, params, tan_delta, rng, noise=0.03, scale=None):
 
 
 def default_meta(folder, status, params: SiloParams, measured: dict) -> dict:
+    from yade_scripts.contract import identity
     values = {"schema_version": schema.SCHEMA_VERSION, "status": status, "run_name": os.path.basename(folder),
-              "parameters": params.to_dict(),
+              "identity": identity.meta_entry(params, "YADE synthetic"), "parameters": params.to_dict(),
               "derived": {"rayleigh_time_s": params.rayleigh_time, "timestep_s": params.timestep,
                           "damping_ratio": params.damping_ratio, "grain_mass_kg": params.grain_mass,
                           "silo_area_m2": params.silo_area, "orifice_area_m2": params.orifice_area,

@@ -128,13 +128,14 @@ def test_from_dict_round_trip_and_typos():
     assert SiloParams.from_dict({"log_energy": "false"}).log_energy is False
 
 
-def test_packing_key_holds_the_fill_code(monkeypatch):
-    """A change to the code that pours the packing changes the key (no stale cached packing)."""
+def test_packing_key_holds_the_fill_version_not_the_code_text(monkeypatch):
+    """The key follows the declared fill version (a refactoring of the fill code that leaves its grains as
+    they were keeps every committed packing: the golden fill of the regression tier checks that)."""
     from yade_scripts.contract import params as mod
     p = SiloParams()
     before = p.packing_key()
-    assert len(mod.fill_code_digest()) == 16
-    monkeypatch.setattr(mod, "fill_code_digest", lambda: "0" * 16)
+    assert len(before) == 16
+    monkeypatch.setattr(mod, "FILL_VERSION", mod.FILL_VERSION + 1)
     assert p.packing_key() != before
 
 
@@ -179,5 +180,5 @@ def test_a_steady_run_does_not_share_the_free_discharges_folder():
     # must not overwrite (or be taken for) the free discharge of the same packing
     free, steady = SiloParams(), SiloParams(feed=True)
     assert steady.name != free.name
-    assert steady.name == free.name + "_feed"
+    assert steady.name.startswith(free.name.rsplit("_id", 1)[0] + "_feed_id")
     assert SiloParams(feed=True, run_name="mine").name == "mine"

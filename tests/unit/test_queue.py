@@ -19,7 +19,7 @@ from yade_scripts.contract.params import SiloParams
 def _mark(results, p, status):
     os.makedirs(os.path.join(results, p.name), exist_ok=True)
     with open(os.path.join(results, p.name, "meta.json"), "w") as fh:
-        json.dump({"status": status}, fh)
+        json.dump({"status": status, "parameters": p.to_dict()}, fh)
 
 
 def _cache(results, p):

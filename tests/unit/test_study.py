@@ -101,16 +101,18 @@ def test_status_tells_complete_from_interrupted(tmp_path):
     p = study.row_params({"orifice_diameter": "4e-3", "silo_diameter": "10e-3"})
     assert study.status(str(tmp_path), p) == "missing"
     os.makedirs(tmp_path / p.name)
-    (tmp_path / p.name / "meta.json").write_text(json.dumps({"status": "interrupted"}))
+    (tmp_path / p.name / "meta.json").write_text(json.dumps({"status": "interrupted", "parameters": p.to_dict()}))
     assert study.status(str(tmp_path), p) == "interrupted"
-    (tmp_path / p.name / "meta.json").write_text(json.dumps({"status": "complete"}))
+    (tmp_path / p.name / "meta.json").write_text(json.dumps({"status": "complete", "parameters": p.to_dict()}))
     assert study.status(str(tmp_path), p) == "complete"
+    (tmp_path / p.name / "meta.json").write_text(json.dumps({"status": "complete"}))      # no parameters: not this run
+    assert study.status(str(tmp_path), p) == study.OTHER_RUN
 
 
 def _mark(results, p, status):
     os.makedirs(os.path.join(results, p.name), exist_ok=True)
     with open(os.path.join(results, p.name, "meta.json"), "w") as fh:
-        json.dump({"status": status}, fh)
+        json.dump({"status": status, "parameters": p.to_dict()}, fh)
 
 
 def test_status_flag_lists_every_row_and_runs_nothing(tmp_path, monkeypatch, capsys):

@@ -13,11 +13,9 @@ properties, so there is one place where each is computed.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
 import math
-import os
 import warnings
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
@@ -74,6 +72,49 @@ def _range_error(name: str, value: Any, allowed: str) -> ParameterError:
     return ParameterError(f"{name} = {value!r} is not allowed: {allowed}")
 
 
+#: the roles of a field in the table below: ``packing`` defines the settled packing (and so the run),
+#: ``run`` changes a run's numbers but not its packing, ``output`` changes neither (a folder name, files
+#: that are never read back, a permission)
+PACKING, RUN, OUTPUT = "packing", "run", "output"
+ROLES = (PACKING, RUN, OUTPUT)
+
+#: the version of the rule that turns parameters into a run's identity (``SiloParams.identity``)
+IDENTITY_VERSION = 1
+#: the version of the fill: what the code of ``FILL_CODE`` builds from the packing fields.  Raise it when
+#: that code changes the grains it settles (``tests/regression/test_packings.py`` compares a small fill with
+#: a golden one byte for byte); a refactoring that leaves them as they were keeps every packing key.
+FILL_VERSION = 5
+
+
+def _f(default, unit: str, role: str, doc: str, **more):
+    """One row of the table of fields: default, SI unit, role, what it is (``more``: e.g. ``neutral=``,
+    the value of a field added after ``IDENTITY_VERSION`` 1 that keeps the behaviour from before it)."""
+    assert role in ROLES, role
+    return field(default=default, metadata={"unit": unit, "role": role, "doc": doc, **more})
+
+
+def canonical(value: Any) -> Any:
+    """A parameter value in one canonical form: floats as 12 significant digits (0.036 and
+    0.036000000000000004 are one value, and 2 and 2.0 too), tuples as lists, the rest as they are."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, (int, float)):
+        if isinstance(value, float) and not math.isfinite(value):
+            return repr(value)
+        if isinstance(value, int) and abs(value) >= 10 ** 12:
+            return str(value)
+        return format(float(value), ".12g")
+    if isinstance(value, (list, tuple)):
+        return [canonical(v) for v in value]
+    raise TypeError(f"no canonical form for {value!r}")
+
+
+def digest(data: Mapping[str, Any], length: int) -> str:
+    """SHA-256 (``length`` hex digits) of a JSON object in canonical form."""
+    blob = json.dumps(data, sort_keys=True, separators=(",", ":")).encode()
+    return hashlib.sha256(blob).hexdigest()[:length]
+
+
 @dataclass(frozen=True)
 class SiloParams:
     """Every parameter of one flat-bottom silo discharge, in SI units.
@@ -84,72 +125,74 @@ class SiloParams:
     """
 
     # --- material (paper: Appendix A and section "Simulations") ---
-    grain_diameter: float = 1.0e-3          # d [m]
-    grain_density: float = 2500.0           # rho [kg/m^3]
-    young_modulus: float = 70.0e6           # Y [Pa]
-    poisson_ratio: float = 0.25             # nu [-]
-    restitution: float = 0.95               # e [-], grain-grain and grain-wall
-    friction_grain: float = 0.5             # mu, grain-grain [-]
-    friction_wall: float = 0.5              # mu_wall, grain-wall [-]
-    gravity: float = 9.81                   # g [m/s^2]
+    grain_diameter: float = _f(1.0e-3, "m", PACKING, "d, grain diameter")
+    grain_density: float = _f(2500.0, "kg/m^3", PACKING, "rho, grain density")
+    young_modulus: float = _f(70.0e6, "Pa", PACKING, "Y, Young's modulus of the grains")
+    poisson_ratio: float = _f(0.25, "-", PACKING, "nu, Poisson's ratio")
+    restitution: float = _f(0.95, "-", PACKING, "e, restitution coefficient, grain-grain and grain-wall")
+    friction_grain: float = _f(0.5, "-", PACKING, "mu, grain-grain friction coefficient")
+    friction_wall: float = _f(0.5, "-", PACKING, "mu_wall, grain-wall friction coefficient")
+    gravity: float = _f(9.81, "m/s^2", PACKING, "g, gravitational acceleration")
 
     # --- geometry ---
-    silo_diameter: float = 15.0e-3          # Ds [m]
-    orifice_diameter: float = 6.0e-3        # Do [m] (circle) or side L [m] (square); 6 d: 5 d clogs at times
-    orifice_shape: str = "circle"           # "circle" or "square"
-    fill_height: float = 15.0e-3            # z0 [m], settled column height
-    wall_segments: int = 48                 # polygon sides of the cylinder and the orifice
-    wall_band_height: float = 2.0e-3        # height of one ring of side facets [m]
-    base_triangles_per_quad: int = 2        # base facets per annulus quad: 2 (a diagonal) or 4 (more seams)
-    removal_depth: float = 3.0e-3           # grains this far below the base leave [m]
+    silo_diameter: float = _f(15.0e-3, "m", PACKING, "Ds, silo diameter")
+    orifice_diameter: float = _f(6.0e-3, "m", RUN, "Do, orifice diameter (circle) or side L (square); 6 d: 5 d clogs at times")
+    orifice_shape: str = _f("circle", "-", RUN, "'circle' or 'square'")
+    fill_height: float = _f(15.0e-3, "m", PACKING, "z0, settled column height")
+    wall_segments: int = _f(48, "-", PACKING, "polygon sides of the cylinder and the orifice")
+    wall_band_height: float = _f(2.0e-3, "m", PACKING, "height of one ring of side facets")
+    base_triangles_per_quad: int = _f(2, "-", RUN, "base facets per annulus quad: 2 (a diagonal) or 4 (more seams)")
+    removal_depth: float = _f(3.0e-3, "m", RUN, "grains this far below the base leave")
 
     # --- time integration ---
-    timestep_fraction: float = 0.3          # dt / t_R (paper: 5e-6 s = 0.31 t_R)
-    verlet_fraction: float = 0.3            # collider Verlet distance / grain radius
-    accept_inaccurate_timestep: bool = False  # stress tests only: run a step outside the measured accurate range
+    timestep_fraction: float = _f(0.3, "-", RUN, "dt / t_R (paper: 5e-6 s = 0.31 t_R)")
+    verlet_fraction: float = _f(0.3, "-", RUN, "collider Verlet distance / grain radius")
+    accept_inaccurate_timestep: bool = _f(False, "-", OUTPUT,
+                                          "stress tests only: run a step outside the measured accurate range "
+                                          "(a permission: the step itself is timestep_fraction)")
 
     # --- fill and settle ---
-    fill_seed: int = 1                      # random cloud seed (defines the packing)
-    fill_overshoot: float = 1.05            # grains poured / grains needed for fill_height (bench: 1.05 packs as 1.12)
-    pour_cloud_fraction: float = 0.25       # solid fraction of the random cloud the grains fall from
-    pour_damping: float = 0.0               # NewtonIntegrator damping while the grains pour (paper: none)
-    structure_kinetic_energy: float = 1.0e-9  # KE per grain below which the structure is set [J]
-    settle_damping: float = 0.6             # damping from then on, to reach settle_kinetic_energy (bench: as 0.3)
-    settle_kinetic_energy: float = 1.0e-10  # KE per grain to call the packing settled [J]
-    settle_max_time: float = 2.0            # give up settling after this simulated time [s]
-    settle_timestep_fraction: float = 0.3   # dt / t_R while filling and settling
-    fill_checkpoint_interval: float = 0.05  # simulated time between the fill's checkpoints [s]; 0 = none
+    fill_seed: int = _f(1, "-", PACKING, "random cloud seed (defines the packing)")
+    fill_overshoot: float = _f(1.05, "-", PACKING, "grains poured / grains needed for fill_height (bench: 1.05 packs as 1.12)")
+    pour_cloud_fraction: float = _f(0.25, "-", PACKING, "solid fraction of the random cloud the grains fall from")
+    pour_damping: float = _f(0.0, "-", PACKING, "NewtonIntegrator damping while the grains pour (paper: none)")
+    structure_kinetic_energy: float = _f(1.0e-9, "J", PACKING, "kinetic energy per grain below which the structure is set")
+    settle_damping: float = _f(0.6, "-", PACKING, "damping from then on, to reach settle_kinetic_energy (bench: as 0.3)")
+    settle_kinetic_energy: float = _f(1.0e-10, "J", PACKING, "kinetic energy per grain to call the packing settled")
+    settle_max_time: float = _f(2.0, "s", PACKING, "give up settling after this simulated time")
+    settle_timestep_fraction: float = _f(0.3, "-", PACKING, "dt / t_R while filling and settling")
+    fill_checkpoint_interval: float = _f(0.05, "s", PACKING, "simulated time between the fill's checkpoints (each reloads the scene); 0 = none")
 
     # --- discharge ---
-    stop_discharged_fraction: float = 0.75  # stop when this fraction of the mass has left
-    stop_time: float = 20.0                 # or after this simulated discharge time [s]
-    sample_interval: float = 2.5e-3         # time-series sampling [s] of simulated time
-    clog_time: float = 0.2                  # stop as clogged when no grain has crossed the orifice for this long [s]; 0 = off
+    stop_discharged_fraction: float = _f(0.75, "-", RUN, "stop when this fraction of the mass has left")
+    stop_time: float = _f(20.0, "s", RUN, "or after this simulated discharge time")
+    sample_interval: float = _f(2.5e-3, "s", RUN, "time-series sampling period of simulated time")
+    clog_time: float = _f(0.2, "s", RUN, "stop as clogged when no grain has crossed the orifice for this long; 0 = off")
 
     # --- steady flow at constant head (measure/feed.py) ---
-    feed: bool = False                      # put every removed grain back at rest on the free surface
-    feed_gap: float = 0.25e-3               # height above the grains under it where it is put [m]
-    feed_seed: int = 0                      # with feed: another sequence of insertion points (0: the fill seed's)
-    stop_relative_error: float = 0.0        # with feed: stop once the steady Q has this relative SE (0: off)
+    feed: bool = _f(False, "-", RUN, "put every removed grain back at rest on the free surface")
+    feed_gap: float = _f(0.25e-3, "m", RUN, "height above the grains under it where a grain is put back")
+    feed_seed: int = _f(0, "-", RUN, "with feed: another sequence of insertion points (0: the fill seed's)")
+    stop_relative_error: float = _f(0.0, "-", RUN, "with feed: stop once the steady Q has this relative standard error (0: off)")
 
     # --- what to log (lean scenes carry only what is asked) ---
-    log_energy: bool = True                 # Approach 2 energy terms (Python, per sample)
-    log_pressure: bool = True               # wall, base and bottom-grain stresses
-    log_orifice_profile: bool = True        # v_z(r), packing fraction(r) at the orifice
-    contact_dissipation: bool = False       # Approach 1: Mindlin calcEnergy accumulators
-    profile_window: tuple = (0.15, 0.75)    # discharged fractions averaged for profiles
-    snapshot_times: tuple = (0.0, 0.5, 1.0)  # discharge times of grain snapshots [s]
-    slice_interval: float = 0.02            # period of the axial-slice frames (animation) [s]; 0 = off
-    slice_half_width: float = 1.5e-3        # grains with |y| below this are in the slice [m]
-    vtk_interval: float = 0.0               # VTK output period [s]; 0 = off
-    checkpoint_interval: float = 0.0        # simulated time between checkpoints [s]; 0 = only on SIGTERM
+    log_energy: bool = _f(True, "-", RUN, "Approach 2 energy terms (Python, per sample)")
+    log_pressure: bool = _f(True, "-", RUN, "wall, base and bottom-grain stresses")
+    log_orifice_profile: bool = _f(True, "-", RUN, "v_z(r), packing fraction(r) at the orifice")
+    contact_dissipation: bool = _f(False, "-", RUN, "Approach 1: Mindlin calcEnergy accumulators")
+    profile_window: tuple = _f((0.15, 0.75), "-", RUN, "discharged fractions averaged for profiles")
+    snapshot_times: tuple = _f((0.0, 0.5, 1.0), "s", RUN, "discharge times of grain snapshots")
+    slice_interval: float = _f(0.02, "s", RUN, "period of the axial-slice frames (animation); 0 = off")
+    slice_half_width: float = _f(1.5e-3, "m", RUN, "grains with |y| below this are in the slice")
+    vtk_interval: float = _f(0.0, "s", OUTPUT, "VTK output period; 0 = off (VTK files are not read back)")
+    checkpoint_interval: float = _f(0.0, "s", RUN, "simulated time between checkpoints (each reloads the scene); 0 = only on SIGTERM")
 
     # --- stability guard ---
-    max_overlap_fraction: float = 0.05      # stop if an overlap exceeds this * d
-    energy_growth_tolerance: float = 1.0e-3  # stop if dissipation < -tol * |W_g| - 1e-9 J
+    max_overlap_fraction: float = _f(0.05, "-", RUN, "stop if an overlap exceeds this * d")
+    energy_growth_tolerance: float = _f(1.0e-3, "-", RUN, "stop if dissipation < -tol * |W_g| - 1e-9 J")
 
     # --- bookkeeping ---
-    run_name: str = ""                      # output folder name; "" = derived from params
+    run_name: str = _f("", "-", OUTPUT, "output folder name; '' = derived from the parameters and their identity")
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
@@ -368,40 +411,67 @@ class SiloParams:
     def replace(self, **changes: Any) -> "SiloParams":
         return dataclasses.replace(self, **changes)
 
-    #: what defines a settled packing (``tests/unit/test_params.py`` classifies every field
-    #: independently, so a field dropped from here fails a test).  The orifice is absent: the packing settles on a
-    #: flat floor that is replaced by the holed base and its plug (flush with it) only
-    #: when the run starts, so every orifice reuses one packing.  The side wall (its bands
-    #: and the contacts on it) is built with the packing and kept into the discharge, so the
-    #: band height is part of it; the discharge time step and the Verlet distance are not.
-    PACKING_FIELDS = ("grain_diameter", "grain_density", "young_modulus", "poisson_ratio",
-                      "restitution", "friction_grain", "friction_wall", "gravity",
-                      "silo_diameter", "fill_height", "wall_segments", "fill_seed",
-                      "fill_overshoot", "pour_cloud_fraction", "pour_damping", "structure_kinetic_energy", "settle_damping",
-                      "settle_kinetic_energy", "settle_max_time", "settle_timestep_fraction",
-                      "wall_band_height", "fill_checkpoint_interval")
+    def identity_fields(self, roles=(PACKING, RUN)) -> dict:
+        """The canonical values of the fields of ``roles`` that define this run (``identity``).
+
+        A field declared with ``neutral=`` (added after ``IDENTITY_VERSION`` 1) is left out while it
+        holds that value, so adding a field that keeps the behaviour from before leaves every digest
+        as it was."""
+        out = {}
+        for f in fields(self):
+            if f.metadata["role"] not in roles:
+                continue
+            v = getattr(self, f.name)
+            if "neutral" in f.metadata and canonical(v) == canonical(f.metadata["neutral"]):
+                continue
+            out[f.name] = canonical(v)
+        return out
+
+    def identity(self) -> str:
+        """The run's identity: 8 hex digits of SHA-256 over every field that can change its numbers
+        (roles ``packing`` and ``run``), in canonical form, and ``IDENTITY_VERSION``.  It is stored in
+        ``meta.json`` and ends the default folder name; a folder is reused, resumed or skipped only when
+        its run has this identity."""
+        return digest({"identity_version": IDENTITY_VERSION, "fields": self.identity_fields()}, 8)
 
     def packing_key(self) -> str:
-        """Hash of everything that defines the settled packing: PACKING_FIELDS and the fill code.
-
-        The text of the code that pours and builds the scene (``FILL_CODE``) is part of it, so
-        a packing built by older code is never reused after that code changed.
-        """
-        data = {k: getattr(self, k) for k in self.PACKING_FIELDS}
-        data["schema"] = 5      # 5: the fill reloads its checkpoints (4: poured undamped on facets, wall kept)
-        data["fill_code"] = fill_code_digest()
-        blob = json.dumps(data, sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
+        """16 hex digits of SHA-256 over the fields that define the settled packing (role ``packing``,
+        ``PACKING_FIELDS``) in canonical form, and ``FILL_VERSION``: a packing is reused only by runs
+        whose packing fields are the same, built by the same version of the fill."""
+        return digest({"fill_version": FILL_VERSION, "fields": self.identity_fields((PACKING,))}, 16)
 
     def default_run_name(self) -> str:
+        """A readable prefix (silo, orifice, column, friction, restitution, seed, flow mode) and the identity."""
         shape = "sq" if self.orifice_shape == "square" else "Do"
         return (f"Ds{self.silo_diameter * 1e3:g}mm_{shape}{self.orifice_diameter * 1e3:g}mm_"
                 f"z{self.fill_height * 1e3:g}mm_mu{self.friction_grain:g}-{self.friction_wall:g}_"
-                f"e{self.restitution:g}_seed{self.fill_seed}" + ("_feed" if self.feed else ""))
+                f"e{self.restitution:g}_seed{self.fill_seed}" + ("_feed" if self.feed else "")
+                + f"_id{self.identity()}")
 
     @property
     def name(self) -> str:
         return self.run_name or self.default_run_name()
+
+
+#: what defines a settled packing: the fields of role ``packing``.  The orifice is absent: the packing
+#: settles on a flat floor that is replaced by the holed base and its plug (flush with it) only when the
+#: run starts, so every orifice reuses one packing.  The side wall (its bands and the contacts on it) is
+#: built with the packing and kept into the discharge, so the band height is part of it; the discharge
+#: time step and the Verlet distance are not.  (``tests/unit/test_params.py`` classifies every field
+#: independently, so a field given the wrong role fails a test.)
+SiloParams.PACKING_FIELDS = tuple(f.name for f in fields(SiloParams) if f.metadata["role"] == PACKING)
+#: every field whose value is part of a run's identity (roles ``packing`` and ``run``)
+SiloParams.IDENTITY_FIELDS = tuple(f.name for f in fields(SiloParams) if f.metadata["role"] in (PACKING, RUN))
+
+
+def identity_differences(a: Mapping[str, Any], b: Mapping[str, Any]) -> list:
+    """``name: A there, B here`` for each field whose canonical values differ between two
+    ``identity_fields`` mappings (a field missing on one side shows as 'absent')."""
+    out = []
+    for k in sorted(set(a) | set(b)):
+        if a.get(k, "absent") != b.get(k, "absent"):
+            out.append(f"{k}: {a.get(k, 'absent')} there, {b.get(k, 'absent')} here")
+    return out
 
 
 #: named parameter sets, offered only where the steady bench measured their error in Q, rho_o/rho_b and
@@ -410,19 +480,8 @@ PRESETS = {
     "fast": {"young_modulus": 7.0e6},
 }
 
-#: the files (relative to the repository) whose text defines how a packing is built
+#: the files (relative to the repository) whose code builds a packing (``FILL_VERSION``)
 FILL_CODE = ("yade_scripts/sim/packing.py", "yade_scripts/sim/scene.py")
-_REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-@functools.lru_cache(maxsize=None)
-def fill_code_digest() -> str:
-    """SHA-256 (16 hex digits) of the files of ``FILL_CODE``."""
-    h = hashlib.sha256()
-    for rel in FILL_CODE:
-        with open(os.path.join(_REPO, rel), "rb") as fh:
-            h.update(rel.encode() + b"\0" + fh.read())
-    return h.hexdigest()[:16]
 
 
 def _as_bool(name: str, value: Any) -> bool:

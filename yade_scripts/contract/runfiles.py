@@ -25,6 +25,22 @@ def atomic_write_bytes(path: str, data: bytes) -> None:
     os.replace(tmp, path)
 
 
+def npz_bytes(arrays: dict) -> bytes:
+    """An npz archive (``numpy.load`` reads it) whose bytes depend on the arrays alone: numpy's own
+    ``savez`` stamps each member with the time it was written, so two runs of one identity would differ.
+    Members are deflated and dated 1980-01-01; numpy is imported here, the rest of the module needs none."""
+    import zipfile
+    import numpy as np
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with zf.open(info, "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
+    return buf.getvalue()
+
+
 def atomic_write_text(path: str, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 

@@ -187,7 +187,7 @@ TABLES = (TIMESERIES, WALL_BANDS, CROSSINGS, REMOVALS, INSERTIONS, ORIFICE_PROFI
 
 # ----------------------------------------------------------------------------- meta.json
 #: keys of ``meta.json`` every run has from its start
-META_KEYS = ("schema_version", "status", "run_name", "parameters", "derived", "yade", "git", "threads",
+META_KEYS = ("schema_version", "status", "run_name", "identity", "parameters", "derived", "yade", "git", "threads",
              "seed", "start_time", "command")
 
 #: measurements of the settled column that the run writes into ``meta["measured"]``

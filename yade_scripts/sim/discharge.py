@@ -7,10 +7,10 @@ schema of ``yade_scripts.contract.schema``.  It fits nothing: every fitted numbe
 """
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
+import shutil
 import sys
 import time
 
@@ -19,7 +19,8 @@ from yade.minieigenHP import Vector3
 from yade.wrapper import Omega, VTKRecorder
 
 from ..contract import schema
-from ..contract.runfiles import atomic_write_bytes, wall_time_lost, write_meta, write_progress, write_table
+from ..contract import identity
+from ..contract.runfiles import atomic_write_bytes, npz_bytes, wall_time_lost, write_meta, write_progress, write_table
 from ..measure import feed, guard
 from ..measure.resolution import ResolutionLedger, flags as resolution_flags
 from ..measure.steady import MIN_BLOCK_S, MIN_BLOCKS, steady_flow_rate, time_to_target
@@ -515,10 +516,9 @@ class DischargeRun:
             write_table(out, schema.ORIFICE_PROFILE, p, self.profile.rows())
         rings = self.profile.sample_arrays() if schema.ORIFICE_PROFILE.present(p) else {}
         if self.snapshots or rings:
-            buf = io.BytesIO()
-            np.savez_compressed(buf, **self.snapshots, **rings, columns=np.array(schema.SNAPSHOT_COLUMNS),
-                                slice_columns=np.array(schema.SLICE_COLUMNS))
-            atomic_write_bytes(os.path.join(out, schema.SNAPSHOTS), buf.getvalue())
+            arrays = dict(self.snapshots, **rings, columns=np.array(schema.SNAPSHOT_COLUMNS),
+                          slice_columns=np.array(schema.SLICE_COLUMNS))
+            atomic_write_bytes(os.path.join(out, schema.SNAPSHOTS), npz_bytes(arrays))
         res = self.resolution.summary()
         res["flags"] = resolution_flags(res)
         meta.update({"status": status, "measured": self.measured(), "resolution": res,
@@ -549,11 +549,13 @@ def run_from_params(p, options: dict, run_class=None) -> tuple[str, dict]:
     """
     run_class = run_class or DischargeRun
     out_dir = os.path.join(options["results_dir"], p.name)
+    old_meta = identity.check_folder(out_dir, p, sidecar.engine()) or {}    # another run's folder: refused
+    if old_meta.get("status") == schema.COMPLETE:
+        return rerun_beside(p, options, out_dir, run_class)
     os.makedirs(out_dir, exist_ok=True)
     ck = checkpointer_for(p, out_dir)
-    old_meta = _read_json(os.path.join(out_dir, schema.META))
     cur = ck.current()
-    if cur is not None and (old_meta.get("status") == schema.COMPLETE or str(options.get("resume", "1")) == "0"):
+    if cur is not None and str(options.get("resume", "1")) == "0":
         ck.remove()
         cur = None
     if cur is not None:
@@ -624,6 +626,57 @@ def run_from_params(p, options: dict, run_class=None) -> tuple[str, dict]:
         if status == schema.COMPLETE:
             ck.remove()
     return out_dir, meta
+
+
+#: where a complete run is run again: ``<results_dir>/RERUN_DIR/<name>``, compared, then removed or kept
+RERUN_DIR = ".rerun"
+
+
+def rerun_beside(p, options: dict, done: str, run_class) -> tuple[str, dict]:
+    """Run ``p`` again beside its complete folder ``done``, never over it; compare the two.
+
+    The run goes to ``<results_dir>/.rerun/<name>`` (resumable there like any run).  When every
+    file it writes equals the complete folder's, byte for byte (``meta.json`` less
+    ``identity.VOLATILE_META_KEYS``), the copy is removed and ``done`` is left as it was;
+    otherwise the copy is kept and the files that differ are named."""
+    scratch = os.path.join(options["results_dir"], RERUN_DIR)
+    print(f"[run] {done} holds this run, complete: running it again in {scratch}, then comparing "
+          "(the complete folder is never written over)", flush=True)
+    again, meta = run_from_params(p, dict(options, results_dir=scratch), run_class)
+    if meta.get("status") != schema.COMPLETE:
+        return again, meta
+    differ = differing_files(done, again)
+    if differ:
+        print(f"[run] the rerun differs from {done} in {', '.join(differ)}: it is kept in {again}", flush=True)
+        return again, meta
+    print(f"[run] reproduced {done} byte for byte (every file; meta.json less its times, host and "
+          "provenance): the rerun is removed", flush=True)
+    shutil.rmtree(again)
+    return done, meta
+
+
+def stable_meta(meta: dict) -> dict:
+    return {k: v for k, v in meta.items() if k not in identity.VOLATILE_META_KEYS}
+
+
+def differing_files(a: str, b: str) -> list:
+    """The files of run folders ``a`` and ``b`` that are not the same (``progress.json`` and the
+    checkpoint folder aside; ``meta.json`` compared less its volatile keys)."""
+    skip = {schema.PROGRESS, schema.CHECKPOINT_DIR, "vtk"}
+    names = sorted((set(os.listdir(a)) | set(os.listdir(b))) - skip)
+    out = []
+    for name in names:
+        fa, fb = os.path.join(a, name), os.path.join(b, name)
+        if not (os.path.isfile(fa) and os.path.isfile(fb)):
+            out.append(name)
+        elif name == schema.META:
+            if stable_meta(_read_json(fa)) != stable_meta(_read_json(fb)):
+                out.append(name)
+        else:
+            with open(fa, "rb") as x, open(fb, "rb") as y:
+                if x.read() != y.read():
+                    out.append(name)
+    return out
 
 
 def print_result(meta: dict, out_dir: str) -> None:

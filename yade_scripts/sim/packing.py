@@ -206,10 +206,10 @@ def load_or_build_packing(p, cache_dir: str) -> tuple[str, bool]:
     if os.path.exists(path) and os.path.exists(path.replace(".yade.gz", ".json")):
         return path, True
     print(f"[fill] no cached packing {os.path.basename(path)}: filling and settling", flush=True)
-    from ..contract.params import fill_code_digest
+    from ..contract.params import FILL_VERSION
     from .checkpoint import STATE_VERSION, Checkpointer
     from ..contract import schema
     key = {"schema_version": schema.SCHEMA_VERSION, "state_version": STATE_VERSION,
-           "parameters": {k: getattr(p, k) for k in p.PACKING_FIELDS}, "code": {"fill": fill_code_digest()}}
+           "parameters": {k: getattr(p, k) for k in p.PACKING_FIELDS}, "fill_version": FILL_VERSION}
     build_packing(p, path, Checkpointer(path.replace(".yade.gz", ".partial"), key))
     return path, False

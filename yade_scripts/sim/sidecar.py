@@ -12,7 +12,7 @@ import numpy as np
 import yade
 from yade.wrapper import Omega
 
-from ..contract import schema
+from ..contract import identity, schema
 
 O = Omega()
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -36,10 +36,15 @@ def iso_now() -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%S%z")
 
 
+def engine() -> str:
+    """The engine a run's identity is checked against: YADE's version."""
+    return f"YADE {yade.config.version}"
+
+
 def initial_meta(p) -> dict:
     """Every key of ``schema.META_KEYS`` and the provenance, with status ``running``."""
     return {"schema_version": schema.SCHEMA_VERSION, "status": schema.RUNNING, "run_name": p.name,
-            "parameters": p.to_dict(),
+            "identity": identity.meta_entry(p, engine()), "parameters": p.to_dict(),
             "derived": {"rayleigh_time_s": p.rayleigh_time, "timestep_s": p.timestep,
                         "damping_ratio": p.damping_ratio, "grain_mass_kg": p.grain_mass,
                         "silo_area_m2": p.silo_area, "orifice_area_m2": p.orifice_area,
