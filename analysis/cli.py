@@ -86,7 +86,8 @@ def _fig_friction(group, result, summary, runs=()):
         return figures.fig_friction_steady(result)
     if not rule:
         return None
-    mu_fits = {n: v["mu_I"] for n, v in result["rules"][rule]["per_run"].items()}
+    # each run's own mu(I), and only where it is a fit (not at a bound of its fit: ``fits.bound_side``)
+    mu_fits = {n: v["mu_I"] for n, v in result["rules"][rule]["per_run"].items() if v.get("is_fit") is True}
     return figures.fig_friction(group, mu_fits, rule)
 
 
@@ -221,16 +222,14 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
         jobs.append(("fig3_energy_budget", lambda: figures.fig_energy_budget(rep)))
     press = [r for r in main_runs if r.has(PRESSURE_COLUMNS)]
     if press:
-        td = main_fits.get("tan_delta_all_runs", {}).get("value")
-        td = td or summary["runs"][press[0].name].get("tan_delta_fit")
-        jobs.append(("fig4_pressures", lambda: figures.fig_pressures(press, td)))
+        # each run's own joint fit (drawn where it is one); the series' fit goes into the title only
+        td = {r.name: (summary["runs"][r.name].get("tan_delta_fits") or {}).get("joint") for r in press}
+        jobs.append(("fig4_pressures", lambda: figures.fig_pressures(press, td, main_fits.get("tan_delta_all_runs"))))
     en = [r for r in main_runs if r.has(ENERGY_COLUMNS)]
     if en:
-        fit = summary["runs"][en[0].name].get("dissipation_fit")
-        allfit = main_fits.get("dissipation_fit_all_runs")
-        mf = (allfit["mu_I"]["value"], allfit["alpha"]["value"]) if allfit and "mu_I" in allfit else (
-            (fit["mu_I"], fit["alpha"]) if fit else None)
-        jobs.append(("fig5_dissipation", lambda: figures.fig_dissipation(en, mf)))
+        mf = {r.name: summary["runs"][r.name].get("dissipation_fit") for r in en}      # each run's own
+        jobs.append(("fig5_dissipation",
+                     lambda: figures.fig_dissipation(en, mf, main_fits.get("dissipation_fit_all_runs"))))
     flowing = [r for r in main_runs if not summary["runs"][r.name].get("clogged")] or main_runs
     if flowing:
         jobs.append(("fig7_flow_rate", lambda: figures.fig_flow_rate(flowing)))

@@ -21,6 +21,20 @@ from .energy import DEFAULT_WINDOW_S, powers, smoothed  # noqa: E402
 from .io import Run  # noqa: E402
 
 
+def _own_fits(fits_by_run, what: str) -> dict:
+    """{run name: fit dict} of a figure's per-run fits; a single value for every run is refused."""
+    if fits_by_run is None:
+        return {}
+    if not isinstance(fits_by_run, dict):
+        raise TypeError(f"{what}: give each run's own fit, {{run name: fit dict}}, not one value for every run")
+    return fits_by_run
+
+
+def _is_fit(fit) -> bool:
+    """A fit dict to draw as a fit: it says ``is_fit`` True (``fits.bound_side``: not at a bound)."""
+    return isinstance(fit, dict) and fit.get("is_fit") is True
+
+
 def _label(run: Run) -> str:
     p = run.params
     return f"Do = {p.orifice_diameter * 1e3:g} mm, Ds = {p.silo_diameter * 1e3:g} mm, μ = {p.friction_grain:g}"
@@ -46,19 +60,29 @@ def fig_energy_budget(run: Run, window_s: float = DEFAULT_WINDOW_S):
     return fig
 
 
-def fig_pressures(runs, tan_delta_fit: float | None = None):
+def fig_pressures(runs, tan_delta_fits: dict | None = None, series_fit: dict | None = None):
     """Fig. 4: <sigma_rr> and the two bottom sigma_zz against M, with Walters lines.
 
+    ``tan_delta_fits``: {run name: that run's own joint tan(delta) fit} (``fits.fit_tan_delta(...).as_dict()``):
+    each run gets a solid Walters line at its own fit, in its colour, labelled with it, only where the fit
+    says ``is_fit``; a run whose tan(delta) sits at a bound gets none, its legend entry says so.
+    ``series_fit``: the series' fit over all runs together, stated in the title (drawn over no run).
     Right panel: dots, base force / As against eq-szzo (lines); crosses, the grains' mean
     sigma_zz over the bottom Rs against Walters averaged over that layer (dotted, paper's tan delta).
     """
+    own = _own_fits(tan_delta_fits, "fig_pressures")
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    drawn = 0
     for n, run in enumerate(runs):
         c = colors[n % len(colors)]
         m, srr, szz = fits.pressure_samples(run)
         silo = run.silo()
-        axes[0].plot(m * 1e3, srr, ".", ms=2, color=c, alpha=0.5, label=_label(run))
+        fit = own.get(run.name)
+        td_fit = float(fit["value"]) if _is_fit(fit) else None
+        nofit = fits.bound_text(fit) if isinstance(fit, dict) and "value" in fit else None
+        axes[0].plot(m * 1e3, srr, ".", ms=2, color=c, alpha=0.5,
+                     label=_label(run) + (f" (tanδ: {nofit})" if nofit else ""))
         axes[1].plot(m * 1e3, szz, ".", ms=2, color=c, alpha=0.5,
                      label="base force / As" if n == 0 else None)
         ts = run.timeseries
@@ -68,13 +92,15 @@ def fig_pressures(runs, tan_delta_fit: float | None = None):
                      color=c, alpha=0.3, label="grains' σzz, base to Rs" if n == 0 else None)
         mm = np.linspace(1e-6, run.initial_mass, 200)
         z = silo.column_height(mm)
-        for td, ls in ((theory.PAPER.tan_delta, "--"), (tan_delta_fit, "-")):
+        for td, ls in ((theory.PAPER.tan_delta, "--"), (td_fit, "-")):
             if td is None:
                 continue
             tphi = theory.jenike_tan_phi(run.params.friction_wall, td)
             B = theory.walters_B(td, tphi)
-            axes[0].plot(mm * 1e3, theory.mean_sigma_rr(z, silo, B, tphi), ls, color=c, lw=1)
-            axes[1].plot(mm * 1e3, theory.base_pressure(z, silo, B), ls, color=c, lw=1)
+            label = f"tanδ = {td:.3f} (fit to this run)" if ls == "-" else None
+            axes[0].plot(mm * 1e3, theory.mean_sigma_rr(z, silo, B, tphi), ls, color=c, lw=1, label=label)
+            axes[1].plot(mm * 1e3, theory.base_pressure(z, silo, B), ls, color=c, lw=1, label=label)
+            drawn += ls == "-"
         B, _ = pressure.walters_closure(run)
         axes[1].plot(mm * 1e3, theory.layer_mean_sigma_zz(z, silo, B), ":", color=c, lw=1.2,
                      label=f"Walters mean over the bottom Rs (tanδ = {theory.PAPER.tan_delta:g})" if n == 0 else None)
@@ -85,8 +111,11 @@ def fig_pressures(runs, tan_delta_fit: float | None = None):
     for ax in axes:
         ax.set_xlabel("mass in the silo M [g]")
     note = f"Walters: dashed tanδ = {theory.PAPER.tan_delta:g} (paper)"
-    if tan_delta_fit is not None:
-        note += f", solid tanδ = {tan_delta_fit:.3f} (fit to ⟨σrr⟩ and base force/As)"
+    if drawn:
+        note += ", solid: each run's own tanδ fit to ⟨σrr⟩ and base force/As"
+    if isinstance(series_fit, dict) and "value" in series_fit:
+        note += ("\nseries fit over all runs: tanδ = "
+                 + (f"{series_fit['value']:.3f}" if _is_fit(series_fit) else fits.bound_text(series_fit) or "no fit"))
     axes[0].set_title(note, fontsize=8)
     axes[0].legend(fontsize=7)
     axes[1].legend(fontsize=7)
@@ -116,14 +145,24 @@ def fig_pressure_ratio(run: Run, window=None, tan_delta: float = theory.PAPER.ta
     return fig
 
 
-def fig_dissipation(runs, mu_alpha_fit=None, params: theory.ModelParams = theory.ModelParams()):
-    """Fig. 5: W_d/Q against M with [wd] (the paper's mu(I) and alpha by default) and its two terms."""
+def fig_dissipation(runs, dissipation_fits: dict | None = None, series_fit: dict | None = None,
+                    params: theory.ModelParams = theory.ModelParams()):
+    """Fig. 5: W_d/Q against M with [wd] (the paper's mu(I) and alpha by default) and its two terms.
+
+    ``dissipation_fits``: {run name: that run's own fit of mu(I) and alpha} (the run summary's
+    ``dissipation_fit``): a dotted [wd] line at it, in the run's colour and labelled, only where it says
+    ``is_fit`` (neither parameter at its bound); none for a run without one.  ``series_fit``: the series'
+    fit over all runs together (``dissipation_fit_all_runs``), stated in the title (drawn over no run)."""
+    own = _own_fits(dissipation_fits, "fig_dissipation")
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    drawn = 0
     for n, run in enumerate(runs):
         c = colors[n % len(colors)]
         m, wq = fits.dissipation_samples(run, window=(0.02, 0.98))
-        ax.plot(m * 1e3, wq, ".", ms=3, color=c, alpha=0.6, label=_label(run))
+        fit = own.get(run.name)
+        nofit = "no fit (μ(I) or α at a bound)" if isinstance(fit, dict) and fit.get("is_fit") is False else None
+        ax.plot(m * 1e3, wq, ".", ms=3, color=c, alpha=0.6, label=_label(run) + (f" ({nofit})" if nofit else ""))
         silo = run.silo()
         mm = np.linspace(1e-6, run.initial_mass, 200)
         p = params.replace(mu_wall=run.params.friction_wall)
@@ -131,14 +170,20 @@ def fig_dissipation(runs, mu_alpha_fit=None, params: theory.ModelParams = theory
         ax.plot(mm * 1e3, tot, "-", color=c, lw=1.2)
         ax.plot(mm * 1e3, t1, "--", color=c, lw=0.8)
         ax.plot(mm * 1e3, t2, "-.", color=c, lw=0.8)
-        if mu_alpha_fit is not None:
-            pf = p.replace(mu_I=mu_alpha_fit[0], alpha=mu_alpha_fit[1])
-            ax.plot(mm * 1e3, theory.dissipated_power_per_flow(mm, silo, pf), ":", color="k", lw=1.2)
+        if _is_fit(fit):
+            pf = p.replace(mu_I=float(fit["mu_I"]), alpha=float(fit["alpha"]))
+            ax.plot(mm * 1e3, theory.dissipated_power_per_flow(mm, silo, pf), ":", color=c, lw=1.2,
+                    label=f"fit to this run: μ(I) = {fit['mu_I']:.3f}, α = {fit['alpha']:.2f}")
+            drawn += 1
     ax.set_xlabel("mass in the silo M [g]")
     ax.set_ylabel(r"$\dot W_d / Q$ [J/kg]")
     t = f"[wd] μ(I) = {params.mu_I:g}, α = {params.alpha:g}: solid total, dashed wall, dash-dot converging"
-    if mu_alpha_fit is not None:
-        t += f"\ndotted: fit μ(I) = {mu_alpha_fit[0]:.3f}, α = {mu_alpha_fit[1]:.2f}"
+    if drawn:
+        t += "\ndotted: each run's own fit of μ(I) and α"
+    if isinstance(series_fit, dict) and "mu_I" in series_fit:
+        t += ("\nseries fit over all runs: " + (f"μ(I) = {series_fit['mu_I']['value']:.3f}, α = "
+                                               f"{series_fit['alpha']['value']:.2f}" if series_fit.get("is_fit") is True
+                                               else "no fit (μ(I) or α at a bound)"))
     ax.set_title(t, fontsize=8)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -320,7 +365,9 @@ def fig_friction(runs, mu_fits: dict, rule: str, params: theory.ModelParams = th
 def fig_friction_steady(result: dict):
     """Fig. 8 for a steady friction series (``report._fit_mu_I_steady``): (a) Q/Q_Beverloo against mu,
     (b) mu(I) from each row's Q under each low-friction rule (open: with the row's measured rho_o/rho_b),
-    (c) the wall's measured friction tan(phi) beside each rule's tan(phi) at its fitted mu(I)."""
+    (c) the wall's measured friction tan(phi) beside each rule's tan(phi) at its fitted mu(I).  A mu(I) at a
+    bound of its fit (``is_fit`` False) is no fit: it is left out of its rule's line and of (c), and marked
+    apart at the bound (x, 'at a bound: no fit')."""
     fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.0))
     rows = sorted((x for x in result["rows"].values() if x.get("Q_over_Q_beverloo") is not None), key=lambda x: x["mu"])
     m = [x["mu"] for x in rows]
@@ -340,22 +387,29 @@ def fig_friction_steady(result: dict):
             axes[2].plot([x["mu"]] * 2, [d["first_third"], d["last_third"]], color="gray", lw=2, marker="v",
                          markevery=[1], label="drifting wall: first → last third of the window" if i == 0 else None)
     labelled = set()
+    bound_label = "x: at a bound of its fit, no fit"
     for i, (rule, v) in enumerate(result["rules"].items()):
-        xs = sorted(v["per_run"].values(), key=lambda x: x["mu"])
-        if not xs:
-            continue
+        every = sorted(v["per_run"].values(), key=lambda x: x["mu"])
+        xs = [x for x in every if x.get("is_fit", True)]
         c = f"C{i}"
         label = rule + (" (best)" if rule == result.get("best_rule") else "")
-        axes[1].errorbar([x["mu"] for x in xs], [x["mu_I"] for x in xs], yerr=[x.get("mu_I_stderr") or 0 for x in xs],
-                         fmt="o-", color=c, capsize=2, label=label)
+        if xs:
+            axes[1].errorbar([x["mu"] for x in xs], [x["mu_I"] for x in xs],
+                             yerr=[x.get("mu_I_stderr") or 0 for x in xs], fmt="o-", color=c, capsize=2, label=label)
+        pinned = [(x["mu"], x["mu_I"]) for x in every if not x.get("is_fit", True)]
         for key, style, what in (("mu_I_measured_rho", "o--", "○: measured ρo/ρb on Do − k d"),
                                  ("mu_I_one_area", "^:", "△: measured ρo/ρb on Do (k = 0)")):
-            pts = [(x["mu"], x[key]) for x in xs if x.get(key) is not None]
+            pts = [(x["mu"], x[key]) for x in every if x.get(key) is not None and x.get(f"{key}_is_fit", True)]
+            pinned += [(x["mu"], x[key]) for x in every if x.get(key) is not None and not x.get(f"{key}_is_fit", True)]
             if pts:
                 axes[1].plot(*zip(*pts), style, mfc="none", color=c, lw=0.8,
                              label=what if what not in labelled else None)
                 labelled.add(what)
-        axes[2].plot([x["mu"] for x in xs], [x["tan_phi"] for x in xs], "o-", color=c, label=f"{rule}: its tanφ")
+        if pinned:
+            axes[1].plot(*zip(*pinned), "x", ls="none", color=c, label=bound_label if bound_label not in labelled else None)
+            labelled.add(bound_label)
+        if xs:
+            axes[2].plot([x["mu"] for x in xs], [x["tan_phi"] for x in xs], "o-", color=c, label=f"{rule}: its tanφ")
     axes[1].axhline(theory.PAPER.mu_I, ls=":", color="gray", label=f"paper μ(I) = {theory.PAPER.mu_I:g} for μ > 0.4")
     axes[1].set_xlabel("friction μ")
     axes[1].set_ylabel("μ(I) from the row's Q")

@@ -1,6 +1,8 @@
 """Fits of the model to runs: plateau Q, rho_o, Beverloo k (and C), tan(delta), mu(I) and alpha.
 
-Every fit returns its value with a standard error and states the data range it used.
+Every fit returns its value with a standard error and states the data range it used.  A bounded fit
+(tan(delta), mu(I) and alpha) also carries its bounds, ``at_bound`` and ``is_fit`` (``bound_side``): a
+parameter at or within BOUND_TOLERANCE of a bound is no fit, and no consumer prints or draws it as one.
 """
 from __future__ import annotations
 
@@ -19,6 +21,44 @@ from .io import PRESSURE_COLUMNS, Run
 
 DEFAULT_WINDOW = (0.15, 0.75)   # discharged fraction of the initial mass used for plateaus
 
+#: a bounded fit's parameter that lies at, beyond or within this fraction of its bounds' span (hi - lo) of
+#: one of its bounds is no fit: the bound, not the data, set it.  1 % is a thousand times the distance at
+#: which the optimisers stop short of a bound the optimum lies beyond (4e-6 of the span for
+#: ``minimize_scalar``'s bounded Brent: tan(delta) = 0.030005 on 0.03-1.5; about 1e-14 for
+#: ``least_squares``, which keeps its iterates inside: alpha = 1.3e-13 and 49.99999999998 on 0-50), and
+#: short of the values the model is used at: the paper's tan(delta) 0.204 lies 12 % of the span 0.03-1.5
+#: above its lower bound, alpha 2.5 5 % of 0-50, mu(I) 0.2 10 % of 1e-4-2 and 2 % below the cap
+#: 0.999 tan(delta) of the rules that tie tan(phi) to mu(I).
+BOUND_TOLERANCE = 0.01
+
+
+def bound_side(value: float, bounds, tolerance: float = BOUND_TOLERANCE) -> str | None:
+    """``"lower"`` or ``"upper"``: the bound of ``bounds`` = (lo, hi) that ``value`` lies at, beyond or within
+    ``tolerance`` x (hi - lo) of (the nearer one where both are); None for a value the data set (a fit)."""
+    lo, hi = (float(b) for b in bounds)
+    v = float(value)
+    if not math.isfinite(v):
+        return None
+    tol = tolerance * (hi - lo)
+    near_lo, near_hi = v - lo <= tol, hi - v <= tol
+    if near_lo and near_hi:
+        return "lower" if v - lo <= hi - v else "upper"
+    return "lower" if near_lo else "upper" if near_hi else None
+
+
+def bound_text(fit: dict, fmt: str = "{:.3g}") -> str | None:
+    """'no fit (at lower bound 0.03)' for a fit dict (``Estimate.as_dict`` or a fit's own dict) whose
+    ``is_fit`` is False; None for a fit (or a dict without the fields).  Where the parameter is a fit only
+    given another one at its bound (``held_at_bound``), that one is named."""
+    if fit.get("is_fit", True):
+        return None
+    side = fit.get("at_bound")
+    if side:
+        b = (fit.get("bounds") or [None, None])[0 if side == "lower" else 1]
+        return f"no fit (at {side} bound {fmt.format(b)})" if b is not None else f"no fit (at {side} bound)"
+    held = fit.get("held_at_bound") or []
+    return f"no fit ({', '.join(held)} at a bound)" if held else "no fit"
+
 
 @dataclass
 class Estimate:
@@ -26,9 +66,26 @@ class Estimate:
     stderr: float
     note: str = ""
     details: dict = field(default_factory=dict)     # how it was made, where it says (blocks; a fit's chi^2)
+    bounds: tuple | None = None      # (lo, hi) of a bounded fit (``bound_side``)
+    held: tuple = ()                 # the other parameters of a joint fit that sit at a bound
+
+    @property
+    def at_bound(self) -> str | None:
+        """``bound_side`` of the value: "lower", "upper" or None (None too for a fit without bounds)."""
+        return None if self.bounds is None else bound_side(self.value, self.bounds)
+
+    @property
+    def is_fit(self) -> bool:
+        """False where the value sits at a bound, or was fitted with another parameter held at one."""
+        return self.at_bound is None and not self.held
 
     def as_dict(self) -> dict:
-        return {"value": self.value, "stderr": self.stderr, "note": self.note, **self.details}
+        out = {"value": self.value, "stderr": self.stderr, "note": self.note, **self.details}
+        if self.bounds is not None:
+            out.update(bounds=[float(b) for b in self.bounds], at_bound=self.at_bound, is_fit=self.is_fit)
+            if self.held:
+                out["held_at_bound"] = list(self.held)
+        return out
 
 
 def flow_rate_fit(t, discharged, blocks: int = 5, min_rows: int = 3, where: str = "") -> Estimate:
@@ -284,8 +341,9 @@ def fit_tan_delta(runs, mu_wall: float | None = None, bounds=(0.03, 1.5), pressu
 
     ``pressures``: ``("wall", "base")`` (the joint fit, as the paper's), ``("wall",)`` (<s_rr>(M)
     alone against eq-walters2) or ``("base",)`` (base force / As against eq-szzo alone).
-    Residuals are relative to each pressure's mean, so both pressures weigh alike.  The note
-    says ``AT THE BOUND`` when the optimum sits at a bound of ``bounds``.
+    Residuals are relative to each pressure's mean, so both pressures weigh alike.  The estimate
+    carries ``bounds``: where the optimum sits at one (``Estimate.at_bound``, ``BOUND_TOLERANCE``), it
+    is no fit (``is_fit`` False: Walters cannot fit these pressures).
     """
     runs = list(runs)
     pressures = tuple(pressures)
@@ -320,10 +378,11 @@ def fit_tan_delta(runs, mu_wall: float | None = None, bounds=(0.03, 1.5), pressu
     dof = max(1, len(r) - 1)
     s2 = float(np.sum(r ** 2) / dof)
     se = math.sqrt(s2 / float(jac @ jac)) if jac @ jac > 0 else float("nan")
-    at_bound = min(td - bounds[0], bounds[1] - td) < 1e-3 * (bounds[1] - bounds[0])
+    side = bound_side(td, bounds)
     which = " and ".join(PRESSURE_NAMES[p] for p in pressures)
     return Estimate(td, se, f"{len(runs)} run(s), fitted to {which}, tan(phi) by Jenike's rule, relative residuals"
-                    + (f"; AT THE BOUND {bounds}: Walters cannot fit these pressures" if at_bound else ""))
+                    + (f"; at the {side} bound of {tuple(bounds)}: no fit, Walters cannot fit these pressures"
+                       if side else ""), bounds=tuple(bounds))
 
 
 # ------------------------------------------------------------------------------ steadiness of the flow
@@ -442,8 +501,15 @@ def dissipation_samples(run: Run, window=DEFAULT_WINDOW, window_s: float = DEFAU
             (pw.loc[sel, "dissipated_power_W"] / pw.loc[sel, "flow_rate_kg_per_s"]).to_numpy())
 
 
+#: the bounds of the dissipation fit's mu(I) and alpha (``fit_dissipation``)
+DISSIPATION_BOUNDS = {"mu_I": (1e-4, 2.0), "alpha": (0.0, 50.0)}
+
+
 def fit_dissipation(runs, params: theory.ModelParams = theory.ModelParams(), window=DEFAULT_WINDOW):
-    """mu(I) and alpha of [wd] fitted to the measured W_d'/Q (Walters pressures, paper's tan delta)."""
+    """mu(I) and alpha of [wd] fitted to the measured W_d'/Q (Walters pressures, paper's tan delta).
+
+    Both estimates carry their ``DISSIPATION_BOUNDS``; where one sits at a bound neither is a fit
+    (the other was fitted with it held there: ``Estimate.held``)."""
     data = []
     for r in runs:
         m, wq = dissipation_samples(r, window)
@@ -459,7 +525,9 @@ def fit_dissipation(runs, params: theory.ModelParams = theory.ModelParams(), win
             p = params.replace(mu_I=mu, alpha=al, mu_wall=mw)
             out.append((theory.dissipated_power_per_flow(m, silo, p) - wq) / np.mean(np.abs(wq)))
         return np.concatenate(out)
-    sol = least_squares(resid, x0=[params.mu_I, params.alpha], bounds=([1e-4, 0.0], [2.0, 50.0]))
+    bm, ba = DISSIPATION_BOUNDS["mu_I"], DISSIPATION_BOUNDS["alpha"]
+    x0 = [min(max(params.mu_I, bm[0]), bm[1]), min(max(params.alpha, ba[0]), ba[1])]     # the model's, inside the bounds
+    sol = least_squares(resid, x0=x0, bounds=([bm[0], ba[0]], [bm[1], ba[1]]))
     J = sol.jac
     dof = max(1, len(sol.fun) - 2)
     try:
@@ -467,8 +535,11 @@ def fit_dissipation(runs, params: theory.ModelParams = theory.ModelParams(), win
         err = np.sqrt(np.diag(cov))
     except np.linalg.LinAlgError:
         err = np.array([np.nan, np.nan])
-    return (Estimate(float(sol.x[0]), float(err[0]), "mu(I) from W_d/Q"),
-            Estimate(float(sol.x[1]), float(err[1]), "alpha from W_d/Q"))
+    mu_side, al_side = bound_side(sol.x[0], bm), bound_side(sol.x[1], ba)
+    return (Estimate(float(sol.x[0]), float(err[0]), "mu(I) from W_d/Q", bounds=bm,
+                     held=("alpha",) if al_side else ()),
+            Estimate(float(sol.x[1]), float(err[1]), "alpha from W_d/Q", bounds=ba,
+                     held=("mu_I",) if mu_side else ()))
 
 
 # ------------------------------------------------------------------------------ mu(I) from Q(M)
@@ -476,7 +547,9 @@ def fit_mu_I(run: Run, rule: str, params: theory.ModelParams = theory.ModelParam
              bounds=(0.01, 0.6)):
     """mu(I) that makes the ODE's Q(M) match the run's Q(M), under one low-friction rule.
 
-    Returns (Estimate, rms relative residual of Q(M)).  The error is from the curvature.
+    Returns (Estimate, rms relative residual of Q(M)).  The error is from the curvature.  The estimate
+    carries the bounds searched (``hi`` capped at 0.999 tan(delta) under a rule that sets tan(phi) = mu(I)):
+    at one of them it is no fit (``Estimate.is_fit``).
     """
     if run.params.feed:
         raise ValueError(f"{run.path}: a steady-flow run has one Q, not a Q(M) to fit: use fit_mu_I_steady")
@@ -502,10 +575,11 @@ def fit_mu_I(run: Run, rule: str, params: theory.ModelParams = theory.ModelParam
     jac = (resid(mu + h) - resid(mu - h)) / (2 * h)
     s2 = float(r @ r) / max(1, len(r) - 1)
     se = math.sqrt(s2 / float(jac @ jac)) if jac @ jac > 0 else float("nan")
-    return Estimate(mu, se, f"rule {rule}"), float(np.sqrt(np.mean(r ** 2)))
+    return Estimate(mu, se, f"rule {rule}", bounds=(lo, hi)), float(np.sqrt(np.mean(r ** 2)))
 
 
-#: a row whose Q lies within this many standard errors beyond the Q a rule can reach is fitted at that bound
+#: a row whose Q lies within this many standard errors beyond the Q a rule can reach gets that bound as its
+#: mu(I), marked as no fit (``at_bound``, ``is_fit``); further out the rule is refused for the row
 FIT_BOUND_SIGMAS = 2.0
 
 
@@ -522,10 +596,12 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
     rule's alpha against the measured W_d/Q.  ``steady_summary``: ``analysis.steady.summary`` of the run.
     ``rho_ratio``: rho_o/rho_b in the ODE's prefactor (default the model's 0.5, which gives C = pi sqrt2/8).
     mu(I)'s error is Q's through dQ/dmu(I).  A Q up to FIT_BOUND_SIGMAS errors beyond what the rule
-    reaches within ``bounds`` (under a rule that sets tan(phi) = mu(I), below 0.999 tan(delta)) is
-    fitted at the bound (``at_bound``); further out, ValueError names the ODE's range.
+    reaches within ``bounds`` (under a rule that sets tan(phi) = mu(I), below 0.999 tan(delta)) gets the
+    bound as its mu(I); further out, ValueError names the ODE's range.  ``at_bound`` ("lower", "upper" or
+    None, ``bound_side``: a root within BOUND_TOLERANCE of a bound too) and ``is_fit`` say whether the
+    mu(I) is a fit; ``bounds`` are the bounds searched.
 
-    Returns {mu_I, mu_I_stderr, at_bound, tan_phi, B, alpha, bracket_a and bracket_b (the ODE's bracket,
+    Returns {mu_I, mu_I_stderr, at_bound, is_fit, bounds, tan_phi, B, alpha, bracket_a and bracket_b (the ODE's bracket,
     ``theory.bracket_coefficients``), head_slope (d ln Q / d ln M at the row's mass), sigma_rr_ratio (measured over the rule's
     Walters), wd_measured_pressures_J_per_kg, wd_ratio_measured_pressures (measured W_d/Q over it) and
     its stderr}; the last ones None where the run logged no pressures or no energy.
@@ -551,11 +627,10 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
             return float(theory.flow_rate(np.array([mass]), silo, rule_params(mu), warn=False)[0])
     q_lo, q_hi = model_q(lo), model_q(hi)
     q_min, q_max = min(q_lo, q_hi), max(q_lo, q_hi)
-    at_bound = False
     if q_min <= q <= q_max:
         mu = float(brentq(lambda x: model_q(x) - q, lo, hi, xtol=1e-9))
     elif q_err > 0 and min(abs(q - q_min), abs(q - q_max)) <= FIT_BOUND_SIGMAS * q_err:
-        mu, at_bound = ((lo if q_lo == q_min else hi) if q < q_min else (lo if q_lo == q_max else hi)), True
+        mu = (lo if q_lo == q_min else hi) if q < q_min else (lo if q_lo == q_max else hi)
     else:
         raise ValueError(f"{run.path}: rule {rule}: the ODE gives Q = {1e3 * q_min:.3f}-{1e3 * q_max:.3f} g/s for "
                          f"mu(I) = {lo:g}-{hi:.3g} at M = {1e3 * mass:.2f} g; the run's steady Q is "
@@ -566,7 +641,9 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
     mu_err = abs(q_err / dq) if dq else float("nan")
     p = rule_params(mu)
     a, b = theory.bracket_coefficients(silo, p)
-    out = {"mu_I": mu, "mu_I_stderr": mu_err, "at_bound": at_bound, "tan_phi": p.tan_phi_value, "B": p.B_value,
+    at_bound = bound_side(mu, (lo, hi))
+    out = {"mu_I": mu, "mu_I_stderr": mu_err, "at_bound": at_bound, "is_fit": at_bound is None,
+           "bounds": [float(lo), float(hi)], "tan_phi": p.tan_phi_value, "B": p.B_value,
            "alpha": p.alpha, "bracket_a": a, "bracket_b": b, "head_slope": _head_slope(mass, silo, p),
            "sigma_rr_ratio": None, "wd_measured_pressures_J_per_kg": None,
            "wd_ratio_measured_pressures": None, "wd_ratio_measured_pressures_stderr": None}

@@ -111,15 +111,17 @@ def run_summary(run: Run, window=None) -> dict:
         for key, which in TAN_DELTA_FITS.items():
             try:
                 td = fits.fit_tan_delta([run], pressures=which)
-                out["tan_delta_fits"][key] = dict(td.as_dict(), at_bound="AT THE BOUND" in td.note)
+                out["tan_delta_fits"][key] = td.as_dict()          # with bounds, at_bound and is_fit
             except ValueError as exc:
                 out["tan_delta_fits"][key] = {"error": str(exc)}
         joint = out["tan_delta_fits"]["joint"]
         if "error" in joint:
             out["tan_delta_error"] = joint["error"]
-        else:
-            out.update({"tan_delta_fit": joint["value"], "tan_delta_stderr": _f(joint["stderr"]),
-                        "tan_delta_note": joint["note"]})
+        else:       # the joint fit's value only where it is one (at a bound: None, and at which)
+            out.update({"tan_delta_fit": joint["value"] if joint["is_fit"] else None,
+                        "tan_delta_stderr": _f(joint["stderr"]) if joint["is_fit"] else None,
+                        "tan_delta_note": joint["note"], "tan_delta_is_fit": joint["is_fit"],
+                        "tan_delta_at_bound": joint["at_bound"], "tan_delta_bounds": joint["bounds"]})
         try:
             out["base_stress"] = pressure.base_stress_comparison(run, window)
         except ValueError as exc:
@@ -178,7 +180,9 @@ def run_summary(run: Run, window=None) -> dict:
         try:
             mu, al = fits.fit_dissipation([run], window=window)
             out["dissipation_fit"] = {"mu_I": mu.value, "mu_I_stderr": _f(mu.stderr), "alpha": al.value,
-                                      "alpha_stderr": _f(al.stderr)}
+                                      "alpha_stderr": _f(al.stderr), "mu_I_at_bound": mu.at_bound,
+                                      "alpha_at_bound": al.at_bound, "mu_I_bounds": list(mu.bounds),
+                                      "alpha_bounds": list(al.bounds), "is_fit": mu.is_fit and al.is_fit}
         except (ValueError, np.linalg.LinAlgError) as exc:
             out["dissipation_fit_error"] = str(exc)
     return out
@@ -477,9 +481,11 @@ def _fit_tan_delta(group, per_run):
 def _td_text(t) -> str:
     if "value" not in t:
         return f"not fitted ({t.get('error')})"
+    nofit = fits.bound_text(t)
+    if nofit:
+        return f"{nofit}: Walters does not describe this pressure"
     se = t["stderr"]
-    return (f"{t['value']:.3f} ± {'–' if se is None or not math.isfinite(se) else f'{se:.3f}'}"
-            + (" — AT THE FIT'S BOUND: Walters does not describe this pressure" if "AT THE BOUND" in t["note"] else ""))
+    return f"{t['value']:.3f} ± {'–' if se is None or not math.isfinite(se) else f'{se:.3f}'}"
 
 
 def _render_tan_delta(o):
@@ -505,7 +511,7 @@ def _fit_dissipation(group, per_run):
         mu, al = fits.fit_dissipation(en, window=window)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"dissipation_fit_all_runs": {"error": str(exc)}}
-    return {"dissipation_fit_all_runs": {"mu_I": mu.as_dict(), "alpha": al.as_dict()}}
+    return {"dissipation_fit_all_runs": {"mu_I": mu.as_dict(), "alpha": al.as_dict(), "is_fit": mu.is_fit and al.is_fit}}
 
 
 def _render_dissipation(o):
@@ -514,6 +520,9 @@ def _render_dissipation(o):
     d = o["dissipation_fit_all_runs"]
     if "error" in d:
         return [f"- dissipation fit: not fitted ({d['error']})"]
+    if not d.get("is_fit", True):        # a parameter at its bound: neither is a fit
+        return [f"- dissipation fit: μ(I) {fits.bound_text(d['mu_I']) or 'not fitted'}, "
+                f"α {fits.bound_text(d['alpha']) or 'not fitted'} (paper {PAPER.mu_I:g}, {PAPER.alpha:g})"]
     loose = any(not (x["stderr"] is not None and x["stderr"] < abs(x["value"])) for x in (d["mu_I"], d["alpha"]))
     return [f"- dissipation fit: μ(I) = {d['mu_I']['value']:.3f} ± {d['mu_I']['stderr']:.3f}, "
             f"α = {d['alpha']['value']:.2f} ± {d['alpha']['stderr']:.2f} (paper {PAPER.mu_I:g}, {PAPER.alpha:g})"
@@ -533,7 +542,8 @@ def _fit_mu_I(group, per_run):
             except ValueError:
                 continue
             per[r.name] = {"mu": r.params.friction_grain, "mu_I": est.value, "mu_I_stderr": _f(est.stderr),
-                           "rms_relative_residual": e}
+                           "rms_relative_residual": e, "at_bound": est.at_bound, "is_fit": est.is_fit,
+                           "bounds": list(est.bounds)}
             rms.append(e)
         res[rule] = {"per_run": per, "mean_rms_relative_residual": float(np.mean(rms)) if rms else None}
     ranked = [k for k in res if res[k]["mean_rms_relative_residual"] is not None]
@@ -648,6 +658,7 @@ def _fit_mu_I_steady(group, per_run):
                     try:
                         g = fits.fit_mu_I_steady(r, rule, st, params=params, rho_ratio=rho["value"])
                         f[key], f[f"{key}_stderr"], f[f"{key}_at_bound"] = g["mu_I"], _f(g["mu_I_stderr"]), g["at_bound"]
+                        f[f"{key}_is_fit"], f[f"{key}_bounds"] = g["is_fit"], g["bounds"]
                         f[f"{key}_head_slope"], f[f"{key}_bracket_a"] = _f(g["head_slope"]), g["bracket_a"]
                     except ValueError as exc:
                         f[f"{key}_error"] = str(exc)
@@ -655,13 +666,16 @@ def _fit_mu_I_steady(group, per_run):
             f["tan_phi_over_measured"] = f["tan_phi"] / tm if tm and tm > 0 else None
             f["wall_drifting"] = bool((rows[r.name].get("tan_phi_measured_drift") or {}).get("drifting"))
             per[r.name] = dict(f, mu=r.params.friction_grain)
-        # a wall friction still moving over the window is no steady value to judge a rule by
+        # a wall friction still moving over the window is no steady value to judge a rule by, nor is the
+        # tan(phi) of a mu(I) at its bound (no fit: the rule does not reach the row's Q)
         logs = [math.log(v["tan_phi_over_measured"]) for v in per.values()
-                if v.get("tan_phi_over_measured") and not v["wall_drifting"]]
+                if v.get("tan_phi_over_measured") and not v["wall_drifting"] and v.get("is_fit", True)]
         res[rule] = {"per_run": per, "failed": failed,
+                     "at_bound": sorted(n for n, v in per.items() if not v.get("is_fit", True)),
                      "tan_phi_log_rms": float(np.sqrt(np.mean(np.square(logs)))) if logs else None}
     ranked = [k for k in res if res[k]["tan_phi_log_rms"] is not None]
-    best = min(ranked, key=lambda k: (len(res[k]["failed"]), res[k]["tan_phi_log_rms"])) if ranked else None
+    best = min(ranked, key=lambda k: (len(res[k]["failed"]) + len(res[k]["at_bound"]),
+                                      res[k]["tan_phi_log_rms"])) if ranked else None
     return {"rules": res, "rows": rows, "best_rule": best, "steady": True}
 
 
@@ -709,11 +723,13 @@ def _falls(x, key) -> bool:
 
 
 def _mu_I_cell(x, key) -> str:
-    """A fitted mu(I) in a table cell: '*' fitted at the bound, '†' where the ODE's Q falls with the head there,
-    '–' where no mu(I) gives the row's Q."""
+    """A fitted mu(I) in a table cell: 'no fit (at upper bound 0.204)' where it sits at a bound
+    (``fits.bound_side``), '†' where the ODE's Q falls with the head there, '–' where no mu(I) gives the row's Q."""
     if x.get(key) is None:
         return "–"
-    return f"{x[key]:.3f}{'*' if x.get(f'{key}_at_bound') else ''}{'†' if _falls(x, key) else ''}"
+    nofit = fits.bound_text({"is_fit": x.get(f"{key}_is_fit", True), "at_bound": x.get(f"{key}_at_bound"),
+                             "bounds": x.get(f"{key}_bounds")})
+    return (nofit or f"{x[key]:.3f}") + ("†" if _falls(x, key) else "")
 
 
 def _span(v, fmt=".3f", sep=" to ") -> str:
@@ -728,8 +744,10 @@ def _render_mu_I_steady(f):
     lines = ["Steady rows (one Q per friction coefficient at one head). μ(I): the value that makes the ODE's Q "
              "(Walters closure) at the row's mass equal its Q, ± from Q's error, with the model's ρo/ρb = 0.5 and "
              "[in brackets] with the row's measured ρo/ρb on Do − k d, {in braces} with it on the full Do it is defined on "
-             "(k = 0: one area throughout, as the budget's measured column) (* : Q within 2 errors beyond what the rule reaches, "
-             "fitted at the bound). Every rule that reaches a row's Q fits it exactly, and with Walters' pressures "
+             "(k = 0: one area throughout, as the budget's measured column) ('no fit (at … bound …)': Q within "
+             f"{fits.FIT_BOUND_SIGMAS:g} errors beyond what the rule reaches, or a μ(I) within "
+             f"{100 * fits.BOUND_TOLERANCE:g} % of the span of a bound: the bound, not the row, sets it). "
+             "Every rule that reaches a row's Q fits it exactly, and with Walters' pressures "
              "(wd) gives W_d/Q = g z − Q²/(2ρo²Ao²) whatever μ(I), α, tanφ and B (the ODE is the energy balance): "
              "Q and that W_d/Q cannot tell the rules apart on one head. What a rule fixes is tanφ (and B, α): "
              "'tanφ ÷ wall' is the rule's tanφ over the wall's measured friction F_wall,z / (⟨σrr⟩ π Ds z), "
@@ -793,7 +811,7 @@ def _render_mu_I_steady(f):
                 continue
             meas = (f" [{_mu_I_cell(x, 'mu_I_measured_rho')}] {{{_mu_I_cell(x, 'mu_I_one_area')}}}"
                     if x.get("mu_I_measured_rho") is not None or x.get("mu_I_one_area") is not None else "")
-            lines.append(f"| {rule} | `{n}` | {_num(x['mu_I'], err=x.get('mu_I_stderr'))}{'*' if x.get('at_bound') else ''}{meas} | "
+            lines.append(f"| {rule} | `{n}` | {fits.bound_text(x) or _num(x['mu_I'], err=x.get('mu_I_stderr'))}{meas} | "
                          f"{_num(x.get('tan_phi_over_measured'))}{' (wall drifting)' if x.get('wall_drifting') else ''} | "
                          f"{_num(x.get('sigma_rr_ratio'))} | "
                          f"{_num(x.get('wd_ratio_measured_pressures'), err=x.get('wd_ratio_measured_pressures_stderr'))} |")
@@ -835,7 +853,7 @@ def _render_mu_I(f):
              "| rule | " + " | ".join(f"μ = {v['mu']:g}" for v in first.values()) + " | mean rms |",
              "|---|" + "---|" * (len(first) + 1)]
     for rule, v in f["rules"].items():
-        cells = " | ".join(f"{x['mu_I']:.3f}" for x in v["per_run"].values())
+        cells = " | ".join(fits.bound_text(x) or f"{x['mu_I']:.3f}" for x in v["per_run"].values())
         mean = v["mean_rms_relative_residual"]
         lines.append(f"| {rule} | {cells} | {'–' if mean is None else f'{mean:.3f}'} |")
     return lines
@@ -1068,7 +1086,7 @@ def _td_cell(r: dict, key: str) -> str:
     t = (r.get("tan_delta_fits") or {}).get(key) or {}
     if "value" not in t:
         return "–"
-    return "at bound" if t.get("at_bound") else f"{t['value']:.3f}"
+    return fits.bound_text(t) or f"{t['value']:.3f}"
 
 
 def markdown(summary: dict, skipped) -> str:
@@ -1082,7 +1100,7 @@ def markdown(summary: dict, skipped) -> str:
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in summary["runs"].items():
         qcell = "clogged" if r.get("clogged") else g(r, 'Q_kg_per_s', '{:.4f}', 1e3)
-        tdcell = "at bound" if "AT THE BOUND" in r.get("tan_delta_note", "") else g(r, 'tan_delta_fit', '{:.3f}')
+        tdcell = _td_cell(r, "joint") if "tan_delta_fits" in r else g(r, 'tan_delta_fit', '{:.3f}')
         lines.append(f"| {name} | {r.get('grains')} | {g(r, 'bulk_density_kg_per_m3', '{:.0f}')} | "
                      f"{qcell} | {g(r, 'Q_stderr_kg_per_s', '{:.4f}', 1e3)} | "
                      f"{g(r, 'Q_over_Q_beverloo', '{:.3f}')} | {g(r, 'orifice_density_ratio', '{:.3f}')} | "
@@ -1242,7 +1260,8 @@ def _pressure_ratio_lines(summary: dict) -> list:
              "centres are in its height range), mean(σrr)/mean(σzz) over the plateau window for the bands wholly "
              "below the free surface, averaged over the bands (weighted by samples); Walters' K = B/tanφ is the same "
              f"at every depth (tanδ = {PAPER.tan_delta:g}, tanφ by Jenike's rule). tanδ fitted to each pressure "
-             "alone and to both (“at bound”: the optimum sits at a bound of the fit's range, Walters cannot "
+             "alone and to both (“no fit (at … bound …)”: the optimum sits at or within "
+             f"{100 * fits.BOUND_TOLERANCE:g} % of the span of a bound of the fit's range, Walters cannot "
              "fit that pressure). Figure `fig_pressure_ratio`: K(z) of the run with the tallest column.", "",
              "| run | K (bands) | K Walters | K/K_W | bands | tanδ ⟨σrr⟩ and base | tanδ ⟨σrr⟩ alone | tanδ base alone |",
              "|---|---|---|---|---|---|---|---|"]

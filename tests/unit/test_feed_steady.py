@@ -651,4 +651,6 @@ def test_the_figures_against_m_show_the_largest_series_of_free_discharges_not_th
         assert [n for n in seen[name][0] if n.startswith("steady")] == [], name
         assert {"free4", "free5"} <= set(seen[name][0]), name
     free = doc["across_runs"]["orifice_series_other"][0]
-    assert seen["fig_pressures"][1][0] == free["tan_delta_all_runs"]["value"]     # the free series' own fit
+    own = seen["fig_pressures"][1][0]          # each free run's own joint fit; the series' fit for the title
+    assert {n: f["value"] for n, f in own.items()} == {n: doc["runs"][n]["tan_delta_fits"]["joint"]["value"] for n in own}
+    assert seen["fig_pressures"][1][1]["value"] == free["tan_delta_all_runs"]["value"]

@@ -68,17 +68,18 @@ def test_each_tan_delta_fit_recovers_the_value(tmp_path, which):
     run = load_run(write_run(str(tmp_path / "p"), pressures=0.3, seed=3))
     est = fits.fit_tan_delta([run], pressures=which)
     assert est.value == pytest.approx(0.3, abs=max(3 * est.stderr, 0.01))
-    assert "AT THE BOUND" not in est.note
+    assert est.is_fit and est.at_bound is None
 
 
 def test_a_pressure_walters_cannot_fit_puts_its_tan_delta_at_the_bound(tmp_path):
     """<s_rr> 20 times Walters' largest: no tan(delta) reaches it, the wall-alone fit sits at the bound."""
     run = load_run(write_run(str(tmp_path / "p"), pressures=0.3, seed=3, pressure_scale={"wall": 20.0}))
     est = fits.fit_tan_delta([run], pressures=("wall",))
-    assert "AT THE BOUND" in est.note
-    assert "AT THE BOUND" not in fits.fit_tan_delta([run], pressures=("base",)).note
+    assert est.at_bound == "upper" and not est.is_fit
+    assert fits.fit_tan_delta([run], pressures=("base",)).is_fit
     s = report.run_summary(run)
-    assert s["tan_delta_fits"]["wall"]["at_bound"] is True and s["tan_delta_fits"]["base"]["at_bound"] is False
+    assert s["tan_delta_fits"]["wall"]["at_bound"] == "upper" and s["tan_delta_fits"]["wall"]["is_fit"] is False
+    assert s["tan_delta_fits"]["base"]["at_bound"] is None and s["tan_delta_fits"]["base"]["is_fit"] is True
     text = report.markdown({"runs": {"p": s}, "across_runs": {}}, [])
     assert "At the fit's bound: `p` (⟨σrr⟩ alone" in text
     with pytest.raises(ValueError, match="pressures"):
