@@ -79,14 +79,14 @@ class Study:
     def series(self, runs) -> list:
         """Groups of runs (or of ``SiloParams``) that differ only in what the study varies.
 
-        Each group keeps the order of ``runs`` and has at least two distinct values of
-        the varied fields; groups come in the order of their first run.
+        Each group keeps the order of ``runs``, holds runs of one YADE version (``meta.json`` ``yade``)
+        and has at least two distinct values of the varied fields; groups come in the order of their first run.
         """
         groups: dict = {}
         for r in runs:
             p = _params(r)
-            if self.admits(p):
-                groups.setdefault(self.key(p), []).append(r)
+            if self.admits(p):        # runs of two YADE versions never share a series
+                groups.setdefault(self.key(p) + (("engine", _engine(r)),), []).append(r)
         return [g for g in groups.values() if len({self.value(_params(r)) for r in g}) >= 2]
 
     def main_series(self, runs) -> list:
@@ -99,6 +99,12 @@ class Study:
 
 def _params(item) -> SiloParams:
     return item if isinstance(item, SiloParams) else item.params
+
+
+def _engine(item):
+    """The YADE version of a run (None for bare parameters)."""
+    meta = getattr(item, "meta", None) or {}
+    return (meta.get("yade") or {}).get("version") if isinstance(meta.get("yade"), dict) else None
 
 
 STUDIES = (

@@ -1,7 +1,10 @@
-"""Fixtures of the regression tier: one work folder and the baseline discharge per session."""
+"""Fixtures of the regression tier: one work folder and the baseline discharge per session; the
+tier's time factor (``budget.py``), measured once by the controller and handed to each xdist worker."""
 import os
 
 import pytest
+
+import budget
 
 from scenes import discharge
 
@@ -32,3 +35,20 @@ def pytest_collection_modifyitems(config, items):
 @pytest.fixture(scope="session")
 def baseline(workdir):
     return load_run(discharge(os.path.join(workdir, "runs"), "baseline", fill_seed=1), snapshots=True)
+
+
+def pytest_configure(config):
+    given = getattr(config, "workerinput", {}).get("silo_time_factor")
+    if given is not None:                      # an xdist worker: the controller measured it
+        budget.set_factor(given)
+    else:
+        budget.set_factor(budget.measure_factor())
+
+
+def pytest_configure_node(node):
+    node.workerinput["silo_time_factor"] = budget.factor()
+
+
+def pytest_report_header(config):
+    return (f"YADE tier: time factor {budget.factor():.2f} (timeouts = fast-day need x factor x {budget.SAFETY:g}; "
+            f"SILO_TIME_FACTOR overrides), {budget.SLOTS} YADE slots")

@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 
+import budget
 from scenes import REPO, yade_executable
 
 sys.path.insert(0, REPO)
@@ -93,25 +94,26 @@ def run_seeds(root: str, seeds, tag: str = "", jobs: int = 2, timeout: float = 1
         if not done:
             todo.append(s)
     procs, ncpu = [], max(1, os.cpu_count() or 1)
-    for s in todo:
-        while True:                                      # wait for a free slot, then take a free core
-            running = [q for q in procs if q[1].poll() is None]
-            if len(running) < jobs:
-                break
-            time.sleep(1.0)
-        busy = {q[3] for q in running}
-        core = next((c for c in range(ncpu) if c not in busy), 0)
-        cmd = ["taskset", "-c", str(core), exe, "-n", "-j", "1", "-x",
-               os.path.join(repo, "yade_scripts", "silo_run.py")] + words(s, **changes) + [
-               f"results_dir={out_root}", f"cache_dir={os.path.join(root, 'cache')}"]
-        log = open(os.path.join(root, f"seed{s}{'-' + tag if tag else ''}.log"), "w")
-        procs.append((s, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=repo), log, core))
-    for s, p, log, _ in procs:
-        rc = p.wait(timeout=timeout)
-        log.close()
-        if rc != 0:
-            with open(log.name) as fh:
-                raise RuntimeError(f"seed {s} ({tag or 'unchanged'}) failed, rc {rc}:\n{fh.read()[-3000:]}")
+    with budget.yade_slots(max(1, min(jobs, len(todo)))):     # never more YADE processes than slots
+        for s in todo:
+            while True:                                      # wait for a free slot, then take a free core
+                running = [q for q in procs if q[1].poll() is None]
+                if len(running) < jobs:
+                    break
+                time.sleep(1.0)
+            busy = {q[3] for q in running}
+            core = next((c for c in range(ncpu) if c not in busy), 0)
+            cmd = ["taskset", "-c", str(core), exe, "-n", "-j", "1", "-x",
+                   os.path.join(repo, "yade_scripts", "silo_run.py")] + words(s, **changes) + [
+                   f"results_dir={out_root}", f"cache_dir={os.path.join(root, 'cache')}"]
+            log = open(os.path.join(root, f"seed{s}{'-' + tag if tag else ''}.log"), "w")
+            procs.append((s, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=repo), log, core))
+        for s, p, log, _ in procs:
+            rc = p.wait(timeout=budget.timeout(timeout))
+            log.close()
+            if rc != 0:
+                with open(log.name) as fh:
+                    raise RuntimeError(f"seed {s} ({tag or 'unchanged'}) failed, rc {rc}:\n{fh.read()[-3000:]}")
     return folders
 
 

@@ -15,6 +15,7 @@ import sys
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCRIPTS = os.path.join(REPO, "yade_scripts")
 sys.path.insert(0, REPO)
+import budget  # noqa: E402
 from yade_scripts.contract import SiloParams  # noqa: E402
 from yade_scripts.contract.words import to_words  # noqa: E402
 
@@ -42,6 +43,7 @@ def yade_executable() -> str | None:
 
 
 def run_yade(script: str, words: list[str], threads: int = 1, timeout: float = 600.0) -> subprocess.CompletedProcess:
+    """``script`` under YADE; ``timeout``: what it may need on a fast day (``budget.timeout`` scales it)."""
     exe = yade_executable()
     if exe is None:
         raise RuntimeError("yade is not installed (make test installs Debian's yade package)")
@@ -49,7 +51,8 @@ def run_yade(script: str, words: list[str], threads: int = 1, timeout: float = 6
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), PYTHONPATH=REPO)
     env.pop("PARAM_TABLE", None)
     env.pop("YADE_BATCH", None)
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
+    with budget.yade_slots(threads):
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=budget.timeout(timeout), env=env, cwd=REPO)
 
 
 def discharge(results_dir: str, name: str, threads: int = 1, **overrides) -> str:
@@ -76,12 +79,15 @@ def run_yade_mpi(script: str, words: list[str], ranks: int = 3, timeout: float =
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=REPO, OMPI_MCA_mpi_yield_when_idle="1")
     env.pop("PARAM_TABLE", None)
     env.pop("YADE_BATCH", None)
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO,
-                            start_new_session=True)      # its own process group: a timeout ends every rank
+    # every slot: the ranks are more processes than cores (the MPI tier runs alone)
+    proc = budget.popen(cmd, budget.SLOTS, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO,
+                        start_new_session=True)      # its own process group: a timeout ends every rank
     try:
-        out, err = proc.communicate(timeout=timeout)
+        out, err = proc.communicate(timeout=budget.timeout(timeout))
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         out, err = proc.communicate()
-        raise RuntimeError(f"mpiexec timed out after {timeout:g} s (every rank killed):\n{out[-3000:]}\n{err[-3000:]}")
+        raise RuntimeError(f"mpiexec timed out after {budget.timeout(timeout):g} s (every rank killed):\n{out[-3000:]}\n{err[-3000:]}")
+    finally:
+        budget.release(proc)
     return subprocess.CompletedProcess(cmd, proc.returncode, out, err)

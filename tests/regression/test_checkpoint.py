@@ -15,6 +15,7 @@ import time
 
 import pytest
 
+import budget
 from scenes import REPO, SCRIPTS, yade_executable
 
 from yade_scripts.contract import SiloParams
@@ -32,17 +33,20 @@ def start(results, cache, name="ckpt", **over):
     cmd = [yade_executable(), "-n", "-j", "1", "-x", os.path.join(SCRIPTS, "silo_run.py")] + words + \
           [f"results_dir={results}", f"cache_dir={cache}"]
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=REPO)
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO)
+    return budget.popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO)
 
 
 def finish(proc, timeout=600):
-    out, _ = proc.communicate(timeout=timeout)
+    try:
+        out, _ = proc.communicate(timeout=budget.timeout(timeout))
+    finally:
+        budget.release(proc)
     return proc.returncode, out
 
 
 def wait_for_checkpoint(folder, timeout=300):
     """Block until the run's checkpoint pointer names a snapshot; return the pointer."""
-    t0 = time.time()
+    t0, timeout = time.time(), budget.timeout(timeout)
     path = os.path.join(folder, "checkpoint", "current.json")
     while time.time() - t0 < timeout:
         try:
@@ -136,7 +140,7 @@ def test_a_checkpoint_of_another_scene_definition_is_refused(reference):
     finish(proc)
     rc, out = finish(start(res, cache, friction_wall=0.4))      # same folder name, other physics
     assert rc == 2
-    assert "refused" in out and "parameter friction_wall: checkpoint 0.5, this run 0.4" in out
+    assert "refused" in out and "friction_wall: 0.5 there, 0.4 here" in out    # the folder holds another run
     rc, out = finish(start(res, cache))
     assert rc == 0, out[-3000:]                                  # the original definition still resumes
     shutil.rmtree(res, ignore_errors=True)
@@ -148,7 +152,7 @@ def fill_only(cache, sig=None, **over):
     cmd = [yade_executable(), "-n", "-j", "1", "-x", os.path.join(SCRIPTS, "silo_run.py")] + words + \
           [f"cache_dir={cache}", "fill_only=1", f"results_dir={cache}/runs"]
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=REPO)
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO)
+    return budget.popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO)
 
 
 def packing_note(cache):

@@ -11,7 +11,8 @@ import os
 import numpy as np
 import pytest
 
-from scenes import REPO, discharge
+import budget
+from scenes import REPO, discharge, run_yade, scene_words
 
 from analysis.energy import approach_comparison
 from analysis.io import load_run
@@ -52,6 +53,24 @@ def test_same_seed_one_thread_is_deterministic(baseline, workdir):
     b = baseline.timeseries.iloc[:n]
     assert list(a.columns) == list(b.columns)
     assert np.array_equal(a.to_numpy(), b.to_numpy(), equal_nan=True)
+
+
+def test_a_complete_run_is_rerun_beside_itself_and_a_folder_of_another_run_is_refused(baseline, workdir):
+    """A folder is its run: the same command again reproduces it byte for byte beside it and leaves it as it
+    was (meta.json too); the same folder asked for another run (stop_time) is refused, naming the field."""
+    runs = os.path.join(workdir, "runs")
+    folder = discharge(runs, "twice", fill_seed=1, stop_time=0.02)
+    files = sorted(os.listdir(folder))
+    before = {f: open(os.path.join(folder, f), "rb").read() for f in files}
+    proc = run_yade("silo_run.py", scene_words("twice", fill_seed=1, stop_time=0.02) + [f"results_dir={runs}"])
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "reproduced" in proc.stdout and "byte for byte" in proc.stdout, proc.stdout[-3000:]
+    assert {f: open(os.path.join(folder, f), "rb").read() for f in sorted(os.listdir(folder))} == before
+    assert not os.path.exists(os.path.join(runs, ".rerun", "twice"))
+    proc = run_yade("silo_run.py", scene_words("twice", fill_seed=1, stop_time=0.03) + [f"results_dir={runs}"])
+    assert proc.returncode == 2, proc.stdout[-3000:]
+    assert "stop_time: 0.02 there, 0.03 here" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert {f: open(os.path.join(folder, f), "rb").read() for f in sorted(os.listdir(folder))} == before
 
 
 def test_energy_balance_mu0_approach2_equals_yade_damping(workdir):
@@ -126,9 +145,9 @@ def test_an_interrupted_run_is_never_marked_complete(baseline, workdir):
     from analysis.io import RunError
     from scenes import scene_words
     words = scene_words("killed", fill_seed=1, stop_time=5.0)
-    proc = subprocess.Popen(["yade", "-n", "-j", "1", "-x", os.path.join(SCRIPTS, "silo_run.py")] + words
-                            + [f"results_dir={workdir}/runs"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=dict(os.environ, PYTHONPATH=REPO))
+    proc = budget.popen(["yade", "-n", "-j", "1", "-x", os.path.join(SCRIPTS, "silo_run.py")] + words
+                        + [f"results_dir={workdir}/runs"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                        env=dict(os.environ, PYTHONPATH=REPO))
     meta = os.path.join(workdir, "runs", "killed", "meta.json")
     # wait until the discharge has started (the run says so when the plug opens), then stop it
     seen = []
@@ -140,7 +159,10 @@ def test_an_interrupted_run_is_never_marked_complete(baseline, workdir):
     with open(meta) as fh:
         assert json.load(fh)["status"] == "running"
     proc.send_signal(signal.SIGTERM)
-    out, _ = proc.communicate(timeout=120)
+    try:
+        out, _ = proc.communicate(timeout=budget.timeout(120))
+    finally:
+        budget.release(proc)
     assert proc.returncode != 0, out[-2000:]
     with open(meta) as fh:
         assert json.load(fh)["status"] == "interrupted"

@@ -2,7 +2,10 @@
 
 A tiny packing (Ds 10 mm, z0 5 mm, about 430 grains) is filled, exported to an npz, restored into
 another cache and discharged from there; a file that is not a packing and one whose parameters no
-longer give its key are refused.  About 40 s on one core.
+longer give its key are refused.  The fill is the golden fill of ``FILL_VERSION`` too: its grains
+must equal ``golden/fill.npz`` byte for byte (one thread), so a change to the fill code that moves
+a grain fails here and must raise ``FILL_VERSION`` (which orphans the committed packings, honestly).
+About 40 s on one core on a fast day.
 """
 import json
 import os
@@ -40,6 +43,26 @@ def exported(tmp_path_factory):
     key = SiloParams.from_dict(SCENE).packing_key()
     _ok(run_yade(TOOL, ["export", str(cache / f"packing-{key}.yade.gz"), str(root / "committed")]))
     return root, key
+
+
+GOLDEN_FILL = os.path.join(os.path.dirname(os.path.abspath(__file__)), "golden", "fill.npz")
+
+
+def test_the_fill_of_this_fill_version_is_the_golden_fill_byte_for_byte(exported):
+    """The packing key holds ``FILL_VERSION``, not the fill code's text: this is what keeps the two honest.
+    Regenerate the golden only together with a new FILL_VERSION: copy the exported npz of this fixture."""
+    from yade_scripts.contract.params import FILL_VERSION
+    root, key = exported
+    with np.load(root / "committed" / f"packing-{key}.npz") as z, np.load(GOLDEN_FILL) as g:
+        golden_note = json.loads(str(g["note"]))
+        assert golden_note["packing_key"] == key, (
+            f"the golden fill is of packing {golden_note['packing_key']}, this scene's key is {key} "
+            f"(FILL_VERSION {FILL_VERSION}): regenerate the golden with the new fill version")
+        assert z["position_m"].shape == g["position_m"].shape, "another number of grains than the golden fill"
+        assert z["position_m"].tobytes() == g["position_m"].tobytes(), (
+            f"the fill moved grains (largest {np.abs(z['position_m'] - g['position_m']).max():.3e} m): the fill code "
+            f"changed what it builds, so raise FILL_VERSION (now {FILL_VERSION}) and regenerate the golden")
+        assert z["radius_m"].tobytes() == g["radius_m"].tobytes()
 
 
 def test_an_exported_packing_is_small_and_holds_every_grain(exported):

@@ -16,6 +16,7 @@ import time
 import pandas as pd
 import pytest
 
+import budget
 from scenes import REPO, yade_executable
 from slurm_local import LocalSlurm
 
@@ -39,12 +40,19 @@ def _table(path, rows):
 
 
 def _wait(pred, timeout, what):
-    t0 = time.time()
+    t0, timeout = time.time(), budget.timeout(timeout)
     while time.time() - t0 < timeout:
         if pred():
             return time.time() - t0
         time.sleep(1.0)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _every_yade_slot():
+    """The local cluster runs its rows side by side: this module holds every YADE slot while it runs."""
+    with budget.yade_slots(budget.SLOTS):
+        yield
 
 
 @pytest.fixture(scope="module")

@@ -85,6 +85,17 @@ def test_series_group_by_every_physics_field_but_the_varied_ones_and_by_flow_mod
         studies.Study(name="x", title="x", varies=("orifice_diamter",), tables=(), fits=(), figures=())
 
 
+def test_runs_of_two_yade_versions_never_share_a_series():
+    from types import SimpleNamespace
+    orifice = studies.get("orifice")
+    run = lambda do, v: SimpleNamespace(params=SiloParams().replace(orifice_diameter=do), meta={"yade": {"version": v}})
+    old = [run(4e-3, "2023.02a"), run(5e-3, "2023.02a")]
+    assert orifice.series(old) == [old]
+    assert orifice.series([old[0], run(5e-3, "2024.1")]) == []          # one Do of each version: no series
+    new = [run(4e-3, "2024.1"), run(6e-3, "2024.1")]
+    assert orifice.series(old + new) == [old, new]
+
+
 def test_the_driver_resolves_a_study_name_size_or_table_path(tmp_path):
     assert study.resolve_table("orifice", "mini").endswith("orifice-mini.table")
     assert study.resolve_table("orifice", "full").endswith(os.sep + "orifice.table")

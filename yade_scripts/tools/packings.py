@@ -16,7 +16,7 @@ packing key, its note marked ``restored`` (with the displacements of the grains 
 re-settled: on a 367-grain packing the median grain moved 5e-5 d, the 99th percentile 1 % d, the
 largest, a grain on the free surface, 8 % d).  What the npz does not hold is the contacts' shear history, so a run from a restored
 packing starts from the same grains, not from the same bit-for-bit state.  A packing whose key
-no longer matches (the fill code or a packing field changed since it was exported) is refused:
+no longer matches (``FILL_VERSION`` or a packing field changed since it was exported) is refused:
 it is not the packing the current code would build.
 
 Exit status: 0 done, 2 refused (bad file, key mismatch, cache entry already there).
@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 from yade.wrapper import Omega  # noqa: E402
 
 from yade_scripts.contract.params import SiloParams  # noqa: E402
-from yade_scripts.contract.runfiles import atomic_write_text  # noqa: E402
+from yade_scripts.contract.runfiles import atomic_write_bytes, atomic_write_text, npz_bytes  # noqa: E402
 from yade_scripts.sim import packing, probes, scene  # noqa: E402
 
 O = Omega()
@@ -69,9 +69,7 @@ def export(path: str, out_dir: str = PACKINGS_DIR) -> str:
         raise Refused(f"{path}: {len(ids)} grains in the scene, {note['grains']} in its note")
     os.makedirs(out_dir, exist_ok=True)
     out = os.path.join(out_dir, f"packing-{key}.npz")
-    tmp = out + f".tmp-{os.getpid()}.npz"
-    np.savez_compressed(tmp, position_m=pos, radius_m=radius, note=np.array(json.dumps(note)))
-    os.replace(tmp, out)
+    atomic_write_bytes(out, npz_bytes({"position_m": pos, "radius_m": radius, "note": np.array(json.dumps(note))}))
     print(f"[packings] {len(ids)} grains of {os.path.basename(path)} -> {out} "
           f"({os.path.getsize(out) / 1e6:.2f} MB)", flush=True)
     return out
@@ -98,7 +96,7 @@ def restore(path: str, cache_dir: str = CACHE_DIR) -> str:
     p = SiloParams(**note["parameters"])
     if p.packing_key() != key or note.get("packing_key") != key:
         raise Refused(f"{path}: exported as packing {key}, but its parameters give {p.packing_key()} with the "
-                      "fill code of this checkout (the fill code or a packing field changed): refill instead")
+                      "fill version of this checkout (FILL_VERSION or a packing field changed): refill instead")
     if not np.allclose(radius, p.grain_radius, rtol=1e-9):
         raise Refused(f"{path}: grain radii {radius.min():.4g}-{radius.max():.4g} m, the parameters say {p.grain_radius:g} m")
     target = packing.packing_path(p, cache_dir)

@@ -1,0 +1,56 @@
+"""The YADE tier's budget: slots that keep heavy YADE processes within the cores, and timeouts that scale."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+REGRESSION = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "regression")
+sys.path.insert(0, REGRESSION)
+import budget  # noqa: E402
+
+
+@pytest.fixture
+def slots(tmp_path, monkeypatch):
+    monkeypatch.setattr(budget, "SLOT_DIR", str(tmp_path / "slots"))
+    monkeypatch.setattr(budget, "SLOTS", 2)
+    return budget
+
+
+def _held_elsewhere(b, n):
+    """A child process that holds ``n`` slots until its stdin closes."""
+    code = (f"import sys; sys.path.insert(0, {REGRESSION!r}); import budget; budget.SLOT_DIR = {b.SLOT_DIR!r}; "
+            f"budget.SLOTS = 2\nwith budget.yade_slots({n}):\n    print('held', flush=True); sys.stdin.read()")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "held"
+    return proc
+
+
+def test_slots_held_by_another_process_are_not_free_and_come_back_when_it_ends(slots):
+    assert slots.free_slots() == 2
+    other = _held_elsewhere(slots, 1)
+    assert slots.free_slots() == 1
+    with slots.yade_slots(1) as n:
+        assert n == 1 and slots.free_slots() == 0
+        with slots.yade_slots(2) as inner:          # nested in one process: takes nothing more
+            assert inner == 0
+    assert slots.free_slots() == 1
+    other.stdin.close()
+    other.wait(timeout=60)
+    assert slots.free_slots() == 2
+
+
+def test_a_taker_of_every_slot_holds_them_all_and_asks_for_no_more_than_there_are(slots):
+    with slots.yade_slots(5) as n:
+        assert n == 2 and slots.free_slots() == 0
+    assert slots.free_slots() == 2
+
+
+def test_timeouts_scale_with_the_measured_factor_and_the_environment_overrides_it(monkeypatch):
+    monkeypatch.setattr(budget, "_factor", None)
+    monkeypatch.setenv("SILO_TIME_FACTOR", "3")
+    assert budget.factor() == 3.0
+    assert budget.timeout(100) == pytest.approx(300 * budget.SAFETY)
+    monkeypatch.setattr(budget, "_factor", None)
+    monkeypatch.setenv("SILO_TIME_FACTOR", "0.2")                # a fast machine never shortens a net
+    assert budget.factor() == 1.0
