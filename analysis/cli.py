@@ -3,6 +3,11 @@
     silo-analysis analyse results/runs --out results/analysis
     silo-analysis quick results/runs --latest       (grains, rho_b, Q +- SE, Q/Q_Beverloo, rho_o/rho_b)
     silo-analysis predict Ds=3m Do=30cm d=4mm z0=10m --out results/predict/big   (the theory, no DEM)
+
+Exit status: 0 done; 1 nothing to report (no run there, the latest run did not finish or its flow
+rate cannot be fitted, or ``analyse`` found no run it could use: each run it skipped is named on a
+``warning:`` line); 2 a bad argument, folder or file (a missing or unwritable folder, a corrupt or
+truncated run file, a word ``predict`` cannot read), with one line on stderr that names it.
 """
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 import warnings
 
 import numpy as np
@@ -274,9 +280,13 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
 
 
 def quick(runs_dir: str, latest: bool = True) -> int:
-    """Print the numbers of the latest run (or of every run): the end-of-run summary of ``make run-yade``."""
-    from . import fits, theory
-    from .io import RunError, load_run
+    """Print the numbers of the latest run (or of every run): the end-of-run summary of ``make run-yade``.
+
+    0 when every run chosen was printed; 1 when there is no run, or one did not finish or its flow rate
+    cannot be fitted; 2 when a run's files are bad (each on one line naming the file)."""
+    if not os.path.isdir(runs_dir):
+        raise InputError(f"{runs_dir}: {'not a folder' if os.path.exists(runs_dir) else 'no such folder'}")
+    from .io import RunError, RunIncomplete, load_run
     candidates = []
     if os.path.exists(os.path.join(runs_dir, "meta.json")):
         candidates = [runs_dir]
@@ -294,10 +304,16 @@ def quick(runs_dir: str, latest: bool = True) -> int:
     for d in chosen:
         try:
             run = load_run(d)
+        except RunError as exc:         # the message names the file (and line, column and value where known)
+            print(f"silo-analysis quick: {exc}", file=sys.stderr)
+            rc = max(rc, 1 if isinstance(exc, RunIncomplete) else 2)
+            continue
+        from . import fits, theory      # after the run is read: a refused run is refused before scipy loads
+        try:
             q = fits.run_plateau(run)
-        except (RunError, ValueError) as exc:
-            print(f"{d}: {exc}", file=sys.stderr)
-            rc = 1
+        except ValueError as exc:
+            print(f"silo-analysis quick: {d}: {exc}", file=sys.stderr)
+            rc = max(rc, 1)
             continue
         silo = run.silo()
         C = theory.C_SQUARE if silo.orifice_shape == "square" else theory.C_CIRCLE
@@ -319,12 +335,21 @@ def _predict_names():
     return CLI_NAMES
 
 
+def _predict_description() -> str:
+    return "inputs as name=value with optional units: " + ", ".join(f"{k} ({v[0]})" for k, v in _predict_names().items())
+
+
 def predict_cmd(words, out_dir: str) -> int:
     """``silo-analysis predict``: echo the inputs as read, print the numbers and warnings, write the files."""
     from . import predict as P
     from .units import UnitError
     try:
         inputs, echo = P.inputs_from_words(words)
+    except (P.PredictError, UnitError) as exc:
+        print(f"silo-analysis predict: {exc}", file=sys.stderr)
+        return 2
+    _writable_folder(out_dir)
+    try:
         pred = P.predict(inputs)
     except (P.PredictError, UnitError) as exc:
         print(f"silo-analysis predict: {exc}", file=sys.stderr)
@@ -338,32 +363,104 @@ def predict_cmd(words, out_dir: str) -> int:
     return 0
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="silo-analysis", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+# ------------------------------------------------------------------------------ arguments and errors
+class InputError(Exception):
+    """A bad argument, folder or file: ``main`` prints it as one line and exits with status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (its own print the usage block before them), and a description
+    that may be a function, called for ``--help`` only (``predict``'s lists the theory's inputs: importing
+    it for every command would cost each of them a second)."""
+
+    def format_help(self):
+        if callable(self.description):
+            self.description = self.description()
+        return super().format_help()
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
+    return value
+
+
+def _writable_folder(path: str, option: str = "--out") -> None:
+    """Make the folder ``path`` (where a command writes) and write a file in it; InputError when either fails
+    (checked before the work, so that a bad ``--out`` is told at once)."""
+    try:
+        os.makedirs(path, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=path)
+        os.close(fd)
+        os.remove(probe)
+    except OSError as exc:
+        raise InputError(f"{option} {path}: cannot write there ({exc.strerror or exc})") from None
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="silo-analysis", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     a = sub.add_parser("analyse", help="figures, summary.json and report.md from every complete run; in --out, "
                        "the figures it draws but did not draw from these runs are removed (keep one --out per runs dir)")
     a.add_argument("runs_dir")
     a.add_argument("--out", default="results/analysis")
-    a.add_argument("--fps", type=float, default=10.0, help="frame rate of the slice animation")
-    a.add_argument("--frames", type=int, default=60, help="most frames of the slice animation")
+    a.add_argument("--fps", type=_positive_float, default=10.0, help="frame rate of the slice animation")
+    a.add_argument("--frames", type=_positive_int, default=60, help="most frames of the slice animation")
     a.add_argument("--allow-flagged", action="store_true",
                    help="use runs that their resolution indicators flagged as inaccurate (listed in the report)")
     q = sub.add_parser("quick", help="print grains, rho_b, Q +- SE, Q_Beverloo, Q/Q_Beverloo, rho_o/rho_b of a run")
     q.add_argument("runs_dir")
     q.add_argument("--latest", action="store_true", help="only the most recent run")
     pr = sub.add_parser("predict", help="Q(M), M(t), Beverloo and pressures from the theory alone (no DEM)",
-                        description="inputs as name=value with optional units: " + ", ".join(
-                            f"{k} ({v[0]})" for k, v in _predict_names().items()))
+                        description=_predict_description)
     pr.add_argument("inputs", nargs="+", help="e.g. Ds=3m Do=30cm d=4mm z0=10m rho_b=1475kg/m3 mu=0.5")
     pr.add_argument("--out", default="results/predict", help="folder for prediction.csv/.json/.png, pressures.csv")
-    args = ap.parse_args(argv)
-    if args.cmd == "predict":
-        return predict_cmd(args.inputs, args.out)
-    if args.cmd == "analyse":
-        analyse(args.runs_dir, args.out, fps=args.fps, frames=args.frames, allow_flagged=args.allow_flagged)
-        return 0
-    return quick(args.runs_dir, args.latest)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    prog = f"silo-analysis {args.cmd}"
+    try:
+        if args.cmd == "predict":
+            return predict_cmd(args.inputs, args.out)
+        if args.cmd == "analyse":
+            if not os.path.isdir(args.runs_dir):
+                raise InputError(f"{args.runs_dir}: {'not a folder' if os.path.exists(args.runs_dir) else 'no such folder'}")
+            _writable_folder(args.out)
+            try:
+                analyse(args.runs_dir, args.out, fps=args.fps, frames=args.frames, allow_flagged=args.allow_flagged)
+            except SystemExit as exc:       # no run it could use (those it skipped are on their warning lines)
+                if not isinstance(exc.code, str):
+                    raise
+                print(f"{prog}: {exc.code}", file=sys.stderr)
+                return 1
+            return 0
+        return quick(args.runs_dir, args.latest)
+    except InputError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:                  # a file or folder it could not read or write, by name
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"{prog}: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -14,20 +14,25 @@ plane) and ``removals.csv`` (grains removed below z = -removal_depth) replace sc
 """
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
 import warnings
+import zipfile
+import zlib
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 import pandas as pd
 
+from yade_scripts.command_words import check_types
 from yade_scripts.contract import schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 
-from .theory import Silo
+if TYPE_CHECKING:                   # imported where it is used: a refused run is refused before scipy loads
+    from .theory import Silo
 
 SUPPORTED_SCHEMA = (schema.SCHEMA_VERSION,)
 
@@ -45,6 +50,10 @@ OPTIONAL_TABLES = {"crossings": schema.CROSSINGS, "removals": schema.REMOVALS, "
 
 class RunError(ValueError):
     """A run folder that cannot be used (the message names the file and why)."""
+
+
+class RunIncomplete(RunError):
+    """A run folder whose ``meta.json`` says the run did not finish (its files are not at fault)."""
 
 
 @dataclass
@@ -96,7 +105,8 @@ class Run:
     def initial_mass(self) -> float:
         return float(self.measured["initial_mass_kg"])
 
-    def silo(self) -> Silo:
+    def silo(self) -> "Silo":
+        from .theory import Silo
         return Silo.from_params(self.params, self.bulk_density)
 
     def has(self, columns) -> bool:
@@ -104,21 +114,51 @@ class Run:
 
 
 def _read_csv(path: str, required=()) -> pd.DataFrame:
+    """A run's CSV table: every line with the header's number of fields, ending in a line break (the writer
+    writes whole files at once, so a short line or a missing last line break is a damaged copy), and every
+    column numeric.  Empty cells and ``nan``/``inf`` are numbers here (what they mean is the reader's to check).
+    A refusal names the file, and the line (the header is line 1), column and value where there is one."""
     try:
-        df = pd.read_csv(path)
+        with open(path, encoding="utf-8", newline="") as fh:
+            text = fh.read()
     except FileNotFoundError:
         raise RunError(f"{path}: file is missing") from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise RunError(f"{path}: not a readable CSV ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise RunError(f"{path}: not a readable CSV (not UTF-8 text: {exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise RunError(f"{path}: cannot be read ({exc.strerror})") from None
+    lines = text.splitlines()
+    if not lines or not lines[0].strip():
+        raise RunError(f"{path}: not a readable CSV (no header line)")
+    n = lines[0].count(",") + 1
+    for number, line in enumerate(lines[1:], start=2):
+        if not line.strip() or line.count(",") + 1 != n:
+            what = "is empty" if not line.strip() else f"has {line.count(',') + 1} fields for {n} columns"
+            raise RunError(f"{path}: line {number} {what} (truncated or corrupt file?)")
+    if not text.endswith(("\n", "\r")):
+        raise RunError(f"{path}: line {len(lines)} ends without a line break (truncated file?)")
+    try:
+        df = pd.read_csv(io.StringIO(text))
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as exc:
+        raise RunError(f"{path}: not a readable CSV ({' '.join(str(exc).split())})") from None
     missing = [c for c in required if c not in df.columns]
     if missing:
         raise RunError(f"{path}: missing column(s) {missing}")
     if df.empty:                 # a header only (no grain ever crossed: a silo clogged at once) is valid
         return df.astype(float)
     for c in df.columns:
-        if df[c].dtype == object:
-            raise RunError(f"{path}: column {c!r} holds non-numeric values")
+        if not pd.api.types.is_numeric_dtype(df[c].dtype):
+            raise RunError(f"{path}: {_first_non_number(df[c])}")
     return df
+
+
+def _first_non_number(col: pd.Series) -> str:
+    """Where a column that pandas did not read as numbers holds its first non-number (row i is line i + 2)."""
+    bad = col.notna() & pd.to_numeric(col, errors="coerce").isna()
+    if not bad.any():
+        return f"column {col.name!r} holds non-numeric values"
+    i = int(np.flatnonzero(bad.to_numpy())[0])
+    return f"line {i + 2}, column {col.name!r}: {col.iloc[i]!r} is not a number"
 
 
 def _positive(v) -> bool:
@@ -135,16 +175,19 @@ def load_run(path: str, require_complete: bool = True, snapshots: bool = False) 
         raise RunError(f"{meta_path}: file is missing (not a run folder?)") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise RunError(f"{meta_path}: corrupt JSON ({exc})") from None
+    except OSError as exc:
+        raise RunError(f"{meta_path}: cannot be read ({exc.strerror})") from None
     if not isinstance(meta, dict) or "status" not in meta or not isinstance(meta.get("parameters"), dict):
         raise RunError(f"{meta_path}: lacks 'status' or 'parameters'")
     if meta.get("schema_version") not in SUPPORTED_SCHEMA:
         raise RunError(f"{meta_path}: schema_version {meta.get('schema_version')!r} not in {SUPPORTED_SCHEMA}")
     if require_complete and meta["status"] != schema.COMPLETE:
         why = f" ({meta['error']})" if meta.get("error") else ""
-        raise RunError(f"{meta_path}: run status is {meta['status']!r}, not {schema.COMPLETE!r}{why}")
+        raise RunIncomplete(f"{meta_path}: run status is {meta['status']!r}, not {schema.COMPLETE!r}{why}")
     try:
         with warnings.catch_warnings():     # the run warned about its parameters when it ran
             warnings.simplefilter("ignore", UserWarning)
+            check_types(meta["parameters"])     # a value of the wrong type, named (not a TypeError)
             params = SiloParams.from_dict(meta["parameters"])
     except (ParameterError, TypeError) as exc:
         raise RunError(f"{meta_path}: parameters are not valid SiloParams ({exc})") from None
@@ -174,8 +217,8 @@ def load_run(path: str, require_complete: bool = True, snapshots: bool = False) 
             try:
                 with np.load(fp) as z:
                     run.snapshots = {k: z[k] for k in z.files}
-            except (OSError, ValueError) as exc:
-                raise RunError(f"{fp}: corrupt snapshot file ({exc})") from None
+            except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+                raise RunError(f"{fp}: corrupt snapshot file ({' '.join(str(exc).split())})") from None
     return run
 
 

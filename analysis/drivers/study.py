@@ -244,7 +244,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse with its errors on one line (its own print the usage block before them)."""
 
     def error(self, message):
-        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see --help)\n")
+        self.exit(2, f"[study] error: {' '.join(message.split())} (see --help)\n")
 
 
 def main(argv=None):
