@@ -263,12 +263,11 @@ def measured_flow_rate(run: Run, window_s: float = DEFAULT_WINDOW_S):
 # ------------------------------------------------------------------------------ Beverloo
 def fit_k(orifice, q, q_err, bulk_density, grain_diameter: float, C: float = theory.PAPER.C,
           gravity: float = 9.81) -> Estimate:
-    """k in Q = C rho_b sqrt(g) (Do - k d)^{5/2} with C fixed (weighted least squares)."""
+    """k in Q = C rho_b sqrt(g) (Do - k d)^{5/2} with C fixed (weighted least squares; ``q_err``: the rows'
+    errors, or their covariance where rows share a packing, ``errors.covariance``)."""
     orifice, q = np.asarray(orifice, float), np.asarray(q, float)
     rho = np.broadcast_to(np.asarray(bulk_density, float), orifice.shape)
-    sigma = np.asarray(q_err, float) if q_err is not None else None
-    if sigma is not None and (np.any(~np.isfinite(sigma)) or np.any(sigma <= 0)):
-        sigma = None
+    sigma = _weights(q_err)
     if len(orifice) < 1:
         raise ValueError("need at least one run to fit k")
 
@@ -284,11 +283,29 @@ def fit_k(orifice, q, q_err, bulk_density, grain_diameter: float, C: float = the
 
 def _goodness(residual, sigma, params: int) -> dict:
     """chi^2, degrees of freedom and each point's residual in its errors, of a weighted fit (none unweighted).
-    The errors quoted are the fit's with the points' errors as given (absolute), not scaled by chi^2/dof."""
+    The errors quoted are the fit's with the points' errors as given (absolute), not scaled by chi^2/dof.
+    ``sigma``: the points' errors, or their covariance (2-D: chi^2 = r' C^-1 r, residuals in sqrt(C_ii))."""
     if sigma is None:
         return {}
-    z = np.asarray(residual, float) / np.asarray(sigma, float)
-    return {"chi2": float(z @ z), "dof": int(len(z) - params), "residuals_in_errors": [float(x) for x in z]}
+    r, sigma = np.asarray(residual, float), np.asarray(sigma, float)
+    if sigma.ndim == 2:
+        z = r / np.sqrt(np.diag(sigma))
+        chi2 = float(r @ np.linalg.solve(sigma, r))
+    else:
+        z = r / sigma
+        chi2 = float(z @ z)
+    return {"chi2": chi2, "dof": int(len(z) - params), "residuals_in_errors": [float(x) for x in z]}
+
+
+def _weights(q_err):
+    """The errors (1-D) or covariance (2-D) of a Beverloo fit; None (unweighted) where an error is not positive."""
+    if q_err is None:
+        return None
+    sigma = np.asarray(q_err, float)
+    diag = np.diag(sigma) if sigma.ndim == 2 else sigma
+    if np.any(~np.isfinite(sigma)) or np.any(diag <= 0):
+        return None
+    return sigma
 
 
 def fit_C_k(orifice, q, q_err, bulk_density, grain_diameter: float, gravity: float = 9.81):
@@ -297,9 +314,7 @@ def fit_C_k(orifice, q, q_err, bulk_density, grain_diameter: float, gravity: flo
     if len(np.unique(orifice)) < 3:
         raise ValueError(f"need runs at 3 or more orifice sizes to fit C and k, got {len(np.unique(orifice))}")
     rho = np.broadcast_to(np.asarray(bulk_density, float), orifice.shape)
-    sigma = np.asarray(q_err, float) if q_err is not None else None
-    if sigma is not None and (np.any(~np.isfinite(sigma)) or np.any(sigma <= 0)):
-        sigma = None
+    sigma = _weights(q_err)
 
     def model(i, C, k):
         i = np.asarray(i, int)

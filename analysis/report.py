@@ -20,7 +20,7 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from . import fits, ode_discharge, pressure, steady, studies, theory
+from . import errors, fits, ode_discharge, pressure, steady, studies, theory
 from .energy import approach_comparison, work_fractions
 from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
 
@@ -216,12 +216,28 @@ def ode_comparison(run: Run, window=fits.DEFAULT_WINDOW) -> dict:
 
 # ------------------------------------------------------------------------------ study fits
 def orifice_table(group, per_run: dict) -> pd.DataFrame:
-    """Do, Q, its error, rho_b and d of the runs of an orifice series that have a Q."""
+    """Do, Q, its error, rho_b, d and the packing of the runs of an orifice series that have a Q."""
     rows = [(r, per_run[r.name]) for r in group if "Q_kg_per_s" in per_run[r.name]]
     return pd.DataFrame({"Do": [s["orifice_diameter_m"] for _, s in rows], "Q": [s["Q_kg_per_s"] for _, s in rows],
                          "Q_err": [s["Q_stderr_kg_per_s"] or np.nan for _, s in rows],
                          "rho_b": [s["bulk_density_kg_per_m3"] for _, s in rows],
-                         "d": [r.params.grain_diameter for r, _ in rows]})
+                         "d": [r.params.grain_diameter for r, _ in rows],
+                         "packing": [r.params.packing_key() for r, _ in rows]})
+
+
+def _with_packing_term(tab, fit):
+    """``fit`` (fits.fit_k or fits.fit_C_k) with the packing term in the rows' errors: shared by the rows of one
+    packing (a common offset) and, the other bound, independent per row; None where a fit fails."""
+    term = errors.PACKING_TERM.relative
+    out = {"packing_term": term, "packings": int(tab["packing"].nunique())}
+    for how, shared in (("shared", True), ("independent", False)):
+        cov = errors.covariance(tab["Q"], tab["Q_err"], tab["packing"], term, shared=shared)
+        try:
+            res = fit(tab["Do"], tab["Q"], cov, tab["rho_b"], float(tab["d"].iloc[0]))
+        except (ValueError, RuntimeError, np.linalg.LinAlgError):
+            continue
+        out[how] = [r.as_dict() for r in res] if isinstance(res, tuple) else res.as_dict()
+    return out
 
 
 def _fit_without_smallest(tab, fit, min_sizes: int):
@@ -243,6 +259,7 @@ def _fit_k(group, per_run):
     k2 = _fit_without_smallest(tab, fits.fit_k, 3)
     if k2 is not None:
         out["k_with_C_fixed_without_smallest"] = dict(k2.as_dict(), without_Do_m=float(tab["Do"].min()))
+    out["k_with_C_fixed_packing_term"] = _with_packing_term(tab, fits.fit_k)
     return out
 
 
@@ -296,7 +313,24 @@ def _render_k(o):
         lines.append(f"- without Do = {1e3 * k2['without_Do_m']:g} mm (the smallest): k = {k2['value']:.3f} ± "
                      f"{k2['stderr']:.3f} ({_against(k2['value'], k2['stderr'], PAPER.k, PAPER.k_stderr)})"
                      + _goodness_text(k2))
-    return lines + _chi2_flag(k, "C-fixed k")
+    return lines + _packing_term_lines(o.get("k_with_C_fixed_packing_term"), "k") + _chi2_flag(k, "C-fixed k")
+
+
+def _packing_term_lines(pt, what: str) -> list:
+    """The fit again with the packing term in Q's errors (``errors.PACKING_TERM``), both bounds."""
+    if not pt or not (pt.get("shared") or pt.get("independent")):
+        return []
+    lines = [f"- with the packing term ({100 * pt['packing_term']:.2g} % of Q, {pt['packings']} packing(s) in the "
+             "series; `analysis/errors.py`):"]
+    for how, says in (("shared", "the rows of one packing share it (a common offset)"),
+                      ("independent", "independent per row (the other bound)")):
+        f = pt.get(how)
+        if not f:
+            continue
+        f = f[-1] if isinstance(f, list) else f          # C and k free: k is the second
+        lines.append(f"  - {says}: {what} = {f['value']:.3f} ± {f['stderr']:.3f} "
+                     f"({_against(f['value'], f['stderr'], PAPER.k, PAPER.k_stderr)})" + _goodness_text(f))
+    return lines
 
 
 def _fit_orifice_rows(group, per_run):
@@ -314,6 +348,9 @@ def _fit_orifice_rows(group, per_run):
             rho = {"value": s.get("orifice_density_ratio"), "stderr": None}
             rho_g = {"value": s.get("orifice_density_ratio_grain_mean"), "stderr": None}
         rows.append({"run": r.name, "Do_m": r.params.orifice_diameter, "grains": s.get("grains"),
+                     "packing_key": r.params.packing_key(),
+                     "Q_total_stderr_kg_per_s": (None if s.get("Q_stderr_kg_per_s") is None else float(
+                         errors.total_stderr(s["Q_kg_per_s"], s["Q_stderr_kg_per_s"], errors.PACKING_TERM.relative))),
                      "head_over_Ds": (s.get("steady") or {}).get("head_over_Ds"),
                      "Q_kg_per_s": s["Q_kg_per_s"], "Q_stderr_kg_per_s": s.get("Q_stderr_kg_per_s"),
                      "Q_over_Q_beverloo": s.get("Q_over_Q_beverloo"),
@@ -345,8 +382,17 @@ def _fit_orifice_rows(group, per_run):
             value, stderr, chi2 = float(q.mean()), (float(se[0]) if len(six) == 1 else None), None
         v_g = [per_run[x["run"]].get("orifice_velocity_grain_mean_m_per_s") for x in six]
         v_a = [per_run[x["run"]].get("orifice_velocity_m_per_s") for x in six]
+        packs = [x["packing_key"] for x in six]
+        if np.all(np.isfinite(se) & (se > 0)):
+            m, e, c = errors.mean_over_packings(q, se, packs, errors.PACKING_TERM.relative)
+            with_term = {"value": m, "stderr": e, "chi2": c, "packings": len(set(packs)),
+                         "term": errors.PACKING_TERM.relative,
+                         "beverloo_ratio": float(np.mean([x["Q_over_Q_beverloo"] / x["Q_kg_per_s"] for x in six])) * m
+                         if all(x.get("Q_over_Q_beverloo") for x in six) else None}
+        else:
+            with_term = None
         q6 = {"value": value, "stderr": stderr, "paper": PAPER.Q_6mm_kg_per_s, "rows": len(six),
-              "replicates_chi2": chi2,
+              "replicates_chi2": chi2, "with_packing_term": with_term,
               # v_o of the orifice profile over its window (the rows' mean): the paper's worked example's other number
               "v_o_grain_mean_m_per_s": float(np.mean(v_g)) if all(v is not None for v in v_g) else None,
               "v_o_area_mean_m_per_s": float(np.mean(v_a)) if all(v is not None for v in v_a) else None,
@@ -369,18 +415,21 @@ def _render_orifice_rows(o):
              "that same mean density wherever Q equals the slab's flux (Σ m v_i / d per sample), so those two "
              "columns differ only by how Q is measured (exits against the slab): counted so, the grain-mean "
              "reading of the paper's example cannot give 0.55 and ρb/3 at once.", "",
+             f"Q's errors are the run's own; in brackets with the packing term ({100 * errors.PACKING_TERM.relative:.2g} % "
+             "of Q, `analysis/errors.py`). Rows of one packing (its key's first 8 digits) share that term.", "",
              "| Do [mm] | grains | H / Ds | Q [g/s] | Q/Q_Bev | ρo/ρb (area mean v_o) | ρo/ρb (grain mean v_o) | "
-             "⟨ρ(r)⟩/ρb | ρb [kg/m³] | φ bulk | φ core |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "⟨ρ(r)⟩/ρb | ρb [kg/m³] | φ bulk | φ core | packing |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for x in rows:
         lines.append(f"| {1e3 * x['Do_m']:g} | {x['grains'] or '–'} | {_num(x['head_over_Ds'], '.2f')} | "
-                     f"{_num(1e3 * x['Q_kg_per_s'], '.3f', None if x['Q_stderr_kg_per_s'] is None else 1e3 * x['Q_stderr_kg_per_s'])} | "
+                     f"{_num(1e3 * x['Q_kg_per_s'], '.3f', None if x['Q_stderr_kg_per_s'] is None else 1e3 * x['Q_stderr_kg_per_s'])}"
+                     + (f" ({1e3 * x['Q_total_stderr_kg_per_s']:.3f})" if x.get("Q_total_stderr_kg_per_s") else "") + " | "
                      f"{_num(x['Q_over_Q_beverloo'], err=x['Q_over_Q_beverloo_stderr'])} | "
                      f"{_num(x['rho_ratio'], err=x['rho_ratio_stderr'])} | "
                      f"{_num(x.get('rho_ratio_grain_mean'), err=x.get('rho_ratio_grain_mean_stderr'))} | "
                      f"{_num(x.get('mean_density_ratio'))} | "
                      f"{_num(x['bulk_density_kg_per_m3'], '.0f')} | {_num(x['bulk_packing_fraction'])} | "
-                     f"{_num(x['core_packing_fraction'])} |")
+                     f"{_num(x['core_packing_fraction'])} | {(x.get('packing_key') or '–')[:8]} |")
     rho = [x["rho_ratio"] for x in rows if x["rho_ratio"] is not None]
     rho_g = [x["rho_ratio_grain_mean"] for x in rows if x.get("rho_ratio_grain_mean") is not None]
     rb = [x["bulk_density_kg_per_m3"] for x in rows if x["bulk_density_kg_per_m3"]]
@@ -403,6 +452,17 @@ def _render_orifice_rows(o):
                      f"{100 * (q6['value'] / q6['paper'] - 1):+.1f} %"
                      + (f", {(q6['value'] - q6['paper']) / q6['stderr']:+.1f} of our errors; the paper quotes none"
                         if q6.get("stderr") else "") + ")")
+        wt = q6.get("with_packing_term")
+        if wt:
+            shared = " (rows of one packing share it)" if wt["packings"] < q6["rows"] else ""
+            line = (f"with the packing term ({100 * wt['term']:.2g} % of Q{shared}): Q(Do = 6 mm) = "
+                    f"{1e3 * wt['value']:.3f} ± {1e3 * wt['stderr']:.3f} g/s, "
+                    f"{(wt['value'] - q6['paper']) / wt['stderr']:+.1f} of those errors from the paper's")
+            if wt.get("beverloo_ratio"):
+                ratio_err = wt["beverloo_ratio"] * wt["stderr"] / wt["value"]
+                line += (f"; Q/Q_Bev = {wt['beverloo_ratio']:.3f} ± {ratio_err:.3f}, "
+                         f"{(wt['beverloo_ratio'] - 1) / ratio_err:+.1f} errors from Beverloo's k = {PAPER.k:g}")
+            paper.append(line)
         if q6.get("v_o_grain_mean_m_per_s") is not None:
             paper.append(f"v_o(Do = 6 mm) = {q6['v_o_paper_m_per_s']:.4f} m/s over the slab of height d on the orifice "
                          f"(ours {q6['v_o_grain_mean_m_per_s']:.4f} m/s the grain mean, "
@@ -441,6 +501,7 @@ def _fit_C_k(group, per_run):
     if ck is not None:
         out.update(C_free_without_smallest=ck[0].as_dict(), k_free_without_smallest=ck[1].as_dict(),
                    free_without_Do_m=float(tab["Do"].min()))
+    out["C_and_k_free_packing_term"] = _with_packing_term(tab, fits.fit_C_k)
     return out
 
 
@@ -457,6 +518,13 @@ def _render_C_k(o):
                      f"{_against(C['value'], C['stderr'], theory.C_CIRCLE)}), k = {k['value']:.2f} ± {k['stderr']:.2f} "
                      f"(paper {PAPER.k:g}: {_against(k['value'], k['stderr'], PAPER.k, PAPER.k_stderr, '.2f')})"
                      + _goodness_text(C))
+    pt = o.get("C_and_k_free_packing_term") or {}
+    for how in ("shared", "independent"):
+        if pt.get(how):
+            C, k = pt[how]
+            lines.append(f"- C and k free with the packing term ({100 * pt['packing_term']:.2g} % of Q, {how}): "
+                         f"C = {C['value']:.3f} ± {C['stderr']:.3f} ({_against(C['value'], C['stderr'], theory.C_CIRCLE)}), "
+                         f"k = {k['value']:.2f} ± {k['stderr']:.2f}" + _goodness_text(C))
     return lines + _chi2_flag(o["C_free"], "C-and-k")
 
 

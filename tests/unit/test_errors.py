@@ -1,0 +1,59 @@
+"""The packing term of Q: its estimate, the committed value, and what it does to rows, means and fits."""
+import numpy as np
+import pytest
+
+from analysis import errors, fits
+from analysis.drivers import error_model
+
+
+def test_the_estimate_recovers_a_known_packing_term_and_finds_none_where_there_is_none():
+    rng = np.random.default_rng(3)
+    n, s, tau = 400, 0.01, 0.02
+    q = 1.0 + tau * rng.standard_normal(n) + s * rng.standard_normal(n)
+    t = errors.estimate_packing_term(q, np.full(n, s))
+    assert t.lower < tau < t.upper and abs(t.relative - tau) < 0.003
+    flat = 1.0 + s * rng.standard_normal(n)
+    t0 = errors.estimate_packing_term(flat, np.full(n, s))
+    assert t0.relative < 0.003 and t0.lower == 0.0
+    with pytest.raises(ValueError, match="3 or more values"):
+        errors.estimate_packing_term([1.0, 1.1], [0.01, 0.01])
+
+
+def test_the_committed_packing_term_is_what_the_calibration_fills_give():
+    m = error_model.measure(error_model.load(error_model.GOLDEN))
+    t = m["packing_term"]
+    assert t["relative"] == pytest.approx(errors.PACKING_TERM.relative, abs=5e-5)
+    assert t["interval_68"] == pytest.approx([errors.PACKING_TERM.lower, errors.PACKING_TERM.upper], abs=5e-5)
+    assert not set(errors.CALIBRATION_SEEDS) & set(errors.HELD_OUT_SEEDS)          # held out means held out
+
+
+def test_rows_of_one_packing_share_the_term_and_a_mean_over_them_does_not_average_it_down():
+    q, s = np.array([1.0, 1.0]), np.array([0.01, 0.01])
+    shared = errors.covariance(q, s, ["a", "a"], 0.02)
+    assert shared[0, 1] == pytest.approx(4e-4) and shared[0, 0] == pytest.approx(5e-4)
+    assert errors.covariance(q, s, ["a", "b"], 0.02)[0, 1] == 0.0
+    assert errors.covariance(q, s, ["a", "a"], 0.02, shared=False)[0, 1] == 0.0
+    _, one_packing, _ = errors.mean_over_packings(q, s, ["a", "a"], 0.02)
+    _, two_packings, _ = errors.mean_over_packings(q, s, ["a", "b"], 0.02)
+    assert one_packing == pytest.approx(np.sqrt(0.01 ** 2 / 2 + 0.02 ** 2))
+    assert two_packings == pytest.approx(np.sqrt((0.01 ** 2 + 0.02 ** 2) / 2))
+    assert errors.total_stderr(2.0, 0.03, 0.02) == pytest.approx(0.05)
+
+
+def test_clopper_pearson_intervals():
+    lo, hi = errors.binomial_interval(7, 10, 0.95)
+    assert lo == pytest.approx(0.3475, abs=1e-3) and hi == pytest.approx(0.9333, abs=1e-3)
+    assert errors.binomial_interval(10, 10)[1] == 1.0 and errors.binomial_interval(0, 10)[0] == 0.0
+
+
+def test_a_term_shared_by_every_row_of_a_series_widens_k_more_than_the_same_term_per_row():
+    from analysis.theory import beverloo_array, PAPER
+    do = np.array([6e-3, 7e-3, 8e-3, 9e-3, 10e-3])
+    q = beverloo_array(do, 1e-3, 1470.0, PAPER.C, 1.7, 9.81)
+    s = 0.005 * q
+    plain = fits.fit_k(do, q, s, 1470.0, 1e-3)
+    indep = fits.fit_k(do, q, errors.covariance(q, s, ["p"] * 5, 0.0133, shared=False), 1470.0, 1e-3)
+    shared = fits.fit_k(do, q, errors.covariance(q, s, ["p"] * 5, 0.0133, shared=True), 1470.0, 1e-3)
+    assert plain.value == pytest.approx(1.7, abs=1e-6) and shared.value == pytest.approx(1.7, abs=1e-6)
+    assert plain.stderr < indep.stderr < shared.stderr
+    assert shared.details["chi2"] == pytest.approx(0.0, abs=1e-8)
