@@ -61,6 +61,7 @@ run-yade: deps
 # --- analysis of what is in results/ (never runs a simulation) ---
 analyse analyze: python-env
 	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
+	$(VPY) -m analysis.drivers.error_model --out $(RESULTS)/benchmarks/errors
 
 # --- tests: fast unit tier, then the YADE regression tier (YADE required) ---
 # tiers (budgets on this 2-core machine, measured in the README): unit; regression (short
