@@ -74,6 +74,12 @@ class Run:
         return self.meta.get("run_name", os.path.basename(self.path))
 
     @property
+    def identity(self) -> str:
+        """The run's identity (``yade_scripts.contract.identity``): stored in ``meta.json``, or from its parameters."""
+        stored = self.meta.get("identity")
+        return stored["digest"] if isinstance(stored, dict) and stored.get("digest") else self.params.identity()
+
+    @property
     def flags(self) -> list:
         """Why the run's own resolution indicators say it may be inaccurate: ``measure.resolution.flags``
         of ``meta.json`` ``resolution`` against the thresholds in force now (a recalibration applies to
@@ -226,23 +232,32 @@ def find_runs(root: str, snapshots: bool = False, allow_flagged: bool = False) -
     """Every complete run under ``root``; the others come back as (path, reason) and warn.
 
     A complete run that its resolution indicators flagged (``Run.flags``) is skipped too,
-    unless ``allow_flagged``: its numbers may be off by more than the bench's accuracy.
+    unless ``allow_flagged``: its numbers may be off by more than the bench's accuracy.  Two folders
+    of one run (one name, or one identity: a copy) are never merged: the second is skipped, naming
+    the first.  Hidden folders (a complete run's ``.rerun`` copy) are not searched.
     """
     runs, skipped = [], []
     if not os.path.isdir(root):
         return runs, skipped
-    for dirpath, dirnames, filenames in sorted(os.walk(root)):
-        dirnames.sort()
+    seen: dict = {}
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
         if schema.META not in filenames:
             continue
+        dirnames[:] = []                     # a run folder's subfolders (checkpoint, vtk) are not runs
         try:
             run = load_run(dirpath, snapshots=snapshots)
             if run.flags and not allow_flagged:
                 raise RunError(f"flagged as inaccurate by its resolution indicators ({'; '.join(run.flags)}); "
                                "use it anyway with --allow-flagged")
+            for key in (("name", run.name), ("identity", run.identity)):
+                if key in seen:
+                    raise RunError(f"the same run as {seen[key]} ({key[0]} {key[1]}): two folders of one run are "
+                                   "never merged; remove one")
+            seen[("name", run.name)] = seen[("identity", run.identity)] = dirpath
             runs.append(run)
         except RunError as exc:
             skipped.append((dirpath, str(exc)))
             warnings.warn(f"skipping run {dirpath}: {exc}", stacklevel=2)
-        dirnames[:] = []
-    return runs, skipped
+    order = sorted(range(len(runs)), key=lambda i: runs[i].path)
+    return [runs[i] for i in order], sorted(skipped)

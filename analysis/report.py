@@ -226,7 +226,8 @@ def orifice_table(group, per_run: dict) -> pd.DataFrame:
                          "Q_err": [s["Q_stderr_kg_per_s"] or np.nan for _, s in rows],
                          "rho_b": [s["bulk_density_kg_per_m3"] for _, s in rows],
                          "d": [r.params.grain_diameter for r, _ in rows],
-                         "packing": [r.params.packing_key() for r, _ in rows]})
+                         # a row whose packing is not known counts as a packing of its own
+                         "packing": [s.get("packing_key") or r.name for r, s in rows]})
 
 
 def _with_packing_term(tab, fit):

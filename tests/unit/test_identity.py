@@ -191,3 +191,18 @@ def test_a_deterministic_npz_reads_back_and_its_bytes_do_not_depend_on_the_clock
     assert npz_bytes(arrays) == one
     with np.load(io.BytesIO(one)) as z:
         assert np.array_equal(z["a"], arrays["a"]) and list(z["columns"]) == ["x", "y"]
+
+
+def test_analyse_never_merges_two_folders_of_one_run_and_never_reads_a_rerun_copy(tmp_path):
+    import warnings as w
+    from analysis.io import find_runs
+    from synthetic import write_run
+    write_run(str(tmp_path / "a"))
+    shutil.copytree(tmp_path / "a", tmp_path / "b")               # a copy: one name, one identity
+    shutil.copytree(tmp_path / "a", tmp_path / ".rerun" / "a")      # a complete run's rerun copy
+    with w.catch_warnings():
+        w.simplefilter("ignore")
+        runs, skipped = find_runs(str(tmp_path))
+    assert [r.path for r in runs] == [str(tmp_path / "a")]
+    assert len(skipped) == 1 and skipped[0][0] == str(tmp_path / "b")
+    assert f"the same run as {tmp_path / 'a'}" in skipped[0][1] and "never merged" in skipped[0][1]

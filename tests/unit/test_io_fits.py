@@ -359,6 +359,15 @@ def test_a_beverloo_fit_says_how_well_it_fits_and_the_report_refits_without_the_
     text = "\n".join(report._render_k(o) + report._render_C_k(o))
     assert f"6 mm {z[0]:+.1f}, 7 mm {z[1]:+.1f}" in text and "without Do = 6 mm (the smallest): k = 1.720" in text
     assert "C and k free without Do = 6 mm: C = 0.555" in text
+    # with the packing term: one packing shared by every row widens k more than the term per row
+    pt = o["k_with_C_fixed_packing_term"]
+    assert pt["packings"] == 5 and pt["shared"]["stderr"] == pytest.approx(pt["independent"]["stderr"])
+    for name in per_run:
+        per_run[name]["packing_key"] = "one"
+    shared = report._fit_k(runs, per_run)["k_with_C_fixed_packing_term"]
+    assert shared["packings"] == 1 and shared["shared"]["stderr"] > shared["independent"]["stderr"] > k.stderr
+    assert "the rows of one packing share it" in "\n".join(report._render_k(dict(report._fit_k(runs, per_run),
+                                                                                  runs=list(per_run))))
     assert "the C-fixed k fit's χ² has p = " in text and "the C-and-k fit's χ² has p = " in text
     assert o["C_free"]["dof"] == 3 and o["C_free_without_smallest"]["dof"] == 2
     # the flag is at p = 0.0027 (3 sigma): chi^2 = 13.3 on 4 dof (p = 0.0099) passes, 16.5 (p = 0.0024) does not
