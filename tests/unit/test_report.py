@@ -112,7 +112,7 @@ def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():
     a, b = fig.axes
     labels = b.get_legend_handles_labels()[1]
     assert "DEM, Ds = 30 mm" in labels and "DEM, Ds = 10 mm" in labels
-    ys = [c[0].get_ydata() for c in b.containers]          # Q / Q_Beverloo of each series, at the paper's k
+    ys = [np.asarray(c[0].get_ydata(), float) for c in b.containers]     # Q / Q_Beverloo of each series, at the paper's k
     assert np.allclose(ys[0], 1.05) and len(ys[1]) == 1 and np.allclose(ys[1], 0.8)
     assert len(a.containers) == 1                            # panel (a): the main series only
 
