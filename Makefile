@@ -15,7 +15,7 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: all run-yade analyse analyze restore-packings export-packing costs test test-unit test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden studies clean deps yade python-env help
+.PHONY: all run-yade analyse analyze restore-packings export-packing costs test test-unit test-deps-ends test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden studies clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
@@ -75,6 +75,10 @@ test: deps cluster-deps
 
 test-unit: python-env
 	$(VPY) -m pytest tests/unit
+
+# the unit tier at both ends of the dependency ranges (newest allowed, and each lower bound pinned)
+test-deps-ends: python-env
+	bash tests/deps/check-ends.sh both
 
 test-regression: deps
 	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(JOBS) --dist loadgroup -m "yade and not long and not cluster" --durations=12 tests/regression
