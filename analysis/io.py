@@ -76,8 +76,8 @@ class Run:
     @property
     def identity(self) -> str:
         """The run's identity (``yade_scripts.contract.identity``): stored in ``meta.json``, or from its parameters."""
-        stored = self.meta.get("identity")
-        return stored["digest"] if isinstance(stored, dict) and stored.get("digest") else self.params.identity()
+        from yade_scripts.contract.identity import of_meta
+        return of_meta(self.meta)["digest"]
 
     @property
     def flags(self) -> list:

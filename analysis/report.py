@@ -235,6 +235,8 @@ def _with_packing_term(tab, fit):
     packing (a common offset) and, the other bound, independent per row; None where a fit fails."""
     term = errors.PACKING_TERM.relative
     out = {"packing_term": term, "packings": int(tab["packing"].nunique())}
+    if not np.all(np.isfinite(tab["Q_err"]) & (tab["Q_err"] > 0)):
+        return dict(out, error="a row without a Q error: no fit with the packing term")
     for how, shared in (("shared", True), ("independent", False)):
         cov = errors.covariance(tab["Q"], tab["Q_err"], tab["packing"], term, shared=shared)
         try:

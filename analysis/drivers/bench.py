@@ -57,7 +57,8 @@ def run_case(name, results, params, threads=1, timeout=1800):
     row = {"case": name, "threads": threads, "rc": proc.returncode, "process_wall_s": time.time() - t0}
     row.update({k: v for k, v in params.items() if not isinstance(v, list)})
     meta = read_meta(out)
-    row["status"] = meta.get("status", "no-output")
+    # exit 2: refused before it ran (a folder of another run among them): the folder's status is not this run's
+    row["status"] = "refused" if proc.returncode == 2 else meta.get("status", "no-output")
     row["error"] = (meta.get("error") or (proc.stderr.strip().splitlines() or [""])[-1])[:300] if proc.returncode else ""
     if row["status"] != schema.COMPLETE:
         return row

@@ -60,7 +60,8 @@ def run_cases(out: str, cases: dict, cores=(0, 1)) -> list:
     for _, proc, _, log in procs:
         proc.wait()
         log.close()
-    return [n for n in todo if read_meta(os.path.join(out, "runs", n)).get("status") not in ENDED]
+    # is_done again: a folder of another run (refused by silo_run.py) may still say complete
+    return [n for n in todo if not is_done(os.path.join(out, "runs", n), cases[n])]
 
 
 def cases_main(argv, doc: str, cases: dict, report, out: str, tag: str) -> int:

@@ -56,7 +56,7 @@ from yade_scripts.measure import steady as steady_rule
 
 from .. import studies, theory
 from . import study
-from .study import REPO, read_json, read_table, row_params
+from .study import REPO, read_json, read_table, row_params, status
 
 
 def packing_notes(cache: str, committed: str | None = None) -> dict:
@@ -186,7 +186,7 @@ def collect(results: str, notes: dict = None) -> list:
         for cells in read_table(path)[1]:
             p = row_params(cells)
             folder = os.path.join(results, p.name)
-            st = read_json(os.path.join(folder, schema.META)).get("status", "missing")
+            st = status(results, p)           # a folder of another run is not this row's run
             row = {"study": study, "size": size, "table": os.path.relpath(path, REPO), "row": cells.get("description"),
                    "run": p.name, "status": st, "silo_diameter_mm": 1e3 * p.silo_diameter,
                    "orifice_diameter_mm": 1e3 * p.orifice_diameter, "fill_height_mm": 1e3 * p.fill_height,

@@ -48,8 +48,8 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.words import to_words
 
 from .. import studies
-from .study import PACKINGS_TOOL, REPO, SILO_RUN, _fill, _in, fill_command, progress, read_table, resolve_table, \
-    row_params, status, yade_env
+from .study import OTHER_RUN, PACKINGS_TOOL, REPO, SILO_RUN, _fill, _in, fill_command, other_run_reason, progress, \
+    read_table, resolve_table, row_params, status, yade_env
 
 
 #: what ``Queue.next_row`` returns while the rows left wait for a packing another worker is making
@@ -273,7 +273,12 @@ class Queue:
         for _, _, p in self.rows:
             if self.stopping.is_set():
                 return None
-            if p.name in self.failed or status(self.results, p) == schema.COMPLETE:
+            st = status(self.results, p)
+            if p.name in self.failed or st == schema.COMPLETE:
+                continue
+            if st == OTHER_RUN:                  # silo_run.py would refuse it: fail it before filling its packing
+                self.failed.add(p.name)
+                self.say(core, f"refuses {p.name}: {other_run_reason(self.results, p)}")
                 continue
             if p.packing_key() in self.failed_packings:
                 self.failed.add(p.name)

@@ -32,7 +32,8 @@ SLOTS = max(1, int(os.environ.get("SILO_YADE_SLOTS") or os.cpu_count() or 1))
 SLOT_DIR = os.path.join(tempfile.gettempdir(), f"silo-yade-slots-{os.getuid()}")
 
 _factor = None
-_held_here = 0          # slots this process holds (nested takers in the same process take none)
+_held_here = 0          # slots this process holds (a taker in a process that holds all of them takes none)
+_mine: set = set()      # the slot files this process holds (flock would let it take one of them twice)
 
 
 def measure_factor() -> float:
@@ -85,7 +86,7 @@ def yade_slots(n: int = 1):
     One slot is taken without more ado; several are taken one by one under a mutex, so two takers
     of several never hold part each (a taker of one never waits while holding one: no deadlock)."""
     global _held_here
-    if _held_here:                      # this process holds slots already (a module that holds them all)
+    if _held_here >= SLOTS:             # this process holds every slot already (a module that holds them all)
         yield 0
         return
     n = max(1, min(n, SLOTS))
@@ -97,12 +98,13 @@ def yade_slots(n: int = 1):
             fcntl.flock(mutex, fcntl.LOCK_EX)
         while len(held) < n:
             for path in _slot_files():
-                if len(held) == n or any(h.name == path for h in held):
+                if len(held) == n or any(h.name == path for h in held) or path in _mine:
                     continue
                 fh = open(path, "w")
                 try:
                     fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
                     held.append(fh)
+                    _mine.add(path)
                 except BlockingIOError:
                     fh.close()
             if len(held) < n:
@@ -110,15 +112,15 @@ def yade_slots(n: int = 1):
         if mutex is not None:
             mutex.close()
             mutex = None
-        _held_here = len(held)
+        _held_here += len(held)
         yield len(held)
     finally:
         if mutex is not None:
             mutex.close()
         for fh in held:
+            _mine.discard(fh.name)
             fh.close()
-        if held:
-            _held_here = 0
+        _held_here -= len(held)
 
 
 

@@ -109,7 +109,12 @@ def run_seeds(root: str, seeds, tag: str = "", jobs: int = 2, timeout: float = 1
             log = open(os.path.join(root, f"seed{s}{'-' + tag if tag else ''}.log"), "w")
             procs.append((s, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=repo), log, core))
         for s, p, log, _ in procs:
-            rc = p.wait(timeout=budget.timeout(timeout))
+            try:
+                rc = p.wait(timeout=budget.timeout(timeout))
+            except subprocess.TimeoutExpired:
+                for _, q, _, _ in procs:       # the safety net fired: end every seed before the slots go back
+                    q.kill()
+                raise
             log.close()
             if rc != 0:
                 with open(log.name) as fh:

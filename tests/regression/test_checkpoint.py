@@ -39,6 +39,10 @@ def start(results, cache, name="ckpt", **over):
 def finish(proc, timeout=600):
     try:
         out, _ = proc.communicate(timeout=budget.timeout(timeout))
+    except subprocess.TimeoutExpired:
+        proc.kill()                        # the safety net fired: end the process before its slot is given back
+        proc.communicate()
+        raise
     finally:
         budget.release(proc)
     return proc.returncode, out
@@ -173,7 +177,7 @@ def test_a_fill_killed_after_its_checkpoint_and_one_stopped_by_sigterm_resume_to
         t0 = time.time()
         while not any(f.endswith(".partial") and os.path.exists(os.path.join(cache, f, "current.json"))
                       for f in (os.listdir(cache) if os.path.isdir(cache) else [])):
-            assert time.time() - t0 < 300 and proc.poll() is None, "no fill checkpoint"
+            assert time.time() - t0 < budget.timeout(300) and proc.poll() is None, "no fill checkpoint"
             time.sleep(0.2)
         proc.send_signal(sig)
         rc, out = finish(proc)

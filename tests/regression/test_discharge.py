@@ -161,6 +161,10 @@ def test_an_interrupted_run_is_never_marked_complete(baseline, workdir):
     proc.send_signal(signal.SIGTERM)
     try:
         out, _ = proc.communicate(timeout=budget.timeout(120))
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise
     finally:
         budget.release(proc)
     assert proc.returncode != 0, out[-2000:]

@@ -32,11 +32,19 @@ def test_slots_held_by_another_process_are_not_free_and_come_back_when_it_ends(s
     assert slots.free_slots() == 1
     with slots.yade_slots(1) as n:
         assert n == 1 and slots.free_slots() == 0
-        with slots.yade_slots(2) as inner:          # nested in one process: takes nothing more
-            assert inner == 0
     assert slots.free_slots() == 1
     other.stdin.close()
     other.wait(timeout=60)
+    assert slots.free_slots() == 2
+
+
+def test_a_process_that_holds_every_slot_takes_none_more_and_two_takers_in_one_process_hold_two(slots):
+    with slots.yade_slots(2):
+        with slots.yade_slots(1) as inner:          # a module holds them all: its own YADE runs take none
+            assert inner == 0
+    assert slots.free_slots() == 2
+    with slots.yade_slots(1), slots.yade_slots(1) as second:
+        assert second == 1 and slots.free_slots() == 0
     assert slots.free_slots() == 2
 
 

@@ -334,7 +334,7 @@ def test_a_reused_fill_is_charged_once_from_its_note_and_its_settle_phase_calibr
         folder = results / p.name
         folder.mkdir(parents=True)
         (folder / "meta.json").write_text(json.dumps({"status": "complete", "threads": 1, "wall_time_s": 3600.0,
-                                                     "packing_reused": True}))
+                                                     "packing_reused": True, "parameters": p.to_dict()}))
     out = costs.collect(str(results), notes)
     by = {(r["study"], r["size"], r["row"]): r for r in out}
     assert by["friction", "full", "mu0.1"]["fill_cpu_h"] == pytest.approx(2800.0 / 3600.0)   # one core
@@ -363,13 +363,13 @@ def test_a_fill_paid_in_a_rows_own_wall_time_is_not_charged_again_whatever_the_t
         folder = tmp_path / "runs" / p.name
         folder.mkdir(parents=True)
         (folder / "meta.json").write_text(json.dumps({"status": "complete", "threads": 1, "wall_time_s": 3600.0,
-                                                     "packing_reused": reused}))
+                                                     "packing_reused": reused, "parameters": p.to_dict()}))
     out = costs.collect(str(tmp_path / "runs"), costs.packing_notes(str(tmp_path / "cache")))
     assert not any(r.get("fill_cpu_h") for r in out)
     # a meta that lost packing_reused (its first stretch killed before it was written) is not known to have
     # filled: the fill on record is charged once, on the first row
     for p, reused in zip(orifice, (None, None, True)):
-        meta = {"status": "complete", "threads": 1, "wall_time_s": 3600.0}
+        meta = {"status": "complete", "threads": 1, "wall_time_s": 3600.0, "parameters": p.to_dict()}
         if reused is not None:
             meta["packing_reused"] = reused
         (tmp_path / "runs" / p.name / "meta.json").write_text(json.dumps(meta))

@@ -26,7 +26,7 @@ __all__ = ["IdentityMismatch", "meta_entry", "of_meta", "read_folder", "check_fo
 VOLATILE_META_KEYS = ("start_time", "end_time", "host", "platform", "command", "git", "python", "numpy",
                       "threads", "first_stretch_threads", "fill_wall_time_s", "packing_reused",
                       "discharge_wall_time_s", "python_sampling_time_s", "engine_times_s", "grain_steps_per_s",
-                      "resumes", "checkpoints", "wall_time_s", "packing_file")
+                      "resumes", "checkpoints", "wall_time_s", "packing_file", "mpi")
 
 
 class IdentityMismatch(ValueError):

@@ -196,6 +196,9 @@ class SiloParams:
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
+        if not isinstance(self.run_name, str) or self.run_name in (".", "..") or any(
+                c in self.run_name for c in "/\\\0") or self.run_name.startswith("."):
+            raise _range_error("run_name", self.run_name, "a folder name: no '/', no leading '.' ('' derives it)")
         positive = ["grain_diameter", "grain_density", "young_modulus", "gravity",
                     "silo_diameter", "orifice_diameter", "fill_height", "wall_band_height",
                     "removal_depth", "timestep_fraction", "settle_timestep_fraction", "verlet_fraction",

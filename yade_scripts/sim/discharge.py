@@ -544,7 +544,8 @@ def run_from_params(p, options: dict, run_class=None) -> tuple[str, dict]:
     """Fill (or reuse the cached packing), discharge and write ``<results_dir>/<p.name>``.
 
     A run folder that holds a checkpoint and is not complete resumes from it (``resume=0``
-    discards the checkpoint instead); a complete run's checkpoint is removed.  ``run_class``
+    discards the checkpoint instead); a complete run is run again beside it (``rerun_beside``); a
+    folder of another run is refused (``identity.IdentityMismatch``).  ``run_class``
     (default ``DischargeRun``) is the discharge's class: the MPI run mode passes its own.
     """
     run_class = run_class or DischargeRun
@@ -640,6 +641,9 @@ def rerun_beside(p, options: dict, done: str, run_class) -> tuple[str, dict]:
     ``identity.VOLATILE_META_KEYS``), the copy is removed and ``done`` is left as it was;
     otherwise the copy is kept and the files that differ are named."""
     scratch = os.path.join(options["results_dir"], RERUN_DIR)
+    copy = os.path.join(scratch, p.name)
+    if (_read_json(os.path.join(copy, schema.META)).get("status")) == schema.COMPLETE:
+        shutil.rmtree(copy)            # a copy kept from an earlier rerun that differed: this rerun replaces it
     print(f"[run] {done} holds this run, complete: running it again in {scratch}, then comparing "
           "(the complete folder is never written over)", flush=True)
     again, meta = run_from_params(p, dict(options, results_dir=scratch), run_class)
@@ -652,6 +656,7 @@ def rerun_beside(p, options: dict, done: str, run_class) -> tuple[str, dict]:
     print(f"[run] reproduced {done} byte for byte (every file; meta.json less its times, host and "
           "provenance): the rerun is removed", flush=True)
     shutil.rmtree(again)
+    os.utime(os.path.join(done, schema.META))      # the latest run is this one (its content is unchanged)
     return done, meta
 
 
