@@ -230,17 +230,26 @@ def orifice_table(group, per_run: dict) -> pd.DataFrame:
                          "packing": [s.get("packing_key") or r.name for r, s in rows]})
 
 
-def _with_packing_term(tab, fit):
+def _with_packing_term(tab, fit, model_q):
     """``fit`` (fits.fit_k or fits.fit_C_k) with the packing term in the rows' errors: shared by the rows of one
-    packing (a common offset) and, the other bound, independent per row; None where a fit fails."""
+    packing (a common offset) and, the other bound, independent per row; a bound left out where its fit fails.
+
+    The term's covariance is built on ``model_q`` (the fit's own Q at each row), not on the measured Q: a
+    relative term scaled by the data pulls a generalised least-squares fit low (Peelle's puzzle).  The model
+    is refitted once with the covariance from the first pass."""
     term = errors.PACKING_TERM.relative
     out = {"packing_term": term, "packings": int(tab["packing"].nunique())}
     if not np.all(np.isfinite(tab["Q_err"]) & (tab["Q_err"] > 0)):
         return dict(out, error="a row without a Q error: no fit with the packing term")
+    args = (tab["rho_b"], float(tab["d"].iloc[0]))
     for how, shared in (("shared", True), ("independent", False)):
-        cov = errors.covariance(tab["Q"], tab["Q_err"], tab["packing"], term, shared=shared)
+        scale = np.asarray(model_q, float)
         try:
-            res = fit(tab["Do"], tab["Q"], cov, tab["rho_b"], float(tab["d"].iloc[0]))
+            for _ in range(2):
+                cov = errors.covariance(scale, tab["Q_err"], tab["packing"], term, shared=shared)
+                res = fit(tab["Do"], tab["Q"], cov, *args)
+                C, k = (res[0].value, res[1].value) if isinstance(res, tuple) else (PAPER.C, res.value)
+                scale = theory.beverloo_array(tab["Do"], args[1], tab["rho_b"], C, k)
         except (ValueError, RuntimeError, np.linalg.LinAlgError):
             continue
         out[how] = [r.as_dict() for r in res] if isinstance(res, tuple) else res.as_dict()
@@ -266,7 +275,8 @@ def _fit_k(group, per_run):
     k2 = _fit_without_smallest(tab, fits.fit_k, 3)
     if k2 is not None:
         out["k_with_C_fixed_without_smallest"] = dict(k2.as_dict(), without_Do_m=float(tab["Do"].min()))
-    out["k_with_C_fixed_packing_term"] = _with_packing_term(tab, fits.fit_k)
+    out["k_with_C_fixed_packing_term"] = _with_packing_term(
+        tab, fits.fit_k, theory.beverloo_array(tab["Do"], float(tab["d"].iloc[0]), tab["rho_b"], PAPER.C, k.value))
     return out
 
 
@@ -508,7 +518,8 @@ def _fit_C_k(group, per_run):
     if ck is not None:
         out.update(C_free_without_smallest=ck[0].as_dict(), k_free_without_smallest=ck[1].as_dict(),
                    free_without_Do_m=float(tab["Do"].min()))
-    out["C_and_k_free_packing_term"] = _with_packing_term(tab, fits.fit_C_k)
+    out["C_and_k_free_packing_term"] = _with_packing_term(
+        tab, fits.fit_C_k, theory.beverloo_array(tab["Do"], float(tab["d"].iloc[0]), tab["rho_b"], C.value, k2.value))
     return out
 
 
