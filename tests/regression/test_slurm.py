@@ -82,10 +82,18 @@ def two_rows(cluster, tmp_path_factory):
 
 
 def test_rows_that_would_share_a_folder_are_refused(tmp_path):
-    table = _table(tmp_path / "d.table", [{"description": "a", "stop_time": "0.04"},
-                                          {"description": "b", "stop_time": "0.06"}])
-    with pytest.raises(SystemExit, match="share the run folder"):
-        S.main(["submit", table, "--results", str(tmp_path / "runs"), "--dry-run"])
+    """Rows of one folder (one explicit run_name) or of one run (they differ in an output field only) are refused;
+    rows that differ in a field of the identity (stop_time) are two runs with two folders."""
+    for rows, says in (([{"description": "a", "stop_time": "0.04", "run_name": "x"},
+                         {"description": "b", "stop_time": "0.06", "run_name": "x"}], r"are one run \(folder x\)"),
+                       ([{"description": "a", "stop_time": "0.04", "vtk_interval": "0"},
+                         {"description": "b", "stop_time": "0.04", "vtk_interval": "0.01"}], r"are one run \(identity")):
+        table = _table(tmp_path / "d.table", rows)
+        with pytest.raises(SystemExit, match=says):
+            S.main(["submit", table, "--results", str(tmp_path / "runs"), "--dry-run"])
+    table = _table(tmp_path / "two.table", [{"description": "a", "stop_time": "0.04"},
+                                            {"description": "b", "stop_time": "0.06"}])
+    assert S.main(["submit", table, "--results", str(tmp_path / "runs"), "--dry-run"]) == 0
 
 
 def test_the_dry_run_writes_an_editable_script_with_the_options(tmp_path, capsys):
