@@ -83,45 +83,60 @@ def _slot_files():
 def yade_slots(n: int = 1):
     """Hold ``n`` of the ``SLOTS`` YADE slots (at most all of them) while the block runs.
 
-    One slot is taken without more ado; several are taken one by one under a mutex, so two takers
-    of several never hold part each (a taker of one never waits while holding one: no deadlock)."""
+    Slots are taken all at once or not at all (a taker never holds part of what it asks for while it
+    waits), and takers of several queue behind a mutex: no two takers can each hold what the other
+    waits for.  A process that holds every slot (a module that holds them all) takes none more."""
     global _held_here
-    if _held_here >= SLOTS:             # this process holds every slot already (a module that holds them all)
+    if _held_here >= SLOTS:
         yield 0
         return
     n = max(1, min(n, SLOTS))
-    held = []
-    mutex = None
+    held = None
+    mutex = open(os.path.join(_slot_dir(), "mutex"), "w") if n > 1 else None
     try:
-        if n > 1:
-            mutex = open(os.path.join(_slot_dir(), "mutex"), "w")
+        if mutex is not None:
             fcntl.flock(mutex, fcntl.LOCK_EX)
-        while len(held) < n:
-            for path in _slot_files():
-                if len(held) == n or any(h.name == path for h in held) or path in _mine:
-                    continue
-                fh = open(path, "w")
-                try:
-                    fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                    held.append(fh)
-                    _mine.add(path)
-                except BlockingIOError:
-                    fh.close()
-            if len(held) < n:
+        while held is None:
+            held = _take(n)
+            if held is None:
                 time.sleep(0.2)
         if mutex is not None:
             mutex.close()
             mutex = None
         _held_here += len(held)
-        yield len(held)
+        try:
+            yield len(held)
+        finally:
+            _held_here -= len(held)
     finally:
         if mutex is not None:
             mutex.close()
-        for fh in held:
+        for fh in held or []:
             _mine.discard(fh.name)
             fh.close()
-        _held_here -= len(held)
 
+
+def _take(n: int):
+    """``n`` slot files locked by this process, or None (and none kept) when fewer are free."""
+    got = []
+    for path in _slot_files():
+        if len(got) == n:
+            break
+        if path in _mine:
+            continue
+        fh = open(path, "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            got.append(fh)
+        except BlockingIOError:
+            fh.close()
+    if len(got) < n:
+        for fh in got:
+            fh.close()
+        return None
+    for fh in got:
+        _mine.add(fh.name)
+    return got
 
 
 def popen(cmd, slots: int = 1, **kwargs) -> subprocess.Popen:

@@ -94,31 +94,38 @@ def run_seeds(root: str, seeds, tag: str = "", jobs: int = 2, timeout: float = 1
         if not done:
             todo.append(s)
     procs, ncpu = [], max(1, os.cpu_count() or 1)
-    with budget.yade_slots(max(1, min(jobs, len(todo)))):     # never more YADE processes than slots
+    try:
         for s in todo:
-            while True:                                      # wait for a free slot, then take a free core
-                running = [q for q in procs if q[1].poll() is None]
-                if len(running) < jobs:
-                    break
+            while len([q for q in procs if q[1].poll() is None]) >= jobs:     # at most ``jobs`` seeds at once
                 time.sleep(1.0)
-            busy = {q[3] for q in running}
+            for q in procs:
+                if q[1].poll() is not None:
+                    budget.release(q[1])                   # a finished seed gives its YADE slot back at once
+            busy = {q[3] for q in procs if q[1].poll() is None}
             core = next((c for c in range(ncpu) if c not in busy), 0)
             cmd = ["taskset", "-c", str(core), exe, "-n", "-j", "1", "-x",
                    os.path.join(repo, "yade_scripts", "silo_run.py")] + words(s, **changes) + [
                    f"results_dir={out_root}", f"cache_dir={os.path.join(root, 'cache')}"]
             log = open(os.path.join(root, f"seed{s}{'-' + tag if tag else ''}.log"), "w")
-            procs.append((s, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=repo), log, core))
+            # each seed waits for a YADE slot of its own: never more YADE processes than slots, and no slot
+            # held idle while the other is still in use elsewhere
+            procs.append((s, budget.popen(cmd, 1, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=repo), log, core))
         for s, p, log, _ in procs:
-            try:
-                rc = p.wait(timeout=budget.timeout(timeout))
-            except subprocess.TimeoutExpired:
-                for _, q, _, _ in procs:       # the safety net fired: end every seed before the slots go back
-                    q.kill()
-                raise
+            rc = p.wait(timeout=budget.timeout(timeout))
+            budget.release(p)
             log.close()
             if rc != 0:
                 with open(log.name) as fh:
                     raise RuntimeError(f"seed {s} ({tag or 'unchanged'}) failed, rc {rc}:\n{fh.read()[-3000:]}")
+    except BaseException:
+        for _, q, _, _ in procs:              # a safety net fired or a seed failed: end every seed before its slot goes
+            if q.poll() is None:
+                q.kill()
+                q.wait()
+        raise
+    finally:
+        for _, q, _, _ in procs:
+            budget.release(q)
     return folders
 
 

@@ -62,3 +62,45 @@ def test_timeouts_scale_with_the_measured_factor_and_the_environment_overrides_i
     monkeypatch.setattr(budget, "_factor", None)
     monkeypatch.setenv("SILO_TIME_FACTOR", "0.2")                # a fast machine never shortens a net
     assert budget.factor() == 1.0
+
+
+def test_a_taker_of_several_holds_none_while_it_waits(slots, monkeypatch):
+    """All or nothing: with one slot held elsewhere, a taker of two keeps the free one free while it waits, so a
+    taker of one elsewhere (or a seed that needs it) is never shut out by a half-held pair."""
+    import threading
+    other = _held_elsewhere(slots, 1)
+    tried, took = threading.Event(), threading.Event()
+    real_sleep = slots.time.sleep
+
+    def sleep(s):                       # the taker tried, found too few, and waits
+        tried.set()
+        real_sleep(0.01)
+    monkeypatch.setattr(slots.time, "sleep", sleep)
+
+    def take():
+        with slots.yade_slots(2):
+            took.set()
+    t = threading.Thread(target=take, daemon=True)
+    t.start()
+    assert tried.wait(timeout=60)
+    assert slots.free_slots() == 1 and not took.is_set()
+    other.stdin.close()
+    other.wait(timeout=60)
+    assert took.wait(timeout=60)
+    t.join(timeout=60)
+    assert slots.free_slots() == 2
+
+
+def test_the_precision_seeds_take_a_slot_each_and_give_every_one_back(slots, tmp_path, monkeypatch):
+    import precision
+    fake = tmp_path / "yade"
+    fake.write_text("#!/bin/sh\nsleep 0.2\n")
+    fake.chmod(0o755)
+    monkeypatch.setattr(precision, "yade_executable", lambda: str(fake))
+    folders = precision.run_seeds(str(tmp_path / "root"), [101, 102, 103], jobs=2)
+    assert [os.path.basename(f) for f in folders] == ["seed101", "seed102", "seed103"]
+    assert slots.free_slots() == 2 and budget._held_here == 0
+    fake.write_text("#!/bin/sh\nexit 3\n")                       # a seed that fails: reported, slots given back
+    with pytest.raises(RuntimeError, match="seed 201 .* failed, rc 3"):
+        precision.run_seeds(str(tmp_path / "root2"), [201], jobs=2)
+    assert slots.free_slots() == 2 and budget._held_here == 0
