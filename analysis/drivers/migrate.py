@@ -80,11 +80,13 @@ def migrated_meta(meta: dict, keys: dict) -> dict:
             out[k] = p.name
             out["identity"] = entry
     derived = dict(out.get("derived") or {})
-    if "packing_key" in derived:
+    before = derived.get("packing_key")
+    if before:
         derived["packing_key"] = p.packing_key()
         out["derived"] = derived
     if isinstance(out.get("packing_file"), str):
-        for old, new in keys.items():
+        # the run's own old key (a second pass, after the packings were renamed, still finds it)
+        for old, new in ({before: p.packing_key()} if before else keys).items():
             out["packing_file"] = out["packing_file"].replace(old, new)
     return out
 
