@@ -22,7 +22,7 @@ help:
 	@echo "make analyse    figures and fitted numbers from the runs in $(RESULTS)/"
 	@echo "make test       unit tests and regression tests on short discharges"
 	@echo "make bench      speed (bench-speed), time step against error on steady flow (bench-steady), stress test (stress) -> $(RESULTS)/benchmarks/"
-	@echo "make study-NAME run a study of analysis/studies.py (STUDY_SIZE=mini|pilot|full); make studies lists them"
+	@echo "make study-NAME run a study of analysis/studies/__init__.py (STUDY_SIZE=mini|pilot|full); make studies lists them"
 	@echo "make clean      remove caches and the virtual environment"
 
 deps: yade python-env
@@ -126,7 +126,7 @@ bench-steady: deps
 stress: deps
 	$(VPY) -m analysis.drivers.stress all --out $(RESULTS)/benchmarks/stress
 
-# --- studies (analysis/studies.py: a table per size + what varies, fits, figures) ---
+# --- studies (analysis/studies/__init__.py: a table per size + what varies, fits, figures) ---
 # resumable: complete rows are never rerun.  make study-orifice STUDY_SIZE=mini
 STUDY_SIZE ?= pilot
 # what the study rows cost and what the rows left will cost (results/studies/{README.md,costs.csv})

@@ -57,7 +57,8 @@ def _jsonable(o):
 
 
 def _fig_beverloo(group, result, summary, runs=()):
-    from . import figures, report, studies
+    from analysis.report import figures, report
+    from analysis import studies
     table = report.orifice_table(group, summary["runs"])
     ck = (result["C_free"]["value"], result["k_free"]["value"]) if "C_free" in result else None
     others = []       # the smaller series, each drawn on its own (fitted apart, never mixed into the main one)
@@ -77,7 +78,7 @@ def _series_label(fits: dict, runs) -> str:
 
 
 def _fig_orifice_profiles(group, result, summary, runs=()):
-    from . import figures
+    from analysis.report import figures
     profiled = [r for r in group if r.orifice_profile is not None]
     if len(profiled) < 2:
         return None
@@ -86,7 +87,7 @@ def _fig_orifice_profiles(group, result, summary, runs=()):
 
 
 def _fig_friction(group, result, summary, runs=()):
-    from . import figures
+    from analysis.report import figures
     rule = result.get("best_rule")
     if result.get("steady"):
         return figures.fig_friction_steady(result)
@@ -192,7 +193,7 @@ def _is_default_scene(run) -> bool:
 def _series_result(across: dict, study, group) -> dict:
     """The fits of the series of ``study`` that holds the runs of ``group`` (the main one or a smaller
     silo's, ``report.across_runs``); {} when none does."""
-    from . import report
+    from analysis.report import report
     names = {r.name for r in group}
     key = report.series_key(study)
     for res in [across.get(key)] + list(across.get(f"{key}_other") or []):
@@ -202,8 +203,9 @@ def _series_result(across: dict, study, group) -> dict:
 
 
 def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, allow_flagged: bool = False) -> dict:
-    from . import figures, report, studies
-    from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, find_runs
+    from analysis.report import figures, report
+    from analysis import studies
+    from analysis.runs.io import ENERGY_COLUMNS, PRESSURE_COLUMNS, find_runs
     os.makedirs(out_dir, exist_ok=True)
     with warnings.catch_warnings(record=True):
         warnings.simplefilter("always")
@@ -263,7 +265,7 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
         if fig is not None:
             written += _save(fig, out_dir, name)
     if rep.snapshots and "slice_times" in rep.snapshots:     # the representative run's slice, moving
-        from .animation import animate
+        from analysis.report.animation import animate
         written += animate(rep, os.path.join(out_dir, "discharge_slice"), fps=fps, frames=frames)
     # a figure this command writes but did not this time (its series lost a run, say) is stale: removed
     stale = [os.path.join(out_dir, f) for f in os.listdir(out_dir) if f in _known_figure_files()
@@ -286,7 +288,7 @@ def quick(runs_dir: str, latest: bool = True) -> int:
     cannot be fitted; 2 when a run's files are bad (each on one line naming the file)."""
     if not os.path.isdir(runs_dir):
         raise InputError(f"{runs_dir}: {'not a folder' if os.path.exists(runs_dir) else 'no such folder'}")
-    from .io import RunError, RunIncomplete, load_run
+    from analysis.runs.io import RunError, RunIncomplete, load_run
     candidates = []
     if os.path.exists(os.path.join(runs_dir, "meta.json")):
         candidates = [runs_dir]
@@ -308,7 +310,8 @@ def quick(runs_dir: str, latest: bool = True) -> int:
             print(f"silo-analysis quick: {exc}", file=sys.stderr)
             rc = max(rc, 1 if isinstance(exc, RunIncomplete) else 2)
             continue
-        from . import fits, theory      # after the run is read: a refused run is refused before scipy loads
+        from analysis.measures import fits      # after the run is read: a refused run is refused before scipy loads
+        from analysis.model import theory
         try:
             q = fits.run_plateau(run)
         except ValueError as exc:
@@ -331,7 +334,7 @@ def quick(runs_dir: str, latest: bool = True) -> int:
 
 
 def _predict_names():
-    from .predict import CLI_NAMES
+    from analysis.model.predict import CLI_NAMES
     return CLI_NAMES
 
 
@@ -341,8 +344,8 @@ def _predict_description() -> str:
 
 def predict_cmd(words, out_dir: str) -> int:
     """``silo-analysis predict``: echo the inputs as read, print the numbers and warnings, write the files."""
-    from . import predict as P
-    from .units import UnitError
+    from analysis.model import predict as P
+    from analysis.model.units import UnitError
     try:
         inputs, echo = P.inputs_from_words(words)
     except (P.PredictError, UnitError) as exc:

@@ -27,8 +27,8 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 from yade_scripts.contract.words import to_words
 
-from .. import fits
-from ..io import CONTACT_DISSIPATION_COLUMNS, ENERGY_ALL_COLUMNS, ENERGY_COLUMNS, RunError, load_run
+from analysis.measures import fits
+from analysis.runs.io import CONTACT_DISSIPATION_COLUMNS, ENERGY_ALL_COLUMNS, ENERGY_COLUMNS, RunError, load_run
 from .cases import read_meta
 from .study import SILO_RUN, yade_env
 

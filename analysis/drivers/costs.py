@@ -54,7 +54,8 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.measure import steady as steady_rule
 
-from .. import studies, theory
+from analysis import studies
+from analysis.model import theory
 from . import study
 from .study import REPO, read_json, read_table, row_params, status
 

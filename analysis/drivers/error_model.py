@@ -4,7 +4,7 @@
 
 Reads the independent fills of the precision scene (the golden file of the regression tier: one
 steady-flow run per fill seed, each with Q and its in-run error), sets the packing term on the
-calibration seeds (``analysis.errors.CALIBRATION_SEEDS``), and checks it on the held-out seeds:
+calibration seeds (``analysis.measures.errors.CALIBRATION_SEEDS``), and checks it on the held-out seeds:
 how often a held-out fill lies within one and two errors of the calibration mean, with and without
 the term (Clopper-Pearson intervals), and how often held-out pairs lie within one and two combined
 errors.  Writes ``README.md`` (the tables) and ``coverage.json``.  No simulation is run.
@@ -18,8 +18,8 @@ import sys
 
 import numpy as np
 
-from .. import errors
-from ..paths import REPO
+from analysis.measures import errors
+from analysis.paths import REPO
 
 GOLDEN = os.path.join(REPO, "tests", "regression", "golden", "precision.json")
 OUT = os.path.join(REPO, "results", "benchmarks", "errors")
@@ -65,7 +65,7 @@ def render(m: dict) -> str:
              f"- **Packing term** (REML, relative sd beyond each run's in-run error), set on fill seeds "
              f"{m['calibration_seeds'][0]}–{m['calibration_seeds'][-1]}: **{pct(t['relative'])}** "
              f"(68 % interval {pct(t['interval_68'][0])}–{pct(t['interval_68'][1])}). "
-             "`analysis/errors.py` `PACKING_TERM` holds it and the report adds it to every row's Q error.",
+             "`analysis/measures/errors.py` `PACKING_TERM` holds it and the report adds it to every row's Q error.",
              f"- The held-out seeds {m['held_out_seeds'][0]}–{m['held_out_seeds'][-1]} alone give "
              f"{pct(h['relative'])} ({pct(h['interval_68'][0])}–{pct(h['interval_68'][1])}); all {a['n']} fills "
              f"{pct(a['relative'])} ({pct(a['interval_68'][0])}–{pct(a['interval_68'][1])}).", "",

@@ -26,7 +26,7 @@ from yade_scripts.contract import identity, schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.runfiles import atomic_write_bytes, atomic_write_text, npz_bytes
 
-from ..paths import REPO
+from analysis.paths import REPO
 
 
 class Refused(Exception):

@@ -47,7 +47,7 @@ import time
 from yade_scripts.contract import schema
 from yade_scripts.contract.words import to_words
 
-from .. import studies
+from analysis import studies
 from .study import OTHER_RUN, PACKINGS_TOOL, REPO, SILO_RUN, _fill, _in, fill_command, other_run_reason, progress, \
     read_table, resolve_table, row_params, status, yade_env
 

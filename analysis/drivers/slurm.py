@@ -262,7 +262,7 @@ def main(argv=None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     for name in ("submit", "status"):
         a = sub.add_parser(name)
-        a.add_argument("study", help="a study of analysis/studies.py or a table file")
+        a.add_argument("study", help="a study of analysis/studies/__init__.py or a table file")
         a.add_argument("--size", default="pilot")
         a.add_argument("--results", default=os.path.join(REPO, "results", "runs"))
         if name == "submit":

@@ -32,8 +32,8 @@ import numpy as np
 from yade_scripts.contract import accuracy, schema
 from yade_scripts.contract.params import SiloParams
 
-from .. import fits
-from ..io import RunError, load_run
+from analysis.measures import fits
+from analysis.runs.io import RunError, load_run
 from .cases import cases_main, read_meta
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

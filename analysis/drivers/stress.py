@@ -32,7 +32,7 @@ import numpy as np
 from yade_scripts.contract import accuracy, schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 
-from ..io import RunError, load_run
+from analysis.runs.io import RunError, load_run
 from .cases import cases_main
 from .study import REPO
 

@@ -31,7 +31,7 @@ from yade_scripts.contract.params import ParameterError, SiloParams
 from yade_scripts.command_words import check_types
 from yade_scripts.contract.words import params_from_cells, parse_value, to_words
 
-from .. import studies
+from analysis import studies
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SILO_RUN = os.path.join(REPO, "yade_scripts", "silo_run.py")

@@ -8,7 +8,7 @@ import budget
 
 from scenes import discharge
 
-from analysis.io import load_run
+from analysis.runs.io import load_run
 
 
 @pytest.fixture(scope="session")

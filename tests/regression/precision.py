@@ -32,8 +32,8 @@ import budget
 from scenes import REPO, yade_executable
 
 sys.path.insert(0, REPO)
-from analysis import fits  # noqa: E402
-from analysis.io import load_run  # noqa: E402
+from analysis.measures import fits  # noqa: E402
+from analysis.runs.io import load_run  # noqa: E402
 from yade_scripts.contract import SiloParams, schema  # noqa: E402
 from yade_scripts.contract.words import to_words  # noqa: E402
 from yade_scripts.measure.steady import steady_flow_rate  # noqa: E402

@@ -14,8 +14,8 @@ import pytest
 import budget
 from scenes import REPO, discharge, run_yade, scene_words
 
-from analysis.energy import approach_comparison
-from analysis.io import load_run
+from analysis.measures.energy import approach_comparison
+from analysis.runs.io import load_run
 
 pytestmark = pytest.mark.yade
 
@@ -142,7 +142,7 @@ def test_an_interrupted_run_is_never_marked_complete(baseline, workdir):
     import signal
     import subprocess
     from scenes import SCRIPTS
-    from analysis.io import RunError
+    from analysis.runs.io import RunError
     from scenes import scene_words
     words = scene_words("killed", fill_seed=1, stop_time=5.0)
     proc = budget.popen(["yade", "-n", "-j", "1", "-x", os.path.join(SCRIPTS, "silo_run.py")] + words

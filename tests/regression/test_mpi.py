@@ -27,7 +27,7 @@ import pytest
 
 from scenes import TEST_SCENE, mpiexec_executable, run_yade, run_yade_mpi, scene_words
 
-from analysis.io import load_run
+from analysis.runs.io import load_run
 
 pytestmark = pytest.mark.yade
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis.io import load_run  # noqa: F401  (the fixtures load runs)
+from analysis.runs.io import load_run  # noqa: F401  (the fixtures load runs)
 
 pytestmark = pytest.mark.yade
 

@@ -13,7 +13,7 @@ import pytest
 
 from test_checkpoint import SMALL, finish, start
 
-from analysis.io import load_run
+from analysis.runs.io import load_run
 
 pytestmark = pytest.mark.yade
 

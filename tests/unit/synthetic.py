@@ -41,7 +41,7 @@ import os
 
 import numpy as np
 
-from analysis import theory
+from analysis.model import theory
 from yade_scripts.contract import runfiles, schema
 from yade_scripts.contract.params import SiloParams
 

@@ -6,8 +6,8 @@ import pytest
 
 from synthetic import write_run
 
-from analysis.animation import animate, slice_frames
-from analysis.io import load_run
+from analysis.report.animation import animate, slice_frames
+from analysis.runs.io import load_run
 from yade_scripts.contract import schema
 
 

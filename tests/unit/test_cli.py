@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from analysis import cli, theory
+from analysis import cli
+from analysis.model import theory
 from synthetic import RHO_B, write_run
 from test_io_fits import _profile
 
@@ -112,7 +113,7 @@ def test_rows_of_the_papers_silo_are_tabled_beside_the_papers_q_at_6_mm(tmp_path
 
 
 def test_fig6_gets_the_smaller_orifice_series_apart_from_the_papers_silo(tmp_path, monkeypatch):
-    from analysis import figures
+    from analysis.report import figures
     runs = tmp_path / "runs"
     for ds, dos in ((30e-3, (6e-3, 7e-3)), (10e-3, (3e-3, 4e-3))):
         for do in dos:
@@ -152,7 +153,7 @@ def test_quick_names_a_run_it_cannot_read(tmp_path, capsys):
 
 def test_the_free_c_and_k_are_set_beside_theory_and_the_paper_in_errors():
     """C has no reference error (pi sqrt2/8 is theory): its distance is in our errors; k's in combined errors."""
-    from analysis import report
+    from analysis.report import report
     line = report._render_C_k({"C_free": {"value": 0.60, "stderr": 0.02}, "k_free": {"value": 1.5, "stderr": 0.1}})[0]
     assert "C = 0.600 ± 0.020 (π√2/8 = 0.555: +0.045, +2.2 of our errors)" in line
     assert f"k = 1.50 ± 0.10 (paper 1.72: -0.22, {-0.22 / math.hypot(0.1, 0.02):+.1f} combined errors)" in line

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from analysis import energy
-from analysis.io import load_run
+from analysis.measures import energy
+from analysis.runs.io import load_run
 from synthetic import write_run
 
 Q, M0 = 2e-3, 5e-3

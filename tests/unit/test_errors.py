@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from analysis import errors, fits
+from analysis.measures import errors, fits
 from analysis.drivers import error_model
 
 
@@ -47,7 +47,7 @@ def test_clopper_pearson_intervals():
 
 
 def test_a_term_shared_by_every_row_of_a_series_widens_k_more_than_the_same_term_per_row():
-    from analysis.theory import beverloo_array, PAPER
+    from analysis.model.theory import beverloo_array, PAPER
     do = np.array([6e-3, 7e-3, 8e-3, 9e-3, 10e-3])
     q = beverloo_array(do, 1e-3, 1470.0, PAPER.C, 1.7, 9.81)
     s = 0.005 * q

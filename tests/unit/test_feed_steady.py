@@ -105,8 +105,8 @@ def test_steady_flow_rate_from_a_cumulative_mass():
 
 def test_the_flow_rate_of_a_steady_run_is_its_steady_mean_not_the_slope_of_a_constant_mass(tmp_path):
     from synthetic import write_run
-    from analysis import fits
-    from analysis.io import load_run
+    from analysis.measures import fits
+    from analysis.runs.io import load_run
     rng = np.random.default_rng(7)
     t = np.arange(0, 1.5, 2.5e-3)
     m = 1.3e-6
@@ -151,8 +151,9 @@ def _steady_run(tmp_path, name, h, rate, rng, wd=None, ds=10e-3, do=4e-3, rho_b=
 
 
 def test_the_head_study_compares_steady_q_with_the_tallest_head_and_the_ode(tmp_path):
-    from analysis import report, studies
-    from analysis.io import load_run
+    from analysis.report import report
+    from analysis import studies
+    from analysis.runs.io import load_run
     rng = np.random.default_rng(11)
     runs = [load_run(_steady_run(tmp_path, f"h{h * 1e3:g}", h, rate, rng))         # exits per sample grow with the head
             for h, rate in ((10e-3, 1.6), (20e-3, 1.9), (30e-3, 2.0))]
@@ -169,8 +170,9 @@ def test_the_head_study_compares_steady_q_with_the_tallest_head_and_the_ode(tmp_
 
 
 def test_a_steady_run_at_its_head_against_walters_and_the_dissipation_model(tmp_path):
-    from analysis import steady, theory
-    from analysis.io import load_run
+    from analysis.measures import steady
+    from analysis.model import theory
+    from analysis.runs.io import load_run
     wd = 0.35                                          # J/kg, imposed
     run = load_run(_steady_run(tmp_path, "s", 20e-3, 2.0, np.random.default_rng(3), wd=wd, pressures=0.204, log_energy=True))
     s = steady.summary(run)
@@ -193,8 +195,9 @@ def test_a_steady_run_at_its_head_against_walters_and_the_dissipation_model(tmp_
 
 def test_the_head_study_is_validated_against_a_free_discharge_passing_each_head(tmp_path):
     from synthetic import write_run
-    from analysis import report, studies
-    from analysis.io import load_run
+    from analysis.report import report
+    from analysis import studies
+    from analysis.runs.io import load_run
     rng = np.random.default_rng(5)
     ds, rho_b, q = 10e-3, 1475.0, 2.0e-3
     area = math.pi * 0.25 * ds ** 2
@@ -253,8 +256,9 @@ def test_blocks_span_a_twentieth_of_the_window_so_slow_fluctuations_count():
 def test_the_head_figure_draws_runs_with_energy_but_no_pressures(tmp_path):
     import matplotlib
     matplotlib.use("Agg")
-    from analysis import cli, report, studies
-    from analysis.io import load_run
+    from analysis import cli, studies
+    from analysis.report import report
+    from analysis.runs.io import load_run
     rng = np.random.default_rng(2)
     runs = [load_run(_steady_run(tmp_path, f"h{h}", h * 10e-3, 2.0, rng, wd=0.3, log_energy=True)) for h in (1, 2, 3)]
     summary = report.build_summary(runs)
@@ -284,8 +288,10 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
     each row's Q, the true rule recovers mu(I) and its tan(phi) matches the wall's, and [wd] with Walters'
     pressures at the fitted mu(I) is the energy budget g z - Q^2/(2 rho_o^2 Ao^2) under every rule."""
     from synthetic import RHO_B, write_run
-    from analysis import cli, fits, steady, theory
-    from analysis.io import load_run
+    from analysis import cli
+    from analysis.measures import fits, steady
+    from analysis.model import theory
+    from analysis.runs.io import load_run
     ds, do, h, true = 24e-3, 10e-3, 36e-3, "tanphi_equals_muI"
     silo = theory.Silo(ds, do, 1e-3, RHO_B)
     mass = RHO_B * silo.silo_area * h
@@ -350,7 +356,9 @@ def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_
     the head at the row's head, is marked, the other not; the ODE's Q at the paper's mu(I) = 0.2 with that rho_o
     and the row's own wall friction, over the row's Q, is reported with the side of 1 it is on; at mu = 0.1
     (tan(phi) 0.1, mu(I) = 0.09) that ODE gives no flow, said so and kept out of the ratios."""
-    from analysis import cli, steady as asteady, theory
+    from analysis import cli
+    from analysis.measures import steady as asteady
+    from analysis.model import theory
     from synthetic import RHO_B
     ds, do, h, rho = 24e-3, 10e-3, 36e-3, 0.45
     truth = {"a": (0.15, 0.13), "b": (0.5, 0.23), "c": (0.1, 0.09)}     # a friction series: three values of mu
@@ -395,8 +403,9 @@ def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_
 
 
 def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_further_out_refused(tmp_path):
-    from analysis import fits, steady, theory
-    from analysis.io import load_run
+    from analysis.measures import fits, steady
+    from analysis.model import theory
+    from analysis.runs.io import load_run
     run = load_run(_steady_run(tmp_path, "s", 36e-3, 30.0, np.random.default_rng(9), ds=24e-3, do=10e-3, mu=0.5))
     st = steady.summary(run)
     q, err = st["Q_kg_per_s"]["value"], st["Q_kg_per_s"]["stderr"]
@@ -445,7 +454,7 @@ def test_the_eta_of_a_run_stopping_on_a_q_error_waits_for_the_blocks_then_follow
 
 def test_a_drifting_signal_is_flagged_and_a_stationary_one_rarely():
     """``steady.drift``: the thirds of a window, z of their difference from the fluctuations about a line."""
-    from analysis import steady
+    from analysis.measures import steady
     rng = np.random.default_rng(3)
     n = 225
     flagged = []
@@ -469,7 +478,7 @@ def test_a_drifting_signal_is_flagged_and_a_stationary_one_rarely():
 
 
 def test_drift_is_not_judged_where_a_third_holds_few_correlation_times(monkeypatch):
-    from analysis import steady
+    from analysis.measures import steady
     y = np.linspace(1.0, 0.5, 225)
     assert steady.drift(y + 0.01 * np.random.default_rng(1).standard_normal(225))["drifting"]
     monkeypatch.setattr(steady, "autocorrelation_time", lambda r: 20.0)       # 75 samples a third < 5 x 20
@@ -482,7 +491,8 @@ def test_drift_is_not_judged_where_a_third_holds_few_correlation_times(monkeypat
 def test_a_wall_friction_still_relaxing_over_the_window_is_marked_and_judges_no_rule(tmp_path):
     """The mu = 0.1 friction row's wall load fell 0.030 -> 0.008 N at constant Q: a row whose wall F_z decays
     from 1.6x to 0.4x its steady value is marked drifting and left out of the rule ranking's rms."""
-    from analysis import cli, theory
+    from analysis import cli
+    from analysis.model import theory
     from synthetic import RHO_B
     ds, do, h, true = 24e-3, 10e-3, 36e-3, "tanphi_equals_muI"
     silo = theory.Silo(ds, do, 1e-3, RHO_B)
@@ -519,7 +529,8 @@ def test_a_wall_friction_still_relaxing_over_the_window_is_marked_and_judges_no_
 
 
 def test_when_every_rows_wall_friction_drifts_no_rule_is_named_and_the_report_says_why(tmp_path):
-    from analysis import cli, theory
+    from analysis import cli
+    from analysis.model import theory
     from synthetic import RHO_B
     ds, do, h = 24e-3, 10e-3, 36e-3
     silo = theory.Silo(ds, do, 1e-3, RHO_B)
@@ -546,8 +557,9 @@ def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_car
     """A steady row whose grains enter at 1.1 H and carry out 0.8 of the model's v^2/2 over the steady window,
     after a start-up whose terms are 3x those (left out, as W_d/Q's window leaves it out): the terms say so, and
     the report's table sets them beside the model's (the friction rows' W_d/Q against g H - v^2/2)."""
-    from analysis import fits, report, steady
-    from analysis.io import load_run
+    from analysis.measures import fits, steady
+    from analysis.report import report
+    from analysis.runs.io import load_run
     g, h, ds, do = 9.81, 36e-3, 24e-3, 10e-3
     path = _steady_run(tmp_path, "row", h, 30.0, np.random.default_rng(3), ds=ds, do=do, log_energy=True)
     run = load_run(path)
@@ -607,8 +619,9 @@ def test_an_orifice_series_of_steady_rows_fits_k_and_leaves_the_fits_against_m_t
     """Steady rows hold one M each: tan(delta) (Walters against M) and [wd] (against M over a discharged-
     fraction window) are fitted to free discharges only; the series' k comes from the rows' Q (the Ds = 30 mm
     rows crashed ``analyse`` once: no pressure sample in a window of discharged fractions)."""
-    from analysis import report, theory
-    from analysis.io import find_runs
+    from analysis.report import report
+    from analysis.model import theory
+    from analysis.runs.io import find_runs
     from synthetic import RHO_B
     ds, h = 30e-3, 30e-3
     rng = np.random.default_rng(8)
@@ -631,7 +644,9 @@ def test_an_orifice_series_of_steady_rows_fits_k_and_leaves_the_fits_against_m_t
 def test_the_figures_against_m_show_the_largest_series_of_free_discharges_not_the_steady_rows(tmp_path, monkeypatch):
     """Figs. 4, 5 and 7 are drawn against M: with a paper-size series of steady rows (one M each) and a smaller
     silo's series of free discharges, they show the free discharges (and tan(delta) from their fit)."""
-    from analysis import cli, figures, theory
+    from analysis import cli
+    from analysis.report import figures
+    from analysis.model import theory
     from synthetic import RHO_B, write_run
     rng = np.random.default_rng(12)
     for do in (8e-3, 10e-3):

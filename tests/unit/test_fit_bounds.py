@@ -7,8 +7,11 @@ import matplotlib.colors as mcolors
 import numpy as np
 import pytest
 
-from analysis import cli, figures, fits, report, theory
-from analysis.io import load_run
+from analysis import cli
+from analysis.report import figures, report
+from analysis.measures import fits
+from analysis.model import theory
+from analysis.runs.io import load_run
 from synthetic import write_run
 
 

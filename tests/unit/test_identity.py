@@ -195,7 +195,7 @@ def test_a_deterministic_npz_reads_back_and_its_bytes_do_not_depend_on_the_clock
 
 def test_analyse_never_merges_two_folders_of_one_run_and_never_reads_a_rerun_copy(tmp_path):
     import warnings as w
-    from analysis.io import find_runs
+    from analysis.runs.io import find_runs
     from synthetic import write_run
     write_run(str(tmp_path / "a"))
     shutil.copytree(tmp_path / "a", tmp_path / "b")               # a copy: one name, one identity

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from analysis import fits, theory
-from analysis.io import SUPPORTED_SCHEMA, RunError, find_runs, load_run
+from analysis.measures import fits
+from analysis.model import theory
+from analysis.runs.io import SUPPORTED_SCHEMA, RunError, find_runs, load_run
 from synthetic import D, RHO_B, write_run
 from yade_scripts.contract import schema
 
@@ -341,7 +342,7 @@ def test_a_beverloo_fit_says_how_well_it_fits_and_the_report_refits_without_the_
     """Five exact Beverloo rows (1 % errors) but the smallest 9 % high, as the Ds = 30 mm row at Do = 6 mm: the
     fit's chi^2 and the residual in errors name it, the report flags chi^2 and, without that row, gets k back."""
     from types import SimpleNamespace
-    from analysis import report
+    from analysis.report import report
     do = np.array([6, 7, 8, 9, 10]) * 1e-3
     q = theory.beverloo_array(do, D, 1450.0, theory.C_CIRCLE, 1.72)
     clean = fits.fit_k(do, q, 0.01 * q, 1450.0, D)

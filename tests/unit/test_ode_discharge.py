@@ -1,4 +1,4 @@
-"""The ODE along a real discharge (analysis.ode_discharge): Q(H) against [diff], the drop heads, M(t)."""
+"""The ODE along a real discharge (analysis.measures.ode_discharge): Q(H) against [diff], the drop heads, M(t)."""
 import math
 import re
 
@@ -6,14 +6,15 @@ import numpy as np
 import pytest
 
 from synthetic import RHO_B            # the density of the synthetic pressures
-from analysis import ode_discharge, theory
+from analysis.measures import ode_discharge
+from analysis.model import theory
 
 DS, DO = 10e-3, 4e-3
 
 
 def _free_run(tmp_path, name, t, mass, m0, **kw):
     from synthetic import write_run
-    from analysis.io import load_run
+    from analysis.runs.io import load_run
     z0 = m0 / (RHO_B * math.pi * 0.25 * DS ** 2)
     return load_run(write_run(str(tmp_path / name), t=t, mass=mass, silo_diameter=DS, orifice=DO, fill_height=z0,
                               measured={"free_surface_height_m": z0, "bulk_density_kg_per_m3": RHO_B,
@@ -133,7 +134,7 @@ def test_a_short_column_or_a_steady_run_is_refused_with_the_reason(tmp_path):
 def test_the_report_and_the_figure_carry_the_ode_along_a_real_discharge(tmp_path):
     import matplotlib
     matplotlib.use("Agg")
-    from analysis import figures, report
+    from analysis.report import figures, report
     m0, q = _m0(), 2.0e-3
     t = np.arange(0.0, 0.85 * m0 / q, 2.5e-3)
     runs = [_free_run(tmp_path, "tall", t, m0 - q * t, m0, pressures=theory.PAPER.tan_delta),

@@ -8,10 +8,10 @@ import pandas as pd
 import pytest
 from scipy.optimize import brentq
 
-from analysis import theory
+from analysis.model import theory
 from analysis.cli import main
-from analysis.predict import PredictError, PredictInputs, inputs_from_words, predict
-from analysis.units import UnitError, parse_quantity
+from analysis.model.predict import PredictError, PredictInputs, inputs_from_words, predict
+from analysis.model.units import UnitError, parse_quantity
 
 PAPER_SILO = dict(silo_diameter=0.030, orifice_diameter=0.006, fill_height=0.300)
 

@@ -4,8 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from analysis import fits, pressure, report, theory
-from analysis.io import find_runs, load_run
+from analysis.measures import fits, pressure
+from analysis.report import report
+from analysis.model import theory
+from analysis.runs.io import find_runs, load_run
 from synthetic import RHO_B, write_run
 
 

@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
-from analysis import report, theory
-from analysis.io import find_runs, load_run
+from analysis.report import report
+from analysis.model import theory
+from analysis.runs.io import find_runs, load_run
 from synthetic import RHO_B, write_run
 
 
@@ -52,7 +53,7 @@ def test_run_summary_takes_rho_o_from_the_analysis(tmp_path):
 
 
 def test_run_summary_reports_the_plane_system_and_all_grains_and_the_base_stress(tmp_path):
-    from analysis import figures
+    from analysis.report import figures
     run = load_run(write_run(str(tmp_path / "r"), noise=1e-7, log_energy=True, contact_dissipation=True,
                              pressures=theory.PAPER.tan_delta, pressure_noise=0.0))
     s = report.run_summary(run)
@@ -101,7 +102,8 @@ def test_a_smaller_silos_series_is_fitted_apart_and_labelled_by_its_size(tmp_pat
 
 def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():
     import pandas as pd
-    from analysis import figures, theory
+    from analysis.report import figures
+    from analysis.model import theory
     def table(dos, ratio):
         d = 1e-3
         q = theory.beverloo_array(np.array(dos), d, 1450.0, theory.C_CIRCLE, theory.PAPER.k) * ratio
@@ -118,7 +120,7 @@ def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():
 
 
 def test_the_orifice_profiles_figure_scales_each_run_by_its_own_orifice(tmp_path):
-    from analysis import figures
+    from analysis.report import figures
     from test_io_fits import _profile
     runs = []
     for do, v in ((6e-3, 0.1), (8e-3, 0.2)):

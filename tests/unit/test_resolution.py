@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from synthetic import write_run
-from analysis import fits, report
-from analysis.io import find_runs, load_run
+from analysis.measures import fits
+from analysis.report import report
+from analysis.runs.io import find_runs, load_run
 from yade_scripts.contract import accuracy
 from yade_scripts.measure import resolution
 
@@ -226,7 +227,7 @@ def test_short_blocks_refuse_a_ring_window_whose_residual_is_slower_than_they_ar
 
 
 def test_a_short_block_error_reaches_the_orifice_series_report(tmp_path):
-    from analysis import report
+    from analysis.report import report
     run = _rings_from(_steady_run(tmp_path), 1.6)
     o = report._fit_orifice_rows([run], {run.name: report.run_summary(run)})
     assert o["orifice_rows"][0]["rho_ratio_short_blocks"]["samples"] == 26

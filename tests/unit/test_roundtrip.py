@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from analysis.io import OPTIONAL_TABLES, load_run
+from analysis.runs.io import OPTIONAL_TABLES, load_run
 from synthetic import run_params, write_run
 from yade_scripts.contract import schema
 

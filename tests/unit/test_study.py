@@ -8,7 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from analysis import cli, report, studies
+from analysis import cli, studies
+from analysis.report import report
 from analysis.drivers import study
 from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from analysis import theory
-from analysis.theory import ModelParams, Silo
+from analysis.model import theory
+from analysis.model.theory import ModelParams, Silo
 
 PAPER_SILO = dict(silo_diameter=30e-3, grain_diameter=1e-3, bulk_density=1475.0, gravity=9.81)
 

@@ -2,7 +2,7 @@
 
 The YADE side (``yade_scripts.sim``, run by YADE's embedded Python) builds its scene
 from it, and the ``analysis`` side gets it back from every run folder
-(``analysis.io.load_run(...).params``), so a run and its analysis agree on every
+(``analysis.runs.io.load_run(...).params``), so a run and its analysis agree on every
 number.  All values are SI.  Field names say what they are; the paper's symbols are given
 beside each field (Darias, Madrid & Pugnaloni, "Differential equation for the flow
 rate of discharging silos based on energy balance", Appendix A and "Simulations").

@@ -1,6 +1,6 @@
 """The run folder: file names, columns with units, status values (standard library only).
 
-The simulation (``yade_scripts.sim.discharge``) writes a run folder, ``analysis.io``
+The simulation (``yade_scripts.sim.discharge``) writes a run folder, ``analysis.runs.io``
 reads it and the test fixtures fake it, all three by iterating the definitions here.
 A column group is present in a file exactly when its switch (a boolean field of
 ``SiloParams``) is on; columns are always read by name.

@@ -1,6 +1,6 @@
 """The mean of a steady signal and its standard error: start-up transient, correlation time, blocks (numpy only).
 
-Used by the run (to stop on a target relative standard error) and by ``analysis.fits``
+Used by the run (to stop on a target relative standard error) and by ``analysis.measures.fits``
 (every steady quantity: Q, rho_o/rho_b, W_d/Q, pressures), so both give the same number.
 
 1. Start-up transient: MSER-5 (White 1997).  The series is cut into batches of 5 samples;

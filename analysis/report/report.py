@@ -6,7 +6,7 @@ summary and renders its lines of the report).  A series fit uses only the runs t
 ``series_refusal`` (clogged, intermittent, or with too short a steady window: the criteria
 are ``fits.flow_steadiness``'s); the refused runs are listed by name with their reasons.
 
-Which measured pressure is which (``analysis.pressure``): the tan(delta) fits compare the
+Which measured pressure is which (``analysis.measures.pressure``): the tan(delta) fits compare the
 base force / As with eq-szzo (like with like: the base value); the ODE "with measured
 pressures" uses the grains' mean sigma_zz over the bottom Rs (the paper's definition of
 sigma_zz^o in the dissipation term) and the wall's <s_rr>.
@@ -20,9 +20,11 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from . import errors, fits, ode_discharge, pressure, steady, studies, theory
-from .energy import approach_comparison, work_fractions
-from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
+from analysis.measures import errors, fits, ode_discharge, pressure, steady
+from analysis import studies
+from analysis.model import theory
+from analysis.measures.energy import approach_comparison, work_fractions
+from analysis.runs.io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
 
 PAPER = theory.PAPER
 
@@ -338,7 +340,7 @@ def _packing_term_lines(pt, what: str) -> list:
     if not pt or not (pt.get("shared") or pt.get("independent")):
         return []
     lines = [f"- with the packing term ({100 * pt['packing_term']:.2g} % of Q, {pt['packings']} packing(s) in the "
-             "series; `analysis/errors.py`):"]
+             "series; `analysis/measures/errors.py`):"]
     for how, says in (("shared", "the rows of one packing share it (a common offset)"),
                       ("independent", "independent per row (the other bound)")):
         f = pt.get(how)
@@ -433,7 +435,7 @@ def _render_orifice_rows(o):
              "columns differ only by how Q is measured (exits against the slab): counted so, the grain-mean "
              "reading of the paper's example cannot give 0.55 and ρb/3 at once.", "",
              f"Q's errors are the run's own; in brackets with the packing term ({100 * errors.PACKING_TERM.relative:.2g} % "
-             "of Q, `analysis/errors.py`). Rows of one packing (its key's first 8 digits) share that term.", "",
+             "of Q, `analysis/measures/errors.py`). Rows of one packing (its key's first 8 digits) share that term.", "",
              "| Do [mm] | grains | H / Ds | Q [g/s] | Q/Q_Bev | ρo/ρb (area mean v_o) | ρo/ρb (grain mean v_o) | "
              "⟨ρ(r)⟩/ρb | ρb [kg/m³] | φ bulk | φ core | packing |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -2,7 +2,7 @@
 
 A study is a table of runs (one per size: ``mini``, ``pilot``, ``full``; the files in
 ``yade_scripts/studies/``) and one entry of ``STUDIES`` saying which parameter fields it
-varies, which across-run fits ``analysis.report`` makes of a series and which figures
+varies, which across-run fits ``analysis.report.report`` makes of a series and which figures
 ``analysis.cli`` draws.  A *series* is a group of runs that agree on every field of
 ``PHYSICS_FIELDS`` except the varied ones, share one flow mode (steady flow at constant head, or
 free discharges) and have at least two distinct values of the varied fields.  The study driver (``python -m analysis.drivers.study NAME``), the
@@ -15,9 +15,9 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, fields
 
+from analysis.paths import REPO
 from yade_scripts.contract.params import SiloParams
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TABLE_DIR = os.path.join(REPO, "yade_scripts", "studies")
 SIZES = ("mini", "pilot", "full")
 
@@ -35,7 +35,7 @@ class Study:
     title: str               # report section
     varies: tuple            # SiloParams fields the study varies
     tables: tuple            # ((size, file name in yade_scripts/studies), ...)
-    fits: tuple              # names of analysis.report.STUDY_FITS, in report order
+    fits: tuple              # names of analysis.report.report.STUDY_FITS, in report order
     figures: tuple           # names of analysis.cli.STUDY_FIGURES (also the figure file names)
     together: bool = False   # the varied fields take one common value in every run
     where: tuple = ()        # ((field, value), ...) a run must have to belong to the study

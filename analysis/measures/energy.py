@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from scipy.signal import savgol_filter
 
-from .io import CONTACT_DISSIPATION_COLUMNS, ENERGY_ALL_COLUMNS, ENERGY_COLUMNS, Run, RunError
+from analysis.runs.io import CONTACT_DISSIPATION_COLUMNS, ENERGY_ALL_COLUMNS, ENERGY_COLUMNS, Run, RunError
 
 DEFAULT_WINDOW_S = 0.05
 

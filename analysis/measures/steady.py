@@ -29,8 +29,9 @@ import pandas as pd
 
 from yade_scripts.measure.steady import autocorrelation_time, mser_start, steady_flow_rate, steady_mean
 
-from . import fits, pressure, theory
-from .io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
+from analysis.measures import fits, pressure
+from analysis.model import theory
+from analysis.runs.io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
 
 #: blocks needed to quote an error of a pressure mean from block means (the wall bands are sampled
 #: more sparsely); below that the error comes from tau itself if the window is FALLBACK_TAUS tau long

@@ -13,7 +13,7 @@ import shutil
 
 import numpy as np
 
-from .io import Run
+from analysis.runs.io import Run
 
 
 def slice_frames(run: Run) -> tuple[np.ndarray, list[np.ndarray]]:

@@ -32,7 +32,7 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 
 if TYPE_CHECKING:                   # imported where it is used: a refused run is refused before scipy loads
-    from .theory import Silo
+    from analysis.model.theory import Silo
 
 SUPPORTED_SCHEMA = (schema.SCHEMA_VERSION,)
 
@@ -112,7 +112,7 @@ class Run:
         return float(self.measured["initial_mass_kg"])
 
     def silo(self) -> "Silo":
-        from .theory import Silo
+        from analysis.model.theory import Silo
         return Silo.from_params(self.params, self.bulk_density)
 
     def has(self, columns) -> bool:

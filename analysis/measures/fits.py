@@ -15,9 +15,9 @@ from scipy.optimize import curve_fit, least_squares, minimize_scalar
 
 from yade_scripts.measure.steady import BLOCK_TAUS, steady_flow_rate
 
-from . import theory
-from .energy import DEFAULT_WINDOW_S, powers, smoothed_derivative
-from .io import PRESSURE_COLUMNS, Run
+from analysis.model import theory
+from analysis.measures.energy import DEFAULT_WINDOW_S, powers, smoothed_derivative
+from analysis.runs.io import PRESSURE_COLUMNS, Run
 
 DEFAULT_WINDOW = (0.15, 0.75)   # discharged fraction of the initial mass used for plateaus
 
@@ -401,7 +401,7 @@ def fit_tan_delta(runs, mu_wall: float | None = None, bounds=(0.03, 1.5), pressu
 
 
 # ------------------------------------------------------------------------------ steadiness of the flow
-#: series refusal criteria (``flow_steadiness``, used by ``analysis.report``): the plateau window
+#: series refusal criteria (``flow_steadiness``, used by ``analysis.report.report``): the plateau window
 #: is cut into the largest number of equal consecutive blocks of at least BLOCK_S seconds.
 BLOCK_S = 0.05
 MAX_BLOCK_CV = 0.4             # intermittent: coefficient of variation of the block flow rates above this
@@ -608,7 +608,7 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
     balance), see ``steady_energy_budget``.  What a rule does fix is tan(phi) (and B, alpha): its tan(phi)
     is held against the wall's measured friction (``steady_wall_friction``), its Walters <sigma_rr>
     against the measured one, and [wd] with the run's measured pressures at the fitted mu(I) and the
-    rule's alpha against the measured W_d/Q.  ``steady_summary``: ``analysis.steady.summary`` of the run.
+    rule's alpha against the measured W_d/Q.  ``steady_summary``: ``analysis.measures.steady.summary`` of the run.
     ``rho_ratio``: rho_o/rho_b in the ODE's prefactor (default the model's 0.5, which gives C = pi sqrt2/8).
     mu(I)'s error is Q's through dQ/dmu(I).  A Q up to FIT_BOUND_SIGMAS errors beyond what the rule
     reaches within ``bounds`` (under a rule that sets tan(phi) = mu(I), below 0.999 tan(delta)) gets the
@@ -710,10 +710,10 @@ def model_budget_terms(run: Run, steady_summary: dict, rho_ratio: float = 0.5, k
 def steady_wall_friction(run: Run, steady_summary: dict) -> Estimate:
     """The wall's mobilised friction over a steady window: tan(phi) = F_wall,z / (<sigma_rr> pi Ds z), the
     vertical force the wall takes over the radial force on the wetted wall (the column height z of each
-    sample), the steady mean of its samples after their own transient, with their error (``analysis.steady._estimate``).  Walters'
-    tan(phi) is this ratio: his column's wall shear is tan(phi) sigma_rr.  ``.drift`` (``analysis.steady.drift``)
+    sample), the steady mean of its samples after their own transient, with their error (``analysis.measures.steady._estimate``).  Walters'
+    tan(phi) is this ratio: his column's wall shear is tan(phi) sigma_rr.  ``.drift`` (``analysis.measures.steady.drift``)
     says whether it is still moving over the window (then it is no steady value)."""
-    from .steady import _estimate
+    from analysis.measures.steady import _estimate
     ts = run.timeseries
     for col in ("wall_force_z_N", "wall_sigma_rr_mean_Pa", "column_height_m"):
         if col not in ts.columns:

@@ -30,8 +30,9 @@ import warnings
 
 import numpy as np
 
-from . import fits, steady, theory
-from .io import PRESSURE_COLUMNS, Run
+from analysis.measures import fits, steady
+from analysis.model import theory
+from analysis.runs.io import PRESSURE_COLUMNS, Run
 
 #: a free discharge is "real" (long enough to show the drop and the plateau) from this column height [Ds]
 MIN_COLUMN_DS = 3.9

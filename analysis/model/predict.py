@@ -4,7 +4,7 @@
 
 From Python: ``predict(PredictInputs(silo_diameter=3.0, orifice_diameter=0.3, ...))``.
 
-What it computes, all from ``analysis.theory`` (one implementation of the model):
+What it computes, all from ``analysis.model.theory`` (one implementation of the model):
 Q(M) and M(t) from [diff] with Walters' closure, the discharge time, Beverloo's Q with
 C = pi sqrt2/8 (sqrt2/2 for a square orifice) and k, the tall-column asymptote
 [eq-q-asint], the height and mass where the bracket F <= 0 stops the flow, and the wall
@@ -26,8 +26,8 @@ from typing import Optional
 
 import numpy as np
 
-from . import theory
-from .units import format_si, parse_quantity
+from analysis.model import theory
+from analysis.model.units import format_si, parse_quantity
 
 #: friction above which the paper's mu(I) = 0.2 holds (section on low friction)
 MU_HIGH_FRICTION = 0.4
@@ -316,7 +316,7 @@ def write(p: Prediction, out_dir: str) -> list[str]:
     with open(js, "w") as fh:
         json.dump(p.summary(), fh, indent=1, default=float)
     paths += [csv, pcsv, js]
-    from .figures import fig_prediction
+    from analysis.report.figures import fig_prediction
     fig = fig_prediction(p)
     png = os.path.join(out_dir, "prediction.png")
     fig.savefig(png, dpi=120)

@@ -3,7 +3,7 @@
 Numbering follows the paper: Fig. 3 energy budget, 4 pressures, 5 dissipation,
 6 Beverloo, 7 Q(M) and M(t), 8 friction series; plus the local pressure ratio K(z),
 a slice of grains and the orifice profiles.  Every label says which measured quantity
-is drawn (see ``analysis.pressure`` for which pressure is compared with which).
+is drawn (see ``analysis.measures.pressure`` for which pressure is compared with which).
 """
 from __future__ import annotations
 
@@ -16,9 +16,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from . import fits, pressure, theory  # noqa: E402
-from .energy import DEFAULT_WINDOW_S, powers, smoothed  # noqa: E402
-from .io import Run  # noqa: E402
+from analysis.measures import fits, pressure  # noqa: E402
+from analysis.model import theory
+from analysis.measures.energy import DEFAULT_WINDOW_S, powers, smoothed  # noqa: E402
+from analysis.runs.io import Run  # noqa: E402
 
 
 def _own_fits(fits_by_run, what: str) -> dict:
@@ -275,7 +276,7 @@ def fig_ode_along_discharge(run: Run, along: dict):
     """The ODE along a real discharge (``ode_discharge.along_discharge``): (a) Q(H) relative to the reference head,
     DEM against [diff] with Walters and with the measured pressures, the drop level; (b) Q_ODE / Q_DEM at each
     head; (c) M(t), DEM and both ODEs from the run's initial mass."""
-    from . import ode_discharge
+    from analysis.measures import ode_discharge
     rows = along["rows"]
     h = np.array([r["head_over_Ds"] for r in rows])
     has_m = "ode_measured_over_ref" in rows[0]
@@ -519,7 +520,7 @@ def fig_orifice_profiles(runs, mean_density: dict | None = None):
 
 
 def fig_prediction(pred):
-    """A prediction without DEM (``analysis.predict``): Q(M), M(t) and the pressure profiles."""
+    """A prediction without DEM (``analysis.model.predict``): Q(M), M(t) and the pressure profiles."""
     inp, d = pred.inputs, pred.discharge
     fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(13.5, 4.3))
     m_grid = np.linspace(max(d.mass_stop, 1e-9 * inp.mass0), inp.mass0, 300)
@@ -557,5 +558,5 @@ def fig_prediction(pred):
 
 
 def title_of(pred) -> str:
-    from .predict import title
+    from analysis.model.predict import title
     return title(pred.inputs)

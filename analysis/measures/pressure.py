@@ -21,8 +21,8 @@ import math
 import numpy as np
 import pandas as pd
 
-from . import theory
-from .io import PRESSURE_COLUMNS, Run
+from analysis.model import theory
+from analysis.runs.io import PRESSURE_COLUMNS, Run
 
 #: comparisons over the plateau window: (measured column, theory, label)
 BASE_COMPARISONS = (

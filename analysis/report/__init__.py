@@ -1,0 +1,1 @@
+"""The report: summary.json, report.md and the figures, assembled from the measures and the studies."""
