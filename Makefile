@@ -64,14 +64,13 @@ analyse analyze: python-env
 	$(VPY) -m analysis.drivers.error_model --out $(RESULTS)/benchmarks/errors
 
 # --- tests: fast unit tier, then the YADE regression tier (YADE required) ---
-# tiers (budgets on this 2-core machine, measured in the README): unit; regression (short
-# discharges, checkpoints, the precision tier); cluster (a local SLURM); long (the longer
-# precision target).  One pytest run on two workers; each test file stays on one worker, the
-# precision files share one so the longer target reuses the tier's runs.
+# tiers (budgets on this 2-core machine in tests/README.md): unit; regression (short discharges,
+# checkpoints, the precision tier); cluster (a local SLURM).  One pytest run on two workers; each
+# test file stays on one worker.  The longer precision target is `make test-long`, not part of `make test`.
 JOBS ?= 2
 test: deps cluster-deps
 	$(VPY) -m pytest tests/unit
-	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(JOBS) --dist loadgroup -m yade --durations=12 tests/regression
+	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(JOBS) --dist loadgroup -m "yade and not long" --durations=12 tests/regression
 
 test-unit: python-env
 	$(VPY) -m pytest tests/unit
