@@ -23,7 +23,7 @@ COUNT_BELOW_STEPS = 10.0
 #: 0.2 t_R (19 steps at the fastest contact) -0.5 %, 0.3 t_R (13 steps) -2.3 %, 0.5 t_R (7.8 steps)
 #: -4.7 +- 1.2 % and 0.7 t_R (5.5 steps) -3.4 +- 1.4 % in Q; so the accurate range ends between 13
 #: and 7.8 steps.  7 and 20 MPa at 0.3 t_R (overlap 1.19 and 0.86 % d): within 3 %.  Energy growth:
-#: elastic frictionless grains show 4.5e-4 of W_g at 0.3 t_R (session 1).
+#: elastic frictionless grains show 4.5e-4 of W_g at 0.3 t_R (results/benchmarks/README.md, free-discharge bench).
 THRESHOLDS = {
     "min_steps_per_contact": 10.0,     # fewest steps per contact seen, grain-grain or grain-wall
     "max_overlap_fraction": 0.0125,    # largest overlap / d (the softest grain measured: 1.19 %)
