@@ -15,7 +15,7 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: all run-yade analyse analyze restore-packings export-packing costs test test-unit test-deps-ends test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden studies clean deps yade python-env help
+.PHONY: all run-yade analyse analyze restore-packings export-packing costs test test-unit test-deps-ends test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden studies reference clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
@@ -23,6 +23,7 @@ help:
 	@echo "make test       unit tests and regression tests on short discharges"
 	@echo "make bench      speed (bench-speed), time step against error on steady flow (bench-steady), stress test (stress) -> $(RESULTS)/benchmarks/"
 	@echo "make study-NAME run a study of analysis/studies/__init__.py (STUDY_SIZE=mini|pilot|full); make studies lists them"
+	@echo "make reference  rewrite the generated tables of the docs (parameters, run-folder columns, the paper's numbers)"
 	@echo "make clean      remove caches and the virtual environment"
 
 deps: yade python-env
@@ -107,7 +108,7 @@ regression-power: deps
 
 # speed (ratios to the bare silo and YADE's ceiling, levers, threads, fill), the time step against error on
 # steady flow (bench-steady: what the accuracy thresholds come from) and the stress test of the run's own
-# verdicts (stress); bench-accuracy is session 1's free-discharge bench, kept for its speed levers
+# verdicts (stress); bench-accuracy is the free-discharge bench of results/benchmarks/README.md (on an older fill), kept for its levers
 bench: bench-speed bench-steady stress
 
 bench-mpi: deps
@@ -152,6 +153,10 @@ restore-packings: deps
 
 export-packing: deps
 	yade -n -j 1 -x yade_scripts/tools/packings.py export $(RESULTS)/cache/packing-$(KEY).yade.gz $(RESULTS)/packings
+
+# --- the generated reference tables in README.md and yade_scripts/README.md (yade_scripts/contract/reference.py) ---
+reference: python-env
+	$(VPY) -m yade_scripts.contract.reference --write
 
 clean:
 	rm -rf $(VENV) $(RESULTS)/cache .pytest_cache
