@@ -1,4 +1,9 @@
-"""Where the repository and its results are (one definition for the drivers)."""
+"""Where the repository and its results are (one definition for the drivers).
+
+A runs folder (``results/runs`` or one a driver is given) has its cache and its scratch beside it
+(``<runs>/../cache``, ``<runs>/../scratch``), as ``yade_scripts/silo_run.py`` places the cache:
+``cache_beside`` and ``scratch_beside`` say where.
+"""
 import os
 
 #: the repository root (the folder above ``analysis/``)
@@ -6,4 +11,23 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: the committed results: run folders, packings, studies, benchmarks
 RESULTS = os.path.join(REPO, "results")
 RUNS = os.path.join(RESULTS, "runs")
+#: the committed packings (``packing-<key>.npz``), restored instead of refilled
 PACKINGS = os.path.join(RESULTS, "packings")
+#: the benchmarks' tables and figures (one folder per bench)
+BENCHMARKS = os.path.join(RESULTS, "benchmarks")
+#: what the study rows cost (``costs.csv``, ``README.md``)
+STUDY_RESULTS = os.path.join(RESULTS, "studies")
+
+
+def cache_beside(runs: str) -> str:
+    """The packing cache of the runs folder ``runs``: ``<runs>/../cache``."""
+    return os.path.join(os.path.dirname(runs), "cache")
+
+
+def scratch_beside(runs: str) -> str:
+    """The scratch folder of the runs folder ``runs`` (locks, logs, batch tables): ``<runs>/../scratch``."""
+    return os.path.join(os.path.dirname(runs), "scratch")
+
+
+#: the packing cache of the committed runs (``results/cache``, not committed)
+CACHE = cache_beside(RUNS)

@@ -29,10 +29,9 @@ from yade_scripts.contract.words import to_words
 
 from analysis.measures import fits
 from analysis.runs.io import CONTACT_DISSIPATION_COLUMNS, ENERGY_ALL_COLUMNS, ENERGY_COLUMNS, RunError, load_run
-from .cases import read_meta
-from .study import SILO_RUN, yade_env
-
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from analysis import paths
+from .cases import read_meta, write_csv
+from .study_rows import SILO_RUN, yade_env
 
 BENCH_SCENE = {"silo_diameter": 10.0e-3, "orifice_diameter": 4.0e-3, "fill_height": 14.0e-3, "stop_time": 0.15,
                "stop_discharged_fraction": 1.0, "profile_window": [0.0, 1.0], "snapshot_times": [],
@@ -49,7 +48,7 @@ def run_case(name, results, params, threads=1, timeout=1800):
         return dict({"case": name, "threads": threads, "status": "refused", "rc": None, "error": str(exc)[:300]},
                     **{k: v for k, v in params.items() if not isinstance(v, list)})
     words = to_words(p) + [f"results_dir={os.path.join(results, 'runs')}",
-                           f"cache_dir={os.path.join(REPO, 'results', 'cache')}", "timing=1"]
+                           f"cache_dir={paths.CACHE}", "timing=1"]
     t0 = time.time()
     proc = subprocess.run(["yade", "-n", "-j", str(threads), "-x", SILO_RUN] + words, capture_output=True, text=True,
                           timeout=timeout, env=yade_env(OMP_NUM_THREADS=str(threads)))
@@ -102,19 +101,9 @@ def run_case(name, results, params, threads=1, timeout=1800):
     return row
 
 
-def write_csv(path, rows):
-    keys = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--results", default=os.path.join(REPO, "results", "benchmarks"))
+    ap.add_argument("--results", default=paths.BENCHMARKS)
     ap.add_argument("--only", default="", help="comma list of groups: dt,energy,choices,stiffness,stress")
     ap.add_argument("--stop-time", type=float, default=None,
                     help="simulated discharge time per case [s] (default %g)" % BENCH_SCENE["stop_time"])

@@ -1,4 +1,5 @@
-"""Named cases of one scene, run one per core and reported: what the steady bench and the stress test share.
+"""Named cases of one scene, run one per core and reported: what the steady bench and the stress test share,
+and what every bench reads and writes of its cases (``read_meta``, ``write_csv``).
 
 A case is a name and its ``SiloParams``; its run folder is ``<out>/runs/<name>``, its log
 ``<out>/logs/<name>.log``.  A case is done when its folder holds a complete run of those
@@ -7,6 +8,7 @@ parameters, or one the guard stopped (``unstable``: a verdict, not a failure to 
 from __future__ import annotations
 
 import argparse
+import csv
 import os
 import subprocess
 import sys
@@ -16,7 +18,9 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 from yade_scripts.contract.words import to_words
 
-from .study import REPO, SILO_RUN, read_json, yade_env
+from analysis import paths
+from analysis.paths import REPO
+from .study_rows import SILO_RUN, read_json, yade_env
 
 ENDED = (schema.COMPLETE, schema.UNSTABLE)
 
@@ -24,6 +28,17 @@ ENDED = (schema.COMPLETE, schema.UNSTABLE)
 def read_meta(folder: str) -> dict:
     """The run's meta.json, {} when it is missing or unreadable."""
     return read_json(os.path.join(folder, schema.META))
+
+
+def write_csv(path, rows):
+    """``rows`` (dicts) as a CSV file, its columns every key in the order first seen."""
+    keys = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
 
 
 def is_done(folder: str, want: SiloParams) -> bool:
@@ -51,7 +66,7 @@ def run_cases(out: str, cases: dict, cores=(0, 1)) -> list:
         busy = {q[2] for q in procs if q[1].poll() is None}
         core = next(c for c in cores if c not in busy)
         words = to_words(cases[name]) + [f"results_dir={os.path.join(out, 'runs')}",
-                                         f"cache_dir={os.path.join(REPO, 'results', 'cache')}"]
+                                         f"cache_dir={paths.CACHE}"]
         cmd = ["taskset", "-c", str(core % (os.cpu_count() or 1)), "yade", "-n", "-j", "1", "-x", SILO_RUN] + words
         log = open(os.path.join(out, "logs", f"{name}.log"), "a")
         print(f"[cases] {name} on core {core}", flush=True)

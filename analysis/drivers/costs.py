@@ -44,28 +44,29 @@ from __future__ import annotations
 
 import argparse
 import glob
+import json
 import math
 import os
 import sys
 
 import numpy as np
+import pandas as pd
 
 from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.measure import steady as steady_rule
 
-from analysis import studies
+from analysis import paths, studies
 from analysis.model import theory
-from . import study
-from .study import REPO, read_json, read_table, row_params, status
+from analysis.paths import REPO
+from .study_rows import committed_packing, packing_file, read_json, read_table, row_params, status
 
 
 def packing_notes(cache: str, committed: str | None = None) -> dict:
     """packing key -> its fill's note, from the committed packings (``committed``, default
     ``results/packings``: ``*.npz``) and the cache (``packing-<key>.json``; a restored one repeats the
     fill's note; the committed one is kept); an unreadable file is skipped."""
-    import json
-    committed = study.PACKINGS_DIR if committed is None else committed
+    committed = paths.PACKINGS if committed is None else committed
     out = {}
     for path in sorted(glob.glob(os.path.join(committed, "packing-*.npz"))):
         try:
@@ -111,7 +112,6 @@ def stretches(meta: dict) -> list | None:
 
 def measured_row(folder: str, p: SiloParams) -> dict:
     """What a complete row cost and bought (from its meta.json and time series)."""
-    import pandas as pd
     meta = read_json(os.path.join(folder, schema.META))
     # a resumed run's process saw only its last stretch: its fill and grains are in measured, its discharge's
     # wall time summed over the stretches in discharge_wall_time_s (threads: the last stretch's)
@@ -152,8 +152,7 @@ def measured_row(folder: str, p: SiloParams) -> dict:
     t = ts["time_s"].to_numpy()
     out["simulated_s"] = float(t[-1])
     if p.feed:
-        from yade_scripts.measure.steady import steady_flow_rate
-        est = steady_flow_rate(t, ts["discharged_mass_kg"].to_numpy())
+        est = steady_rule.steady_flow_rate(t, ts["discharged_mass_kg"].to_numpy())
         exits = float((ts["discharged_mass_kg"].iloc[-1] - ts["discharged_mass_kg"].iloc[est.start]) / p.grain_mass)
         out.update(transient_s=float(t[est.start]), steady_s=float(t[-1] - t[est.start]), exits=exits,
                    Q_kg_per_s=est.mean, Q_relative_error=est.relative_error,
@@ -170,10 +169,10 @@ def _grains(p: SiloParams) -> float:
 
 
 def _fill_hours(p: SiloParams, cache: str, per_grain_s: float) -> float:
-    note = read_json(os.path.join(cache, f"packing-{p.packing_key()}.json"))
+    note = read_json(packing_file(p, cache, ".json"))
     if note:
         return 0.0                               # cached: nothing to pay
-    if os.path.exists(os.path.join(study.PACKINGS_DIR, f"packing-{p.packing_key()}.npz")):
+    if os.path.exists(committed_packing(p)):
         return 0.02 * _grains(p) / 1e4           # restored: about a minute per 10 000 grains (re-settling)
     return per_grain_s * _grains(p) / 3600.0
 
@@ -284,7 +283,6 @@ def predict(rows: list, cache: str, notes: dict) -> dict:
 
 
 def write(rows: list, model: dict, out: str) -> None:
-    import pandas as pd
     os.makedirs(out, exist_ok=True)
     cols = ["study", "size", "row", "run", "status", "silo_diameter_mm", "orifice_diameter_mm", "fill_height_mm",
             "friction", "feed", "grains", "simulated_s", "transient_s", "steady_s", "exits", "Q_relative_error",
@@ -345,10 +343,10 @@ def write(rows: list, model: dict, out: str) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--results", default=os.path.join(REPO, "results", "runs"))
-    ap.add_argument("--out", default=os.path.join(REPO, "results", "studies"))
+    ap.add_argument("--results", default=paths.RUNS)
+    ap.add_argument("--out", default=paths.STUDY_RESULTS)
     args = ap.parse_args(argv)
-    cache = os.path.join(os.path.dirname(os.path.abspath(args.results)), "cache")
+    cache = paths.cache_beside(os.path.abspath(args.results))
     notes = packing_notes(cache)
     rows = collect(os.path.abspath(args.results), notes)
     model = predict(rows, cache, notes)

@@ -19,10 +19,10 @@ import sys
 import numpy as np
 
 from analysis.measures import errors
-from analysis.paths import REPO
+from analysis.paths import BENCHMARKS, REPO
 
 GOLDEN = os.path.join(REPO, "tests", "regression", "golden", "precision.json")
-OUT = os.path.join(REPO, "results", "benchmarks", "errors")
+OUT = os.path.join(BENCHMARKS, "errors")
 
 
 def load(golden: str) -> dict:

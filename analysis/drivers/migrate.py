@@ -26,7 +26,7 @@ from yade_scripts.contract import identity, schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.runfiles import atomic_write_bytes, atomic_write_text, npz_bytes
 
-from analysis.paths import REPO
+from analysis.paths import PACKINGS, REPO, RUNS
 
 
 class Refused(Exception):
@@ -119,8 +119,8 @@ def migrate_runs(root: str, keys: dict, dry_run: bool = False) -> list:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", default=os.path.join(REPO, "results", "runs"))
-    ap.add_argument("--packings", default=os.path.join(REPO, "results", "packings"))
+    ap.add_argument("--runs", default=RUNS)
+    ap.add_argument("--packings", default=PACKINGS)
     ap.add_argument("--dry-run", action="store_true", help="say what would change and change nothing")
     args = ap.parse_args(argv)
     try:

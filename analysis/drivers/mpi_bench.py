@@ -28,11 +28,11 @@ import numpy as np
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import to_words
 
-from .bench import write_csv
-from .study import SILO_RUN, read_json, yade_env
+from analysis import paths
+from analysis.paths import CACHE, REPO
+from .cases import write_csv
+from .study_rows import SILO_RUN, read_json, yade_env
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-CACHE_DIR = os.path.join(REPO, "results", "cache")
 RANKS = (1, 2, 3, 4)
 #: mpy's per-step Python engines (yade.mpy.splitScene) and what they do
 MPY_RUNNERS = {"sendRecvStatesRunner": "send/receive the states of boundary grains",
@@ -51,7 +51,7 @@ def command(ranks: int, words: list, core: int) -> list:
 def run_case(ranks: int, stop_time: float, core: int, root: str, repeat: int) -> dict:
     p = SiloParams.from_dict({"stop_time": stop_time, "run_name": f"r{ranks}_rep{repeat}"})
     out = os.path.join(root, "runs")
-    words = to_words(p, only_changed=True) + [f"results_dir={out}", f"cache_dir={CACHE_DIR}", "timing=1"]
+    words = to_words(p, only_changed=True) + [f"results_dir={out}", f"cache_dir={CACHE}", "timing=1"]
     w0 = time.time()
     proc = subprocess.run(command(ranks, words, core), capture_output=True, text=True, cwd=REPO,
                           env=yade_env(OMP_NUM_THREADS="1", OMPI_MCA_mpi_yield_when_idle="1"), timeout=3600)
@@ -120,7 +120,7 @@ def readme(rows: list, stop_time: float, core: int) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--results", default=os.path.join(REPO, "results", "benchmarks", "mpi"))
+    ap.add_argument("--results", default=os.path.join(paths.BENCHMARKS, "mpi"))
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--stop-time", type=float, default=0.02)
     ap.add_argument("--core", type=int, default=1)

@@ -21,9 +21,11 @@ import sys
 from yade_scripts.contract.params import ParameterError, SiloParams
 from yade_scripts.contract.words import split_words
 
-from .study import PACKINGS_TOOL, REPO, fill_command, yade_env
+from analysis import paths
+from analysis.paths import REPO
+from .study_rows import fill_command, restores, yade_env
 
-PLACES = {"results_dir": os.path.join(REPO, "results", "runs"), "cache_dir": ""}
+PLACES = {"results_dir": paths.RUNS, "cache_dir": ""}
 
 
 def plan(words: list) -> tuple:
@@ -32,9 +34,9 @@ def plan(words: list) -> tuple:
     kept = [w for w in words if "=" not in w or w.split("=", 1)[0] in fields or w.split("=", 1)[0] in PLACES]
     values, places = split_words(kept, PLACES)
     p = SiloParams.from_dict(values)
-    cache = places["cache_dir"] or os.path.join(os.path.dirname(os.path.abspath(places["results_dir"])), "cache")
+    cache = places["cache_dir"] or paths.cache_beside(os.path.abspath(places["results_dir"]))
     cmd = fill_command(p, cache, 1)
-    return p, cache, (cmd if cmd and cmd[5] == PACKINGS_TOOL else [])
+    return p, cache, (cmd if restores(cmd) else [])
 
 
 def main(argv=None) -> int:

@@ -36,7 +36,6 @@ queue.  Logs: ``<results>/../scratch/queue/<row>.log``.
 from __future__ import annotations
 
 import argparse
-import fcntl
 import os
 import signal
 import subprocess
@@ -47,9 +46,10 @@ import time
 from yade_scripts.contract import schema
 from yade_scripts.contract.words import to_words
 
-from analysis import studies
-from .study import OTHER_RUN, PACKINGS_TOOL, REPO, SILO_RUN, _fill, _in, fill_command, other_run_reason, progress, \
-    read_table, resolve_table, row_params, status, yade_env
+from analysis import paths, studies
+from analysis.paths import REPO
+from .study_rows import OTHER_RUN, SILO_RUN, Lock, fill_command, fill_only_command, in_copy, other_run_reason, \
+    packing_lock, progress, queue_dir, read_table, resolve_table, restores, row_lock, row_params, status, yade_env
 
 
 #: what ``Queue.next_row`` returns while the rows left wait for a packing another worker is making
@@ -57,11 +57,6 @@ WAIT = "wait"
 
 #: a row whose run folder changed this recently, with no lock of the queue's, may be running outside it [s]
 RECENT_S = 900.0
-
-#: ``Lock.acquire`` tries this often, this far apart [s], before it calls a lock held: ``Lock.holder``
-#: probes with a shared lock for a moment, which must not turn a free row away
-ACQUIRE_TRIES, ACQUIRE_RETRY_S = 3, 0.02
-
 
 def resolve_item(item: str) -> str:
     """``study[:size]`` or a table path -> a table file."""
@@ -135,64 +130,12 @@ def parse_cores(text: str, n: int) -> list:
     return workers
 
 
-class Lock:
-    """An exclusive ``flock`` on a lock file, held while its descriptor is open: the kernel lets it go
-    when every process holding it ends (the queue passes it to the YADE it starts, so a row stays held
-    while its YADE runs, even if the queue dies), so a lock is never stale.  The file names its holder."""
-
-    def __init__(self, path: str):
-        self.path = path
-        self.fd = None
-
-    def holder(self):
-        """The process that holds the lock (as its file says; 0 when unreadable), None when it is free."""
-        if self.fd is not None:
-            return os.getpid()
-        try:
-            fd = os.open(self.path, os.O_RDONLY)
-        except FileNotFoundError:
-            return None
-        try:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-            except BlockingIOError:
-                try:
-                    return int(os.pread(fd, 64, 0).split()[0])
-                except (ValueError, IndexError):
-                    return 0
-            return None
-        finally:
-            os.close(fd)
-
-    def acquire(self, note: str = "") -> bool:
-        os.makedirs(os.path.dirname(self.path), exist_ok=True)
-        fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
-        for attempt in range(ACQUIRE_TRIES):      # ``holder`` probes with a brief shared lock: try again
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                break
-            except BlockingIOError:
-                if attempt == ACQUIRE_TRIES - 1:
-                    os.close(fd)
-                    return False
-                time.sleep(ACQUIRE_RETRY_S)
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()} {note}\n".encode(), 0)
-        self.fd = fd
-        return True
-
-    def release(self) -> None:
-        if self.fd is not None:
-            fd, self.fd = self.fd, None
-            os.close(fd)                      # a child that inherited it holds it until it ends
-
-
 class Queue:
     def __init__(self, rows: list, results: str, cores: list, code: str = REPO):
         self.rows, self.results, self.code = rows, results, code
         self.cores = [_as_cores(c) for c in cores]    # per worker: its cores
-        self.cache = os.path.join(os.path.dirname(results), "cache")
-        self.dir = os.path.join(os.path.dirname(results), "scratch", "queue")
+        self.cache = paths.cache_beside(results)
+        self.dir = queue_dir(results)
         self.failed: set = set()
         self.warned: set = set()
         self.failed_packings: set = set()
@@ -202,10 +145,10 @@ class Queue:
         self.mutex = threading.RLock()       # the signal handler takes it too
 
     def row_lock(self, p) -> Lock:
-        return Lock(os.path.join(self.dir, f"{p.name}.lock"))
+        return row_lock(self.results, p)
 
     def packing_lock(self, p) -> Lock:
-        return Lock(os.path.join(self.dir, f"packing-{p.packing_key()}.lock"))
+        return packing_lock(self.results, p)
 
     def active_elsewhere(self, p) -> bool:
         """Whether the row's folder (meta, progress, checkpoint) changed in the last ``RECENT_S``: a run
@@ -229,7 +172,7 @@ class Queue:
         return os.path.join(self.dir, f"{p.name}.log")
 
     def run_command(self, p, jobs: int = 1) -> list:
-        return (["yade", "-n", "-j", str(jobs), "-x", _in(self.code, SILO_RUN)] + to_words(p)
+        return (["yade", "-n", "-j", str(jobs), "-x", in_copy(self.code, SILO_RUN)] + to_words(p)
                 + [f"results_dir={self.results}", f"cache_dir={self.cache}"])
 
     def _call(self, core, cmd, log_path: str, key: str, locks=()):
@@ -254,13 +197,13 @@ class Queue:
     def make_packing(self, core, p, locks) -> bool:
         """The row's packing, restored from ``results/packings`` where committed, else filled; False when it failed."""
         cmd = fill_command(p, self.cache, 1, self.code)       # one thread: a packing note does not say how many
-        restore = bool(cmd) and cmd[5] == _in(self.code, PACKINGS_TOOL)
+        restore = restores(cmd, self.code)
         rc = self._call(core, cmd, self.log(p), f"packing {p.packing_key()}", locks)
         if self.stopping.is_set():            # stopped, not failed: nothing more starts, nothing is marked
             return False
         if rc not in (0, None) and restore:
             self.say(core, f"restoring the committed packing {p.packing_key()} failed: filling it instead")
-            rc = self._call(core, _fill(p, self.cache, 1, self.code), self.log(p), f"packing {p.packing_key()}", locks)
+            rc = self._call(core, fill_only_command(p, self.cache, 1, self.code), self.log(p), f"packing {p.packing_key()}", locks)
         if rc not in (0, None) and not self.stopping.is_set():
             self.say(core, f"the packing {p.packing_key()} for {p.name} failed (rc {rc}); log {self.log(p)}")
             self.failed_packings.add(p.packing_key())
@@ -399,13 +342,13 @@ def main(argv=None) -> int:
     ap.add_argument("--cores", default="0,1", help="the cores to run on, one worker (one row) each (default 0,1); "
                                                     "0+1: one worker on both cores, running -j2")
     ap.add_argument("--rows", default="", help="comma-separated row descriptions: queue only these")
-    ap.add_argument("--results", default=os.path.join(REPO, "results", "runs"))
+    ap.add_argument("--results", default=paths.RUNS)
     ap.add_argument("--code", default=REPO, help="the repository copy whose yade_scripts run the rows")
     ap.add_argument("--status", action="store_true", help="list each queued row's status and run nothing")
     args = ap.parse_args(argv)
     cores = parse_cores(args.cores, os.cpu_count() or 1)
     code = os.path.abspath(args.code)
-    if not os.path.isfile(_in(code, SILO_RUN)):
+    if not os.path.isfile(in_copy(code, SILO_RUN)):
         raise SystemExit(f"--code {code}: no {os.path.relpath(SILO_RUN, REPO)} there")
     differ = contract_differences(code)
     if differ:

@@ -38,7 +38,9 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import to_words
 
-from .study import REPO, SILO_RUN, progress, read_json, read_table, resolve_table, row_params, status
+from analysis import paths
+from analysis.paths import REPO
+from .study_rows import SILO_RUN, packing_file, progress, read_json, read_table, resolve_table, row_params, status
 
 #: one-thread throughput [grain-steps/s] of the bare silo at 35k grains (results/benchmarks/speed)
 THROUGHPUT_ONE_THREAD = 2.6e5
@@ -46,7 +48,8 @@ PACKING_FRACTION = 0.6
 
 
 def _packing_cached(p: SiloParams, cache: str) -> bool:
-    return os.path.exists(os.path.join(cache, f"packing-{p.packing_key()}.yade.gz"))
+    """Whether the cache holds ``p``'s packing scene (``packing-<key>.yade.gz``)."""
+    return os.path.exists(packing_file(p, cache, ".yade.gz"))
 
 
 def estimated_grains(p: SiloParams) -> float:
@@ -160,7 +163,7 @@ def _queue() -> dict:
 
 def _state_dir(table: str, results: str) -> str:
     name = os.path.splitext(os.path.basename(table))[0]
-    return os.path.join(os.path.dirname(results), "scratch", "slurm", name)
+    return os.path.join(paths.scratch_beside(results), "slurm", name)
 
 
 def _rows(table: str, default_threads: int):
@@ -180,7 +183,7 @@ def _rows(table: str, default_threads: int):
 def submit(args) -> int:
     table = resolve_table(args.study, args.size)
     results = os.path.abspath(args.results)
-    cache = os.path.join(os.path.dirname(results), "cache")
+    cache = paths.cache_beside(results)
     state_dir = _state_dir(table, results)
     rows = _rows(table, args.threads)
     queue = _queue() if not args.dry_run else {}
@@ -264,7 +267,7 @@ def main(argv=None) -> int:
         a = sub.add_parser(name)
         a.add_argument("study", help="a study of analysis/studies/__init__.py or a table file")
         a.add_argument("--size", default="pilot")
-        a.add_argument("--results", default=os.path.join(REPO, "results", "runs"))
+        a.add_argument("--results", default=paths.RUNS)
         if name == "submit":
             a.add_argument("--dry-run", action="store_true", help="write the scripts and print them; send nothing")
             a.add_argument("--partition")

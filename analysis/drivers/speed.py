@@ -31,19 +31,18 @@ import os
 import shutil
 import subprocess
 import tempfile
-import time
 
 import numpy as np
 
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import to_words
 
-from .bench import write_csv
-from .study import SILO_RUN, yade_env
+from analysis import paths
+from analysis.paths import CACHE, REPO
+from .cases import write_csv
+from .study_rows import SILO_RUN, yade_env
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SPEED_SCENES = os.path.join(REPO, "yade_scripts", "speed_scenes.py")
-CACHE = os.path.join(REPO, "results", "cache")
 #: the window every silo case times: from the plug opening, 16 samples of the default run
 #: (16 x 515 steps = 0.04 s of flow at dt = 0.3 t_R), so the bare silo and the default
 #: discharge step through the same part of the flow
@@ -174,7 +173,7 @@ def read_csv(path):
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--results", default=os.path.join(REPO, "results", "benchmarks", "speed"))
+    ap.add_argument("--results", default=os.path.join(paths.BENCHMARKS, "speed"))
     ap.add_argument("--only", default="", help="comma list: scenes,levers,threads,fill")
     ap.add_argument("--repeats", type=int, default=3, help="repeats of the scenes group")
     ap.add_argument("--lever-repeats", type=int, default=2, help="repeats of the levers and threads groups")

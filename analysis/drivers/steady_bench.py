@@ -34,10 +34,10 @@ from yade_scripts.contract.params import SiloParams
 
 from analysis.measures import fits
 from analysis.runs.io import RunError, load_run
+from analysis.paths import BENCHMARKS
 from .cases import cases_main, read_meta
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-OUT = os.path.join(REPO, "results", "benchmarks", "steady")
+OUT = os.path.join(BENCHMARKS, "steady")
 
 STEADY_BENCH_SCENE = {
     "silo_diameter": 12.5e-3, "orifice_diameter": 6.0e-3, "fill_height": 10.0e-3, "fill_seed": 1,

@@ -33,11 +33,11 @@ from yade_scripts.contract import accuracy, schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 
 from analysis.runs.io import RunError, load_run
+from analysis.paths import BENCHMARKS
 from .cases import cases_main
-from .study import REPO
 
-OUT = os.path.join(REPO, "results", "benchmarks", "stress")
-STEADY_CASES = os.path.join(REPO, "results", "benchmarks", "steady", "cases.csv")
+OUT = os.path.join(BENCHMARKS, "stress")
+STEADY_CASES = os.path.join(BENCHMARKS, "steady", "cases.csv")
 
 STRESS_SCENE = {
     "silo_diameter": 12.5e-3, "orifice_diameter": 6.0e-3, "fill_height": 6.0e-3, "fill_seed": 1,

@@ -24,8 +24,8 @@ from precision import PRECISION_SCENE, QUANTITIES, load_golden, stats, words, z_
 from scenes import REPO, SCRIPTS  # noqa: E402
 
 sys.path.insert(0, REPO)
-from analysis.drivers.bench import write_csv  # noqa: E402
-from analysis.drivers.study import read_json  # noqa: E402
+from analysis.drivers.cases import write_csv  # noqa: E402
+from analysis.drivers.study_rows import read_json  # noqa: E402
 from yade_scripts.contract import SiloParams  # noqa: E402
 
 ROOT = os.path.join(REPO, "results", "scratch", "mpi_agreement")

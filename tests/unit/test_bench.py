@@ -5,6 +5,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from analysis import paths
 from analysis.drivers import bench
 from synthetic import write_run
 from yade_scripts.contract.params import SiloParams
@@ -28,8 +29,8 @@ def test_a_case_is_launched_with_words_and_read_back_with_load_run(tmp_path, mon
     monkeypatch.setattr(subprocess, "run", fake_yade)
     row = bench.run_case("dt0.2", str(tmp_path), {"timestep_fraction": 0.2})
     cmd, env = launched[0]
-    assert cmd[:6] == ["yade", "-n", "-j", "1", "-x", os.path.join(bench.REPO, "yade_scripts", "silo_run.py")]
-    assert "timing=1" in cmd and env["PYTHONPATH"].split(os.pathsep)[0] == bench.REPO
+    assert cmd[:6] == ["yade", "-n", "-j", "1", "-x", os.path.join(paths.REPO, "yade_scripts", "silo_run.py")]
+    assert "timing=1" in cmd and env["PYTHONPATH"].split(os.pathsep)[0] == paths.REPO
     values, opts = split_words(cmd[6:], OPTIONS)
     assert SiloParams.from_dict(values) == SiloParams.from_dict(dict(bench.BENCH_SCENE, run_name="dt0.2",
                                                                      timestep_fraction=0.2))

@@ -110,25 +110,25 @@ def test_a_stored_identity_wins_and_another_engine_is_refused(tmp_path):
 
 
 def test_the_study_status_of_a_folder_of_another_run_is_neither_complete_nor_missing(tmp_path):
-    from analysis.drivers import study
+    from analysis.drivers import study_rows
     p = SiloParams(run_name="mine")
     _folder(tmp_path, p)
-    assert study.status(str(tmp_path), p) == "complete"
-    assert study.status(str(tmp_path), p.replace(timestep_fraction=0.2)) == study.OTHER_RUN
-    assert study.status(str(tmp_path), SiloParams(run_name="other")) == "missing"
+    assert study_rows.status(str(tmp_path), p) == "complete"
+    assert study_rows.status(str(tmp_path), p.replace(timestep_fraction=0.2)) == study_rows.OTHER_RUN
+    assert study_rows.status(str(tmp_path), SiloParams(run_name="other")) == "missing"
 
 
 def test_a_table_whose_rows_are_one_run_is_refused_when_read(tmp_path):
-    from analysis.drivers import study
+    from analysis.drivers import study_rows
     t = tmp_path / "t.table"
     t.write_text("description timestep_fraction young_modulus\na 0.3 7e7\nb 0.30000000000000004 70000000\n")
     with pytest.raises(SystemExit, match=r"rows 'a' and 'b' are one run \(identity"):
-        study.read_table(str(t))
+        study_rows.read_table(str(t))
     t.write_text("description timestep_fraction run_name\na 0.3 x\nb 0.2 x\n")
     with pytest.raises(SystemExit, match=r"rows 'a' and 'b' are one run \(folder x\)"):
-        study.read_table(str(t))
+        study_rows.read_table(str(t))
     t.write_text("description timestep_fraction\na 0.3\nb 0.2\n")
-    assert len(study.read_table(str(t))[1]) == 2
+    assert len(study_rows.read_table(str(t))[1]) == 2
 
 
 def test_every_committed_run_folder_is_named_by_and_holds_its_identity():

@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from analysis import studies
-from analysis.drivers import queue, study
+from analysis import paths, studies
+from analysis.drivers import queue, study_rows
 from yade_scripts.contract.words import split_words
 from yade_scripts.contract.params import SiloParams
 
@@ -123,7 +123,7 @@ def no_real_processes(monkeypatch):
 def frozen(tmp_path):
     """A second copy of the repository's scripts (a frozen worktree), as far as the queue looks."""
     code = tmp_path / "frozen"
-    shutil.copytree(os.path.join(study.REPO, "yade_scripts", "contract"), code / "yade_scripts" / "contract",
+    shutil.copytree(os.path.join(paths.REPO, "yade_scripts", "contract"), code / "yade_scripts" / "contract",
                     ignore=shutil.ignore_patterns("__pycache__"))
     (code / "yade_scripts" / "silo_run.py").write_text("")
     return str(code)
@@ -170,7 +170,7 @@ def test_a_worker_on_two_cores_runs_two_thread_yade_pinned_to_both(tmp_path, mon
         assert cmd[:3] == ["taskset", "-c", "0,1"] and cmd[3:5] == ["yade", "-n"]
         assert cmd[5:7] == ["-j", "1" if fill else "2"]       # a fill on one thread: its note records no threads
         assert env["OMP_NUM_THREADS"] == "2"
-    assert all(study.status(results, p) == "complete" for _, _, p in rows)
+    assert all(study_rows.status(results, p) == "complete" for _, _, p in rows)
     assert queue.parse_cores("0,1", 2) == [(0,), (1,)] and queue.parse_cores("1+0", 2) == [(1, 0)]
 
 
@@ -225,8 +225,8 @@ def test_stop_sends_sigterm_to_running_rows_and_starts_no_new_one(tmp_path, monk
     q = queue.Queue(rows, results, [0])
     _stop_once_started(q, fake, gate)
     assert len(fake.procs) == 1 and fake.procs[0].signals      # the running row got SIGTERM
-    assert study.status(results, rows[0][2]) == "interrupted"   # and is not counted complete
-    assert all(study.status(results, p) == "missing" for _, _, p in rows[1:])
+    assert study_rows.status(results, rows[0][2]) == "interrupted"   # and is not counted complete
+    assert all(study_rows.status(results, p) == "missing" for _, _, p in rows[1:])
 
 
 def test_bad_arguments_are_refused_by_name(tmp_path, frozen):
@@ -307,7 +307,7 @@ def test_a_lock_is_exclusive_between_threads_and_processes_and_never_stale(tmp_p
     wins, start = [], threading.Barrier(8)
 
     def grab():
-        lk = queue.Lock(path)
+        lk = study_rows.Lock(path)
         start.wait()
         if lk.acquire("t"):
             wins.append(lk)
@@ -319,19 +319,19 @@ def test_a_lock_is_exclusive_between_threads_and_processes_and_never_stale(tmp_p
             t.join()
         assert len(wins) == 1
         wins.pop().release()
-    held = queue.Lock(path)
-    assert held.acquire("parent") and queue.Lock(path).holder() == os.getpid()
+    held = study_rows.Lock(path)
+    assert held.acquire("parent") and study_rows.Lock(path).holder() == os.getpid()
 
     def in_child(fn) -> int:
         pid = os.fork()
         if pid == 0:
             os._exit(fn())
         return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
-    assert in_child(lambda: 1 if queue.Lock(path).acquire("child") else 0) == 0      # another process: refused
+    assert in_child(lambda: 1 if study_rows.Lock(path).acquire("child") else 0) == 0      # another process: refused
     held.release()
-    assert queue.Lock(path).holder() is None                # released with its descriptor: never stale
-    assert in_child(lambda: 0 if queue.Lock(path).acquire("child") else 1) == 0      # and the child gets it
-    assert queue.Lock(path).holder() is None                # which ended with the child
+    assert study_rows.Lock(path).holder() is None                # released with its descriptor: never stale
+    assert in_child(lambda: 0 if study_rows.Lock(path).acquire("child") else 1) == 0      # and the child gets it
+    assert study_rows.Lock(path).holder() is None                # which ended with the child
 
 
 def test_stop_during_a_packing_starts_no_row(tmp_path, monkeypatch, capsys):
@@ -361,7 +361,7 @@ def test_a_row_the_queue_itself_ran_is_not_taken_for_one_running_elsewhere(tmp_p
     q = queue.Queue(rows, results, [0])
     _stop_once_started(q, fake, gate)                       # the row checkpoints and stops: interrupted
     first = rows[0][2]
-    assert study.status(results, first) == "interrupted"
+    assert study_rows.status(results, first) == "interrupted"
     again = queue.Queue(rows, results, [0])                 # a queue restarted at once takes it again
     assert again.next_row(0)[0] == first
 
@@ -373,14 +373,14 @@ def test_a_row_finished_while_a_worker_took_its_lock_is_not_run_again(tmp_path, 
     rows = queue.queued_rows(["orifice:pilot"])
     first = rows[0][2]
     _cache(results, first)
-    real = queue.Lock.acquire
+    real = study_rows.Lock.acquire
 
     def acquire(self, note=""):
         ok = real(self, note)
         if ok and self.path.endswith(f"{first.name}.lock"):
             _mark(results, first, "complete")            # the other worker's run ended just now
         return ok
-    monkeypatch.setattr(queue.Lock, "acquire", acquire)
+    monkeypatch.setattr(study_rows.Lock, "acquire", acquire)
     q = queue.Queue(rows, results, [0])
     p, lock = q.next_row(0)
     try:
@@ -396,14 +396,14 @@ def test_a_packing_made_while_a_worker_took_its_lock_is_not_made_again(tmp_path,
     results = str(tmp_path / "runs")
     rows = queue.queued_rows(["orifice:pilot"])
     first = rows[0][2]
-    real = queue.Lock.acquire
+    real = study_rows.Lock.acquire
 
     def acquire(self, note=""):
         ok = real(self, note)
         if ok and self.path.endswith(f"packing-{first.packing_key()}.lock"):
             _cache(results, first)                      # the other worker's packing landed just now
         return ok
-    monkeypatch.setattr(queue.Lock, "acquire", acquire)
+    monkeypatch.setattr(study_rows.Lock, "acquire", acquire)
     fake = FakeRuns(results, rows=rows)
     monkeypatch.setattr(subprocess, "Popen", fake.popen)
     q = queue.Queue(rows, results, [0])
@@ -420,7 +420,7 @@ def test_a_row_or_packing_failed_while_a_worker_took_its_lock_is_not_tried_again
     whose fill failed in between, must not start again (each is a set the workers share)."""
     rows = queue.queued_rows(["orifice:pilot"])
     first, second = rows[0][2], rows[1][2]
-    real = queue.Lock.acquire
+    real = study_rows.Lock.acquire
 
     def queue_where(results, lock_name, fail):
         q = queue.Queue(rows, results, [0])
@@ -430,7 +430,7 @@ def test_a_row_or_packing_failed_while_a_worker_took_its_lock_is_not_tried_again
             if ok and self.path.endswith(lock_name):
                 fail(q)                                     # the other worker's run or fill failed just now
             return ok
-        monkeypatch.setattr(queue.Lock, "acquire", acquire)
+        monkeypatch.setattr(study_rows.Lock, "acquire", acquire)
         return q
     fake = FakeRuns(str(tmp_path / "a" / "runs"), rows=rows)
     monkeypatch.setattr(subprocess, "Popen", fake.popen)
@@ -451,7 +451,7 @@ def test_a_row_or_packing_failed_while_a_worker_took_its_lock_is_not_tried_again
 def test_a_lock_probed_by_holder_at_that_moment_is_still_acquired(tmp_path, monkeypatch):
     """``holder`` takes a shared lock for a moment; an acquire in that moment waits it out."""
     path = str(tmp_path / "q" / "row.lock")
-    first = queue.Lock(path)
+    first = study_rows.Lock(path)
     assert first.acquire("before")                         # the lock file exists, free
     first.release()
     fd = os.open(path, os.O_RDONLY)
@@ -463,16 +463,16 @@ def test_a_lock_probed_by_holder_at_that_moment_is_still_acquired(tmp_path, monk
         if not slept:
             os.close(fd)
         slept.append(s)
-    monkeypatch.setattr(queue.time, "sleep", sleep)
-    lk = queue.Lock(path)
+    monkeypatch.setattr(study_rows.time, "sleep", sleep)
+    lk = study_rows.Lock(path)
     try:
-        assert lk.acquire("worker") and slept == [queue.ACQUIRE_RETRY_S]
+        assert lk.acquire("worker") and slept == [study_rows.ACQUIRE_RETRY_S]
     finally:
         lk.release()
-    held = queue.Lock(path)
+    held = study_rows.Lock(path)
     assert held.acquire("holder")
     try:
-        assert not queue.Lock(path).acquire("worker")          # an exclusive holder still refuses
+        assert not study_rows.Lock(path).acquire("worker")          # an exclusive holder still refuses
     finally:
         held.release()
 

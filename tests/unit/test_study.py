@@ -8,9 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from analysis import cli, studies
+from analysis import cli, paths, studies
 from analysis.report import report
-from analysis.drivers import study
+from analysis.drivers import study, study_rows
 from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import split_words
@@ -25,12 +25,12 @@ STUDY_TABLES = [(s, size) for s in studies.STUDIES for size in s.sizes]
 
 @pytest.mark.parametrize("table", TABLES + SINGLE_TABLES, ids=os.path.basename)
 def test_every_row_is_valid_and_keeps_ds_over_2_5_do(table):
-    header, rows = study.read_table(table)
+    header, rows = study_rows.read_table(table)
     assert rows and "description" in header
     names = set()
     ratio = BELOW_NEDDERMAN.get(os.path.basename(table), 2.5)
     for row in rows:
-        p = study.row_params(row)
+        p = study_rows.row_params(row)
         assert p.silo_diameter >= ratio * p.orifice_diameter - 1e-12
         names.add(p.name)
     assert len(names) == len(rows), "two rows would write the same run folder"
@@ -44,8 +44,8 @@ def test_every_table_belongs_to_a_study():
 @pytest.mark.parametrize("st, size", STUDY_TABLES, ids=[f"{s.name}-{size}" for s, size in STUDY_TABLES])
 def test_each_study_table_is_one_series_of_its_study(st, size):
     """The rows differ only in what the registry says the study varies."""
-    rows = study.read_table(st.table_path(size))[1]
-    params = [study.row_params(r) for r in rows]
+    rows = study_rows.read_table(st.table_path(size))[1]
+    params = [study_rows.row_params(r) for r in rows]
     series = st.series(params)
     assert len(series) == 1 and len(series[0]) == len(params)
 
@@ -98,27 +98,27 @@ def test_runs_of_two_yade_versions_never_share_a_series():
 
 
 def test_the_driver_resolves_a_study_name_size_or_table_path(tmp_path):
-    assert study.resolve_table("orifice", "mini").endswith("orifice-mini.table")
-    assert study.resolve_table("orifice", "full").endswith(os.sep + "orifice.table")
-    assert study.resolve_table("friction", "pilot").endswith("friction-pilot.table")
+    assert study_rows.resolve_table("orifice", "mini").endswith("orifice-mini.table")
+    assert study_rows.resolve_table("orifice", "full").endswith(os.sep + "orifice.table")
+    assert study_rows.resolve_table("friction", "pilot").endswith("friction-pilot.table")
     path = TABLES[0]
-    assert study.resolve_table(path) == path
+    assert study_rows.resolve_table(path) == path
     with pytest.raises(SystemExit, match="neither a study nor a table file"):
-        study.resolve_table("friction", "mini")
+        study_rows.resolve_table("friction", "mini")
     with pytest.raises(SystemExit, match="neither a study nor a table file"):
-        study.resolve_table(str(tmp_path / "missing.table"))
+        study_rows.resolve_table(str(tmp_path / "missing.table"))
 
 
 def test_status_tells_complete_from_interrupted(tmp_path):
-    p = study.row_params({"orifice_diameter": "4e-3", "silo_diameter": "10e-3"})
-    assert study.status(str(tmp_path), p) == "missing"
+    p = study_rows.row_params({"orifice_diameter": "4e-3", "silo_diameter": "10e-3"})
+    assert study_rows.status(str(tmp_path), p) == "missing"
     os.makedirs(tmp_path / p.name)
     (tmp_path / p.name / "meta.json").write_text(json.dumps({"status": "interrupted", "parameters": p.to_dict()}))
-    assert study.status(str(tmp_path), p) == "interrupted"
+    assert study_rows.status(str(tmp_path), p) == "interrupted"
     (tmp_path / p.name / "meta.json").write_text(json.dumps({"status": "complete", "parameters": p.to_dict()}))
-    assert study.status(str(tmp_path), p) == "complete"
+    assert study_rows.status(str(tmp_path), p) == "complete"
     (tmp_path / p.name / "meta.json").write_text(json.dumps({"status": "complete"}))      # no parameters: not this run
-    assert study.status(str(tmp_path), p) == study.OTHER_RUN
+    assert study_rows.status(str(tmp_path), p) == study_rows.OTHER_RUN
 
 
 def _mark(results, p, status):
@@ -132,21 +132,21 @@ def test_status_flag_lists_every_row_and_runs_nothing(tmp_path, monkeypatch, cap
         raise AssertionError(f"--status ran {a[0]}")
     monkeypatch.setattr(subprocess, "run", no_yade)
     results = str(tmp_path / "runs")
-    rows = study.read_table(studies.get("orifice").table_path("pilot"))[1]
-    _mark(results, study.row_params(rows[0]), "complete")
-    _mark(results, study.row_params(rows[1]), "interrupted")
+    rows = study_rows.read_table(studies.get("orifice").table_path("pilot"))[1]
+    _mark(results, study_rows.row_params(rows[0]), "complete")
+    _mark(results, study_rows.row_params(rows[1]), "interrupted")
     assert study.main(["orifice", "--size", "pilot", "--results", results, "--status"]) == 0
     out = capsys.readouterr().out
     for row, st in zip(rows, ["complete", "interrupted", "missing"]):
-        assert f"{row['description']}: {study.row_params(row).name} is {st}" in out
+        assert f"{row['description']}: {study_rows.row_params(row).name} is {st}" in out
     assert "1 of 3 rows complete" in out
     assert not os.path.exists(tmp_path / "scratch")
 
 
 def test_status_shows_how_far_an_interrupted_row_got(tmp_path, capsys):
     results = str(tmp_path / "runs")
-    rows = study.read_table(studies.get("orifice").table_path("pilot"))[1]
-    p = study.row_params(rows[1])
+    rows = study_rows.read_table(studies.get("orifice").table_path("pilot"))[1]
+    p = study_rows.row_params(rows[1])
     _mark(results, p, "interrupted")
     folder = os.path.join(results, p.name)
     os.makedirs(os.path.join(folder, "checkpoint"))
@@ -162,8 +162,8 @@ def test_status_shows_how_far_an_interrupted_row_got(tmp_path, capsys):
 
 def test_the_driver_builds_each_packing_once_then_batches_the_incomplete_rows(tmp_path, monkeypatch):
     results = str(tmp_path / "runs")
-    rows = study.read_table(studies.get("orifice").table_path("pilot"))[1]
-    params = [study.row_params(r) for r in rows]
+    rows = study_rows.read_table(studies.get("orifice").table_path("pilot"))[1]
+    params = [study_rows.row_params(r) for r in rows]
     _mark(results, params[0], "complete")
     calls = []
 
@@ -178,12 +178,12 @@ def test_the_driver_builds_each_packing_once_then_batches_the_incomplete_rows(tm
     fills = [c for c, _ in calls if c[0] == "yade"]
     assert len(fills) == 1                    # the pilot rows share one packing
     cmd = fills[0]
-    assert cmd[:5] == ["yade", "-n", "-j", "1", "-x"] and cmd[5] == os.path.join(study.REPO, "yade_scripts", "silo_run.py")
+    assert cmd[:5] == ["yade", "-n", "-j", "1", "-x"] and cmd[5] == os.path.join(paths.REPO, "yade_scripts", "silo_run.py")
     assert cmd[-1] == "fill_only=1"
     values, opts = split_words(cmd[6:], {"cache_dir": "", "fill_only": "0"})
     assert SiloParams.from_dict(values) == params[1] and opts["fill_only"] == "1"
     for _, env in calls:
-        assert env["PYTHONPATH"].split(os.pathsep)[0] == study.REPO
+        assert env["PYTHONPATH"].split(os.pathsep)[0] == paths.REPO
     batch = [c for c, _ in calls if c[0] == "yade-batch"][0]
     pending = open(batch[-2]).read().splitlines()
     assert pending[0].split()[-2:] == ["results_dir", "cache_dir"]
@@ -194,17 +194,17 @@ def test_a_rows_packing_comes_from_the_cache_then_a_committed_file_then_a_fill(t
     p = SiloParams()
     cache, committed = tmp_path / "cache", tmp_path / "packings"
     cache.mkdir(), committed.mkdir()
-    monkeypatch.setattr(study, "PACKINGS_DIR", str(committed))
-    cmd = study.fill_command(p, str(cache), 1)
+    monkeypatch.setattr(paths, "PACKINGS", str(committed))
+    cmd = study_rows.fill_command(p, str(cache), 1)
     assert "fill_only=1" in cmd and cmd[-2] == f"cache_dir={cache}"                 # nothing anywhere: fill
     (committed / f"packing-{p.packing_key()}.npz").write_bytes(b"")
-    cmd = study.fill_command(p, str(cache), 1)
-    assert cmd[-4:] == [study.PACKINGS_TOOL, "restore", str(committed / f"packing-{p.packing_key()}.npz"),
+    cmd = study_rows.fill_command(p, str(cache), 1)
+    assert cmd[-4:] == [study_rows.PACKINGS_TOOL, "restore", str(committed / f"packing-{p.packing_key()}.npz"),
                         str(cache)]                                                  # committed: restore
     (cache / f"packing-{p.packing_key()}.yade.gz").write_bytes(b"")
-    assert study.fill_command(p, str(cache), 1)[-3] == "restore"                    # a scene without its note is not cached
+    assert study_rows.fill_command(p, str(cache), 1)[-3] == "restore"                    # a scene without its note is not cached
     (cache / f"packing-{p.packing_key()}.json").write_text("{}")
-    assert study.fill_command(p, str(cache), 1) == []                               # cached: nothing to do
+    assert study_rows.fill_command(p, str(cache), 1) == []                               # cached: nothing to do
 
 
 def test_the_cost_table_predicts_every_row_left_and_the_smaller_orifice_costs_more(tmp_path):
@@ -223,7 +223,7 @@ def test_the_cost_table_predicts_every_row_left_and_the_smaller_orifice_costs_mo
 
 def test_rows_runs_only_the_rows_named_and_refuses_an_unknown_one(tmp_path, monkeypatch, capsys):
     results = str(tmp_path / "runs")
-    rows = study.read_table(studies.get("friction").table_path("full"))[1]
+    rows = study_rows.read_table(studies.get("friction").table_path("full"))[1]
     chosen = [r for r in rows if r["description"] in ("mu0.1", "mu1.0")]
     calls = []
 
@@ -231,7 +231,7 @@ def test_rows_runs_only_the_rows_named_and_refuses_an_unknown_one(tmp_path, monk
         calls.append(cmd)
         if cmd[0] == "yade-batch":
             for r in chosen:
-                _mark(results, study.row_params(r), "complete")
+                _mark(results, study_rows.row_params(r), "complete")
         return subprocess.CompletedProcess(cmd, 0)
     monkeypatch.setattr(subprocess, "run", fake_run)
     assert study.main(["friction", "--size", "full", "--jobs", "1", "--results", results, "--rows", "mu1.0,mu0.1"]) == 0
@@ -248,21 +248,20 @@ def test_rows_runs_only_the_rows_named_and_refuses_an_unknown_one(tmp_path, monk
 
 
 def test_a_row_the_queue_holds_is_not_run_by_the_study_driver(tmp_path, monkeypatch, capsys):
-    from analysis.drivers import queue
     results = str(tmp_path / "runs")
-    rows = study.read_table(studies.get("friction").table_path("full"))[1]
+    rows = study_rows.read_table(studies.get("friction").table_path("full"))[1]
     held_row = next(r for r in rows if r["description"] == "mu0.1")
-    lock = queue.Lock(str(tmp_path / "scratch" / "queue" / f"{study.row_params(held_row).name}.lock"))
+    lock = study_rows.Lock(str(tmp_path / "scratch" / "queue" / f"{study_rows.row_params(held_row).name}.lock"))
     assert lock.acquire("core 0")
     calls = []
 
     def fake_run(cmd, check=False, env=None, **kw):
         calls.append(cmd)
         if cmd[0] == "yade-batch":
-            _mark(results, study.row_params(next(r for r in rows if r["description"] == "mu1.0")), "complete")
+            _mark(results, study_rows.row_params(next(r for r in rows if r["description"] == "mu1.0")), "complete")
         return subprocess.CompletedProcess(cmd, 0)
     monkeypatch.setattr(subprocess, "run", fake_run)
-    free_lock = study.row_lock(results, study.row_params(next(r for r in rows if r["description"] == "mu1.0")))
+    free_lock = study_rows.row_lock(results, study_rows.row_params(next(r for r in rows if r["description"] == "mu1.0")))
     seen = {}
     real_run = fake_run
 
@@ -303,12 +302,12 @@ def test_the_speed_model_is_fitted_to_one_thread_rows_only(tmp_path):
 def test_a_reused_fill_is_charged_once_from_its_note_and_its_settle_phase_calibrates_the_speed(tmp_path, monkeypatch):
     import json
     from analysis.drivers import costs
-    orifice = {r["description"]: study.row_params(r) for r in study.read_table(studies.get("orifice").table_path("pilot"))[1]}
-    friction = {r["description"]: study.row_params(r) for r in study.read_table(studies.get("friction").table_path("full"))[1]}
+    orifice = {r["description"]: study_rows.row_params(r) for r in study_rows.read_table(studies.get("orifice").table_path("pilot"))[1]}
+    friction = {r["description"]: study_rows.row_params(r) for r in study_rows.read_table(studies.get("friction").table_path("full"))[1]}
     results, cache, committed = tmp_path / "runs", tmp_path / "cache", tmp_path / "packings"
     cache.mkdir()
     committed.mkdir()
-    monkeypatch.setattr(study, "PACKINGS_DIR", str(committed))          # nothing of the real repository's
+    monkeypatch.setattr(paths, "PACKINGS", str(committed))          # nothing of the real repository's
 
     def note(p, wall, **more):
         return dict({"packing_key": p.packing_key(), "grains": 18000, "poured": 20000,
@@ -353,10 +352,10 @@ def test_a_reused_fill_is_charged_once_from_its_note_and_its_settle_phase_calibr
 def test_a_fill_paid_in_a_rows_own_wall_time_is_not_charged_again_whatever_the_table_order(tmp_path, monkeypatch):
     import json
     from analysis.drivers import costs
-    orifice = [study.row_params(r) for r in study.read_table(studies.get("orifice").table_path("pilot"))[1]]
+    orifice = [study_rows.row_params(r) for r in study_rows.read_table(studies.get("orifice").table_path("pilot"))[1]]
     committed = tmp_path / "packings"
     committed.mkdir()
-    monkeypatch.setattr(study, "PACKINGS_DIR", str(committed))
+    monkeypatch.setattr(paths, "PACKINGS", str(committed))
     n = {"packing_key": orifice[0].packing_key(), "grains": 2000, "phase_wall_time_s": {"pour": 900.0}}
     np.savez_compressed(committed / f"packing-{n['packing_key']}.npz", position_m=np.zeros((1, 3)),
                         radius_m=np.zeros(1), note=np.array(json.dumps(n)))
@@ -383,7 +382,7 @@ def test_run_yade_restores_a_committed_packing_only_when_the_cache_lacks_it(tmp_
     from analysis.drivers import packing_for
     committed = tmp_path / "packings"
     committed.mkdir()
-    monkeypatch.setattr(study, "PACKINGS_DIR", str(committed))
+    monkeypatch.setattr(paths, "PACKINGS", str(committed))
     calls = []
     monkeypatch.setattr(subprocess, "run", lambda cmd, **kw: calls.append(cmd) or subprocess.CompletedProcess(cmd, 0))
     words = [f"results_dir={tmp_path / 'runs'}", "timing=1", "orifice_diameter=0.005"]   # a run option is ignored
@@ -393,7 +392,7 @@ def test_run_yade_restores_a_committed_packing_only_when_the_cache_lacks_it(tmp_
     npz = committed / f"packing-{p.packing_key()}.npz"
     npz.write_bytes(b"")
     assert packing_for.main(words) == 0
-    assert len(calls) == 1 and calls[0][5:8] == [study.PACKINGS_TOOL, "restore", str(npz)]
+    assert len(calls) == 1 and calls[0][5:8] == [study_rows.PACKINGS_TOOL, "restore", str(npz)]
     assert calls[0][8] == str(tmp_path / "cache") and "restoring the committed packing" in capsys.readouterr().out
     for ext in (".yade.gz", ".json"):                                          # cached: nothing to do
         (tmp_path / "cache" / f"packing-{p.packing_key()}{ext}").write_text("x")
@@ -407,8 +406,8 @@ def test_every_committed_packing_is_this_fill_codes_and_every_paper_size_row_has
     them, and a paper-size row would then refill (about 30 min of one core per packing).  This test says
     so at once; after a deliberate change, refill and re-export the packings (``make export-packing``)."""
     import warnings
-    files = sorted(glob.glob(os.path.join(study.PACKINGS_DIR, "packing-*.npz")))
-    assert files, f"no committed packing under {study.PACKINGS_DIR}"
+    files = sorted(glob.glob(os.path.join(paths.PACKINGS, "packing-*.npz")))
+    assert files, f"no committed packing under {paths.PACKINGS}"
     orphans = []
     for path in files:
         with np.load(path, allow_pickle=False) as z:
@@ -422,8 +421,8 @@ def test_every_committed_packing_is_this_fill_codes_and_every_paper_size_row_has
     assert not orphans, "committed packings this fill code no longer makes: " + ", ".join(orphans)
     committed = {os.path.basename(f)[len("packing-"):-len(".npz")] for f in files}
     for name in ("orifice", "friction"):
-        for row in study.read_table(studies.get(name).table_path("full"))[1]:
-            assert study.row_params(row).packing_key() in committed, (name, row["description"])
+        for row in study_rows.read_table(studies.get(name).table_path("full"))[1]:
+            assert study_rows.row_params(row).packing_key() in committed, (name, row["description"])
 
 
 def test_two_thread_rows_give_the_speedup_and_the_wall_hours_of_the_rows_left(tmp_path):
