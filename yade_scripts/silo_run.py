@@ -40,13 +40,15 @@ from yade_scripts.contract.identity import IdentityMismatch  # noqa: E402
 from yade_scripts.contract.words import split_words  # noqa: E402
 from yade_scripts.measure.guard import SimulationUnstable  # noqa: E402
 from yade_scripts.sim.checkpoint import CheckpointMismatch  # noqa: E402
-from yade_scripts.sim.discharge import STOP, print_result, run_from_params  # noqa: E402
+from yade_scripts.sim.loop import Interrupt  # noqa: E402
+from yade_scripts.sim.run_folder import print_result, run_from_params  # noqa: E402
 from yade_scripts.sim.packing import FILL_STOP, FillInterrupted, load_or_build_packing  # noqa: E402
 from yade_scripts.parallel.launch import ranks_launched  # noqa: E402
 from yade_scripts.command_words import default_options, params_from_words, read_command_line  # noqa: E402
 
 O = Omega()
 OPTIONS = default_options(REPO_ROOT)     # the run options and their defaults (yade_scripts/command_words.py)
+INTERRUPT = Interrupt()                  # the signal the run reads (set by _terminate)
 
 
 def _table_row(values: dict, options: dict) -> tuple:
@@ -78,7 +80,7 @@ def params_from_command_line(argv: list) -> tuple:
 
 def _terminate(signum, frame):
     """SIGTERM (a batch queue's time limit): the fill or the discharge checkpoints at its next check and stops."""
-    STOP["signal"] = FILL_STOP["signal"] = signum
+    INTERRUPT.signum = FILL_STOP["signal"] = signum
 
 
 def main(argv: list) -> int:
@@ -113,13 +115,13 @@ def main(argv: list) -> int:
             print(f"[fill] packing {'reused' if cached else 'built'}: {path}", flush=True)
             return 0
         if mpi:
-            out_dir, meta = mpi_run.main(p, options)
+            out_dir, meta = mpi_run.main(p, options, INTERRUPT)
         elif str(options["clear_contacts"]) == "1":     # the serial reference of the exact MPI comparison
             from yade_scripts.parallel.reference import SerialRun
             SerialRun.clear_contacts = True
-            out_dir, meta = run_from_params(p, options, run_class=SerialRun)
+            out_dir, meta = run_from_params(p, options, run_class=SerialRun, interrupt=INTERRUPT)
         else:
-            out_dir, meta = run_from_params(p, options)
+            out_dir, meta = run_from_params(p, options, interrupt=INTERRUPT)
     except FillInterrupted as exc:
         print(f"[fill] interrupted: {exc}; run the same command again to resume", file=sys.stderr, flush=True)
         return 4

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
 from . import accuracy
+from .allowed import POSITIVE, Allowed, at_least, check, interval, one_of
 
 __all__ = ["SiloParams", "ParameterError", "rayleigh_time", "damping_ratio_from_restitution"]
 
@@ -87,10 +88,24 @@ FILL_VERSION = 5
 
 
 def _f(default, unit: str, role: str, doc: str, **more):
-    """One row of the table of fields: default, SI unit, role, what it is (``more``: e.g. ``neutral=``,
-    the value of a field added after ``IDENTITY_VERSION`` 1 that keeps the behaviour from before it)."""
+    """One row of the table of fields: default, SI unit, role, what it is (``more``: ``allowed=``, the
+    values it may take (``contract.allowed``); ``neutral=``, the value of a field added after
+    ``IDENTITY_VERSION`` 1 that keeps the behaviour from before it)."""
     assert role in ROLES, role
     return field(default=default, metadata={"unit": unit, "role": role, "doc": doc, **more})
+
+
+FRICTION = Allowed(lambda v: math.isfinite(v) and v >= 0, "friction coefficients must be >= 0", ">= 0")
+FOLDER_NAME = Allowed(lambda v: isinstance(v, str) and v not in (".", "..") and not any(c in v for c in "/\\\0")
+                      and not v.startswith("."), "a folder name: no '/', no leading '.' ('' derives it)",
+                      "a folder name ('' derives it)")
+WALL_SEGMENTS = Allowed(lambda v: isinstance(v, int) and v >= 16 and v % 8 == 0,
+                        "must be a multiple of 8 and >= 16 (48 or more keeps the hole area error small)",
+                        "multiple of 8, >= 16")
+PROFILE_WINDOW = (Allowed(lambda v: len(v) == 2, "give two discharged fractions [start, end]", "[start, end]"),
+                  Allowed(lambda v: 0.0 <= v[0] < v[1] <= 1.0, "need 0 <= start < end <= 1", "0 <= start < end <= 1"))
+FEED_SEED = Allowed(lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+                    "must be an integer >= 0 (0: the insertion points follow fill_seed)", "integer >= 0")
 
 
 def canonical(value: Any) -> Any:
@@ -125,197 +140,130 @@ class SiloParams:
     """
 
     # --- material (paper: Appendix A and section "Simulations") ---
-    grain_diameter: float = _f(1.0e-3, "m", PACKING, "d, grain diameter")
-    grain_density: float = _f(2500.0, "kg/m^3", PACKING, "rho, grain density")
-    young_modulus: float = _f(70.0e6, "Pa", PACKING, "Y, Young's modulus of the grains")
-    poisson_ratio: float = _f(0.25, "-", PACKING, "nu, Poisson's ratio")
-    restitution: float = _f(0.95, "-", PACKING, "e, restitution coefficient, grain-grain and grain-wall")
-    friction_grain: float = _f(0.5, "-", PACKING, "mu, grain-grain friction coefficient")
-    friction_wall: float = _f(0.5, "-", PACKING, "mu_wall, grain-wall friction coefficient")
-    gravity: float = _f(9.81, "m/s^2", PACKING, "g, gravitational acceleration")
+    grain_diameter: float = _f(1.0e-3, "m", PACKING, "d, grain diameter",
+                               allowed=POSITIVE)
+    grain_density: float = _f(2500.0, "kg/m^3", PACKING, "rho, grain density",
+                              allowed=POSITIVE)
+    young_modulus: float = _f(70.0e6, "Pa", PACKING, "Y, Young's modulus of the grains",
+                              allowed=POSITIVE)
+    poisson_ratio: float = _f(0.25, "-", PACKING, "nu, Poisson's ratio",
+                              allowed=interval(0, 0.5, "[)"))
+    restitution: float = _f(0.95, "-", PACKING, "e, restitution coefficient, grain-grain and grain-wall",
+                            allowed=interval(0, 1, "(]"))
+    friction_grain: float = _f(0.5, "-", PACKING, "mu, grain-grain friction coefficient",
+                               allowed=FRICTION)
+    friction_wall: float = _f(0.5, "-", PACKING, "mu_wall, grain-wall friction coefficient",
+                              allowed=FRICTION)
+    gravity: float = _f(9.81, "m/s^2", PACKING, "g, gravitational acceleration",
+                        allowed=POSITIVE)
 
     # --- geometry ---
-    silo_diameter: float = _f(15.0e-3, "m", PACKING, "Ds, silo diameter")
-    orifice_diameter: float = _f(6.0e-3, "m", RUN, "Do, orifice diameter (circle) or side L (square); 6 d: 5 d clogs at times")
-    orifice_shape: str = _f("circle", "-", RUN, "'circle' or 'square'")
-    fill_height: float = _f(15.0e-3, "m", PACKING, "z0, settled column height")
-    wall_segments: int = _f(48, "-", PACKING, "polygon sides of the cylinder and the orifice")
-    wall_band_height: float = _f(2.0e-3, "m", PACKING, "height of one ring of side facets")
-    base_triangles_per_quad: int = _f(2, "-", RUN, "base facets per annulus quad: 2 (a diagonal) or 4 (more seams)")
-    removal_depth: float = _f(3.0e-3, "m", RUN, "grains this far below the base leave")
+    silo_diameter: float = _f(15.0e-3, "m", PACKING, "Ds, silo diameter",
+                              allowed=POSITIVE)
+    orifice_diameter: float = _f(6.0e-3, "m", RUN, "Do, orifice diameter (circle) or side L (square); 6 d: 5 d clogs at times",
+                                 allowed=POSITIVE)
+    orifice_shape: str = _f("circle", "-", RUN, "'circle' or 'square'",
+                            allowed=one_of(("circle", "square"), "use 'circle' or 'square'"))
+    fill_height: float = _f(15.0e-3, "m", PACKING, "z0, settled column height",
+                            allowed=POSITIVE)
+    wall_segments: int = _f(48, "-", PACKING, "polygon sides of the cylinder and the orifice",
+                            allowed=WALL_SEGMENTS)
+    wall_band_height: float = _f(2.0e-3, "m", PACKING, "height of one ring of side facets",
+                                 allowed=POSITIVE)
+    base_triangles_per_quad: int = _f(2, "-", RUN, "base facets per annulus quad: 2 (a diagonal) or 4 (more seams)",
+                                      allowed=one_of((2, 4), "use 2 or 4"))
+    removal_depth: float = _f(3.0e-3, "m", RUN, "grains this far below the base leave",
+                              allowed=POSITIVE)
 
     # --- time integration ---
-    timestep_fraction: float = _f(0.3, "-", RUN, "dt / t_R (paper: 5e-6 s = 0.31 t_R)")
-    verlet_fraction: float = _f(0.3, "-", RUN, "collider Verlet distance / grain radius")
+    timestep_fraction: float = _f(0.3, "-", RUN, "dt / t_R (paper: 5e-6 s = 0.31 t_R)",
+                                  allowed=POSITIVE)
+    verlet_fraction: float = _f(0.3, "-", RUN, "collider Verlet distance / grain radius",
+                                allowed=POSITIVE)
     accept_inaccurate_timestep: bool = _f(False, "-", OUTPUT,
                                           "stress tests only: run a step outside the measured accurate range "
                                           "(a permission: the step itself is timestep_fraction)")
 
     # --- fill and settle ---
     fill_seed: int = _f(1, "-", PACKING, "random cloud seed (defines the packing)")
-    fill_overshoot: float = _f(1.05, "-", PACKING, "grains poured / grains needed for fill_height (bench: 1.05 packs as 1.12)")
-    pour_cloud_fraction: float = _f(0.25, "-", PACKING, "solid fraction of the random cloud the grains fall from")
-    pour_damping: float = _f(0.0, "-", PACKING, "NewtonIntegrator damping while the grains pour (paper: none)")
-    structure_kinetic_energy: float = _f(1.0e-9, "J", PACKING, "kinetic energy per grain below which the structure is set")
-    settle_damping: float = _f(0.6, "-", PACKING, "damping from then on, to reach settle_kinetic_energy (bench: as 0.3)")
-    settle_kinetic_energy: float = _f(1.0e-10, "J", PACKING, "kinetic energy per grain to call the packing settled")
-    settle_max_time: float = _f(2.0, "s", PACKING, "give up settling after this simulated time")
-    settle_timestep_fraction: float = _f(0.3, "-", PACKING, "dt / t_R while filling and settling")
-    fill_checkpoint_interval: float = _f(0.05, "s", PACKING, "simulated time between the fill's checkpoints (each reloads the scene); 0 = none")
+    fill_overshoot: float = _f(1.05, "-", PACKING, "grains poured / grains needed for fill_height (bench: 1.05 packs as 1.12)",
+                               allowed=(POSITIVE, at_least(1.0, "must be >= 1 (pour at least the grains needed)")))
+    pour_cloud_fraction: float = _f(0.25, "-", PACKING, "solid fraction of the random cloud the grains fall from",
+                                    allowed=(POSITIVE, interval(0, 0.3, "(]", ": YADE's makeCloud places about 0.29 at most in the silo")))
+    pour_damping: float = _f(0.0, "-", PACKING, "NewtonIntegrator damping while the grains pour (paper: none)",
+                             allowed=interval(0, 1, "[)"))
+    structure_kinetic_energy: float = _f(1.0e-9, "J", PACKING, "kinetic energy per grain below which the structure is set",
+                                         allowed=POSITIVE)
+    settle_damping: float = _f(0.6, "-", PACKING, "damping from then on, to reach settle_kinetic_energy (bench: as 0.3)",
+                               allowed=interval(0, 1, "[)"))
+    settle_kinetic_energy: float = _f(1.0e-10, "J", PACKING, "kinetic energy per grain to call the packing settled",
+                                      allowed=POSITIVE)
+    settle_max_time: float = _f(2.0, "s", PACKING, "give up settling after this simulated time",
+                                allowed=POSITIVE)
+    settle_timestep_fraction: float = _f(0.3, "-", PACKING, "dt / t_R while filling and settling",
+                                         allowed=(POSITIVE, interval(0, 0.5, "(]", " of the Rayleigh time")))
+    fill_checkpoint_interval: float = _f(0.05, "s", PACKING, "simulated time between the fill's checkpoints (each reloads the scene); 0 = none",
+                                         allowed=at_least(0.0, "must be >= 0 s of simulated time (0: the fill writes no checkpoints)"))
 
     # --- discharge ---
-    stop_discharged_fraction: float = _f(0.75, "-", RUN, "stop when this fraction of the mass has left")
-    stop_time: float = _f(20.0, "s", RUN, "or after this simulated discharge time")
-    sample_interval: float = _f(2.5e-3, "s", RUN, "time-series sampling period of simulated time")
-    clog_time: float = _f(0.2, "s", RUN, "stop as clogged when no grain has crossed the orifice for this long; 0 = off")
+    stop_discharged_fraction: float = _f(0.75, "-", RUN, "stop when this fraction of the mass has left",
+                                         allowed=interval(0, 1, "(]"))
+    stop_time: float = _f(20.0, "s", RUN, "or after this simulated discharge time",
+                          allowed=POSITIVE)
+    sample_interval: float = _f(2.5e-3, "s", RUN, "time-series sampling period of simulated time",
+                                allowed=POSITIVE)
+    clog_time: float = _f(0.2, "s", RUN, "stop as clogged when no grain has crossed the orifice for this long; 0 = off",
+                          allowed=at_least(0.0, "must be >= 0 (0: never stop as clogged)"))
 
     # --- steady flow at constant head (measure/feed.py) ---
     feed: bool = _f(False, "-", RUN, "put every removed grain back at rest on the free surface")
     feed_gap: float = _f(0.25e-3, "m", RUN, "height above the grains under it where a grain is put back")
-    feed_seed: int = _f(0, "-", RUN, "with feed: another sequence of insertion points (0: the fill seed's)")
-    stop_relative_error: float = _f(0.0, "-", RUN, "with feed: stop once the steady Q has this relative standard error (0: off)")
+    feed_seed: int = _f(0, "-", RUN, "with feed: another sequence of insertion points (0: the fill seed's)",
+                        allowed=FEED_SEED)
+    stop_relative_error: float = _f(0.0, "-", RUN, "with feed: stop once the steady Q has this relative standard error (0: off)",
+                                    allowed=interval(0, 1, "[)", " (0: off)"))
 
     # --- what to log (lean scenes carry only what is asked) ---
     log_energy: bool = _f(True, "-", RUN, "Approach 2 energy terms (Python, per sample)")
     log_pressure: bool = _f(True, "-", RUN, "wall, base and bottom-grain stresses")
     log_orifice_profile: bool = _f(True, "-", RUN, "v_z(r), packing fraction(r) at the orifice")
     contact_dissipation: bool = _f(False, "-", RUN, "Approach 1: Mindlin calcEnergy accumulators")
-    profile_window: tuple = _f((0.15, 0.75), "-", RUN, "discharged fractions averaged for profiles")
+    profile_window: tuple = _f((0.15, 0.75), "-", RUN, "discharged fractions averaged for profiles",
+                               allowed=PROFILE_WINDOW)
     snapshot_times: tuple = _f((0.0, 0.5, 1.0), "s", RUN, "discharge times of grain snapshots")
-    slice_interval: float = _f(0.02, "s", RUN, "period of the axial-slice frames (animation); 0 = off")
+    slice_interval: float = _f(0.02, "s", RUN, "period of the axial-slice frames (animation); 0 = off",
+                               allowed=at_least(0.0, "must be >= 0 (0 turns the slice frames off)"))
     slice_half_width: float = _f(1.5e-3, "m", RUN, "grains with |y| below this are in the slice")
-    vtk_interval: float = _f(0.0, "s", OUTPUT, "VTK output period; 0 = off (VTK files are not read back)")
-    checkpoint_interval: float = _f(0.0, "s", RUN, "simulated time between checkpoints (each reloads the scene); 0 = only on SIGTERM")
+    vtk_interval: float = _f(0.0, "s", OUTPUT, "VTK output period; 0 = off (VTK files are not read back)",
+                             allowed=at_least(0.0, "must be >= 0 (0 turns VTK off)"))
+    checkpoint_interval: float = _f(0.0, "s", RUN, "simulated time between checkpoints (each reloads the scene); 0 = only on SIGTERM",
+                                    allowed=at_least(0.0, "must be >= 0 s of simulated time (0: checkpoint only on SIGTERM)"))
 
     # --- stability guard ---
-    max_overlap_fraction: float = _f(0.05, "-", RUN, "stop if an overlap exceeds this * d")
-    energy_growth_tolerance: float = _f(1.0e-3, "-", RUN, "stop if dissipation < -tol * |W_g| - 1e-9 J")
+    max_overlap_fraction: float = _f(0.05, "-", RUN, "stop if an overlap exceeds this * d",
+                                     allowed=POSITIVE)
+    energy_growth_tolerance: float = _f(1.0e-3, "-", RUN, "stop if dissipation < -tol * |W_g| - 1e-9 J",
+                                        allowed=POSITIVE)
 
     # --- bookkeeping ---
-    run_name: str = _f("", "-", OUTPUT, "output folder name; '' = derived from the parameters and their identity")
+    run_name: str = _f("", "-", OUTPUT, "output folder name; '' = derived from the parameters and their identity",
+                       allowed=FOLDER_NAME)
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
-        if not isinstance(self.run_name, str) or self.run_name in (".", "..") or any(
-                c in self.run_name for c in "/\\\0") or self.run_name.startswith("."):
-            raise _range_error("run_name", self.run_name, "a folder name: no '/', no leading '.' ('' derives it)")
-        positive = ["grain_diameter", "grain_density", "young_modulus", "gravity",
-                    "silo_diameter", "orifice_diameter", "fill_height", "wall_band_height",
-                    "removal_depth", "timestep_fraction", "settle_timestep_fraction", "verlet_fraction",
-                    "settle_kinetic_energy", "structure_kinetic_energy", "settle_max_time", "stop_time",
-                    "sample_interval", "max_overlap_fraction", "energy_growth_tolerance",
-                    "fill_overshoot", "pour_cloud_fraction"]
-        for name in positive:
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
-                raise _range_error(name, value, "must be a positive finite number (SI units)")
-        if not 0.0 <= self.poisson_ratio < 0.5:
-            raise _range_error("poisson_ratio", self.poisson_ratio, "allowed range is [0, 0.5)")
-        if not 0.0 < self.restitution <= 1.0:
-            raise _range_error("restitution", self.restitution, "allowed range is (0, 1]")
-        for name in ("friction_grain", "friction_wall"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0:
-                raise _range_error(name, value, "friction coefficients must be >= 0")
-        if self.orifice_shape not in ("circle", "square"):
-            raise _range_error("orifice_shape", self.orifice_shape, "use 'circle' or 'square'")
-        d, ds, do = self.grain_diameter, self.silo_diameter, self.orifice_diameter
-        if do < 2.0 * d:
-            raise _range_error("orifice_diameter", do,
-                               f"must be at least 2 grain diameters ({2 * d:g} m) or the silo clogs at once")
-        span = do * math.sqrt(2.0) if self.orifice_shape == "square" else do
-        if span >= ds:
-            raise _range_error("orifice_diameter", do,
-                               f"orifice ({'diagonal ' if self.orifice_shape == 'square' else ''}{span:g} m) "
-                               f"must be smaller than the silo diameter {ds:g} m")
-        if ds < 2.5 * do:
-            warnings.warn(f"silo_diameter = {ds:g} m is below 2.5 orifice diameters ({2.5 * do:g} m): "
-                          "the flow rate will feel the silo wall (Nedderman)", stacklevel=3)
-        if self.fill_height < 2.0 * d:
-            raise _range_error("fill_height", self.fill_height, f"must be at least 2 grain diameters ({2 * d:g} m)")
-        if not isinstance(self.wall_segments, int) or self.wall_segments < 16 or self.wall_segments % 8:
-            raise _range_error("wall_segments", self.wall_segments,
-                               "must be a multiple of 8 and >= 16 (48 or more keeps the hole area error small)")
-        if self.base_triangles_per_quad not in (2, 4):
-            raise _range_error("base_triangles_per_quad", self.base_triangles_per_quad, "use 2 or 4")
-        most = 2.0 if self.accept_inaccurate_timestep else 1.0
-        if self.timestep_fraction > most:
-            raise _range_error("timestep_fraction", self.timestep_fraction,
-                               f"dt = {self.timestep:.3e} s exceeds the stable limit, the Rayleigh time "
-                               f"t_R = {self.rayleigh_time:.3e} s; allowed range is (0, 1] of t_R "
-                               "(up to 2 with accept_inaccurate_timestep = true, for stress tests)")
-        if not self.accept_inaccurate_timestep:
-            steps, fmax = self.reference_contact_steps, self.accurate_timestep_fraction
-            if steps < accuracy.MIN_STEPS_AT_REFERENCE:
-                raise _range_error("timestep_fraction", self.timestep_fraction,
-                                   f"dt = {self.timestep:.3e} s gives {steps:.1f} steps per Hertz contact at the "
-                                   f"reference impact speed {self.reference_impact_speed:.3f} m/s "
-                                   f"({accuracy.REFERENCE_SPEED_FACTOR:g} sqrt(g Do)); at least "
-                                   f"{accuracy.MIN_STEPS_AT_REFERENCE:g} are needed for {100 * accuracy.ACCURACY:g} % "
-                                   f"accuracy, i.e. timestep_fraction <= {fmax:.3f} for this material "
-                                   f"(steady bench: {accuracy.MEASURED_PAST_LIMIT}); "
-                                   "accept_inaccurate_timestep = true runs it anyway (stress tests)")
-        if self.settle_timestep_fraction > 0.5:
-            raise _range_error("settle_timestep_fraction", self.settle_timestep_fraction,
-                               "allowed range is (0, 0.5] of the Rayleigh time")
-        if self.removal_depth < d:
-            raise _range_error("removal_depth", self.removal_depth, f"must be at least one grain diameter ({d:g} m)")
-        if not 0.0 < self.stop_discharged_fraction <= 1.0:
-            raise _range_error("stop_discharged_fraction", self.stop_discharged_fraction, "allowed range is (0, 1]")
-        for name in ("settle_damping", "pour_damping"):
-            if not 0.0 <= getattr(self, name) < 1.0:
-                raise _range_error(name, getattr(self, name), "allowed range is [0, 1)")
-        if self.restitution == 1.0 and self.friction_grain == 0 and self.friction_wall == 0 and self.pour_damping == 0:
-            raise _range_error("pour_damping", self.pour_damping,
-                               "grains with restitution = 1 and no friction dissipate nothing: the pour can only "
-                               "come to rest with pour_damping > 0 (e.g. 0.3)")
-        if self.structure_kinetic_energy < self.settle_kinetic_energy:
-            raise _range_error("structure_kinetic_energy", self.structure_kinetic_energy,
-                               f"must be >= settle_kinetic_energy = {self.settle_kinetic_energy:g} J "
-                               "(damping may start only once the structure is set)")
-        if self.pour_cloud_fraction > 0.3:
-            raise _range_error("pour_cloud_fraction", self.pour_cloud_fraction,
-                               "allowed range is (0, 0.3]: YADE's makeCloud places about 0.29 at most in the silo")
-        if self.fill_overshoot < 1.0:
-            raise _range_error("fill_overshoot", self.fill_overshoot, "must be >= 1 (pour at least the grains needed)")
-        if len(self.profile_window) != 2:
-            raise _range_error("profile_window", self.profile_window, "give two discharged fractions [start, end]")
-        lo, hi = self.profile_window
-        if not 0.0 <= lo < hi <= 1.0:
-            raise _range_error("profile_window", self.profile_window, "need 0 <= start < end <= 1")
-        if self.sample_interval < 10 * self.timestep:
-            raise _range_error("sample_interval", self.sample_interval,
-                               f"must span at least 10 time steps ({10 * self.timestep:.3e} s)")
-        if not math.isfinite(self.feed_gap) or not 0.0 < self.feed_gap <= 2.0 * d:
-            raise _range_error("feed_gap", self.feed_gap, f"allowed range is (0, {2 * d:g}] m (up to 2 grain diameters)")
-        if not isinstance(self.feed_seed, int) or isinstance(self.feed_seed, bool) or self.feed_seed < 0:
-            raise _range_error("feed_seed", self.feed_seed, "must be an integer >= 0 (0: the insertion points follow fill_seed)")
-        if not math.isfinite(self.stop_relative_error) or not 0.0 <= self.stop_relative_error < 1.0:
-            raise _range_error("stop_relative_error", self.stop_relative_error, "allowed range is [0, 1) (0: off)")
-        if self.stop_relative_error > 0 and not self.feed:
-            raise _range_error("stop_relative_error", self.stop_relative_error,
-                               "applies to steady flow only: set feed = true (a free discharge has no steady Q)")
-        if not math.isfinite(self.fill_checkpoint_interval) or self.fill_checkpoint_interval < 0:
-            raise _range_error("fill_checkpoint_interval", self.fill_checkpoint_interval,
-                               "must be >= 0 s of simulated time (0: the fill writes no checkpoints)")
-        if not math.isfinite(self.checkpoint_interval) or self.checkpoint_interval < 0:
-            raise _range_error("checkpoint_interval", self.checkpoint_interval,
-                               "must be >= 0 s of simulated time (0: checkpoint only on SIGTERM)")
-        if 0 < self.checkpoint_interval < self.sample_interval:
-            raise _range_error("checkpoint_interval", self.checkpoint_interval,
-                               f"must be 0 or at least one sample_interval ({self.sample_interval:g} s): "
-                               "checkpoints are written between samples")
-        if self.clog_time < 0:
-            raise _range_error("clog_time", self.clog_time, "must be >= 0 (0: never stop as clogged)")
-        if self.slice_interval < 0:
-            raise _range_error("slice_interval", self.slice_interval, "must be >= 0 (0 turns the slice frames off)")
-        if self.slice_interval and self.slice_interval < self.sample_interval:
-            raise _range_error("slice_interval", self.slice_interval,
-                               f"must be 0 or at least the sample interval {self.sample_interval:g} s (frames are taken at samples)")
-        if not 0 < self.slice_half_width <= self.silo_radius:
-            raise _range_error("slice_half_width", self.slice_half_width, f"allowed range is (0, Ds/2 = {self.silo_radius:g}] m")
-        if self.vtk_interval < 0:
-            raise _range_error("vtk_interval", self.vtk_interval, "must be >= 0 (0 turns VTK off)")
+        """Each field against its declared ``allowed`` values (in field order), then the ``RULES``
+        between fields; the first value refused raises ParameterError naming it and what is allowed."""
+        for f in fields(self):
+            msg = check(f.name, getattr(self, f.name), f.metadata.get("allowed"))
+            if msg:
+                raise ParameterError(msg)
+        for name, ok, allowed in RULES:
+            if not ok(self):
+                raise _range_error(name, getattr(self, name), allowed(self))
+        if self.silo_diameter < 2.5 * self.orifice_diameter:
+            warnings.warn(f"silo_diameter = {self.silo_diameter:g} m is below 2.5 orifice diameters "
+                          f"({2.5 * self.orifice_diameter:g} m): the flow rate will feel the silo wall (Nedderman)",
+                          stacklevel=3)
 
     # ------------------------------------------------------------------ derived
     @property
@@ -462,6 +410,62 @@ class SiloParams:
 #: built with the packing and kept into the discharge, so the band height is part of it; the discharge
 #: time step and the Verlet distance are not.  (``tests/unit/test_params.py`` classifies every field
 #: independently, so a field given the wrong role fails a test.)
+def _orifice_span(p) -> float:
+    return p.orifice_diameter * math.sqrt(2.0) if p.orifice_shape == "square" else p.orifice_diameter
+
+
+def _timestep_text(p) -> str:
+    return (f"dt = {p.timestep:.3e} s exceeds the stable limit, the Rayleigh time t_R = {p.rayleigh_time:.3e} s; "
+            "allowed range is (0, 1] of t_R (up to 2 with accept_inaccurate_timestep = true, for stress tests)")
+
+
+def _accuracy_text(p) -> str:
+    return (f"dt = {p.timestep:.3e} s gives {p.reference_contact_steps:.1f} steps per Hertz contact at the reference "
+            f"impact speed {p.reference_impact_speed:.3f} m/s ({accuracy.REFERENCE_SPEED_FACTOR:g} sqrt(g Do)); at least "
+            f"{accuracy.MIN_STEPS_AT_REFERENCE:g} are needed for {100 * accuracy.ACCURACY:g} % accuracy, i.e. "
+            f"timestep_fraction <= {p.accurate_timestep_fraction:.3f} for this material "
+            f"(steady bench: {accuracy.MEASURED_PAST_LIMIT}); accept_inaccurate_timestep = true runs it anyway "
+            "(stress tests)")
+
+
+#: the rules between fields, checked in order after each field's own: (the field named, holds(p), what is allowed)
+RULES = (
+    ("orifice_diameter", lambda p: p.orifice_diameter >= 2.0 * p.grain_diameter,
+     lambda p: f"must be at least 2 grain diameters ({2 * p.grain_diameter:g} m) or the silo clogs at once"),
+    ("orifice_diameter", lambda p: _orifice_span(p) < p.silo_diameter,
+     lambda p: f"orifice ({'diagonal ' if p.orifice_shape == 'square' else ''}{_orifice_span(p):g} m) "
+               f"must be smaller than the silo diameter {p.silo_diameter:g} m"),
+    ("fill_height", lambda p: p.fill_height >= 2.0 * p.grain_diameter,
+     lambda p: f"must be at least 2 grain diameters ({2 * p.grain_diameter:g} m)"),
+    ("timestep_fraction", lambda p: p.timestep_fraction <= (2.0 if p.accept_inaccurate_timestep else 1.0),
+     _timestep_text),
+    ("timestep_fraction", lambda p: p.accept_inaccurate_timestep
+     or p.reference_contact_steps >= accuracy.MIN_STEPS_AT_REFERENCE, _accuracy_text),
+    ("removal_depth", lambda p: p.removal_depth >= p.grain_diameter,
+     lambda p: f"must be at least one grain diameter ({p.grain_diameter:g} m)"),
+    ("pour_damping", lambda p: not (p.restitution == 1.0 and p.friction_grain == 0 and p.friction_wall == 0
+                                    and p.pour_damping == 0),
+     lambda p: "grains with restitution = 1 and no friction dissipate nothing: the pour can only come to rest "
+               "with pour_damping > 0 (e.g. 0.3)"),
+    ("structure_kinetic_energy", lambda p: p.structure_kinetic_energy >= p.settle_kinetic_energy,
+     lambda p: f"must be >= settle_kinetic_energy = {p.settle_kinetic_energy:g} J "
+               "(damping may start only once the structure is set)"),
+    ("sample_interval", lambda p: p.sample_interval >= 10 * p.timestep,
+     lambda p: f"must span at least 10 time steps ({10 * p.timestep:.3e} s)"),
+    ("feed_gap", lambda p: math.isfinite(p.feed_gap) and 0.0 < p.feed_gap <= 2.0 * p.grain_diameter,
+     lambda p: f"allowed range is (0, {2 * p.grain_diameter:g}] m (up to 2 grain diameters)"),
+    ("stop_relative_error", lambda p: p.stop_relative_error == 0 or p.feed,
+     lambda p: "applies to steady flow only: set feed = true (a free discharge has no steady Q)"),
+    ("checkpoint_interval", lambda p: not 0 < p.checkpoint_interval < p.sample_interval,
+     lambda p: f"must be 0 or at least one sample_interval ({p.sample_interval:g} s): "
+               "checkpoints are written between samples"),
+    ("slice_interval", lambda p: not (p.slice_interval and p.slice_interval < p.sample_interval),
+     lambda p: f"must be 0 or at least the sample interval {p.sample_interval:g} s (frames are taken at samples)"),
+    ("slice_half_width", lambda p: 0 < p.slice_half_width <= p.silo_radius,
+     lambda p: f"allowed range is (0, Ds/2 = {p.silo_radius:g}] m"),
+)
+
+
 SiloParams.PACKING_FIELDS = tuple(f.name for f in fields(SiloParams) if f.metadata["role"] == PACKING)
 #: every field whose value is part of a run's identity (roles ``packing`` and ``run``)
 SiloParams.IDENTITY_FIELDS = tuple(f.name for f in fields(SiloParams) if f.metadata["role"] in (PACKING, RUN))

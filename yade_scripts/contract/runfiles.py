@@ -56,10 +56,15 @@ def write_csv(path: str, header, rows) -> None:
 
 
 def write_table(folder: str, table: "schema.Table", params, rows) -> str:
-    """Write ``rows`` (dicts by column name) as ``table`` for a run with ``params``."""
+    """Write ``rows`` (dicts by column name) as ``table`` for a run with ``params``; a row that lacks
+    one of the table's columns or has one it does not declare is refused (ValueError), never a NaN column."""
     names = table.columns(params)
     path = os.path.join(folder, table.file)
-    write_csv(path, names, (schema.row_cells(r, names) for r in rows))
+
+    def cells(r):
+        table.check_row(r, params)
+        return schema.row_cells(r, names)
+    write_csv(path, names, (cells(r) for r in rows))
     return path
 
 

@@ -60,6 +60,23 @@ class Table:
     def present(self, params) -> bool:
         return _on(params, self.switch)
 
+    def group_on(self, name: str, params) -> bool:
+        """Whether the group ``name`` is in the file of a run with ``params``."""
+        for g in self.groups:
+            if g.name == name:
+                return _on(params, g.switch)
+        raise KeyError(f"{self.file} has no column group {name!r}")
+
+    def check_row(self, row: dict, params) -> None:
+        """Raise ValueError when ``row`` lacks a column of this file for ``params`` or has one it does not know."""
+        names = self.columns(params)
+        missing = [n for n in names if n not in row]
+        unknown = [k for k in row if k not in set(names)]
+        if missing or unknown:
+            raise ValueError(f"a row of {self.file} does not match its columns in schema.py: "
+                             + "; ".join(x for x in (f"missing {missing}" if missing else "",
+                                                     f"unknown {unknown}" if unknown else "") if x))
+
 
 def _on(params, switch: Optional[str]) -> bool:
     return switch is None or bool(getattr(params, switch))
@@ -220,5 +237,5 @@ def float_text(value) -> str:
 
 
 def row_cells(row: dict, names: Iterable[str]) -> list:
-    """A row (a dict by column name) in file order; a column the row lacks is NaN."""
-    return [row.get(n, float("nan")) for n in names]
+    """A row (a dict by column name) in file order (``Table.check_row`` has checked its keys)."""
+    return [row[n] for n in names]

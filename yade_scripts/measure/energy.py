@@ -13,12 +13,20 @@ from __future__ import annotations
 import numpy as np
 
 
+def energy_sums(pos, vel, ang) -> tuple:
+    """(sum z, sum |v|^2, sum |w|^2) of the grains given: a part that adds over grains."""
+    return pos[:, 2].sum(), np.einsum("ij,ij->", vel, vel), np.einsum("ij,ij->", ang, ang)
+
+
+def energies_of_sums(sums, mass: float, inertia: float, gravity: float) -> tuple[float, float, float]:
+    """(U = sum m g z, K_trans, K_rot) [J] of equal grains from ``energy_sums``."""
+    z, v2, w2 = sums
+    return float(mass * gravity * z), float(0.5 * mass * v2), float(0.5 * inertia * w2)
+
+
 def grain_energies(pos, vel, ang, mass: float, inertia: float, gravity: float) -> tuple[float, float, float]:
     """(U = sum m g z, K_trans, K_rot) of equal grains [J]; rows of pos/vel/ang are grains."""
-    u = float(mass * gravity * pos[:, 2].sum())
-    k_trans = float(0.5 * mass * np.einsum("ij,ij->", vel, vel))
-    k_rot = float(0.5 * inertia * np.einsum("ij,ij->", ang, ang))
-    return u, k_trans, k_rot
+    return energies_of_sums(energy_sums(pos, vel, ang), mass, inertia, gravity)
 
 
 class EnergyBalance:

@@ -45,25 +45,45 @@ def band_stresses(band_force, band_edges, silo_radius: float) -> list:
     return [f / (circ * (band_edges[b + 1] - band_edges[b])) for b, f in enumerate(band_force)]
 
 
-def bottom_sigma_zz(z, szz, *, grain_volume: float, silo_radius: float, silo_area: float,
-                    column_height: float, grain_diameter: float) -> float:
-    """Compressive mean sigma_zz [Pa] of the grains with 0 <= z < Rs (tension-positive ``szz``)."""
+def bottom_stress_sum(z, szz, silo_radius: float) -> float:
+    """Sum of the (tension-positive) sigma_zz of the grains with 0 <= z < Rs: a part that adds over grains."""
     total = 0.0
     for zi, s in zip(z, szz):
         if 0.0 <= zi < silo_radius:
             total += s
+    return total
+
+
+def bottom_sigma_zz_of_sum(total: float, *, grain_volume: float, silo_radius: float, silo_area: float,
+                           column_height: float, grain_diameter: float) -> float:
+    """Compressive mean sigma_zz [Pa] of the bottom layer from ``bottom_stress_sum``."""
     height = min(silo_radius, max(column_height, grain_diameter))
     return -total * grain_volume / (silo_area * height)
 
 
+def bottom_sigma_zz(z, szz, *, grain_volume: float, silo_radius: float, silo_area: float,
+                    column_height: float, grain_diameter: float) -> float:
+    """Compressive mean sigma_zz [Pa] of the grains with 0 <= z < Rs (tension-positive ``szz``)."""
+    return bottom_sigma_zz_of_sum(bottom_stress_sum(z, szz, silo_radius), grain_volume=grain_volume,
+                                  silo_radius=silo_radius, silo_area=silo_area, column_height=column_height,
+                                  grain_diameter=grain_diameter)
+
+
+def band_stress_sums(z, szz, band_edges) -> list:
+    """Sum of the grains' sigma_zz in each band [lo, hi) of centre heights: a part that adds over grains."""
+    z, szz = np.asarray(z, float), np.asarray(szz, float)
+    return [szz[(z >= lo) & (z < hi)].sum() for lo, hi in zip(band_edges[:-1], band_edges[1:])]
+
+
+def band_grain_stresses_of_sums(sums, band_edges, *, grain_volume: float, silo_area: float) -> list:
+    """Compressive mean sigma_zz [Pa] in each band from ``band_stress_sums``."""
+    return [float(-s * grain_volume / (silo_area * (hi - lo))) for s, lo, hi in zip(sums, band_edges[:-1], band_edges[1:])]
+
+
 def band_grain_stresses(z, szz, band_edges, *, grain_volume: float, silo_area: float) -> list:
     """Compressive mean sigma_zz [Pa] of the grains whose centre is in each band [lo, hi)."""
-    z, szz = np.asarray(z, float), np.asarray(szz, float)
-    out = []
-    for lo, hi in zip(band_edges[:-1], band_edges[1:]):
-        sel = (z >= lo) & (z < hi)
-        out.append(float(-szz[sel].sum() * grain_volume / (silo_area * (hi - lo))))
-    return out
+    return band_grain_stresses_of_sums(band_stress_sums(z, szz, band_edges), band_edges, grain_volume=grain_volume,
+                                       silo_area=silo_area)
 
 
 def pressure_row(band_force, base_fz: float, bottom_szz: float, *, column_height: float, silo_radius: float,

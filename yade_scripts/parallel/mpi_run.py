@@ -44,7 +44,8 @@ from yade.minieigenHP import Vector3
 from yade.wrapper import Facet, PyRunner, Sphere
 
 from ..contract import ParameterError
-from ..sim.discharge import DischargeRun, run_from_params
+from ..sim.discharge import DischargeRun
+from ..sim.run_folder import run_from_params
 from .reference import ClearedStart
 
 O = mp.O        # mpy's own Omega wrapper: its flags (splitted, splittedOnce, splittedEngines) live on it
@@ -291,15 +292,18 @@ class MpiDischargeRun(ClearedStart, DischargeRun):
         self.mpi["interval_wall_time_s"] += time.time() - w0
         self.mpi["master_phase_wall_time_s"] = dict(PHASES)
 
-    def advance(self, progress_every: float = 10.0, checkpointer=None) -> str:
-        try:
-            return super().advance(progress_every, None)
-        finally:
-            if not LINK["in_interval"]:      # else the workers sit in mpy's collectives: main() aborts the job
-                by_rank = stop_all(self.timing)
-                self.mpi["phase_wall_time_s_by_rank"] = [r["phases"] for r in by_rank]
-                if self.timing:
-                    self.mpi["engine_time_s_by_rank"] = [r["engines"] for r in by_rank]
+    def checkpoint_due(self, checkpointer) -> bool:
+        """No checkpoints (``refuse_unsupported``); a signal stops the run at the next sample."""
+        return super().checkpoint_due(None)
+
+    def loop_ended(self) -> None:
+        """The serial bookkeeping, then the workers' last command (their times come back)."""
+        super().loop_ended()
+        if not LINK["in_interval"]:      # else the workers sit in mpy's collectives: main() aborts the job
+            by_rank = stop_all(self.timing)
+            self.mpi["phase_wall_time_s_by_rank"] = [r["phases"] for r in by_rank]
+            if self.timing:
+                self.mpi["engine_time_s_by_rank"] = [r["engines"] for r in by_rank]
 
     def write(self, status: str, meta: dict) -> None:
         if status == "interrupted":
@@ -328,7 +332,7 @@ def worker_loop() -> int:
         interval(cmd["chunk"], cmd["facets"])
 
 
-def main(p, options: dict):
+def main(p, options: dict, interrupt=None):
     """Rank 0: the run (returns run_from_params' (out_dir, meta)); a worker: its loop (returns None)."""
     mp.ACCUMULATE_FORCES = False            # every rank: the facet forces are reduced at samples instead
     mp.REALLOCATE_FREQUENCY = REALLOCATE_FREQUENCY
@@ -346,7 +350,7 @@ def main(p, options: dict):
     MpiDischargeRun.count_every_step = str(options.get("mpi_count_every_step", "0")) == "1"
     MpiDischargeRun.clear_contacts = str(options.get("clear_contacts", "0")) == "1"
     try:
-        return run_from_params(p, options, run_class=MpiDischargeRun)
+        return run_from_params(p, options, run_class=MpiDischargeRun, interrupt=interrupt)
     except BaseException:
         if LINK["in_interval"]:         # the run folder is written (failed); the workers cannot be reached
             traceback.print_exc()

@@ -1,17 +1,17 @@
 """The discharge: open the plug, step, sample, write the run folder (YADE's Python).
 
-``DischargeRun`` only steps the scene, gathers arrays from it, hands them to the
-measurement functions of ``yade_scripts.measure`` and writes what they return in the
-schema of ``yade_scripts.contract.schema``.  It fits nothing: every fitted number
+``DischargeRun`` steps the scene and, every sample interval, keeps the ledgers of the flow
+(crossings of the orifice plane, removals, put-backs) and asks the recorders
+(``sim.recorders``) for one row of the time series; the loop (``advance``) checks the stop
+rules of ``sim.loop`` and the checkpoint schedule.  A run mode (``parallel.mpi_run``,
+``parallel.reference``) changes the hooks ``_step``, ``_erase``, ``_put_back``,
+``checkpoint_due`` and ``loop_ended``, never the loop.  It fits nothing: every fitted number
 (plateau Q, rho_o/rho_b, ...) is computed by the ``analysis`` package from the files.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
-import shutil
-import sys
 import time
 
 import numpy as np
@@ -19,26 +19,23 @@ from yade.minieigenHP import Vector3
 from yade.wrapper import Omega, VTKRecorder
 
 from ..contract import schema
-from ..contract import identity
-from ..contract.runfiles import atomic_write_bytes, npz_bytes, wall_time_lost, write_meta, write_progress, write_table
+from ..contract.runfiles import atomic_write_bytes, npz_bytes, write_meta, write_progress, write_table
 from ..measure import feed, guard
-from ..measure.resolution import ResolutionLedger, flags as resolution_flags
-from ..measure.steady import MIN_BLOCK_S, MIN_BLOCKS, steady_flow_rate, time_to_target
 from ..measure.column import bulk_density, core_packing_fraction, free_surface_height, packing_fraction_profile
 from ..measure.crossings import PlaneLedger
 from ..measure.energy import EnergyBalance, grain_energies
-from ..measure.removals import RemovalLedger, leaving
 from ..measure.guard import SimulationUnstable
-from ..measure.pressure import (band_grain_stresses, band_normal_forces, band_stresses, bottom_sigma_zz,
-                                downward_force, pressure_row)
+from ..measure.pressure import downward_force
 from ..measure.profile import OrificeProfile
-from . import probes, scene, sidecar
-from .checkpoint import Checkpointer, make_key
-from .packing import load_or_build_packing, packing_note, settle
+from ..measure.removals import RemovalLedger, leaving
+from ..measure.resolution import ResolutionLedger, flags as resolution_flags
+from ..measure.steady import steady_flow_rate
+from . import probes, recorders, scene, sidecar
+from .loop import Interrupt, progress_line, stop_reason
+from .packing import packing_note, settle
+from .recorders import EnergyRecorder, Sample
 
 O = Omega()
-#: set by the run script's SIGTERM handler; the discharge checkpoints and stops at the next sample
-STOP = {"signal": None, "discharging": False}
 
 
 class DischargeRun:
@@ -87,6 +84,8 @@ class DischargeRun:
         self.potential_in = 0.0                           # their potential energy (W_in) [J]
         self.rng = np.random.default_rng([p.fill_seed, 12] + ([p.feed_seed] if p.feed_seed else []))   # where they are put
         self.resolution = ResolutionLedger(p.timestep, p.grain_diameter)   # how well contacts are resolved
+        self.recorders = recorders.active(p)
+        self.interrupt = Interrupt()                      # the run script's signal handler sets it
         # the scene and the settled column
         self.geo = scene.SiloGeometry(p)
         self.ids: list[int] = []
@@ -153,8 +152,9 @@ class DischargeRun:
 
     # -------------------------------------------------------------- sampling
     def sample(self, t: float) -> None:
-        """Record crossings and removals, one row of every time series, run the guard."""
-        p, m = self.p, self.p.grain_mass
+        """Record crossings and removals, then one row of every time series from the recorders
+        (``sim.recorders``), then run the guard."""
+        p = self.p
         pos, vel, ang = probes.grain_state(self.ids)
         self._guard_positions(t, pos)       # before the feed: a grain that flew away is an instability
         inside = self.plane.update(t, t - self.last_t, self.ids, pos, vel, ang)
@@ -171,39 +171,14 @@ class DischargeRun:
                 keep = ~gone
                 self.ids = [i for i, kp in zip(self.ids, keep) if kp]
                 pos, vel, ang, inside = pos[keep], vel[keep], ang[keep], inside[keep]
-        n_in = int(inside.sum())
         if self.plane.net_out > self.last_exit[1]:
             self.last_exit = (t, self.plane.net_out)
-        row = {"time_s": t, "mass_inside_kg": n_in * m, "grains_inside": n_in,
-               "discharged_mass_kg": self.plane.net_out * m, "grains_in_flight": len(self.ids) - n_in}
-        if p.feed:
-            row.update({"potential_in_cum_J": self.potential_in, "grains_put_back": len(self.insertions),
-                        "surface_height_m": float(pos[inside, 2].max() + p.grain_radius) if n_in else 0.0})
-        contacts = self._contacts(inside, vel)        # every run measures its resolution from them
-        if p.log_energy:
-            row.update(self._energy_rows(pos, vel, ang, inside, contacts))
-        if p.log_pressure:
-            row.update(self._pressure_row(t, pos, vel, inside, n_in * m, contacts))
-        if p.contact_dissipation:
-            now = self._yade_dissipation()
-            row.update({"dissipation_normal_damping_yade_J": now[0] - self.base_dissipation[0],
-                        "dissipation_shear_damping_yade_J": now[1] - self.base_dissipation[1],
-                        "dissipation_friction_yade_J": now[2] - self.base_dissipation[2]})
-        frac = self.plane.net_out / self.n0           # discharged fraction (past 1 in steady flow)
-        lo, hi = p.profile_window
-        if p.log_orifice_profile and lo <= frac and (frac <= hi or p.feed):   # steady flow: every sample past lo
-            self.profile.add(pos, vel, t)
-        for ts in p.snapshot_times:
-            key = f"t{ts:.4f}"
-            if key not in self.snapshots and t >= ts - 0.5 * p.sample_interval:
-                self.snapshots[key] = np.hstack([pos, vel]).astype(np.float32)
-        if p.slice_interval > 0:
-            times = self.snapshots.get("slice_times", np.zeros((0, 2)))
-            if t >= len(times) * p.slice_interval - 0.5 * p.sample_interval:
-                sel = np.abs(pos[:, 1]) < p.slice_half_width
-                self.snapshots[f"slice_{len(times):04d}"] = np.column_stack(
-                    [pos[sel, 0], pos[sel, 2], np.linalg.norm(vel[sel], axis=1)]).astype(np.float32)
-                self.snapshots["slice_times"] = np.vstack([times, [t, n_in * m]])
+        s = Sample(t, self.ids, pos, vel, ang, inside, self._contacts(inside, vel), probes)   # every run: its resolution
+        row = {}
+        for rec in self.recorders:
+            row.update(rec.record(self, s))
+        if not self.rows:
+            schema.TIMESERIES.check_row(row, p)      # a recorder that misses its columns fails at sample 0
         self._guard(t, pos, row)
         self.rows.append(row)
 
@@ -259,49 +234,6 @@ class DischargeRun:
             self.resolution.add_contacts(r["delta"], r["kno"], r["vn"], np.where(r["wall"], m, 0.5 * m), r["wall"])
         return c
 
-    def _energy_rows(self, pos, vel, ang, inside, c) -> dict:
-        """The energy group (the system above the plane) and the energy_all group."""
-        p = self.p
-        u, k_trans, k_rot = grain_energies(pos[inside], vel[inside], ang[inside], p.grain_mass, self.inertia, p.gravity)
-        row = self.energy.row(u, k_trans, k_rot, c["normal"], c["shear"], c["max_overlap"],
-                              self.plane.kinetic_out, 0.0,      # crossings are at z = 0: no potential leaves
-                              potential_in=self.potential_in)
-        u_a, kt_a, kr_a = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
-        all_ = self.energy_all.row(u_a, kt_a, kr_a, c["normal_all"], c["shear_all"], c["max_overlap"],
-                                   self.removals.kinetic_out, self.removals.potential_at_exit,
-                                   potential_in=self.potential_in)
-        row.update({"gravity_work_all_cum_J": all_["gravity_work_cum_J"],
-                    "kinetic_removed_cum_J": all_["kinetic_out_cum_J"],
-                    "dissipated_all_cum_J": all_["dissipated_cum_J"]})
-        return row
-
-    def _pressure_row(self, t, pos, vel, inside, mass_inside, contacts) -> dict:
-        p, geo = self.p, self.geo
-        nb = len(geo.band_edges) - 1
-        side = probes.facet_forces(geo.side_ids)
-        band_force = band_normal_forces(side, geo.side_normals, geo.side_band, nb)
-        base_fz = downward_force(probes.facet_forces(geo.base_ids + geo.plug_ids)[:, 2])
-        wall_fz = downward_force(side[:, 2])        # the grains push the wall down: it holds them up
-        szz = probes.body_stresses_zz(self.ids)
-        vol = 4.0 / 3.0 * math.pi * p.grain_radius ** 3
-        grains_band = band_grain_stresses(pos[:, 2], szz, geo.band_edges, grain_volume=vol, silo_area=p.silo_area)
-        for b, s in enumerate(band_stresses(band_force, geo.band_edges, p.silo_radius)):
-            self.band_rows.append({"time_s": t, "band_z_low_m": geo.band_edges[b],
-                                   "band_z_high_m": geo.band_edges[b + 1], "wall_sigma_rr_Pa": s,
-                                   "grains_sigma_zz_Pa": grains_band[b]})
-        z_col = mass_inside / (self.bulk_density * p.silo_area)
-        bottom = bottom_sigma_zz(pos[:, 2], szz, grain_volume=vol, silo_radius=p.silo_radius, silo_area=p.silo_area,
-                                 column_height=z_col, grain_diameter=p.grain_diameter)
-        base_area = p.silo_area - (0.0 if geo.plug_ids else p.orifice_area)
-        row = pressure_row(band_force, base_fz, bottom, column_height=z_col, silo_radius=p.silo_radius,
-                           base_area=base_area, silo_area=p.silo_area, grain_diameter=p.grain_diameter)
-        row.update({k: contacts[k] for k in ("base_contacts", "base_seam_doubles", "wall_contacts",
-                                             "wall_seam_doubles")})
-        row.update({"wall_force_z_N": wall_fz,
-                    "momentum_z_inside_kg_m_per_s": float(p.grain_mass * vel[inside, 2].sum()),
-                    "momentum_z_out_cum_kg_m_per_s": self.plane.momentum_z_out})
-        return row
-
     def _dt_text(self) -> str:
         return f"dt = {O.dt:.3e} s ({O.dt / self.p.rayleigh_time:.2f} t_R)"
 
@@ -334,26 +266,25 @@ class DischargeRun:
     def open_plug(self) -> None:
         """Start the ledgers and balances on the settled column, open the plug, take sample 0."""
         p = self.p
-        STOP["discharging"] = True         # from here a SIGTERM checkpoints at the next sample
         pos, vel, ang = probes.grain_state(self.ids)
         u0, _, _ = grain_energies(pos, vel, ang, p.grain_mass, self.inertia, p.gravity)
         self.plane = PlaneLedger(self.ids, pos[:, 2], p.grain_mass, self.inertia, p.gravity)
         self.energy, self.energy_all = EnergyBalance(u0), EnergyBalance(u0)
         if p.log_energy:
             inside = pos[:, 2] > 0.0
-            first = self._energy_rows(pos, vel, ang, inside, self._contacts(inside))
+            first = EnergyRecorder().record(self, Sample(0.0, self.ids, pos, vel, ang, inside, self._contacts(inside), probes))
             self.energy.set_reference(first)
             self.energy_all.set_reference(first)    # the same grains and contacts at the start
         self.settled_forces = {"weight_N": self.mass0 * p.gravity,
                                "settled_base_force_N": downward_force(probes.facet_forces(self.geo.base_ids + self.geo.plug_ids)[:, 2]),
                                "settled_wall_force_z_N": downward_force(probes.facet_forces(self.geo.side_ids)[:, 2])}
-        self.base_dissipation = self._yade_dissipation()
+        self.base_dissipation = self.yade_dissipation()
         self.geo.open_plug()
         print(f"[discharge] plug open: {self.n0} grains, rho_b = {self.bulk_density:.1f} kg/m^3", flush=True)
         self.t_open, self.it_open = O.time, O.iter
         self.sample(0.0)
 
-    def _yade_dissipation(self) -> tuple:
+    def yade_dissipation(self) -> tuple:
         """YADE's Approach-1 accumulators, continued across checkpoint reloads (O.load resets them)."""
         now = probes.contact_dissipation()
         return tuple(a + b for a, b in zip(self.dissipation_offset, now))
@@ -390,81 +321,72 @@ class DischargeRun:
         self._start_timing()
 
     def advance(self, progress_every: float = 10.0, checkpointer=None) -> str:
-        """Step and sample from where the run stands (the plug open) to a stop criterion or a signal."""
-        p = self.p
-        every = int(round(p.checkpoint_interval / p.sample_interval)) if p.checkpoint_interval > 0 else 0
+        """Step and sample from where the run stands (the plug open) to a stop rule or a signal.
+
+        The loop is the library's; a run mode changes its hooks: ``_step`` (one sample interval),
+        ``sample``, ``report_progress``, ``checkpoint_due`` and ``loop_ended``."""
         self._start_timing()
-        STOP["discharging"] = True
-        self._w_segment = w0 = last = time.time()
-        steps0 = O.iter
-        while True:
-            self._step()
-            t = O.time - self.t_open
-            ps = time.time()
-            self.sample(t)
-            self.python_time += time.time() - ps
-            frac = 1.0 - self.rows[-1]["grains_inside"] / self.n0
-            now = time.time()
-            if now - last > progress_every:
-                last = now
-                spent = self.wall_time + now - self._w_segment     # since the opening, resumed segments included
-                eta = spent * max(0.0, min((p.stop_discharged_fraction - frac) / max(frac, 1e-9),
-                                           (p.stop_time - t) / max(t, 1e-9)))
-                rate = (O.iter - steps0) / max(now - w0, 1e-9)
-                write_progress(self.out_dir, w0, time_s=t, iter=O.iter, discharged=frac)
-                if p.feed:       # steady flow: the fraction means nothing; show the flow rate so far
-                    q = self._steady_estimate()
-                    t_end = min(p.stop_time, time_to_target(q, t, p.sample_interval, p.stop_relative_error))
-                    eta = spent * max(0.0, (t_end - t) / max(t, 1e-9))
-                    what = (f"exits {self.plane.net_out}  Q = {1e3 * q.mean:.3f} g/s +- {100 * q.relative_error:.1f} %"
-                            if q is not None and q.enough else
-                            f"exits {self.plane.net_out}  Q: no error before {MIN_BLOCKS} blocks of {1e3 * MIN_BLOCK_S:g} ms")
-                else:
-                    what = f"discharged {100 * frac:5.1f} %"
-                print(f"[discharge] t = {t:.3f} s  {what}  {self.resolution.progress_text()}  "
-                      f"{self.grain_steps_per_second(self.wall_time + now - self._w_segment, partial=True):.2e} grain-steps/s  "
-                      f"{rate:.0f} steps/s  ETA {eta / 60:.1f} min", flush=True)
-            if frac >= p.stop_discharged_fraction - 1e-12:
-                reason = "discharged_fraction"
-                break
-            if t >= p.stop_time - 1e-12:
-                reason = "stop_time"
-                break
-            if not self.ids:
-                reason = "empty"
-                break
-            if p.clog_time > 0 and t - self.last_exit[0] >= p.clog_time - 1e-12:
-                reason = "clogged"      # an arch: nothing crossed the orifice for clog_time
-                break
-            if p.stop_relative_error > 0 and len(self.rows) % 20 == 0 and self._steady_error() <= p.stop_relative_error:
-                reason = "relative_error"
-                break
-            scheduled = bool(every) and checkpointer is not None and (len(self.rows) - 1) % every == 0
-            if scheduled:
-                self.checkpoint(checkpointer, reason="interval" if STOP["signal"] is None else f"signal {STOP['signal']}")
-            if STOP["signal"] is not None and (scheduled or not every):
-                # with a schedule the run stops at its next scheduled checkpoint, so the resumed run is the
-                # same computation as an uninterrupted one; without one it checkpoints at once
-                reason = "signal"
-                if checkpointer is not None and not every:
-                    self.checkpoint(checkpointer, reason=f"signal {STOP['signal']}")
-                break
-        STOP["discharging"] = False
+        self._w_segment = self._w_stretch = self._last_progress = time.time()
+        self._steps_stretch = O.iter
+        try:
+            while True:
+                self._step()
+                t = O.time - self.t_open
+                ps = time.time()
+                self.sample(t)
+                self.python_time += time.time() - ps
+                frac = 1.0 - self.rows[-1]["grains_inside"] / self.n0
+                if time.time() - self._last_progress > progress_every:
+                    self.report_progress(t, frac)
+                reason = stop_reason(self, t, frac)
+                if reason is None and self.checkpoint_due(checkpointer):
+                    reason = "signal"
+                if reason is not None:
+                    return reason
+        finally:
+            self.loop_ended()
+
+    def report_progress(self, t: float, frac: float) -> None:
+        """The progress line and ``progress.json`` (every ``progress_every`` seconds of wall time)."""
+        now = self._last_progress = time.time()
+        write_progress(self.out_dir, self._w_stretch, time_s=t, iter=O.iter, discharged=frac)
+        print(progress_line(self, t, frac, now), flush=True)
+
+    def checkpoint_due(self, checkpointer) -> bool:
+        """The checkpoint schedule (every ``checkpoint_interval`` of discharge time) and the stop signal:
+        True when the run stops on a signal.  With a schedule the run stops at its next scheduled
+        checkpoint, so the resumed run is the same computation as an uninterrupted one; without one it
+        checkpoints at once."""
+        p, sig = self.p, self.interrupt.signum
+        every = int(round(p.checkpoint_interval / p.sample_interval)) if p.checkpoint_interval > 0 else 0
+        scheduled = bool(every) and checkpointer is not None and (len(self.rows) - 1) % every == 0
+        if scheduled:
+            self.checkpoint(checkpointer, reason="interval" if sig is None else f"signal {sig}")
+        if sig is not None and (scheduled or not every):
+            if checkpointer is not None and not every:
+                self.checkpoint(checkpointer, reason=f"signal {sig}")
+            return True
+        return False
+
+    def loop_ended(self) -> None:
+        """The stretch's wall time, steps and engine times (also when the loop ended on an error)."""
         self.wall_time += time.time() - self._w_segment
         self.steps = O.iter - self.it_open
         self._stop_timing()
         O.timingEnabled = False
-        return reason
 
-    def _steady_estimate(self):
+    def sim_iter(self) -> int:
+        return O.iter
+
+    def steady_estimate(self):
         """The steady Q so far (measure.steady), None before 40 samples."""
         if len(self.rows) < 40:
             return None
         return steady_flow_rate([r["time_s"] for r in self.rows], [r["discharged_mass_kg"] for r in self.rows])
 
-    def _steady_error(self) -> float:
+    def steady_error(self) -> float:
         """Relative standard error of the steady Q so far (inf until it can be quoted)."""
-        est = self._steady_estimate()
+        est = self.steady_estimate()
         return est.relative_error if est is not None and est.enough else float("inf")
 
     # -------------------------------------------------------------- state
@@ -485,6 +407,8 @@ class DischargeRun:
         self.p, self.out_dir, self.packing, self.timing = p, out_dir, None, timing
         self.inertia = 0.4 * p.grain_mass * p.grain_radius ** 2
         self.chunk = max(1, int(round(p.sample_interval / p.timestep)))
+        self.recorders = recorders.active(p)
+        self.interrupt = Interrupt()
         for k, v in checkpointer.load(cur).items():
             setattr(self, k, v)
         self.checkpoint_bytes = checkpointer.size_bytes()
@@ -524,172 +448,3 @@ class DischargeRun:
         meta.update({"status": status, "measured": self.measured(), "resolution": res,
                      "flagged": bool(res["flags"]), "end_time": sidecar.iso_now()})
         write_meta(out, meta)
-
-
-# ---------------------------------------------------------------------------- one run
-def _read_json(path: str) -> dict:
-    try:
-        with open(path) as fh:
-            out = json.load(fh)
-        return out if isinstance(out, dict) else {}
-    except (OSError, ValueError):
-        return {}
-
-
-def checkpointer_for(p, out_dir: str) -> Checkpointer:
-    return Checkpointer(os.path.join(out_dir, schema.CHECKPOINT_DIR), make_key(p.to_dict()))
-
-
-def run_from_params(p, options: dict, run_class=None) -> tuple[str, dict]:
-    """Fill (or reuse the cached packing), discharge and write ``<results_dir>/<p.name>``.
-
-    A run folder that holds a checkpoint and is not complete resumes from it (``resume=0``
-    discards the checkpoint instead); a complete run is run again beside it (``rerun_beside``); a
-    folder of another run is refused (``identity.IdentityMismatch``).  ``run_class``
-    (default ``DischargeRun``) is the discharge's class: the MPI run mode passes its own.
-    """
-    run_class = run_class or DischargeRun
-    out_dir = os.path.join(options["results_dir"], p.name)
-    old_meta = identity.check_folder(out_dir, p, sidecar.engine()) or {}    # another run's folder: refused
-    if old_meta.get("status") == schema.COMPLETE:
-        return rerun_beside(p, options, out_dir, run_class)
-    os.makedirs(out_dir, exist_ok=True)
-    ck = checkpointer_for(p, out_dir)
-    cur = ck.current()
-    if cur is not None and str(options.get("resume", "1")) == "0":
-        ck.remove()
-        cur = None
-    if cur is not None:
-        ck.check(cur)                    # refuses a checkpoint of another scene definition
-    meta = sidecar.initial_meta(p)
-    w0 = time.time()
-    timing = str(options.get("timing", "0")).lower() in ("1", "true", "yes")
-    run = None
-    status = schema.FAILED
-    STOP["signal"] = None
-    try:
-        if cur is not None:
-            progress = _read_json(os.path.join(out_dir, schema.PROGRESS))
-            write_progress(out_dir, time.time(), time_s=cur["discharge_time_s"], iter=cur["iter"], resumed=True)
-            for k in ("start_time", "packing_file", "packing_reused", "fill_wall_time_s", "grains",
-                      "first_stretch_threads"):
-                if k in old_meta:
-                    meta[k] = old_meta[k]
-            run = run_class.resume(p, out_dir, ck, cur, timing=timing)
-            lost = wall_time_lost(progress, cur["wall_clock"], old_meta.get("resumes") or [], len(run.resumes))
-            # each stretch's threads and where it starts on the discharge's wall clock (the checkpoint's, which
-            # the run reloaded): the cost of a row resumed across thread counts is their sum of threads x wall
-            run.resumes.append({"time": sidecar.iso_now(), "checkpoint": cur["dir"],
-                                "discharge_time_s": cur["discharge_time_s"],
-                                "wall_time_lost_s": lost, "commit": meta["git"].get("commit"),
-                                "threads": meta["threads"], "wall_time_at_resume_s": run.wall_time})
-            print(f"[resume] from {cur['dir']} (discharge t = {cur['discharge_time_s']:.4f} s, written {cur['written']}; about "
-                  f"{lost:.0f} s of wall time since it was lost)", flush=True)
-            # the wall time of the processes before (a kill leaves only this meta to carry it on)
-            write_meta(out_dir, dict(meta, resumes=run.resumes, wall_time_s=old_meta.get("wall_time_s", 0.0)))
-            reason = run.advance(checkpointer=ck)
-        else:
-            meta["first_stretch_threads"] = meta["threads"]
-            write_meta(out_dir, meta)
-            packing, cached = load_or_build_packing(p, options["cache_dir"])
-            meta.update({"packing_file": os.path.relpath(packing, sidecar.REPO_ROOT), "packing_reused": cached,
-                         "fill_wall_time_s": time.time() - w0})
-            run = run_class(p, out_dir, packing, timing=timing)
-            meta["grains"] = run.n0
-            write_meta(out_dir, meta)            # the packing and the fill's wall time survive a kill
-            reason = run.run(checkpointer=ck)
-        meta.update({"stop_reason": reason, "steps": run.steps, "discharge_wall_time_s": run.wall_time,
-                     "python_sampling_time_s": run.python_time, "engine_times_s": run.engine_times,
-                     "grain_steps_per_s": run.grain_steps_per_second(), "resumes": run.resumes,
-                     "checkpoints": {"written": run.checkpoint_count, "wall_time_s": run.checkpoint_time,
-                                     "bytes": run.checkpoint_bytes}})
-        status = schema.COMPLETE if reason in schema.STOP_REASONS else schema.INTERRUPTED
-        if status == schema.INTERRUPTED:
-            meta["error"] = f"interrupted by signal {STOP['signal']}; resume by running the same command again"
-    except KeyboardInterrupt:
-        status = schema.INTERRUPTED
-        meta["error"] = "interrupted by a signal"
-        raise
-    except SimulationUnstable as exc:
-        status = schema.UNSTABLE
-        meta["error"] = str(exc)
-        raise
-    except Exception as exc:
-        meta["error"] = f"{type(exc).__name__}: {exc}"
-        raise
-    finally:
-        meta["wall_time_s"] = time.time() - w0 + old_meta.get("wall_time_s", 0.0) * (cur is not None)
-        if run is not None:
-            run.write(status, meta)
-        else:
-            meta.update({"status": status, "end_time": sidecar.iso_now()})
-            write_meta(out_dir, meta)
-        if status == schema.COMPLETE:
-            ck.remove()
-    return out_dir, meta
-
-
-#: where a complete run is run again: ``<results_dir>/RERUN_DIR/<name>``, compared, then removed or kept
-RERUN_DIR = ".rerun"
-
-
-def rerun_beside(p, options: dict, done: str, run_class) -> tuple[str, dict]:
-    """Run ``p`` again beside its complete folder ``done``, never over it; compare the two.
-
-    The run goes to ``<results_dir>/.rerun/<name>`` (resumable there like any run).  When every
-    file it writes equals the complete folder's, byte for byte (``meta.json`` less
-    ``identity.VOLATILE_META_KEYS``), the copy is removed and ``done`` is left as it was;
-    otherwise the copy is kept and the files that differ are named."""
-    scratch = os.path.join(options["results_dir"], RERUN_DIR)
-    copy = os.path.join(scratch, p.name)
-    if (_read_json(os.path.join(copy, schema.META)).get("status")) == schema.COMPLETE:
-        shutil.rmtree(copy)            # a copy kept from an earlier rerun that differed: this rerun replaces it
-    print(f"[run] {done} holds this run, complete: running it again in {scratch}, then comparing "
-          "(the complete folder is never written over)", flush=True)
-    again, meta = run_from_params(p, dict(options, results_dir=scratch), run_class)
-    if meta.get("status") != schema.COMPLETE:
-        return again, meta
-    differ = differing_files(done, again)
-    if differ:
-        print(f"[run] the rerun differs from {done} in {', '.join(differ)}: it is kept in {again}", flush=True)
-        return again, meta
-    print(f"[run] reproduced {done} byte for byte (every file; meta.json less its times, host and "
-          "provenance): the rerun is removed", flush=True)
-    shutil.rmtree(again)
-    os.utime(os.path.join(done, schema.META))      # the latest run is this one (its content is unchanged)
-    return done, meta
-
-
-def stable_meta(meta: dict) -> dict:
-    return {k: v for k, v in meta.items() if k not in identity.VOLATILE_META_KEYS}
-
-
-def differing_files(a: str, b: str) -> list:
-    """The files of run folders ``a`` and ``b`` that are not the same (``progress.json`` and the
-    checkpoint folder aside; ``meta.json`` compared less its volatile keys)."""
-    skip = {schema.PROGRESS, schema.CHECKPOINT_DIR, "vtk"}
-    names = sorted((set(os.listdir(a)) | set(os.listdir(b))) - skip)
-    out = []
-    for name in names:
-        fa, fb = os.path.join(a, name), os.path.join(b, name)
-        if not (os.path.isfile(fa) and os.path.isfile(fb)):
-            out.append(name)
-        elif name == schema.META:
-            if stable_meta(_read_json(fa)) != stable_meta(_read_json(fb)):
-                out.append(name)
-        else:
-            with open(fa, "rb") as x, open(fb, "rb") as y:
-                if x.read() != y.read():
-                    out.append(name)
-    return out
-
-
-def print_result(meta: dict, out_dir: str) -> None:
-    """The run's own end line: what it measured and how long it took (fits come from analysis)."""
-    s = meta["measured"]
-    print(f"[result] {meta['status']}: {s['grains']} grains, rho_b = {s['bulk_density_kg_per_m3']:.1f} kg/m^3, "
-          f"stop: {meta.get('stop_reason')}; discharge wall time {meta.get('discharge_wall_time_s', float('nan')):.0f} s "
-          f"({meta.get('grain_steps_per_s', float('nan')):.2e} grain-steps/s) -> {os.path.relpath(out_dir)}",
-          file=sys.stdout, flush=True)
-    for why in meta.get("resolution", {}).get("flags", []):
-        print(f"[result] FLAGGED (complete, but outside the accurate range): {why}", file=sys.stdout, flush=True)

@@ -50,6 +50,11 @@ def facet_forces(ids):
     return np.array(rows, dtype=float).reshape(-1, 3)
 
 
+def contact_pairs() -> np.ndarray:
+    """(id1, id2) of every real contact, in container order, as an (n, 2) integer array."""
+    return np.array([(i.id1, i.id2) for i in O.interactions.all(True)], dtype=np.int64).reshape(-1, 2)
+
+
 def contact_energies(share: dict, plane_of: dict | None = None, index: dict | None = None, vel=None,
                      overlap_from_force: bool = False) -> dict:
     """Elastic energies and the largest overlap over the real contacts [J, m].

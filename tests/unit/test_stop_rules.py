@@ -1,0 +1,62 @@
+"""The discharge's stop rules (``yade_scripts/sim/loop.py``: one table, no YADE needed to check it).
+
+Each rule is checked on a stand-in run just short of and just past its threshold; the table's
+names are the schema's stop reasons, so a complete run's ``stop_reason`` is always one of them.
+"""
+import types
+
+import pytest
+
+from yade_scripts.contract import schema
+from yade_scripts.contract.params import SiloParams
+from yade_scripts.sim import loop
+
+
+def _run(**changes):
+    p = SiloParams(**{"stop_discharged_fraction": 0.75, "stop_time": 1.0, "clog_time": 0.2, **changes})
+    run = types.SimpleNamespace(p=p, ids=[1, 2, 3], last_exit=(0.5, 10), rows=[{}] * 7, error=float("inf"))
+    run.steady_error = lambda: run.error
+    return run
+
+
+def test_the_rules_are_the_schema_stop_reasons():
+    assert sorted(n for n, _ in loop.STOP_RULES) == sorted(schema.STOP_REASONS)
+
+
+def test_nothing_stops_a_flowing_run_before_its_limits():
+    assert loop.stop_reason(_run(), 0.6, 0.5) is None
+
+
+@pytest.mark.parametrize("why, run, t, frac", [
+    ("discharged_fraction", _run(), 0.6, 0.75),
+    ("stop_time", _run(), 1.0, 0.5),
+    ("empty", types.SimpleNamespace(**{**vars(_run()), "ids": []}), 0.6, 0.5),
+    ("clogged", _run(), 0.7, 0.5),          # nothing crossed since t = 0.5: 0.2 s = clog_time
+])
+def test_each_rule_stops_the_run_at_its_threshold(why, run, t, frac):
+    assert loop.stop_reason(run, t, frac) == why
+
+
+def test_the_clog_rule_waits_for_clog_time_and_is_off_at_zero():
+    assert loop.stop_reason(_run(), 0.69, 0.5) is None
+    assert loop.stop_reason(_run(clog_time=0.0, stop_time=10.0), 5.0, 0.5) is None
+
+
+def test_the_relative_error_rule_is_read_every_20_samples_of_steady_flow():
+    run = _run(feed=True, stop_relative_error=0.02, stop_discharged_fraction=1.0)
+    run.error = 0.019
+    run.rows = [{}] * 39
+    assert loop.stop_reason(run, 0.6, 0.5) is None          # not a multiple of 20 samples
+    run.rows = [{}] * 40
+    assert loop.stop_reason(run, 0.6, 0.5) == "relative_error"
+    run.error = 0.021
+    assert loop.stop_reason(run, 0.6, 0.5) is None
+
+
+def test_the_first_rule_that_holds_names_the_stop():
+    # past the fraction and the time at once: the table's order decides
+    assert loop.stop_reason(_run(), 1.5, 0.8) == "discharged_fraction"
+
+
+def test_an_interrupt_starts_without_a_signal():
+    assert loop.Interrupt().signum is None

@@ -1,0 +1,61 @@
+"""The discharge loop's rules: when a run stops, and what it shows while it runs (YADE's Python).
+
+``STOP_RULES`` is the one table of the stop criteria, checked in its order after every sample;
+their names are the stop reasons of a complete run (``schema.STOP_REASONS``).  A signal is not a
+rule: ``Interrupt`` holds it (the run script's SIGTERM handler sets it; the run reads it at its
+checkpoint schedule, ``DischargeRun.checkpoint_due``).
+"""
+from __future__ import annotations
+
+from ..contract import schema
+from ..measure.steady import MIN_BLOCK_S, MIN_BLOCKS, time_to_target
+
+
+class Interrupt:
+    """A signal received, or None: the run checkpoints at its next scheduled sample and stops."""
+
+    def __init__(self):
+        self.signum = None
+
+
+#: (stop reason, test of the run at discharge time t [s] with discharged fraction frac), in the order checked
+STOP_RULES = (
+    ("discharged_fraction", lambda run, t, frac: frac >= run.p.stop_discharged_fraction - 1e-12),
+    ("stop_time", lambda run, t, frac: t >= run.p.stop_time - 1e-12),
+    ("empty", lambda run, t, frac: not run.ids),
+    # an arch: nothing crossed the orifice for clog_time
+    ("clogged", lambda run, t, frac: run.p.clog_time > 0 and t - run.last_exit[0] >= run.p.clog_time - 1e-12),
+    # the steady Q's standard error, every 20 samples
+    ("relative_error", lambda run, t, frac: run.p.stop_relative_error > 0 and len(run.rows) % 20 == 0
+     and run.steady_error() <= run.p.stop_relative_error),
+)
+assert sorted(name for name, _ in STOP_RULES) == sorted(schema.STOP_REASONS), "STOP_RULES must name schema.STOP_REASONS"
+
+
+def stop_reason(run, t: float, frac: float):
+    """The name of the first rule of ``STOP_RULES`` that holds, or None."""
+    for name, holds in STOP_RULES:
+        if holds(run, t, frac):
+            return name
+    return None
+
+
+def progress_line(run, t: float, frac: float, now: float) -> str:
+    """``[discharge] t = ...``: how far the run is, its speed and the time it still needs."""
+    p = run.p
+    spent = run.wall_time + now - run._w_segment     # since the opening, resumed segments included
+    eta = spent * max(0.0, min((p.stop_discharged_fraction - frac) / max(frac, 1e-9),
+                               (p.stop_time - t) / max(t, 1e-9)))
+    rate = (run.sim_iter() - run._steps_stretch) / max(now - run._w_stretch, 1e-9)
+    if p.feed:       # steady flow: the fraction means nothing; show the flow rate so far
+        q = run.steady_estimate()
+        t_end = min(p.stop_time, time_to_target(q, t, p.sample_interval, p.stop_relative_error))
+        eta = spent * max(0.0, (t_end - t) / max(t, 1e-9))
+        what = (f"exits {run.plane.net_out}  Q = {1e3 * q.mean:.3f} g/s +- {100 * q.relative_error:.1f} %"
+                if q is not None and q.enough else
+                f"exits {run.plane.net_out}  Q: no error before {MIN_BLOCKS} blocks of {1e3 * MIN_BLOCK_S:g} ms")
+    else:
+        what = f"discharged {100 * frac:5.1f} %"
+    return (f"[discharge] t = {t:.3f} s  {what}  {run.resolution.progress_text()}  "
+            f"{run.grain_steps_per_second(spent, partial=True):.2e} grain-steps/s  "
+            f"{rate:.0f} steps/s  ETA {eta / 60:.1f} min")
