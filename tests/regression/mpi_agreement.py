@@ -1,4 +1,4 @@
-"""The MPI run mode against the measured seed spread: the precision scene under mpy (#16).
+"""The MPI run mode against the measured seed spread: the precision scene under mpy.
 
     python tests/regression/mpi_agreement.py [--seeds 11 12] [--ranks 3] [--core 1]
 

@@ -1,4 +1,4 @@
-"""Regression tier: the paper's definitions on the baseline discharge (issue 10).
+"""Regression tier: the paper's definitions on the baseline discharge.
 
 The system of the energy balance is the grains above the orifice plane; forces on the
 base and the wall must hold the weight; the wall and its contacts carry over from the
