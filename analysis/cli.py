@@ -22,6 +22,8 @@ import warnings
 
 import numpy as np
 
+from yade_scripts.contract.params import SiloParams
+
 
 def _save(fig, out_dir: str, name: str) -> list[str]:
     import matplotlib.pyplot as plt
@@ -56,155 +58,32 @@ def _jsonable(o):
     return o
 
 
-def _fig_beverloo(group, result, summary, runs=()):
-    from analysis.report import figures, report
-    from analysis import studies
-    table = report.orifice_table(group, summary["runs"])
-    ck = (result["C_free"]["value"], result["k_free"]["value"]) if "C_free" in result else None
-    others = []       # the smaller series, each drawn on its own (fitted apart, never mixed into the main one)
-    for o in summary["across_runs"].get(report.series_key(studies.get("orifice")) + "_other") or []:
-        t = report.orifice_table([r for r in runs if r.name in o["runs"]], summary["runs"])
-        if len(t):
-            others.append((t, _series_label(o, runs)))
-    return figures.fig_beverloo(table, result["k_with_C_fixed"]["value"], ck, _series_label(result, runs), others)
-
-
-def _series_label(fits: dict, runs) -> str:
-    """A series by its silo, friction and flow mode: 'Ds = 10 mm, μ = 0.5, free'."""
-    first = next(r for r in runs if r.name in fits["runs"]) if fits["runs"] else None
-    mu = f", μ = {first.params.friction_grain:g}" if first is not None else ""
-    mode = {True: ", steady", False: ", free"}.get(fits.get("steady_flow"), "")
-    return f"Ds = {fits['silo_diameter_m'] * 1e3:g} mm{mu}{mode}"
-
-
-def _fig_orifice_profiles(group, result, summary, runs=()):
-    from analysis.report import figures
-    profiled = [r for r in group if r.orifice_profile is not None]
-    if len(profiled) < 2:
-        return None
-    return figures.fig_orifice_profiles(profiled, {r.name: summary["runs"][r.name].get("orifice_mean_density_ratio")
-                                                   for r in profiled})
-
-
-def _fig_friction(group, result, summary, runs=()):
-    from analysis.report import figures
-    rule = result.get("best_rule")
-    if result.get("steady"):
-        return figures.fig_friction_steady(result)
-    if not rule:
-        return None
-    # each run's own mu(I), and only where it is a fit (not at a bound of its fit: ``fits.bound_side``)
-    mu_fits = {n: v["mu_I"] for n, v in result["rules"][rule]["per_run"].items() if v.get("is_fit") is True}
-    return figures.fig_friction(group, mu_fits, rule)
-
-
-def _fig_q_of_head(group, result, summary, runs=()):
-    """The head study: (a) Q / Q(tallest head) beside the ODE's (and its Q / Q_inf); (b) Q against the head, steady
-    and, where there is one, a free discharge of the same silo while its column passes each head;
-    (c) W_d/Q against (wd) at each head; (d) the wall's sigma_rr(z) at each head against Walters."""
-    import matplotlib.pyplot as plt
-    rows = result.get("q_of_head") or []
-    if not rows:
-        return None
-    fig, ax = plt.subplots(2, 2, figsize=(10, 7.5))
-    h = np.array([r["head_over_Ds"] for r in rows])
-    a = ax[0, 0]
-    a.errorbar(h, [r["Q_over_Q_tallest"] for r in rows], yerr=[r["Q_over_Q_tallest_stderr"] for r in rows],
-               fmt="o", capsize=3, label="DEM, steady flow: Q / Q(tallest head)")
-    a.plot(h, [r["ode_Q_over_Q_ode_tallest"] for r in rows], "s--", label="ODE (Walters): Q / Q(tallest head)")
-    a.plot(h, [r["ode_Q_over_Q_inf"] for r in rows], "x:", color="C1", label="ODE (Walters): Q / Q_inf")
-    a.set_xlabel("head H / Ds")
-    a.set_ylabel("relative flow rate")
-    a.set_title("(a) Q against the head, relative")
-    a.legend(fontsize=8)
-    a = ax[0, 1]
-    a.errorbar(h, [1e3 * r["Q_kg_per_s"] for r in rows], yerr=[1e3 * r["Q_stderr_kg_per_s"] for r in rows],
-               fmt="o", capsize=3, label="steady flow at head H")
-    free_runs = sorted({v["free_run"] for v in result.get("validation") or []})
-    ds = group[0].params.silo_diameter
-    for name in free_runs:
-        f = summary["runs"][name]["flow_at_heads"]
-        fh = np.array([x["head_m"] for x in f]) / ds
-        fq, fe = np.array([x["Q_kg_per_s"] for x in f]) * 1e3, np.array([x["Q_stderr_kg_per_s"] for x in f]) * 1e3
-        a.plot(fh, fq, "-", color="C1", label=f"free discharge, column passing H ({name})")
-        a.fill_between(fh, fq - fe, fq + fe, color="C1", alpha=0.25)
-    a.set_xlabel("head H / Ds (column height M / (ρb As))")
-    a.set_ylabel("Q [g/s]")
-    a.set_title("(b) Q against the head")
-    a.legend(fontsize=7, loc="lower left")
-    a = ax[1, 0]
-    wd = [r for r in rows if "wd_J_per_kg" in r]
-    if wd:
-        hw = [r["head_over_Ds"] for r in wd]
-        a.errorbar(hw, [r["wd_J_per_kg"] for r in wd], yerr=[r["wd_stderr_J_per_kg"] for r in wd], fmt="o",
-                   capsize=3, label="DEM: W_d / Q (grains above the orifice plane)")
-        a.plot(hw, [r["wd_model_J_per_kg"] for r in wd], "s--", label="(wd), Walters, μ(I) = 0.2, α = 2.5")
-        mp = [r for r in wd if r.get("wd_over_model_measured_pressures")]
-        if mp:
-            a.plot([r["head_over_Ds"] for r in mp], [r["wd_J_per_kg"] / r["wd_over_model_measured_pressures"] for r in mp],
-                   "^:", label="(wd), measured pressures")
-        a.legend(fontsize=8)
-    a.set_xlabel("head H / Ds")
-    a.set_ylabel("W_d / Q [J/kg]")
-    a.set_title("(c) dissipation per mass discharged")
-    a = ax[1, 1]
-    for i, r in enumerate(rows):
-        prof = (summary["runs"][r["run"]].get("steady") or {}).get("wall_profile")
-        if not prof:
-            continue
-        z = 1e3 * np.array(prof["band_z_mid_m"])
-        a.errorbar(prof["wall_sigma_rr_Pa"], z, xerr=prof["wall_sigma_rr_stderr_Pa"], fmt="o", ms=3, capsize=2,
-                   color=f"C{i}", label=f"H = {r['head_over_Ds']:.2f} Ds")
-        a.plot(prof["walters_sigma_rr_Pa"], z, "--", color=f"C{i}")
-    a.set_xlabel("wall σrr [Pa]  (points: DEM per band; dashed: Walters)")
-    a.set_ylabel("z [mm]")
-    a.set_title("(d) wall pressure at each head")
-    if a.get_legend_handles_labels()[0]:
-        a.legend(fontsize=8)
-    else:
-        a.text(0.5, 0.5, "no wall pressures logged", ha="center", va="center", transform=a.transAxes)
-    fig.suptitle(f"Steady flow at constant head, Ds = {1e3 * ds:g} mm, Do = {1e3 * group[0].params.orifice_diameter:g} mm")
-    fig.tight_layout()
-    return fig
-
-
-#: figure name (as in ``studies.Study.figures``, also the file name) -> builder(series runs, the study's
-#: across-run results, the whole summary, every run) -> Figure or None
-STUDY_FIGURES = {"fig6_beverloo": _fig_beverloo, "fig8_friction": _fig_friction, "fig_q_of_head": _fig_q_of_head,
-                 "fig_orifice_profiles": _fig_orifice_profiles}
-
-
-#: every figure ``analyse`` draws (file names without extension), for the stale ones it removes
+#: the figures ``analyse`` draws besides the studies' own (file names without extension)
 FIGURES = ("fig3_energy_budget", "fig4_pressures", "fig5_dissipation", "fig7_flow_rate", "fig7_ode_along_discharge",
-           "fig_pressure_ratio", "grains_slice", "orifice_profile") + tuple(STUDY_FIGURES)
+           "fig_pressure_ratio", "grains_slice", "orifice_profile")
+
+
+def figure_names() -> tuple:
+    """Every figure ``analyse`` draws (file names without extension): ``FIGURES`` and each study's."""
+    from analysis import studies
+    return FIGURES + tuple(f.name for s in studies.STUDIES for f in s.figures)
 
 
 def _known_figure_files() -> set:
-    return ({f"{n}.{ext}" for n in FIGURES for ext in ("png", "pdf")}
+    """The files ``analyse`` writes in --out, for the stale ones it removes."""
+    return ({f"{n}.{ext}" for n in figure_names() for ext in ("png", "pdf")}
             | {"discharge_slice.gif", "discharge_slice.mp4", "discharge_slice_frame.png"})
 
 
 def _is_default_scene(run) -> bool:
     """The run's parameters are SiloParams' defaults (but for its name)."""
-    from yade_scripts.contract.params import SiloParams
     return run.params.replace(run_name="") == SiloParams()
 
 
-def _series_result(across: dict, study, group) -> dict:
-    """The fits of the series of ``study`` that holds the runs of ``group`` (the main one or a smaller
-    silo's, ``report.across_runs``); {} when none does."""
-    from analysis.report import report
-    names = {r.name for r in group}
-    key = report.series_key(study)
-    for res in [across.get(key)] + list(across.get(f"{key}_other") or []):
-        if res and names & (set(res.get("runs") or []) | set(res.get("refused") or {})):
-            return res
-    return {}
-
-
 def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, allow_flagged: bool = False) -> dict:
-    from analysis.report import figures, report
+    """Long by design: which figure is drawn from which runs, in one list, then the writes."""
     from analysis import studies
+    from analysis.report import figures, report
     from analysis.runs.io import ENERGY_COLUMNS, PRESSURE_COLUMNS, find_runs
     os.makedirs(out_dir, exist_ok=True)
     with warnings.catch_warnings(record=True):
@@ -222,7 +101,7 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
     # representative run): they are drawn against M, and a steady row holds one M (its series has fig. 6)
     overview = next((s for s in studies.STUDIES if s.overview), None)
     main_runs = [r for r in overview.main_series([r for r in runs if not r.params.feed])] if overview else []
-    main_fits = _series_result(across, overview, main_runs) if overview else {}
+    main_fits = report.series_result(across, overview, main_runs) if overview else {}
     if rep not in main_runs and not rep.params.feed:
         main_runs.insert(0, rep)
     jobs = []       # (figure name, builder); drawn in the order of their names (the paper's numbering)
@@ -242,10 +121,10 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
     if flowing:
         jobs.append(("fig7_flow_rate", lambda: figures.fig_flow_rate(flowing)))
     for study in studies.STUDIES:
-        result = across.get(report.series_key(study))
+        result = across.get(studies.series_key(study))
         if result and not result.get("fits_skipped"):
             group = [r for r in runs if r.name in result["runs"]]
-            jobs += [(name, functools.partial(STUDY_FIGURES[name], group, result, summary, runs)) for name in study.figures]
+            jobs += [(f.name, functools.partial(f.draw, group, result, summary, runs)) for f in study.figures]
     along = [r for r in runs if summary["runs"][r.name].get("ode_along_discharge")]
     if along:       # the ODE along the tallest real discharge
         tall = max(along, key=lambda r: r.initial_column_height)
@@ -361,9 +240,21 @@ def predict_cmd(words, out_dir: str) -> int:
     print("\n".join(echo))
     print(P.title(inputs))
     print("\n".join(P.report_lines(pred)))
-    for path in P.write(pred, out_dir):
+    for path in P.write(pred, out_dir) + [_prediction_png(pred, out_dir)]:
         print(f"wrote {path}")
     return 0
+
+
+def _prediction_png(pred, out_dir: str) -> str:
+    """prediction.png of a prediction (``figures.fig_prediction``) in ``out_dir``."""
+    import matplotlib.pyplot as plt
+
+    from analysis.report.figures import fig_prediction
+    fig = fig_prediction(pred)
+    png = os.path.join(out_dir, "prediction.png")
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return png
 
 
 # ------------------------------------------------------------------------------ arguments and errors

@@ -5,7 +5,7 @@ error, not a curve over M:
 
 * the head H: the mean column height z = M / (rho_b As) over the steady window;
 * Q, Q / Q_Beverloo and the ODE's Q at that mass (Walters closure, the paper's mu(I), alpha);
-* rho_o / rho_b (``fits.steady_orifice_density``);
+* rho_o / rho_b (``steady_orifice_density``);
 * W_d / Q of the paper's system (the grains above the orifice plane) against [wd] at H, with
   Walters' pressures and with the measured ones; the share of it that the fed grains' landing
   can account for (at most m g ``feed_gap`` each);
@@ -21,13 +21,23 @@ moving after that (``drift``).
 
 The free discharge side of the head study: ``free_flow_at_heads`` gives Q of a free discharge
 while its column passes given heights, for the validation of steady Q(H).
+
+A steady row against the model: mu(I) under a low-friction rule from the row's Q
+(``fit_mu_I_steady``), the wall's mobilised friction (``steady_wall_friction``), the energy budget
+g H - v^2/2 and its measured terms (``steady_energy_budget``, ``model_budget_terms``,
+``steady_energy_terms``), and the block errors of rho_o/rho_b and W_d/Q (``steady_orifice_density``,
+``steady_dissipation_ratio``).
 """
 from __future__ import annotations
 
+import math
+import warnings
+
 import numpy as np
 import pandas as pd
+from scipy.optimize import brentq
 
-from yade_scripts.measure.steady import autocorrelation_time, mser_start, steady_flow_rate, steady_mean
+from yade_scripts.measure.steady import BLOCK_TAUS, autocorrelation_time, mser_start, steady_flow_rate, steady_mean
 
 from analysis.measures import fits, pressure
 from analysis.model import theory
@@ -140,7 +150,10 @@ def wall_profile(run: Run, t0: float, head: float, B: float, tan_phi: float) -> 
 
 
 def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
-    """A steady run at its head: Q, rho_o/rho_b, W_d/Q and the pressures, with errors, against the model."""
+    """A steady run at its head: Q, rho_o/rho_b, W_d/Q and the pressures, with errors, against the model.
+
+    Long by design: one dict, summary.json's ``steady`` entry, built key by key.
+    """
     p = run.params
     fits.steady_flow(run)               # raises for a clogged run and for one too short for an error
     q_est, t0 = steady_start(run)
@@ -161,10 +174,10 @@ def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
            "ode_Q_inf_kg_per_s": float(theory.asymptotic_flow_rate(np.array([mass["value"]]), silo, model)[0])}
     out["ode_over_dem"] = out["ode_Q_kg_per_s"] / q
     try:
-        rho = fits.steady_orifice_density(run)
+        rho = steady_orifice_density(run)
         out["orifice_density_ratio"] = {"value": rho.value, "stderr": rho.stderr, "error_from": rho.note,
                                         "blocks": rho.details}
-        rho = fits.steady_orifice_density(run, mean="grains")      # v_o as the paper's worked example averages it
+        rho = steady_orifice_density(run, mean="grains")      # v_o as the paper's worked example averages it
         out["orifice_density_ratio_grain_mean"] = {"value": rho.value, "stderr": rho.stderr, "error_from": rho.note,
                                                    "blocks": rho.details}
     except ValueError as exc:
@@ -186,7 +199,7 @@ def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
             out["wall_profile_error"] = str(exc)
     if run.has(ENERGY_COLUMNS):
         try:
-            wd = fits.steady_dissipation_ratio(run, column="dissipated_cum_J")
+            wd = steady_dissipation_ratio(run, column="dissipated_cum_J")
             walters_wd = float(theory.dissipated_power_per_flow(np.array([mass["value"]]), silo, model)[0])
             d = {"value": wd.value, "stderr": wd.stderr, "model_walters_J_per_kg": walters_wd,
                  "ratio_walters": wd.value / walters_wd, "ratio_walters_stderr": wd.stderr / walters_wd,
@@ -228,3 +241,319 @@ def free_flow_at_heads(run: Run, heads, half_width: float, blocks: int = 5) -> l
                     "samples": int(sel.sum()), "time_s": float(np.mean(t[sel]))})
     return out
 
+
+# ------------------------------------------------------------------------------ the model against a steady row
+#: a row whose Q lies within this many standard errors beyond the Q a rule can reach gets that bound as its
+#: mu(I), marked as no fit (``at_bound``, ``is_fit``); further out the rule is refused for the row
+FIT_BOUND_SIGMAS = 2.0
+
+
+def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.ModelParams = theory.ModelParams(),
+                    bounds=(0.005, 0.6), rho_ratio: float | None = None) -> dict:
+    """mu(I) that makes the ODE's Q at a steady run's mass equal its steady Q, under one low-friction rule.
+
+    A steady run (constant head) gives one Q, so every rule that reaches it fits it exactly.  The
+    model's W_d/Q with Walters' pressures does not tell the rules apart either: substituted in [wd] they
+    give W_d/Q = g z - Q^2 / (2 rho_o^2 Ao^2) whatever mu(I), alpha, tan(phi) and B (the ODE is the energy
+    balance), see ``steady_energy_budget``.  What a rule does fix is tan(phi) (and B, alpha): its tan(phi)
+    is held against the wall's measured friction (``steady_wall_friction``), its Walters <sigma_rr>
+    against the measured one, and [wd] with the run's measured pressures at the fitted mu(I) and the
+    rule's alpha against the measured W_d/Q.  ``steady_summary``: ``summary`` of the run.
+    ``rho_ratio``: rho_o/rho_b in the ODE's prefactor (default the model's 0.5, which gives C = pi sqrt2/8).
+    mu(I)'s error is Q's through dQ/dmu(I).  A Q up to FIT_BOUND_SIGMAS errors beyond what the rule
+    reaches within ``bounds`` (under a rule that sets tan(phi) = mu(I), below 0.999 tan(delta)) gets the
+    bound as its mu(I); further out, ValueError names the ODE's range.  ``at_bound`` ("lower", "upper" or
+    None, ``fits.bound_side``: a root within ``fits.BOUND_TOLERANCE`` of a bound too) and ``is_fit`` say whether the
+    mu(I) is a fit; ``bounds`` are the bounds searched.
+
+    Returns {mu_I, mu_I_stderr, at_bound, is_fit, bounds, tan_phi, B, alpha, bracket_a and bracket_b (the ODE's bracket,
+    ``theory.bracket_coefficients``), head_slope (d ln Q / d ln M at the row's mass), sigma_rr_ratio (measured over the rule's
+    Walters), wd_measured_pressures_J_per_kg, wd_ratio_measured_pressures (measured W_d/Q over it) and
+    its stderr}; the last ones None where the run logged no pressures or no energy.
+
+    Long by design: one root search and the quantities at its root, which share the row's mass, silo and rule.
+    """
+    silo = run.silo()
+    mass = float(steady_summary["mass_inside_kg"]["value"])
+    z = float(silo.column_height(mass))
+    q, q_err = (float(steady_summary["Q_kg_per_s"][k]) for k in ("value", "stderr"))
+    base = params.replace(mu_wall=run.params.friction_wall)
+    if rho_ratio is not None:
+        base = base.replace(rho_ratio=float(rho_ratio))
+    lo, hi = bounds
+    if rule != "fixed":     # tan(phi) = mu(I) may not exceed tan(delta) [eq-B]
+        hi = min(hi, 0.999 * params.tan_delta)
+
+    def rule_params(mu):
+        return theory.apply_low_friction_rule(base, mu, rule)
+
+    def model_q(mu):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return float(theory.flow_rate(np.array([mass]), silo, rule_params(mu), warn=False)[0])
+    q_lo, q_hi = model_q(lo), model_q(hi)
+    q_min, q_max = min(q_lo, q_hi), max(q_lo, q_hi)
+    if q_min <= q <= q_max:
+        mu = float(brentq(lambda x: model_q(x) - q, lo, hi, xtol=1e-9))
+    elif q_err > 0 and min(abs(q - q_min), abs(q - q_max)) <= FIT_BOUND_SIGMAS * q_err:
+        mu = (lo if q_lo == q_min else hi) if q < q_min else (lo if q_lo == q_max else hi)
+    else:
+        raise ValueError(f"{run.path}: rule {rule}: the ODE gives Q = {1e3 * q_min:.3f}-{1e3 * q_max:.3f} g/s for "
+                         f"mu(I) = {lo:g}-{hi:.3g} at M = {1e3 * mass:.2f} g; the run's steady Q is "
+                         f"{1e3 * q:.3f} +- {1e3 * q_err:.3f} g/s")
+    h = 1e-4 * mu
+    a_, b_ = max(lo, mu - h), min(hi, mu + h)
+    dq = (model_q(b_) - model_q(a_)) / (b_ - a_)
+    mu_err = abs(q_err / dq) if dq else float("nan")
+    p = rule_params(mu)
+    a, b = theory.bracket_coefficients(silo, p)
+    at_bound = fits.bound_side(mu, (lo, hi))
+    out = {"mu_I": mu, "mu_I_stderr": mu_err, "at_bound": at_bound, "is_fit": at_bound is None,
+           "bounds": [float(lo), float(hi)], "tan_phi": p.tan_phi_value, "B": p.B_value,
+           "alpha": p.alpha, "bracket_a": a, "bracket_b": b, "head_slope": _head_slope(mass, silo, p),
+           "sigma_rr_ratio": None, "wd_measured_pressures_J_per_kg": None,
+           "wd_ratio_measured_pressures": None, "wd_ratio_measured_pressures_stderr": None}
+    press = steady_summary.get("pressures") or {}
+    srr, szz = press.get("wall_sigma_rr_mean_Pa"), press.get("bottom_sigma_zz_grains_Pa")
+    if srr:
+        out["sigma_rr_ratio"] = float(srr["value"]) / float(theory.mean_sigma_rr(z, silo, p.B_value, p.tan_phi_value))
+    wd = steady_summary.get("dissipation_per_mass_J_per_kg")
+    if srr and szz and wd:
+        def wd_of(mu_):
+            return float(theory.dissipated_power_per_flow(np.array([mass]), silo, rule_params(mu_),
+                                                          sigma_rr_mean=np.array([srr["value"]]),
+                                                          sigma_zz_base=np.array([szz["value"]]))[0])
+        model = wd_of(mu)
+        model_err = abs((wd_of(b_) - wd_of(a_)) / (b_ - a_) * mu_err)     # mu(I)'s error carried into [wd]
+        ratio = float(wd["value"]) / model
+        out.update(wd_measured_pressures_J_per_kg=model, wd_ratio_measured_pressures=ratio,
+                   wd_ratio_measured_pressures_stderr=ratio * math.hypot(float(wd["stderr"]) / float(wd["value"]),
+                                                                         model_err / model))
+    return out
+
+
+def _head_slope(mass: float, silo: theory.Silo, params: theory.ModelParams, eps: float = 1e-3) -> float:
+    """d ln Q / d ln M of the ODE (Walters closure) at ``mass``: about 0 on a plateau (a = 0), 1/2 where Q grows
+    as the root of the head (a > 0, tall columns), below 0 where it falls with the head (a < 0 past F's peak)."""
+    q = theory.flow_rate(np.array([mass * (1 - eps), mass * (1 + eps)]), silo, params, warn=False)
+    return float(np.log(q[1] / q[0]) / np.log((1 + eps) / (1 - eps))) if np.all(q > 0) else float("nan")
+
+
+def steady_energy_budget(run: Run, steady_summary: dict, rho_ratio: float = 0.5, k: float = theory.K_PAPER) -> float:
+    """The model's W_d/Q at a steady run's Q and head [J/kg]: g z - Q^2 / (2 rho_o^2 Ao^2), Ao of Do - k d.
+
+    This is [wd] with Walters' pressures at whatever mu(I) makes the ODE give that Q (every rule, every
+    alpha): the ODE is the energy balance W_d = W_g - W_out.  Measured W_d/Q over it checks that budget
+    (with the model's rho_o/rho_b = 0.5 or the run's measured one), not a closure."""
+    t = model_budget_terms(run, steady_summary, rho_ratio, k)
+    return t["model_gravity"] - t["model_kinetic_out"]
+
+
+def model_budget_terms(run: Run, steady_summary: dict, rho_ratio: float = 0.5, k: float = theory.K_PAPER) -> dict:
+    """The model's budget terms at a steady row's mass and Q [J/kg]: ``model_gravity`` g H (H the column
+    height of the mass inside), ``model_kinetic_out`` v^2/2 with v = Q / (rho_o rho_b Ao), Ao of Do - k d."""
+    silo = run.silo()
+    head = float(silo.column_height(float(steady_summary["mass_inside_kg"]["value"])))
+    v = float(steady_summary["Q_kg_per_s"]["value"]) / (rho_ratio * silo.bulk_density * silo.orifice_area(k))
+    return {"head_m": head, "model_gravity": silo.gravity * head, "model_kinetic_out": 0.5 * v * v}
+
+
+def steady_wall_friction(run: Run, steady_summary: dict) -> fits.Estimate:
+    """The wall's mobilised friction over a steady window: tan(phi) = F_wall,z / (<sigma_rr> pi Ds z), the
+    vertical force the wall takes over the radial force on the wetted wall (the column height z of each
+    sample), the steady mean of its samples after their own transient, with their error (``_estimate``).  Walters'
+    tan(phi) is this ratio: his column's wall shear is tan(phi) sigma_rr.  ``.drift`` (``drift``)
+    says whether it is still moving over the window (then it is no steady value)."""
+    ts = run.timeseries
+    for col in ("wall_force_z_N", "wall_sigma_rr_mean_Pa", "column_height_m"):
+        if col not in ts.columns:
+            raise ValueError(f"{run.path}: no {col} (log_pressure was off)")
+    after = ts["time_s"].to_numpy() >= float(steady_summary["steady_from_s"]) - 1e-12
+    area = math.pi * run.params.silo_diameter * ts["column_height_m"].to_numpy()[after]
+    srr = ts["wall_sigma_rr_mean_Pa"].to_numpy()[after]
+    if np.any(srr * area <= 0):
+        raise ValueError(f"{run.path}: a sample without radial wall stress in the steady window")
+    ratio = ts["wall_force_z_N"].to_numpy()[after] / (srr * area)
+    e = _estimate(ratio)
+    d = e["drift"]
+    note = (f"; drifting: {d['first_third']:.3g} in the first third of the window, {d['last_third']:.3g} in the "
+            f"last ({d['z']:+.1f} errors)" if d["drifting"] else "")
+    t0 = ts["time_s"].to_numpy()[after][e["start_sample"]]
+    out = fits.Estimate(float(e["value"]), float(e["stderr"]),
+                   f"wall F_z / (<s_rr> pi Ds z) from t = {t0:.3f} s, {e['error_from']}{note}")
+    out.drift = d
+    return out
+
+
+# ------------------------------------------------------------------------------ steady-flow errors
+def _steady_blocks(run: Run):
+    """(Q estimate, sample index of each block's rows) of a steady run: the blocks of its Q error."""
+    ts = run.timeseries
+    est = steady_flow_rate(ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy())
+    return est, [np.asarray(r) for r in est.block_indices(len(ts) - 1)]      # over the increments
+
+
+#: blocks with orifice samples needed for the block error of a steady rho_o/rho_b
+MIN_RING_BLOCKS = 6
+#: where fewer of Q's blocks hold orifice samples (a profile window that opens late), the error comes from
+#: MIN_RING_BLOCKS shorter blocks of the ring window, at least this long [s] and 5 tau of the ratio's residual
+#: q_i - R rho_b Ao v_o,i (per sample).  Measured on the Ds = 30 mm rows (Do = 9, 10 mm, their ring windows cut
+#: at 0.392 s as Do = 8 mm's opened): 13-sample (32.5 ms) blocks gave 1.8x and 0.85x the error of Q's 21-sample
+#: ones over the same samples; the residual's tau was 1 sample on all three (v_o's own, 2-7, is slower but small).
+MIN_SHORT_RING_BLOCK_S = 0.025
+
+
+def _short_ring_blocks(t, first: float, est, tau_residual: float) -> list:
+    """MIN_RING_BLOCKS blocks of increments, as long as fit, over the steady window's increments from the one
+    that ends on the first ring sample (``first``); the oldest remainder is left out."""
+    dt = float(np.median(np.diff(t)))
+    idx = np.arange(est.start, len(t) - 1)
+    idx = idx[t[idx + 1] >= first - 0.25 * dt]
+    length = len(idx) // MIN_RING_BLOCKS
+    need = max(int(math.ceil(MIN_SHORT_RING_BLOCK_S / dt * (1 - 1e-3))), int(math.ceil(BLOCK_TAUS * est.tau)),
+               int(math.ceil(BLOCK_TAUS * tau_residual)))
+    if length < need:
+        raise ValueError(f"only {len(idx)} samples of the steady window hold orifice samples (from t = {first:.3f} s): "
+                         f"{MIN_RING_BLOCKS} blocks of at least {need} samples ({MIN_SHORT_RING_BLOCK_S * 1e3:g} ms, "
+                         f"{BLOCK_TAUS:g} tau of the exits and {BLOCK_TAUS:g} tau = {tau_residual:.1f} samples of "
+                         f"rho_o's residual) need {MIN_RING_BLOCKS * need}: no block error for rho_o/rho_b")
+    skip = len(idx) - MIN_RING_BLOCKS * length
+    return [idx[skip + k * length: skip + (k + 1) * length] for k in range(MIN_RING_BLOCKS)]
+
+
+def steady_orifice_density(run: Run, mean: str = "area") -> fits.Estimate:
+    """rho_o/rho_b over the steady window, with the standard error of its block values.
+
+    Each block (the blocks of Q's error, ``measure.steady``) gives Q_b from its exits and
+    v_o,b from the ring sums of the orifice profile sampled in it (``snapshots.npz``
+    ``orifice_ring_*``), averaged as ``mean`` says (``fits.orifice_velocity``: the area mean of v_o(r),
+    or the mean over the grains in the slab); rho_o,b = Q_b / (v_o,b Ao).  The value is that of
+    the blocks used, all their rings summed (from the t the note gives: the partial block before them
+    is left out), the error sd(block values) / sqrt(blocks).  Where fewer than MIN_RING_BLOCKS of Q's
+    blocks hold rings (a profile window that opened late), the blocks are MIN_RING_BLOCKS shorter ones
+    over the part that does (``details["short"]``; see MIN_SHORT_RING_BLOCK_S; with 6 blocks the error is
+    itself good to about +-30 %).  Circle only.
+
+    Long by design: the block values share the ring sums read once at its start.
+    """
+    if mean not in fits.ORIFICE_MEANS:
+        raise ValueError(f"mean = {mean!r}: allowed {', '.join(fits.ORIFICE_MEANS)}")
+    p = run.params
+    snaps = run.snapshots or {}
+    if "orifice_ring_sum_v" not in snaps:
+        raise ValueError(f"{run.path}: no per-sample orifice rings in snapshots.npz (load with snapshots=True; "
+                         "runs before they were recorded have none)")
+    if p.orifice_shape != "circle":
+        raise ValueError(f"{run.path}: the orifice profile is radial; no mean velocity for a {p.orifice_shape} orifice")
+    est, blocks = _steady_blocks(run)
+    if not est.enough:
+        raise ValueError(f"{run.path}: only {est.blocks} blocks after the transient: run longer for an error")
+    ts = run.timeseries
+    t, out = ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy()
+    ring_t = np.asarray(snaps["orifice_ring_times"], float)
+    sum_v, count = np.asarray(snaps["orifice_ring_sum_v"], float), np.asarray(snaps["orifice_ring_count"], float)
+    e = np.asarray(snaps["orifice_ring_edges"], float)
+    area_bin = math.pi * (e[1:] ** 2 - e[:-1] ** 2)
+    inside = e[1:] <= 0.5 * p.orifice_diameter + 1e-12
+    tol = 0.25 * p.sample_interval
+
+    def ratio(rows) -> float:
+        t0, t1 = t[rows[0]], t[rows[-1] + 1]          # increment i runs from sample i to i + 1
+        sel = (ring_t > t0 + tol) & (ring_t <= t1 + tol)
+        if not sel.any():
+            return float("nan")
+        sv, c = sum_v[sel].sum(axis=0), count[sel].sum(axis=0)
+        v_o = fits.orifice_velocity(sv[inside], c[inside], area_bin[inside], mean)
+        q = (out[rows[-1] + 1] - out[rows[0]]) / (t1 - t0)
+        return q / (v_o * p.orifice_area) / run.bulk_density if v_o > 0 else float("nan")
+    # the rings are sampled inside the run's profile_window only: blocks before its first ring sample
+    # (a window that opens after a discharged fraction) are left out, blocks inside must all have some
+    first = ring_t.min() if len(ring_t) else float("inf")
+    blocks = [rows for rows in blocks if t[rows[0]] >= first - tol - p.sample_interval]
+    short = len(blocks) < MIN_RING_BLOCKS
+    if short:
+        if not len(ring_t):
+            raise ValueError(f"{run.path}: no orifice ring samples in the steady window: no block error for rho_o/rho_b")
+        try:
+            blocks = _short_ring_blocks(t, first, est, _ratio_residual_tau(t, out, ring_t, sum_v, count, area_bin,
+                                                                         inside, mean, p, run.bulk_density))
+        except ValueError as exc:
+            raise ValueError(f"{run.path}: only {len(blocks)} of Q's blocks hold orifice samples (need "
+                             f"{MIN_RING_BLOCKS}), and {exc}") from None
+    vals = np.array([ratio(rows) for rows in blocks])
+    if not np.all(np.isfinite(vals)):
+        raise ValueError(f"{run.path}: a block without orifice samples or flow: no block error for rho_o/rho_b")
+    whole = ratio(np.concatenate(blocks))
+    n = len(blocks[0])
+    block_s = float(t[blocks[0][-1] + 1] - t[blocks[0][0]])
+    kind = (f"short blocks of {1e3 * block_s:.1f} ms (Q's: {est.block} samples)" if short
+            else f"blocks of {est.block} samples")
+    return fits.Estimate(whole, float(vals.std(ddof=1) / math.sqrt(len(vals))),
+                    f"rho_o/rho_b over {len(vals)} {kind} from t = {t[blocks[0][0]]:.3f} s",
+                    details={"short": short, "count": len(vals), "samples": n, "block_s": block_s,
+                     "q_block_samples": est.block, "from_s": float(t[blocks[0][0]])})
+
+
+def _ratio_residual_tau(t, out, ring_t, sum_v, count, area_bin, inside, mean, p, bulk_density) -> float:
+    """Integrated autocorrelation time [samples] of rho_o's linearised residual per ring sample,
+    q_i - R rho_b Ao v_o,i (q_i: the exits of the increment that ends on the sample, R: the pooled ratio)."""
+    j = np.clip(np.searchsorted(t, ring_t - 0.25 * p.sample_interval), 1, len(t) - 1)
+    q = (out[j] - out[j - 1]) / (t[j] - t[j - 1])
+    v = np.array([fits.orifice_velocity(sum_v[i][inside], count[i][inside], area_bin[inside], mean)
+                  for i in range(len(ring_t))])
+    if v.sum() <= 0:
+        return 1.0
+    r = q.sum() / (v.sum() * p.orifice_area * bulk_density)
+    return autocorrelation_time(q - r * bulk_density * p.orifice_area * v)
+
+
+def steady_dissipation_ratio(run: Run, column: str = "dissipated_all_cum_J") -> fits.Estimate:
+    """W_d/Q over the steady window [J/kg]: dissipated energy per mass that left.
+
+    ``column``: ``dissipated_all_cum_J`` (every grain of the simulation, what YADE's counters
+    see) or ``dissipated_cum_J`` (the grains above the orifice plane: the paper's system, the
+    one [wd] models).  The ratio R = sum dW_d / sum dM over the window; its error is that of the
+    steady mean of the residual increments dW_d - R dM (``measure.steady``, blocks of at least 5
+    correlation times) over the mean dM.
+    """
+    ts = run.timeseries
+    if column not in ts.columns:
+        raise ValueError(f"{run.path}: no {column} (log_energy was off)")
+    est, _ = _steady_blocks(run)
+    dw = np.diff(ts[column].to_numpy())[est.start:]
+    dm = np.diff(ts["discharged_mass_kg"].to_numpy())[est.start:]
+    r = float(dw.sum() / dm.sum())
+    res = steady_mean(dw - r * dm, start=0)
+    if not res.enough:
+        raise ValueError(f"{run.path}: only {res.blocks} blocks for the W_d/Q error: run longer")
+    return fits.Estimate(r, float(res.stderr / dm.mean()), f"W_d/Q from t index {est.start}, {res.blocks} blocks")
+
+
+def steady_energy_terms(run: Run, steady_summary: dict, rho_ratio: float = 0.5, k: float = theory.K_PAPER) -> dict:
+    """The measured terms of a steady row's energy budget per kg discharged, beside the model's [J/kg].
+
+    Over the window of W_d/Q (``steady_dissipation_ratio``): ``gravity_work`` W_g/Q and ``kinetic_out``
+    W_out/Q of the paper's system, and ``entry_height_m``, the mass-weighted mean height z_in at which
+    the feed put grains back (W_in / (g x mass put back)).  The model's budget
+    (``steady_energy_budget``) is g H - v^2/2 with H the mass's column height and v = Q / (rho_o rho_b Ao),
+    Ao of Do - k d: ``model_gravity`` g H and ``model_kinetic_out`` v^2/2 are its two terms, so W_d/Q over
+    the budget splits into where the grains enter (z_in against H) and what they carry out (W_out/Q, the
+    translational and rotational energy of each crossing, against v^2/2).  A measured rho_o/rho_b is defined
+    on the full orifice area: pass k = 0 with it, and v is the measured v_o."""
+    ts = run.timeseries
+    for col in ("gravity_work_cum_J", "kinetic_out_cum_J", "potential_in_cum_J", "grains_put_back"):
+        if col not in ts.columns:
+            raise ValueError(f"{run.path}: no {col} (a steady run with log_energy on has it)")
+    est, _ = _steady_blocks(run)
+    window = slice(est.start, None)
+
+    def per_kg(col):
+        return float(np.diff(ts[col].to_numpy())[window].sum() / dm)
+    dm = float(np.diff(ts["discharged_mass_kg"].to_numpy())[window].sum())
+    put_back = float(np.diff(ts["grains_put_back"].to_numpy())[window].sum()) * run.params.grain_mass
+    if dm <= 0 or put_back <= 0:
+        raise ValueError(f"{run.path}: no grains left or were put back in the steady window")
+    win = float(np.diff(ts["potential_in_cum_J"].to_numpy())[window].sum())
+    return dict(model_budget_terms(run, steady_summary, rho_ratio, k),
+                gravity_work=per_kg("gravity_work_cum_J"), kinetic_out=per_kg("kinetic_out_cum_J"),
+                entry_height_m=win / (run.silo().gravity * put_back))

@@ -19,12 +19,15 @@ with a warning that gives the numbers.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
 import warnings
 from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+import pandas as pd
 
 from analysis.model import theory
 from analysis.model.units import format_si, parse_quantity
@@ -299,14 +302,10 @@ def report_lines(p: Prediction) -> list[str]:
 
 
 def write(p: Prediction, out_dir: str) -> list[str]:
-    """prediction.csv (t, M, z, Q), pressures.csv, prediction.json and prediction.png in ``out_dir``."""
-    import json
-    import os
-
-    import pandas as pd
+    """prediction.csv (t, M, z, Q), pressures.csv and prediction.json in ``out_dir`` (the figure,
+    prediction.png, is the CLI's: ``analysis.report.figures.fig_prediction``)."""
     os.makedirs(out_dir, exist_ok=True)
     d = p.discharge
-    paths = []
     csv = os.path.join(out_dir, "prediction.csv")
     pd.DataFrame({"time_s": d.t, "mass_kg": d.mass, "height_m": p.inputs.silo.column_height(d.mass),
                   "flow_rate_kg_per_s": d.flow_rate}).to_csv(csv, index=False, float_format="%.8g")
@@ -315,11 +314,4 @@ def write(p: Prediction, out_dir: str) -> list[str]:
     js = os.path.join(out_dir, "prediction.json")
     with open(js, "w") as fh:
         json.dump(p.summary(), fh, indent=1, default=float)
-    paths += [csv, pcsv, js]
-    from analysis.report.figures import fig_prediction
-    fig = fig_prediction(p)
-    png = os.path.join(out_dir, "prediction.png")
-    fig.savefig(png, dpi=120)
-    import matplotlib.pyplot as plt
-    plt.close(fig)
-    return paths + [png]
+    return [csv, pcsv, js]

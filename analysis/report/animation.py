@@ -30,7 +30,10 @@ def slice_frames(run: Run) -> tuple[np.ndarray, list[np.ndarray]]:
 
 
 def animate(run: Run, out_base: str, fps: float = 10.0, frames: int = 60, dpi: int = 80) -> list[str]:
-    """Write ``out_base``.gif (and .mp4 with ffmpeg); return the paths written."""
+    """Write ``out_base``.gif (and .mp4 with ffmpeg); return the paths written.
+
+    Long by design: one figure whose frames share the patches it sets up.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

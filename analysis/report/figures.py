@@ -1,25 +1,30 @@
 """Figures: each function takes data and returns a matplotlib Figure (only the CLI writes files).
 
-Numbering follows the paper: Fig. 3 energy budget, 4 pressures, 5 dissipation,
-6 Beverloo, 7 Q(M) and M(t), 8 friction series; plus the local pressure ratio K(z),
-a slice of grains and the orifice profiles.  Every label says which measured quantity
+Numbering follows the paper: Fig. 3 energy budget, 4 pressures, 5 dissipation, 7 Q(M) and M(t);
+plus the local pressure ratio K(z), the ODE along a real discharge, a slice of grains, the orifice
+profile of one run and a prediction without DEM.  The studies' own figures (6 Beverloo, 8 friction,
+the head study's, the orifice profiles of a series) are in their modules of ``analysis.studies``.  Every label says which measured quantity
 is drawn (see ``analysis.measures.pressure`` for which pressure is compared with which).
 """
 from __future__ import annotations
 
-import math
+import textwrap
 import warnings
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.collections import PatchCollection  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
 import numpy as np  # noqa: E402
 
-from analysis.measures import fits, pressure  # noqa: E402
-from analysis.model import theory
+from analysis.measures import fits, ode_discharge, pressure  # noqa: E402
+from analysis.model import theory  # noqa: E402
+from analysis.model.predict import title  # noqa: E402
 from analysis.measures.energy import DEFAULT_WINDOW_S, powers, smoothed  # noqa: E402
 from analysis.runs.io import Run  # noqa: E402
+from analysis.studies.common import run_label  # noqa: E402
 
 
 def _own_fits(fits_by_run, what: str) -> dict:
@@ -36,11 +41,6 @@ def _is_fit(fit) -> bool:
     return isinstance(fit, dict) and fit.get("is_fit") is True
 
 
-def _label(run: Run) -> str:
-    p = run.params
-    return f"Do = {p.orifice_diameter * 1e3:g} mm, Ds = {p.silo_diameter * 1e3:g} mm, μ = {p.friction_grain:g}"
-
-
 def fig_energy_budget(run: Run, window_s: float = DEFAULT_WINDOW_S):
     """Fig. 3: powers of the work-energy balance of the grains above the orifice plane against time."""
     pw = powers(run, window_s)
@@ -54,7 +54,7 @@ def fig_energy_budget(run: Run, window_s: float = DEFAULT_WINDOW_S):
         ax.semilogy(pw["time_s"], np.clip(y, 1e-12, None), label=lab)
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("power [W]")
-    ax.set_title(f"Energy budget of the grains above the orifice plane z = 0\n({_label(run)}; smoothing "
+    ax.set_title(f"Energy budget of the grains above the orifice plane z = 0\n({run_label(run)}; smoothing "
                  f"{window_s * 1e3:g} ms)", fontsize=9)
     ax.legend(fontsize=8, ncol=2)
     fig.tight_layout()
@@ -70,6 +70,8 @@ def fig_pressures(runs, tan_delta_fits: dict | None = None, series_fit: dict | N
     ``series_fit``: the series' fit over all runs together, stated in the title (drawn over no run).
     Right panel: dots, base force / As against eq-szzo (lines); crosses, the grains' mean
     sigma_zz over the bottom Rs against Walters averaged over that layer (dotted, paper's tan delta).
+
+    Long by design: the two panels share each run's colour and Walters lines.
     """
     own = _own_fits(tan_delta_fits, "fig_pressures")
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
@@ -83,7 +85,7 @@ def fig_pressures(runs, tan_delta_fits: dict | None = None, series_fit: dict | N
         td_fit = float(fit["value"]) if _is_fit(fit) else None
         nofit = fits.bound_text(fit) if isinstance(fit, dict) and "value" in fit else None
         axes[0].plot(m * 1e3, srr, ".", ms=2, color=c, alpha=0.5,
-                     label=_label(run) + (f" (tanδ: {nofit})" if nofit else ""))
+                     label=run_label(run) + (f" (tanδ: {nofit})" if nofit else ""))
         axes[1].plot(m * 1e3, szz, ".", ms=2, color=c, alpha=0.5,
                      label="base force / As" if n == 0 else None)
         ts = run.timeseries
@@ -139,7 +141,7 @@ def fig_pressure_ratio(run: Run, window=None, tan_delta: float = theory.PAPER.ta
     ax.set_xlabel(r"height of the band's middle $z/D_s$")
     ax.set_ylabel(r"$K = \sigma_{rr}/\sigma_{zz}$")
     ax.set_ylim(bottom=0)
-    ax.set_title(f"Local pressure ratio over discharged fraction {window[0]:.2f}–{window[1]:.2f}\n({_label(run)})",
+    ax.set_title(f"Local pressure ratio over discharged fraction {window[0]:.2f}–{window[1]:.2f}\n({run_label(run)})",
                  fontsize=8)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -163,7 +165,7 @@ def fig_dissipation(runs, dissipation_fits: dict | None = None, series_fit: dict
         m, wq = fits.dissipation_samples(run, window=(0.02, 0.98))
         fit = own.get(run.name)
         nofit = "no fit (μ(I) or α at a bound)" if isinstance(fit, dict) and fit.get("is_fit") is False else None
-        ax.plot(m * 1e3, wq, ".", ms=3, color=c, alpha=0.6, label=_label(run) + (f" ({nofit})" if nofit else ""))
+        ax.plot(m * 1e3, wq, ".", ms=3, color=c, alpha=0.6, label=run_label(run) + (f" ({nofit})" if nofit else ""))
         silo = run.silo()
         mm = np.linspace(1e-6, run.initial_mass, 200)
         p = params.replace(mu_wall=run.params.friction_wall)
@@ -191,45 +193,6 @@ def fig_dissipation(runs, dissipation_fits: dict | None = None, series_fit: dict
     return fig
 
 
-def fig_beverloo(table, k_fit=None, Ck_fit=None, label=None, others=()):
-    """Fig. 6: (a) Q against (Do/d - k)^{5/2} with Beverloo, C = pi sqrt2/8, for the main series (the
-    largest silo); (b) Q / Q_Beverloo (C = pi sqrt2/8, the paper's k) against Do for it and for each
-    of ``others`` ((table, label) of the smaller series, fitted on their own, never mixed).  ``label``:
-    the main series' (its silo, say)."""
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11.5, 4.4))
-    ds = label or "main series"
-    k = k_fit if k_fit is not None else theory.PAPER.k
-    x = (table["Do"] / table["d"] - k) ** 2.5
-    ax.errorbar(x, table["Q"] * 1e3, yerr=table["Q_err"] * 1e3, fmt="o", label=f"DEM, {ds}")
-    xs = np.linspace(0, max(x.max() * 1.1, 1), 100)
-    rho, d = float(np.mean(table["rho_b"])), float(table["d"].iloc[0])
-    # Q against x = (Do/d - k)^{5/2}: the orifice with that x is Do = d (x^{2/5} + k)
-    ax.plot(xs, theory.beverloo_array(d * (xs ** 0.4 + k), d, rho, theory.C_CIRCLE, k) * 1e3, "-",
-            label=f"Beverloo C = π√2/8, k = {k:.2f}" + (" (fit)" if k_fit is not None else ""))
-    if Ck_fit is not None:
-        C2, k2 = Ck_fit
-        Do = table["Do"].to_numpy()
-        order = np.argsort(Do)
-        ax.plot(x.to_numpy()[order], theory.beverloo_array(Do[order], d, rho, C2, k2) * 1e3, "--",
-                label=f"C = {C2:.3f}, k = {k2:.2f} both free")
-    ax.set_xlabel(r"$(D_o/d - k)^{5/2}$")
-    ax.set_ylabel("Q [g/s]")
-    ax.set_title(f"(a) {ds}", fontsize=9)
-    ax.legend(fontsize=8)
-    for i, (t, name) in enumerate([(table, ds)] + list(others)):
-        qb = theory.beverloo_array(t["Do"], t["d"], t["rho_b"], theory.C_CIRCLE, theory.PAPER.k)
-        ok = np.asarray(qb) > 0                       # an orifice at or below k d has no Beverloo flow
-        bx.errorbar(t["Do"][ok] * 1e3, (t["Q"] / qb)[ok], yerr=(t["Q_err"] / qb)[ok], fmt="os^v"[i % 4], capsize=3,
-                    color=f"C{i}", label=f"DEM, {name}")
-    bx.axhline(1.0, color="gray", ls=":", label=f"Beverloo, C = π√2/8, k = {theory.PAPER.k:g} (paper)")
-    bx.set_xlabel("Do [mm]")
-    bx.set_ylabel("Q / Q_Beverloo")
-    bx.set_title("(b) every orifice series, each at its own ρb (fitted apart)", fontsize=9)
-    bx.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
-
-
 def fig_flow_rate(runs, params: theory.ModelParams = theory.ModelParams(), window_s: float = DEFAULT_WINDOW_S):
     """Fig. 7: Q(M)/Q_Beverloo with the ODE (Walters and measured pressures), and M(t)."""
     fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.2))
@@ -240,7 +203,7 @@ def fig_flow_rate(runs, params: theory.ModelParams = theory.ModelParams(), windo
         p = params.replace(mu_wall=run.params.friction_wall)
         qb = theory.beverloo(silo, k=p.k)
         m, q = fits.measured_flow_rate(run, window_s)
-        axes[0].plot(m * 1e3, q / qb, ".", ms=2, color=c, alpha=0.5, label=_label(run))
+        axes[0].plot(m * 1e3, q / qb, ".", ms=2, color=c, alpha=0.5, label=run_label(run))
         mm = np.linspace(1e-7, run.initial_mass, 300)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -276,7 +239,6 @@ def fig_ode_along_discharge(run: Run, along: dict):
     """The ODE along a real discharge (``ode_discharge.along_discharge``): (a) Q(H) relative to the reference head,
     DEM against [diff] with Walters and with the measured pressures, the drop level; (b) Q_ODE / Q_DEM at each
     head; (c) M(t), DEM and both ODEs from the run's initial mass."""
-    from analysis.measures import ode_discharge
     rows = along["rows"]
     h = np.array([r["head_over_Ds"] for r in rows])
     has_m = "ode_measured_over_ref" in rows[0]
@@ -325,99 +287,8 @@ def fig_ode_along_discharge(run: Run, along: dict):
     a.set_ylabel("M [g]")
     a.set_title("(c) M(t) from the run's M0", fontsize=9)
     a.legend(fontsize=7)
-    fig.suptitle(f"The ODE along a real discharge: {_label(run)}, column {along['initial_column_over_Ds']:.1f} Ds "
+    fig.suptitle(f"The ODE along a real discharge: {run_label(run)}, column {along['initial_column_over_Ds']:.1f} Ds "
                  f"to {along['final_column_over_Ds']:.2f} Ds", fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def fig_friction(runs, mu_fits: dict, rule: str, params: theory.ModelParams = theory.ModelParams()):
-    """Fig. 8: Q(M)/Q_B for a friction series with the ODE at fitted mu(I), and mu(I)(mu)."""
-    fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.2))
-    cmap = plt.get_cmap("viridis")
-    mus = sorted({r.params.friction_grain for r in runs})
-    for run in runs:
-        mu = run.params.friction_grain
-        c = cmap(mus.index(mu) / max(1, len(mus) - 1))
-        silo = run.silo()
-        qb = theory.beverloo(silo)
-        m, q = fits.measured_flow_rate(run)
-        axes[0].plot(m * 1e3, q / qb, ".", ms=2, color=c, alpha=0.5, label=f"μ = {mu:g}")
-        if run.name in mu_fits:
-            p = theory.apply_low_friction_rule(params.replace(mu_wall=run.params.friction_wall),
-                                               mu_fits[run.name], rule)
-            mm = np.linspace(1e-7, run.initial_mass, 200)
-            axes[0].plot(mm * 1e3, theory.flow_rate(mm, silo, p, warn=False) / qb, "-", color=c, lw=1)
-    axes[0].set_xlabel("mass in the silo M [g]")
-    axes[0].set_ylabel(r"$Q / Q_{Beverloo}$")
-    axes[0].set_title(f"ODE with fitted μ(I), rule '{rule}'", fontsize=9)
-    axes[0].legend(fontsize=7)
-    xs = [r.params.friction_grain for r in runs if r.name in mu_fits]
-    ys = [mu_fits[r.name] for r in runs if r.name in mu_fits]
-    axes[1].plot(xs, ys, "o-")
-    axes[1].axhline(theory.PAPER.mu_I, ls=":", color="gray", label=f"paper μ(I) = {theory.PAPER.mu_I:g} for μ > 0.4")
-    axes[1].set_xlabel("grain friction μ")
-    axes[1].set_ylabel("fitted μ(I)")
-    axes[1].legend(fontsize=8)
-    fig.tight_layout()
-    return fig
-
-
-def fig_friction_steady(result: dict):
-    """Fig. 8 for a steady friction series (``report._fit_mu_I_steady``): (a) Q/Q_Beverloo against mu,
-    (b) mu(I) from each row's Q under each low-friction rule (open: with the row's measured rho_o/rho_b),
-    (c) the wall's measured friction tan(phi) beside each rule's tan(phi) at its fitted mu(I).  A mu(I) at a
-    bound of its fit (``is_fit`` False) is no fit: it is left out of its rule's line and of (c), and marked
-    apart at the bound (x, 'at a bound: no fit')."""
-    fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.0))
-    rows = sorted((x for x in result["rows"].values() if x.get("Q_over_Q_beverloo") is not None), key=lambda x: x["mu"])
-    m = [x["mu"] for x in rows]
-    axes[0].errorbar(m, [x["Q_over_Q_beverloo"] for x in rows],
-                     yerr=[x["Q_over_Q_beverloo"] * x["Q_rel_stderr"] for x in rows], fmt="ko-", capsize=2)
-    axes[0].axhline(1.0, ls=":", color="gray")
-    axes[0].set_xlabel("friction μ (grain–grain = grain–wall)")
-    axes[0].set_ylabel(r"steady $Q / Q_{Beverloo}$ (C = π√2/8, k = 1.72)")
-    wall = [x for x in rows if x.get("tan_phi_measured") is not None]
-    if wall:
-        axes[2].errorbar([x["mu"] for x in wall], [x["tan_phi_measured"] for x in wall],
-                         yerr=[x.get("tan_phi_measured_stderr") or 0 for x in wall], fmt="ks-", capsize=2,
-                         label="wall, measured: F_z / (⟨σrr⟩ π Ds z)")
-        moving = [x for x in wall if (x.get("tan_phi_measured_drift") or {}).get("drifting")]
-        for i, x in enumerate(moving):          # still relaxing over the window: its first and last thirds
-            d = x["tan_phi_measured_drift"]
-            axes[2].plot([x["mu"]] * 2, [d["first_third"], d["last_third"]], color="gray", lw=2, marker="v",
-                         markevery=[1], label="drifting wall: first → last third of the window" if i == 0 else None)
-    labelled = set()
-    bound_label = "x: at a bound of its fit, no fit"
-    for i, (rule, v) in enumerate(result["rules"].items()):
-        every = sorted(v["per_run"].values(), key=lambda x: x["mu"])
-        xs = [x for x in every if x.get("is_fit", True)]
-        c = f"C{i}"
-        label = rule + (" (best)" if rule == result.get("best_rule") else "")
-        if xs:
-            axes[1].errorbar([x["mu"] for x in xs], [x["mu_I"] for x in xs],
-                             yerr=[x.get("mu_I_stderr") or 0 for x in xs], fmt="o-", color=c, capsize=2, label=label)
-        pinned = [(x["mu"], x["mu_I"]) for x in every if not x.get("is_fit", True)]
-        for key, style, what in (("mu_I_measured_rho", "o--", "○: measured ρo/ρb on Do − k d"),
-                                 ("mu_I_one_area", "^:", "△: measured ρo/ρb on Do (k = 0)")):
-            pts = [(x["mu"], x[key]) for x in every if x.get(key) is not None and x.get(f"{key}_is_fit", True)]
-            pinned += [(x["mu"], x[key]) for x in every if x.get(key) is not None and not x.get(f"{key}_is_fit", True)]
-            if pts:
-                axes[1].plot(*zip(*pts), style, mfc="none", color=c, lw=0.8,
-                             label=what if what not in labelled else None)
-                labelled.add(what)
-        if pinned:
-            axes[1].plot(*zip(*pinned), "x", ls="none", color=c, label=bound_label if bound_label not in labelled else None)
-            labelled.add(bound_label)
-        if xs:
-            axes[2].plot([x["mu"] for x in xs], [x["tan_phi"] for x in xs], "o-", color=c, label=f"{rule}: its tanφ")
-    axes[1].axhline(theory.PAPER.mu_I, ls=":", color="gray", label=f"paper μ(I) = {theory.PAPER.mu_I:g} for μ > 0.4")
-    axes[1].set_xlabel("friction μ")
-    axes[1].set_ylabel("μ(I) from the row's Q")
-    axes[1].legend(fontsize=7)
-    axes[2].set_xlabel("friction μ")
-    axes[2].set_ylabel("tanφ (wall yield locus)")
-    axes[2].legend(fontsize=7)
     fig.tight_layout()
     return fig
 
@@ -434,8 +305,6 @@ def fig_slice(run: Run, half_width: float | None = None):
     fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 5.0), squeeze=False, sharey=True)
     ztop = max(float(snaps[k][:, 2].max()) for k in keys) * 1e3 + 2
     vmax = max(float(np.max(np.linalg.norm(snaps[k][:, 3:6], axis=1), initial=0.0)) for k in keys) or 1.0
-    from matplotlib.collections import PatchCollection
-    from matplotlib.patches import Circle
     for ax, k in zip(axes[0], keys):
         a = snaps[k]
         sel = np.abs(a[:, 1]) < hw
@@ -476,45 +345,9 @@ def fig_orifice_profile(run: Run):
     for v, ls, what in ((v_a, "--", "area mean"), (v_g, "-.", "grain mean")):
         if np.isfinite(v):
             ax.axhline(v, color="C0", ls=ls, lw=0.8, label=f"v_o, {what}: {v:.3f} m/s")
-    ax.set_title(f"orifice plane, {_label(run)}\nρo/ρb = {ratio:.3f} (area mean v_o), {ratio_g:.3f} (grain mean)",
+    ax.set_title(f"orifice plane, {run_label(run)}\nρo/ρb = {ratio:.3f} (area mean v_o), {ratio_g:.3f} (grain mean)",
                  fontsize=8)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
-
-
-def fig_orifice_profiles(runs, mean_density: dict | None = None):
-    """Appendix C for a series: (a) v_o(r) / sqrt(g Do) and (b) rho(r) / rho_b = phi(r) rho_grain / rho_b
-    against r / (Do/2) on the orifice plane, one line per run (its profile window's average);
-    ``mean_density``: {run name: <rho(r)>/rho_b over the orifice}, drawn as each run's level in (b)."""
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
-    runs = sorted((r for r in runs if r.orifice_profile is not None), key=lambda r: r.params.orifice_diameter)
-    if not runs:
-        raise ValueError("no run of the series logged an orifice profile")
-    for i, run in enumerate(runs):
-        prof, p = run.orifice_profile, run.params
-        ro = 0.5 * p.orifice_diameter
-        x = 0.5 * (prof["r_low_m"] + prof["r_high_m"]) / ro
-        keep = x <= 1.5
-        label = f"Do = {p.orifice_diameter * 1e3:g} mm"
-        ax.plot(x[keep], prof["velocity_z_down_m_per_s"][keep] / math.sqrt(9.81 * p.orifice_diameter), "o-", ms=3,
-                color=f"C{i}", label=label)
-        bx.plot(x[keep], prof["packing_fraction"][keep] * p.grain_density / run.bulk_density, "o-", ms=3,
-                color=f"C{i}", label=label)
-        md = (mean_density or {}).get(run.name)
-        if md is not None and np.isfinite(md):
-            bx.plot([0, 1], [md, md], ":", color=f"C{i}", lw=1)
-    for a in (ax, bx):
-        a.axvline(1.0, color="gray", ls="--", lw=0.8)
-        a.set_xlabel("r / (Do/2)")
-        a.legend(fontsize=7)
-    ax.set_ylabel(r"$v_o(r) / \sqrt{g D_o}$")
-    ax.set_title("(a) downward velocity on the orifice plane", fontsize=9)
-    bx.axhline(1.0 / 3.0, color="k", ls="-.", lw=0.8, label="ρb/3 (the paper's mean)")
-    bx.set_ylabel("ρ(r) / ρb  (slab of height d)")
-    bx.set_title("(b) density on the orifice plane; dotted: its mean over the orifice", fontsize=9)
-    bx.legend(fontsize=7)
-    fig.suptitle(f"Orifice profiles, {_label(runs[0]).split(', ', 1)[1]}", fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -550,13 +383,8 @@ def fig_prediction(pred):
     a3.set_xlabel("pressure [kPa]")
     a3.set_ylabel("height above the base [m]")
     a3.legend(fontsize=7)
-    import textwrap
     notes = [textwrap.shorten(w, 150) for w in pred.warnings if not w.startswith("spheres")]
-    fig.suptitle("\n".join([title_of(pred)] + [f"warning: {w}" for w in notes[:3]]), fontsize=8)
+    fig.suptitle("\n".join([title(pred.inputs)] + [f"warning: {w}" for w in notes[:3]]), fontsize=8)
     fig.tight_layout()
     return fig
 
-
-def title_of(pred) -> str:
-    from analysis.model.predict import title
-    return title(pred.inputs)

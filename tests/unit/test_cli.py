@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from analysis import cli
+from analysis import cli, studies
 from analysis.model import theory
+from analysis.studies import orifice
 from synthetic import RHO_B, write_run
 from test_io_fits import _profile
 
@@ -113,7 +114,6 @@ def test_rows_of_the_papers_silo_are_tabled_beside_the_papers_q_at_6_mm(tmp_path
 
 
 def test_fig6_gets_the_smaller_orifice_series_apart_from_the_papers_silo(tmp_path, monkeypatch):
-    from analysis.report import figures
     runs = tmp_path / "runs"
     for ds, dos in ((30e-3, (6e-3, 7e-3)), (10e-3, (3e-3, 4e-3))):
         for do in dos:
@@ -121,12 +121,12 @@ def test_fig6_gets_the_smaller_orifice_series_apart_from_the_papers_silo(tmp_pat
             write_run(str(runs / f"Ds{ds * 1e3:g}Do{do * 1e3:g}"), q=q, m0=20e-3 * ds / 30e-3, noise=1e-7, orifice=do,
                       silo_diameter=ds, seed=int(do * 1e4))
     seen = {}
-    real = figures.fig_beverloo
+    real = orifice.fig_beverloo
 
     def spy(table, k_fit=None, Ck_fit=None, label=None, others=()):
         seen.update(main=list(table["Do"]), label=label, others=[(list(t["Do"]), s) for t, s in others])
         return real(table, k_fit, Ck_fit, label, others)
-    monkeypatch.setattr(figures, "fig_beverloo", spy)
+    monkeypatch.setattr(orifice, "fig_beverloo", spy)
     doc = cli.analyse(str(runs), str(tmp_path / "out"))
     assert seen == {"main": [6e-3, 7e-3], "label": "Ds = 30 mm, μ = 0.5, free", "others": [([3e-3, 4e-3], "Ds = 10 mm, μ = 0.5, free")]}
     assert doc["across_runs"]["orifice_series"]["silo_diameter_m"] == 30e-3
@@ -153,11 +153,10 @@ def test_quick_names_a_run_it_cannot_read(tmp_path, capsys):
 
 def test_the_free_c_and_k_are_set_beside_theory_and_the_paper_in_errors():
     """C has no reference error (pi sqrt2/8 is theory): its distance is in our errors; k's in combined errors."""
-    from analysis.report import report
-    line = report._render_C_k({"C_free": {"value": 0.60, "stderr": 0.02}, "k_free": {"value": 1.5, "stderr": 0.1}})[0]
+    line = orifice._render_C_k({"C_free": {"value": 0.60, "stderr": 0.02}, "k_free": {"value": 1.5, "stderr": 0.1}})[0]
     assert "C = 0.600 ± 0.020 (π√2/8 = 0.555: +0.045, +2.2 of our errors)" in line
     assert f"k = 1.50 ± 0.10 (paper 1.72: -0.22, {-0.22 / math.hypot(0.1, 0.02):+.1f} combined errors)" in line
-    assert report._render_C_k({"C_k_free_error": "too few rows"}) == []
+    assert orifice._render_C_k({"C_k_free_error": "too few rows"}) == []
 
 
 def test_every_figure_analyse_draws_is_one_it_knows_to_remove_when_stale():
@@ -165,8 +164,8 @@ def test_every_figure_analyse_draws_is_one_it_knows_to_remove_when_stale():
     import inspect
     import re
     names = set(re.findall(r'jobs\.append\(\("([a-z0-9_]+)"', inspect.getsource(cli.analyse)))
-    assert names and names <= set(cli.FIGURES)
-    assert set(cli.STUDY_FIGURES) <= set(cli.FIGURES)
+    assert names and names <= set(cli.figure_names())
+    assert {f.name for s in studies.STUDIES for f in s.figures} <= set(cli.figure_names())
 
 
 def test_replicate_rows_at_6_mm_give_their_weighted_mean_beside_the_papers_q(tmp_path):

@@ -7,6 +7,8 @@ import pytest
 
 from yade_scripts.measure import feed, steady
 from yade_scripts.measure.steady import autocorrelation_time, mser_start, steady_flow_rate, steady_mean
+from analysis.studies import friction, orifice
+from analysis.studies import head as head_study
 
 R = 0.5e-3
 
@@ -165,7 +167,7 @@ def test_the_head_study_compares_steady_q_with_the_tallest_head_and_the_ode(tmp_
     assert rows[-1]["Q_over_Q_tallest"] == 1.0
     assert rows[0]["Q_over_Q_tallest"] == pytest.approx(1.6 / 2.0, abs=4 * rows[0]["Q_over_Q_tallest_stderr"])
     assert [r["ode_Q_over_Q_inf"] for r in rows] == pytest.approx([0.795, 0.930, 0.975], abs=0.003)   # the issue's
-    assert "| H / Ds |" in "\n".join(report.STUDY_FITS["q_of_head"][1](head))
+    assert "| H / Ds |" in "\n".join(head_study._render_q_of_head(head))
     assert head["validation"] == []                   # no free discharge of this silo
 
 
@@ -215,7 +217,7 @@ def test_the_head_study_is_validated_against_a_free_discharge_passing_each_head(
     assert abs(val[1.5]["difference_over_error"]) < 4                    # same Q: agrees
     assert val[3.0]["relative_difference"] == pytest.approx(0.15, abs=0.05)
     assert val[3.0]["difference_over_error"] > 4                         # 15 % more: found
-    assert "Validation against a free discharge" in "\n".join(report.STUDY_FITS["q_of_head"][1](head))
+    assert "Validation against a free discharge" in "\n".join(head_study._render_q_of_head(head))
     # a free discharge that stops and goes validates nothing: it is left out
     stop_go = m0 - q * (t - 0.5 * np.sin(2 * np.pi * t / 0.2) * 0.2 / np.pi) * 1.0
     stop_go = np.minimum.accumulate(np.where((t // 0.1) % 2 == 0, stop_go, np.nan))
@@ -256,7 +258,7 @@ def test_blocks_span_a_twentieth_of_the_window_so_slow_fluctuations_count():
 def test_the_head_figure_draws_runs_with_energy_but_no_pressures(tmp_path):
     import matplotlib
     matplotlib.use("Agg")
-    from analysis import cli, studies
+    from analysis import studies
     from analysis.report import report
     from analysis.runs.io import load_run
     rng = np.random.default_rng(2)
@@ -265,7 +267,7 @@ def test_the_head_figure_draws_runs_with_energy_but_no_pressures(tmp_path):
     head = summary["across_runs"][report.series_key(studies.get("head"))]
     assert [r["ode_Q_over_Q_ode_tallest"] for r in head["q_of_head"]][-1] == 1.0
     assert all("wall_sigma_rr_mean_Pa_over_walters" not in r for r in head["q_of_head"])
-    fig = cli._fig_q_of_head(runs, head, summary)
+    fig = head_study._fig_q_of_head(runs, head, summary)
     assert len(fig.axes) == 4 and len(fig.axes[2].lines) >= 2      # DEM and (wd) Walters; no measured-pressure line
 
 
@@ -289,7 +291,7 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
     pressures at the fitted mu(I) is the energy budget g z - Q^2/(2 rho_o^2 Ao^2) under every rule."""
     from synthetic import RHO_B, write_run
     from analysis import cli
-    from analysis.measures import fits, steady
+    from analysis.measures import steady
     from analysis.model import theory
     from analysis.runs.io import load_run
     ds, do, h, true = 24e-3, 10e-3, 36e-3, "tanphi_equals_muI"
@@ -327,7 +329,7 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
     # the energy-balance identity behind "Q and W_d/Q cannot tell the rules apart"
     run = load_run(str(tmp_path / "runs" / "mu0.2"))
     st = steady.summary(run)
-    budget = fits.steady_energy_budget(run, st)
+    budget = steady.steady_energy_budget(run, st)
     for rule, v in rules.items():
         x = v["per_run"].get("mu0.2")
         if x and not x["at_bound"]:
@@ -403,7 +405,7 @@ def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_
 
 
 def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_further_out_refused(tmp_path):
-    from analysis.measures import fits, steady
+    from analysis.measures import steady
     from analysis.model import theory
     from analysis.runs.io import load_run
     run = load_run(_steady_run(tmp_path, "s", 36e-3, 30.0, np.random.default_rng(9), ds=24e-3, do=10e-3, mu=0.5))
@@ -414,12 +416,12 @@ def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_f
     for shift, ok in ((-1.0, True), (-3.0, False)):
         s2 = dict(st, Q_kg_per_s=dict(st["Q_kg_per_s"], value=q_floor + shift * err))
         if ok:
-            f = fits.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
+            f = steady.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
             assert f["at_bound"] and f["mu_I"] == pytest.approx(0.999 * 0.204)
         else:
             with pytest.raises(ValueError, match="the run's steady Q is"):
-                fits.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
-    assert not fits.fit_mu_I_steady(run, "fixed", st)["at_bound"] and q > 0
+                steady.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
+    assert not steady.fit_mu_I_steady(run, "fixed", st)["at_bound"] and q > 0
 
 
 def test_the_eta_of_a_run_stopping_on_a_q_error_waits_for_the_blocks_then_follows_the_error():
@@ -557,8 +559,7 @@ def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_car
     """A steady row whose grains enter at 1.1 H and carry out 0.8 of the model's v^2/2 over the steady window,
     after a start-up whose terms are 3x those (left out, as W_d/Q's window leaves it out): the terms say so, and
     the report's table sets them beside the model's (the friction rows' W_d/Q against g H - v^2/2)."""
-    from analysis.measures import fits, steady
-    from analysis.report import report
+    from analysis.measures import steady
     from analysis.runs.io import load_run
     g, h, ds, do = 9.81, 36e-3, 24e-3, 10e-3
     path = _steady_run(tmp_path, "row", h, 30.0, np.random.default_rng(3), ds=ds, do=do, log_energy=True)
@@ -579,7 +580,7 @@ def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_car
     path = _steady_run(tmp_path, "row1", h, 30.0, np.random.default_rng(3), ds=ds, do=do, log_energy=True,
                        columns_extra=extra)
     run1 = load_run(path)
-    start = fits._steady_blocks(run1)[0].start
+    start = steady._steady_blocks(run1)[0].start
     assert start >= 40                                      # MSER cuts the start-up
     st1 = steady.summary(run1)
     head = float(silo.column_height(st1["mass_inside_kg"]["value"]))
@@ -591,28 +592,28 @@ def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_car
                                           dissipated_cum_J=per_kg(cum, g * 1.1 * head - 0.4 * v * v, start)))
     run = load_run(path)
     st = steady.summary(run)
-    assert fits._steady_blocks(run)[0].start == start
-    terms = fits.steady_energy_terms(run, st)
+    assert steady._steady_blocks(run)[0].start == start
+    terms = steady.steady_energy_terms(run, st)
     assert terms["head_m"] == pytest.approx(head, rel=1e-9)
     assert terms["entry_height_m"] / terms["head_m"] == pytest.approx(1.1, rel=1e-9)
     assert terms["gravity_work"] / terms["model_gravity"] == pytest.approx(1.1, rel=1e-9)
     assert terms["kinetic_out"] / terms["model_kinetic_out"] == pytest.approx(0.8, rel=1e-6)
     # with a measured rho_o/rho_b of 0.7 on the full orifice area (k = 0), v is Q / (0.7 rho_b pi Do^2 / 4)
-    full = fits.steady_energy_terms(run, st, 0.7, k=0.0)
+    full = steady.steady_energy_terms(run, st, 0.7, k=0.0)
     v_o = st["Q_kg_per_s"]["value"] / (0.7 * silo.bulk_density * math.pi * do ** 2 / 4)
     assert full["model_kinetic_out"] == pytest.approx(0.5 * v_o ** 2, rel=1e-9)
     wd = st["dissipation_per_mass_J_per_kg"]["value"]
     rows = {"row2": {"energy_terms": terms, "energy_terms_measured_rho": full, "wd_measured_J_per_kg": wd}}
-    line = report._energy_terms_lines(rows)[-1]
+    line = friction._energy_terms_lines(rows)[-1]
     assert line == (f"| `row2` | {1e3 * head:.2f} | {1.1e3 * head:.2f} | 1.100 | {0.4 * v * v:.4f} | 0.800 | "
                     f"{0.4 * v * v / (0.5 * v_o ** 2):.3f} | {wd / (g * head - 0.5 * v_o ** 2):.3f} |")
     rows["row2"].pop("energy_terms_measured_rho")
-    assert report._energy_terms_lines(rows)[-1].endswith("| 0.800 | – | – |")
+    assert friction._energy_terms_lines(rows)[-1].endswith("| 0.800 | – | – |")
     for col in ("potential_in_cum_J", "gravity_work_cum_J", "kinetic_out_cum_J", "grains_put_back"):
         bare = load_run(path)
         bare.timeseries = bare.timeseries.drop(columns=[col])
         with pytest.raises(ValueError, match=f"no {col}"):
-            fits.steady_energy_terms(bare, st)
+            steady.steady_energy_terms(bare, st)
 
 
 def test_an_orifice_series_of_steady_rows_fits_k_and_leaves_the_fits_against_m_to_free_discharges(tmp_path):
@@ -635,7 +636,7 @@ def test_an_orifice_series_of_steady_rows_fits_k_and_leaves_the_fits_against_m_t
     assert 0 < k["stderr"] < 0.1 and k["value"] == pytest.approx(theory.PAPER.k, abs=4 * k["stderr"])
     assert "tan_delta_all_runs" not in o and "dissipation_fit_all_runs" not in o
     # these synthetic rows log no orifice rings: no block error of rho_o/rho_b, and the report says why
-    text = "\n".join(report.STUDY_FITS["orifice_rows"][1](o))
+    text = "\n".join(orifice._render_orifice_rows(o))
     assert all("no per-sample orifice rings" in x["rho_ratio_error"] for x in o["orifice_rows"])
     assert "ρo/ρb without a block error" in text and "`Do8`: no per-sample orifice rings" in text
     assert "shorter than Q's" not in text

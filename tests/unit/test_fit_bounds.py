@@ -12,6 +12,7 @@ from analysis.report import figures, report
 from analysis.measures import fits
 from analysis.model import theory
 from analysis.runs.io import load_run
+from analysis.studies import friction, orifice
 from synthetic import write_run
 
 
@@ -61,9 +62,9 @@ def test_a_tan_delta_below_the_bounds_is_no_fit_and_neither_printed_nor_drawn(tm
     text = report.markdown({"runs": {"low": s}, "across_runs": {}}, [])
     row = next(ln for ln in text.splitlines() if ln.startswith("| low |"))
     assert "no fit (at lower bound 0.03)" in row and "0.030" not in row
-    series = report.STUDY_FITS["tan_delta"][0]([run], {"low": s})
+    series = orifice._fit_tan_delta([run], {"low": s})
     assert series["tan_delta_all_runs"]["is_fit"] is False
-    lines = "\n".join(report.STUDY_FITS["tan_delta"][1](series))
+    lines = "\n".join(orifice._render_tan_delta(series))
     assert "no fit (at lower bound 0.03)" in lines and "0.030" not in lines
     fig = figures.fig_pressures([run], {run.name: joint}, series["tan_delta_all_runs"])
     for ax in fig.axes:
@@ -148,7 +149,7 @@ def test_a_dissipation_fit_with_alpha_beyond_its_bounds_is_no_fit_for_either_par
     assert _fit_lines(fig.axes[0]) == []
     assert "no fit" in " ".join(t.get_text() for t in fig.axes[0].get_legend().get_texts())
     series = {"dissipation_fit_all_runs": {"mu_I": mu2.as_dict(), "alpha": al2.as_dict(), "is_fit": False}}
-    line = report.STUDY_FITS["dissipation"][1](series)[0]
+    line = orifice._render_dissipation(series)[0]
     assert f"no fit (at upper bound {0.5 * al.value:.3g})" in line and "no fit (alpha at a bound)" in line
     assert f"{al2.value:.2f}" not in line
 
@@ -173,13 +174,13 @@ def test_a_mu_I_beyond_its_bounds_is_no_fit_in_the_table_and_the_friction_figure
                    "at_bound": outside.at_bound, "is_fit": outside.is_fit, "bounds": list(outside.bounds)}}
     result = {"rules": {"tanphi_equals_muI": {"per_run": per, "mean_rms_relative_residual": 0.1}},
               "best_rule": "tanphi_equals_muI"}
-    table = "\n".join(report.STUDY_FITS["mu_I_per_rule"][1](result))
+    table = "\n".join(friction._render_mu_I(result))
     assert "no fit (at upper bound 0.08)" in table and f"{outside.value:.3f}" not in table
-    fig = cli._fig_friction([run], result, {})
+    fig = friction._fig_friction([run], result, {})
     assert [ln for ln in fig.axes[0].get_lines() if ln.get_linestyle() == "-"] == []     # no ODE at the bound
     assert len(fig.axes[1].get_lines()[0].get_xdata()) == 0
     per["ode"].update(mu_I=inside.value, at_bound=None, is_fit=True)
-    fig = cli._fig_friction([run], result, {})
+    fig = friction._fig_friction([run], result, {})
     assert len([ln for ln in fig.axes[0].get_lines() if ln.get_linestyle() == "-"]) == 1
 
 
@@ -191,7 +192,7 @@ def test_a_steady_mu_I_at_its_bound_is_marked_apart_and_kept_out_of_its_rules_li
            "m0.5": {"mu": 0.5, "mu_I": 0.17, "mu_I_stderr": 0.001, "tan_phi": 0.17, "at_bound": None,
                     "is_fit": True, "bounds": [0.005, cap]}}
     result = {"rows": rows, "rules": {"tanphi_equals_muI": {"per_run": per}}, "best_rule": "tanphi_equals_muI"}
-    fig = figures.fig_friction_steady(result)
+    fig = friction.fig_friction_steady(result)
     ax = fig.axes[1]
     fitted = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
     assert [list(ln.get_xdata()) for ln in fitted] == [[0.5]]
@@ -199,7 +200,7 @@ def test_a_steady_mu_I_at_its_bound_is_marked_apart_and_kept_out_of_its_rules_li
     assert len(pinned) == 1 and list(pinned[0].get_xdata()) == [0.2]
     assert "no fit" in " ".join(t.get_text() for t in ax.get_legend().get_texts())
     assert [list(ln.get_xdata()) for ln in fig.axes[2].get_lines()] == [[0.5]]     # tanφ of fits only
-    cell = report._mu_I_cell({"mu_I_measured_rho": cap, "mu_I_measured_rho_at_bound": "upper",
+    cell = friction._mu_I_cell({"mu_I_measured_rho": cap, "mu_I_measured_rho_at_bound": "upper",
                               "mu_I_measured_rho_is_fit": False, "mu_I_measured_rho_bounds": [0.005, cap]},
                              "mu_I_measured_rho")
     assert cell == "no fit (at upper bound 0.204)"

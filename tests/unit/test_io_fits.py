@@ -10,6 +10,7 @@ from scipy import stats
 from analysis.measures import fits
 from analysis.model import theory
 from analysis.runs.io import SUPPORTED_SCHEMA, RunError, find_runs, load_run
+from analysis.studies import orifice
 from synthetic import D, RHO_B, write_run
 from yade_scripts.contract import schema
 
@@ -342,7 +343,6 @@ def test_a_beverloo_fit_says_how_well_it_fits_and_the_report_refits_without_the_
     """Five exact Beverloo rows (1 % errors) but the smallest 9 % high, as the Ds = 30 mm row at Do = 6 mm: the
     fit's chi^2 and the residual in errors name it, the report flags chi^2 and, without that row, gets k back."""
     from types import SimpleNamespace
-    from analysis.report import report
     do = np.array([6, 7, 8, 9, 10]) * 1e-3
     q = theory.beverloo_array(do, D, 1450.0, theory.C_CIRCLE, 1.72)
     clean = fits.fit_k(do, q, 0.01 * q, 1450.0, D)
@@ -354,10 +354,10 @@ def test_a_beverloo_fit_says_how_well_it_fits_and_the_report_refits_without_the_
     runs = [SimpleNamespace(name=f"Do{x * 1e3:g}", params=SimpleNamespace(grain_diameter=D)) for x in do]
     per_run = {r.name: {"orifice_diameter_m": x, "Q_kg_per_s": y, "Q_stderr_kg_per_s": 0.01 * y,
                         "bulk_density_kg_per_m3": 1450.0} for r, x, y in zip(runs, do, q)}
-    o = dict(report._fit_k(runs, per_run), **report._fit_C_k(runs, per_run), runs=[r.name for r in runs])
+    o = dict(orifice._fit_k(runs, per_run), **orifice._fit_C_k(runs, per_run), runs=[r.name for r in runs])
     assert o["k_with_C_fixed_without_smallest"]["value"] == pytest.approx(1.72, abs=1e-6)
     assert o["k_free_without_smallest"]["value"] == pytest.approx(1.72, abs=1e-4)
-    text = "\n".join(report._render_k(o) + report._render_C_k(o))
+    text = "\n".join(orifice._render_k(o) + orifice._render_C_k(o))
     assert f"6 mm {z[0]:+.1f}, 7 mm {z[1]:+.1f}" in text and "without Do = 6 mm (the smallest): k = 1.720" in text
     assert "C and k free without Do = 6 mm: C = 0.555" in text
     # with the packing term: one packing shared by every row widens k more than the term per row
@@ -365,13 +365,13 @@ def test_a_beverloo_fit_says_how_well_it_fits_and_the_report_refits_without_the_
     assert pt["packings"] == 5 and pt["shared"]["stderr"] == pytest.approx(pt["independent"]["stderr"])
     for name in per_run:
         per_run[name]["packing_key"] = "one"
-    shared = report._fit_k(runs, per_run)["k_with_C_fixed_packing_term"]
+    shared = orifice._fit_k(runs, per_run)["k_with_C_fixed_packing_term"]
     assert shared["packings"] == 1 and shared["shared"]["stderr"] > shared["independent"]["stderr"] > k.stderr
-    assert "the rows of one packing share it" in "\n".join(report._render_k(dict(report._fit_k(runs, per_run),
+    assert "the rows of one packing share it" in "\n".join(orifice._render_k(dict(orifice._fit_k(runs, per_run),
                                                                                   runs=list(per_run))))
     assert "the C-fixed k fit's χ² has p = " in text and "the C-and-k fit's χ² has p = " in text
     assert o["C_free"]["dof"] == 3 and o["C_free_without_smallest"]["dof"] == 2
     # the flag is at p = 0.0027 (3 sigma): chi^2 = 13.3 on 4 dof (p = 0.0099) passes, 16.5 (p = 0.0024) does not
     for chi2, flagged in ((13.3, False), (16.5, True)):
         o["k_with_C_fixed"] = dict(clean.as_dict(), chi2=chi2, Do_m=list(do))
-        assert ("the C-fixed k fit's χ² has p" in "\n".join(report._render_k(o))) is flagged
+        assert ("the C-fixed k fit's χ² has p" in "\n".join(orifice._render_k(o))) is flagged

@@ -5,6 +5,7 @@ import pytest
 from analysis.report import report
 from analysis.model import theory
 from analysis.runs.io import find_runs, load_run
+from analysis.studies import orifice
 from synthetic import RHO_B, write_run
 
 
@@ -102,7 +103,6 @@ def test_a_smaller_silos_series_is_fitted_apart_and_labelled_by_its_size(tmp_pat
 
 def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():
     import pandas as pd
-    from analysis.report import figures
     from analysis.model import theory
     def table(dos, ratio):
         d = 1e-3
@@ -110,7 +110,7 @@ def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():
         return pd.DataFrame({"Do": dos, "Q": q, "Q_err": 0.01 * q, "rho_b": 1450.0, "d": d})
     main, small = table([6e-3, 8e-3, 10e-3], 1.05), table([3e-3, 4e-3], 0.8)
     small.loc[0, "Do"] = 1.5e-3                               # below k d: no Beverloo flow, left out
-    fig = figures.fig_beverloo(main, 1.6, None, "Ds = 30 mm", [(small, "Ds = 10 mm")])
+    fig = orifice.fig_beverloo(main, 1.6, None, "Ds = 30 mm", [(small, "Ds = 10 mm")])
     a, b = fig.axes
     labels = b.get_legend_handles_labels()[1]
     assert "DEM, Ds = 30 mm" in labels and "DEM, Ds = 10 mm" in labels
@@ -120,13 +120,12 @@ def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():
 
 
 def test_the_orifice_profiles_figure_scales_each_run_by_its_own_orifice(tmp_path):
-    from analysis.report import figures
     from test_io_fits import _profile
     runs = []
     for do, v in ((6e-3, 0.1), (8e-3, 0.2)):
         runs.append(load_run(write_run(str(tmp_path / f"Do{do * 1e3:g}"), orifice=do, silo_diameter=30e-3,
                                        log_orifice_profile=True, tables={"orifice_profile.csv": _profile(v, do=do)})))
-    fig = figures.fig_orifice_profiles(runs[::-1], {runs[0].name: 0.4})
+    fig = orifice.fig_orifice_profiles(runs[::-1], {runs[0].name: 0.4})
     a, b = fig.axes
     lines = [l for l in a.get_lines() if l.get_label().startswith("Do =")]
     assert [l.get_label() for l in lines] == ["Do = 6 mm", "Do = 8 mm"]          # ordered by Do
@@ -138,4 +137,4 @@ def test_the_orifice_profiles_figure_scales_each_run_by_its_own_orifice(tmp_path
     assert np.allclose(dens[0].get_ydata(), 0.3 * 2500.0 / runs[0].bulk_density)
     assert any(len(l.get_ydata()) == 2 and np.allclose(l.get_ydata(), 0.4) for l in b.get_lines())   # its mean level
     with pytest.raises(ValueError, match="no run of the series logged an orifice profile"):
-        figures.fig_orifice_profiles([load_run(write_run(str(tmp_path / "plain")))])
+        orifice.fig_orifice_profiles([load_run(write_run(str(tmp_path / "plain")))])

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from synthetic import write_run
-from analysis.measures import fits
+from analysis.measures import fits, steady
 from analysis.report import report
 from analysis.runs.io import find_runs, load_run
+from analysis.studies import orifice
 from yade_scripts.contract import accuracy
 from yade_scripts.measure import resolution
 
@@ -140,14 +141,14 @@ def _steady_run(tmp_path, q=3e-3, ratio=0.6, wd=0.12, n=800, seed=0):
 
 def test_steady_orifice_density_and_dissipation_ratio_recover_what_was_put_in(tmp_path):
     run = _steady_run(tmp_path)
-    rho = fits.steady_orifice_density(run)
-    wd = fits.steady_dissipation_ratio(run)
+    rho = steady.steady_orifice_density(run)
+    wd = steady.steady_dissipation_ratio(run)
     q = fits.steady_flow(run)
     assert rho.value == pytest.approx(0.6 * q.value / 3e-3, rel=0.01)    # Q over the window, as the run measured it
     assert 0 < rho.stderr < 0.05 * rho.value
     assert abs(wd.value - 0.12) < 4 * wd.stderr and wd.stderr < 0.01 * 0.12
     # the block errors are honest: over seeds, the value scatters as its error says (within a factor 2)
-    vals = [fits.steady_orifice_density(_steady_run(tmp_path, seed=s)) for s in range(1, 9)]
+    vals = [steady.steady_orifice_density(_steady_run(tmp_path, seed=s)) for s in range(1, 9)]
     spread = np.std([v.value for v in vals], ddof=1)
     assert 0.5 < spread / np.mean([v.stderr for v in vals]) < 2.0
 
@@ -156,25 +157,25 @@ def test_steady_orifice_density_refuses_a_run_without_ring_samples(tmp_path):
     run = _steady_run(tmp_path)
     run.snapshots = {}
     with pytest.raises(ValueError, match="per-sample orifice rings"):
-        fits.steady_orifice_density(run)
+        steady.steady_orifice_density(run)
 
 
 def test_steady_orifice_density_uses_the_blocks_its_profile_window_sampled(tmp_path):
     run = _steady_run(tmp_path)
-    whole = fits.steady_orifice_density(run)
+    whole = steady.steady_orifice_density(run)
     late = dict(run.snapshots)
     keep = np.asarray(late["orifice_ring_times"]) >= 0.5          # rings only from t = 0.5 s (a window opening late)
     for k in ("orifice_ring_times", "orifice_ring_sum_v", "orifice_ring_count"):
         late[k] = np.asarray(late[k])[keep]
     run.snapshots = late
-    part = fits.steady_orifice_density(run)
+    part = steady.steady_orifice_density(run)
     nblocks = [int(e.note.split(" over ")[1].split(" blocks")[0]) for e in (whole, part)]
     assert part.note.endswith(("from t = 0.5", "s")) and " from t = 0.5" in part.note and nblocks[1] < nblocks[0]
     assert part.value == pytest.approx(whole.value, abs=4 * part.stderr)
     keep = np.asarray(late["orifice_ring_times"]) >= 1.9     # too few samples even for short blocks: refused
     run.snapshots = {k: (np.asarray(v)[keep] if k != "orifice_ring_edges" else v) for k, v in late.items()}
     with pytest.raises(ValueError, match=r"of Q's blocks hold orifice samples .*need 60: no block error"):
-        fits.steady_orifice_density(run)
+        steady.steady_orifice_density(run)
 
 
 def _rings_from(run, t0):
@@ -189,12 +190,12 @@ def test_a_late_profile_window_gets_its_rho_o_error_from_short_blocks_that_scatt
     6 blocks of 26 samples (65 ms >= 25 ms) over the ring window; over 12 seeds the values scatter as those
     errors say (within a factor 2) and sit on the whole-window value within 4 errors."""
     run = _rings_from(_steady_run(tmp_path), 1.6)
-    whole = fits.steady_orifice_density(_steady_run(tmp_path))
-    part = fits.steady_orifice_density(run)
+    whole = steady.steady_orifice_density(_steady_run(tmp_path))
+    part = steady.steady_orifice_density(run)
     assert "6 short blocks of 65.0 ms (Q's: 39 samples)" in part.note
     assert part.details["short"] and part.details["samples"] == 26 and not whole.details["short"]
     assert part.value == pytest.approx(whole.value, abs=4 * part.stderr)
-    vals = [fits.steady_orifice_density(_rings_from(_steady_run(tmp_path, seed=s), 1.6)) for s in range(1, 13)]
+    vals = [steady.steady_orifice_density(_rings_from(_steady_run(tmp_path, seed=s), 1.6)) for s in range(1, 13)]
     spread = np.std([v.value for v in vals], ddof=1)
     assert 0.5 < spread / np.mean([v.stderr for v in vals]) < 2.0
 
@@ -203,12 +204,12 @@ def test_short_blocks_start_on_the_increment_that_ends_on_the_first_ring_and_cov
     """Rings from sample 638 on (of 800): increments 637..798 (162 = 6 x 27) make the blocks, nothing skipped."""
     run = _steady_run(tmp_path)
     t = run.timeseries["time_s"].to_numpy()
-    est, _ = fits._steady_blocks(run)
-    blocks = fits._short_ring_blocks(t, t[638], est, 1.0)
+    est, _ = steady._steady_blocks(run)
+    blocks = steady._short_ring_blocks(t, t[638], est, 1.0)
     assert [len(b) for b in blocks] == [27] * 6 and blocks[0][0] == 637 and blocks[-1][-1] == len(t) - 2
     assert np.all(np.diff(np.concatenate(blocks)) == 1)
     with pytest.raises(ValueError, match=r"5 tau = 6\.0 samples of rho_o's residual\) need 180"):
-        fits._short_ring_blocks(t, t[638], est, 6.0)           # 30-sample blocks do not fit 6 times in 162
+        steady._short_ring_blocks(t, t[638], est, 6.0)           # 30-sample blocks do not fit 6 times in 162
 
 
 def test_short_blocks_refuse_a_ring_window_whose_residual_is_slower_than_they_are(tmp_path):
@@ -223,15 +224,15 @@ def test_short_blocks_refuse_a_ring_window_whose_residual_is_slower_than_they_ar
     s["orifice_ring_sum_v"] = np.asarray(s["orifice_ring_sum_v"]) * (1 + x)[:, None]
     run.snapshots = s
     with pytest.raises(ValueError, match="of rho_o's residual.*no block error"):
-        fits.steady_orifice_density(run)
+        steady.steady_orifice_density(run)
 
 
 def test_a_short_block_error_reaches_the_orifice_series_report(tmp_path):
     from analysis.report import report
     run = _rings_from(_steady_run(tmp_path), 1.6)
-    o = report._fit_orifice_rows([run], {run.name: report.run_summary(run)})
+    o = orifice._fit_orifice_rows([run], {run.name: report.run_summary(run)})
     assert o["orifice_rows"][0]["rho_ratio_short_blocks"]["samples"] == 26
-    text = "\n".join(report.STUDY_FITS["orifice_rows"][1](o))
+    text = "\n".join(orifice._render_orifice_rows(o))
     assert "error from 6 blocks shorter than Q's" in text and "- `steady0`: 6 blocks of 65.0 ms (Q's: 39 samples)" in text
 
 
@@ -247,8 +248,8 @@ def test_steady_orifice_density_by_the_grains_mean_weights_the_crowded_rings(tmp
     sum_v[:, 3:] *= 0.5 * f                    # fewer grains (a share that varies by sample), each at half the speed
     s["orifice_ring_count"], s["orifice_ring_sum_v"] = count, sum_v
     run.snapshots = s
-    area = fits.steady_orifice_density(run, mean="area")
-    grains = fits.steady_orifice_density(run, mean="grains")
+    area = steady.steady_orifice_density(run, mean="area")
+    grains = steady.steady_orifice_density(run, mean="grains")
     e = np.asarray(s["orifice_ring_edges"])
     ab = math.pi * (e[1:] ** 2 - e[:-1] ** 2)
     va = fits.orifice_velocity(sum_v.sum(0), count.sum(0), ab, "area")
@@ -259,4 +260,4 @@ def test_steady_orifice_density_by_the_grains_mean_weights_the_crowded_rings(tmp
     assert grains.value == pytest.approx(area.value * va / vg, rel=2e-3)
     assert 0 < grains.stderr < 0.05 * grains.value
     with pytest.raises(ValueError, match="allowed area, grains"):
-        fits.steady_orifice_density(run, mean="median")
+        steady.steady_orifice_density(run, mean="median")

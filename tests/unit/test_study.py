@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from analysis import cli, paths, studies
-from analysis.report import report
 from analysis.drivers import study, study_rows
 from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
@@ -52,8 +51,9 @@ def test_each_study_table_is_one_series_of_its_study(st, size):
 
 def test_every_fit_and_figure_the_registry_names_exists():
     for st in studies.STUDIES:
-        assert st.fits and set(st.fits) <= set(report.STUDY_FITS), st.name
-        assert st.figures and set(st.figures) <= set(cli.STUDY_FIGURES), st.name
+        assert st.fits and all(callable(f.compute) and callable(f.render) for f in st.fits), st.name
+        assert st.figures and all(callable(f.draw) for f in st.figures), st.name
+        assert {f.name for f in st.figures} <= set(cli.figure_names()), st.name
     assert len({s.name for s in studies.STUDIES}) == len(studies.STUDIES)
     assert sum(s.overview for s in studies.STUDIES) == 1
 

@@ -1,0 +1,125 @@
+"""A study's entry: what it varies, its tables, how its runs group into series, its fits and figures.
+
+Standard library and the contract only (each study module builds its entry from these).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, fields
+from typing import Callable
+
+from analysis.paths import REPO
+from yade_scripts.contract.params import SiloParams
+
+TABLE_DIR = os.path.join(REPO, "yade_scripts", "studies")
+SIZES = ("mini", "pilot", "full")
+
+#: the fields that define the physics of a run (material and geometry); runs of one series
+#: agree on all of these except the study's varied fields, and on the flow mode (``feed``).
+#: Seeds, numerics, stop criteria and logging may differ within a series.
+PHYSICS_FIELDS = ("grain_diameter", "grain_density", "young_modulus", "poisson_ratio", "restitution",
+                  "friction_grain", "friction_wall", "gravity",
+                  "silo_diameter", "orifice_diameter", "orifice_shape", "fill_height")
+
+
+@dataclass(frozen=True)
+class Fit:
+    """An across-run fit of a study: ``compute(accepted runs of a series, {run name: run_summary})`` gives
+    its numbers for summary.json (a dict merged into the series' results), ``render(series results)`` its
+    markdown lines.  A ``per_row`` fit is a table of the series' rows, made and shown whatever the number
+    of distinct values of what the study varies (the others need two)."""
+    name: str
+    compute: Callable
+    render: Callable
+    per_row: bool = False
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A figure of a study: ``draw(series runs, series results, summary, every run)`` gives a matplotlib
+    Figure or None (nothing to draw); ``name`` is its file name (without extension)."""
+    name: str
+    draw: Callable
+
+
+@dataclass(frozen=True)
+class Study:
+    name: str                # summary.json key: f"{name}_series"
+    title: str               # report section
+    varies: tuple            # SiloParams fields the study varies
+    tables: tuple            # ((size, file name in yade_scripts/studies), ...)
+    fits: tuple              # Fit entries, in report order
+    figures: tuple           # Figure entries (their names are the figure file names)
+    together: bool = False   # the varied fields take one common value in every run
+    where: tuple = ()        # ((field, value), ...) a run must have to belong to the study
+    overview: bool = False   # its largest series of free discharges is what figures 4, 5 and 7 show
+
+    def __post_init__(self):
+        known = {f.name for f in fields(SiloParams)}
+        bad = [f for f in self.varies + tuple(k for k, _ in self.where) if f not in known]
+        if bad:
+            raise ValueError(f"study {self.name!r}: {bad} are not SiloParams fields")
+        if not set(self.varies) <= set(PHYSICS_FIELDS):
+            raise ValueError(f"study {self.name!r}: varies {self.varies}, not all in PHYSICS_FIELDS")
+
+    # ------------------------------------------------------------------ tables
+    @property
+    def sizes(self) -> tuple:
+        return tuple(size for size, _ in self.tables)
+
+    def table_path(self, size: str = "pilot") -> str:
+        table = dict(self.tables)
+        if size not in table:
+            raise KeyError(f"study {self.name!r} has no {size!r} table; sizes: {list(table)}")
+        return os.path.join(TABLE_DIR, table[size])
+
+    # ------------------------------------------------------------------ series
+    def admits(self, params: SiloParams) -> bool:
+        if any(getattr(params, k) != v for k, v in self.where):
+            return False
+        return not self.together or len({getattr(params, f) for f in self.varies}) == 1
+
+    def value(self, params: SiloParams):
+        """What the study varies, for one run: the common value if ``together``, else a tuple."""
+        values = tuple(getattr(params, f) for f in self.varies)
+        return values[0] if self.together or len(values) == 1 else values
+
+    def key(self, params: SiloParams) -> tuple:
+        """The physics fields a series shares (every one except the varied ones), and the flow mode: a
+        steady-flow row (constant head) and a free discharge (a draining column) never share a series."""
+        return tuple((f, getattr(params, f)) for f in PHYSICS_FIELDS if f not in self.varies) + (("feed", params.feed),)
+
+    def series(self, runs) -> list:
+        """Groups of runs (or of ``SiloParams``) that differ only in what the study varies.
+
+        Each group keeps the order of ``runs``, holds runs of one YADE version (``meta.json`` ``yade``)
+        and has at least two distinct values of the varied fields; groups come in the order of their first run.
+        """
+        groups: dict = {}
+        for r in runs:
+            p = _params(r)
+            if self.admits(p):        # runs of two YADE versions never share a series
+                groups.setdefault(self.key(p) + (("engine", _engine(r)),), []).append(r)
+        return [g for g in groups.values() if len({self.value(_params(r)) for r in g}) >= 2]
+
+    def main_series(self, runs) -> list:
+        """The series of the largest silo (the paper-size one where there is one), among series of one
+        silo the one with most runs (the first of those of equal size); [] when there is none.  The
+        other series are kept apart (``series``): a smaller silo never mixes into its fits."""
+        series = self.series(runs)
+        return max(series, key=lambda g: (_params(g[0]).silo_diameter, len(g))) if series else []
+
+
+def _params(item) -> SiloParams:
+    return item if isinstance(item, SiloParams) else item.params
+
+
+def _engine(item):
+    """The YADE version of a run (None for bare parameters)."""
+    meta = getattr(item, "meta", None) or {}
+    return (meta.get("yade") or {}).get("version") if isinstance(meta.get("yade"), dict) else None
+
+
+def series_key(study: Study) -> str:
+    """The summary.json key of a study's results (its main series; ``+ "_other"``: its other series)."""
+    return f"{study.name}_series"
