@@ -15,7 +15,7 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: all run-yade analyse analyze restore-packings export-packing costs test test-unit test-deps-ends test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden studies reference clean deps yade python-env help
+.PHONY: test-mutations all run-yade analyse analyze restore-packings export-packing costs test test-unit test-deps-ends test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden studies reference clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
@@ -82,6 +82,10 @@ test-deps-ends: python-env
 
 test-regression: deps
 	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(JOBS) --dist loadgroup -m "yade and not long and not cluster" --durations=12 tests/regression
+
+# do the unit tests catch known bugs? each mutation of tests/mutations/run.py on a throw-away copy (about 15 min)
+test-mutations: python-env
+	$(VPY) tests/mutations/run.py
 
 test-long: deps
 	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -m long --durations=3 tests/regression
