@@ -228,8 +228,15 @@ def summarize(res, rows, note=""):
     with open(os.path.join(res, "README.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     write_csv(os.path.join(res, "stress.csv"), [r for r in rows if r.get("group") == "stress"])
+    _plot(res, rows, ref_q)
+    if os.environ.get("BENCH_KEEP_RUNS") != "1":
+        shutil.rmtree(os.path.join(res, "runs"), ignore_errors=True)
+
+
+def _plot(res, rows, ref_q):
+    """``time_vs_error.png``: the time-step cases' error against their wall time, the energy cases' drift."""
     try:
-        import matplotlib
+        import matplotlib              # lazy: only the plot needs it, and a failed plot costs only the plot
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
         dts = [r for r in rows if r.get("group") == "dt" and r.get("Q_kg_per_s")]
@@ -256,8 +263,6 @@ def summarize(res, rows, note=""):
         fig.savefig(os.path.join(res, "time_vs_error.png"), dpi=120)
     except Exception as exc:  # the tables matter more than the plot
         print(f"[bench] plot failed: {exc}")
-    if os.environ.get("BENCH_KEEP_RUNS") != "1":
-        shutil.rmtree(os.path.join(res, "runs"), ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -208,6 +208,36 @@ def collect(results: str, notes: dict = None) -> list:
     return rows
 
 
+def _simulated(p: SiloParams, c: float, transient: float, ratio: float) -> tuple:
+    """(simulated seconds, mean grains) of a row left: a steady row until its Q's relative error is
+    ``stop_relative_error`` (``c`` / SE^2 exits at ``ratio`` x Beverloo, after ``transient``), a free
+    discharge by the ODE to ``stop_discharged_fraction`` (its grains: the mean of a column that drains)."""
+    grains = _grains(p)
+    if p.feed:
+        q = ratio * _beverloo(p)
+        se = p.stop_relative_error or 0.02
+        shortest = steady_rule.MIN_BLOCKS * steady_rule.MIN_BLOCK_S       # an error is quoted from there on
+        sim = min(p.stop_time, transient + max(shortest, c / se ** 2 / (q / p.grain_mass)))
+    else:
+        silo = theory.Silo(p.silo_diameter, p.orifice_diameter, p.grain_diameter, 1420.0)
+        m0 = 1420.0 * p.silo_area * p.fill_height
+        sol = theory.solve_discharge(m0, silo, theory.ModelParams(mu_wall=p.friction_wall))
+        sim = float(np.interp((1 - p.stop_discharged_fraction) * m0, sol.mass[::-1], sol.t[::-1]))
+        grains *= 0.5 * (2.0 - p.stop_discharged_fraction)       # the mean of a column that drains linearly
+    return sim, grains
+
+
+def _two_thread_speedup(rows: list, loga: float, b: float) -> tuple:
+    """(the complete constant-head rows run on two threads in every stretch, the median of their speed over
+    the one-thread law exp(loga) N^b at their size; None when there is none)."""
+    two = [r for r in rows if r["status"] == schema.COMPLETE and r.get("threads_all", r.get("threads")) == 2
+           and r["params"].feed and (not r.get("resumes") or r.get("stretches_recorded"))
+           and r.get("grain_steps_per_s") and r.get("grains")]
+    speedup = (float(np.median([r["grain_steps_per_s"] / (math.exp(loga) * r["grains"] ** b) for r in two]))
+               if two else None)
+    return two, speedup
+
+
 def predict(rows: list, cache: str, notes: dict) -> dict:
     """Fill in ``predicted_cpu_h`` for the rows not complete; return the model's inputs.  ``cache``: where
     a packing counts as cached (nothing to pay); ``notes``: the fills on record (``packing_notes``)."""
@@ -244,19 +274,8 @@ def predict(rows: list, cache: str, notes: dict) -> dict:
         key = p.packing_key()
         fill = 0.0 if key in paid else _fill_hours(p, cache, per_grain)          # once per packing
         paid.add(key)
-        grains = _grains(p)
-        speed = math.exp(loga) * grains ** b
-        if p.feed:
-            q = ratio * _beverloo(p)
-            se = p.stop_relative_error or 0.02
-            shortest = steady_rule.MIN_BLOCKS * steady_rule.MIN_BLOCK_S       # an error is quoted from there on
-            sim = min(p.stop_time, transient + max(shortest, c / se ** 2 / (q / p.grain_mass)))
-        else:
-            silo = theory.Silo(p.silo_diameter, p.orifice_diameter, p.grain_diameter, 1420.0)
-            m0 = 1420.0 * p.silo_area * p.fill_height
-            sol = theory.solve_discharge(m0, silo, theory.ModelParams(mu_wall=p.friction_wall))
-            sim = float(np.interp((1 - p.stop_discharged_fraction) * m0, sol.mass[::-1], sol.t[::-1]))
-            grains *= 0.5 * (2.0 - p.stop_discharged_fraction)       # the mean of a column that drains linearly
+        speed = math.exp(loga) * _grains(p) ** b
+        sim, grains = _simulated(p, c, transient, ratio)
         run_h = sim / p.timestep * grains / speed / 3600.0
         done_frac = min(1.0, (r.get("checkpoint_at_s") or 0.0) / sim) if sim > 0 else 0.0
         r.update(predicted_grains=round(_grains(p)), predicted_simulated_s=sim,
@@ -267,11 +286,7 @@ def predict(rows: list, cache: str, notes: dict) -> dict:
     # records every stretch's threads (older metas keep only the last stretch's); a free discharge drains (its
     # grains are the start's).
     fitted = len(n) >= 2 and np.ptp(np.log(n)) > 0.1
-    two = [r for r in rows if r["status"] == schema.COMPLETE and r.get("threads_all", r.get("threads")) == 2
-           and r["params"].feed and (not r.get("resumes") or r.get("stretches_recorded"))
-           and r.get("grain_steps_per_s") and r.get("grains")] if fitted else []
-    speedup = (float(np.median([r["grain_steps_per_s"] / (math.exp(loga) * r["grains"] ** b) for r in two]))
-               if two else None)
+    two, speedup = _two_thread_speedup(rows, loga, b) if fitted else ([], None)
     for r in rows:
         if "predicted_run_cpu_h" in r and speedup:
             r["predicted_wall_h_2_threads"] = r["predicted_run_cpu_h"] / speedup + r["predicted_fill_cpu_h"]

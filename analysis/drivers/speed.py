@@ -52,8 +52,8 @@ WARM, STEPS = 0, 16 * _CHUNK
 SIZES = {"2k": {}, "10k": {"silo_diameter": 0.02, "fill_height": 0.03, "orifice_diameter": 0.006},
          "40k": {"silo_diameter": 0.03, "fill_height": 0.045, "orifice_diameter": 0.006}}
 SIZE_STEPS = {"2k": (1000, 4000), "10k": (1000, 2000), "40k": (500, 1000)}
-#: the fill of session 2 (12 % more grains poured than needed, settle damping 0.3) and each lever on its
-#: own; the defaults since combine the two that leave the packing as it was (overshoot 1.05, damping 0.6)
+#: the reference fill of the fill levers (12 % more grains poured than needed, settle damping 0.3) and each lever on its
+#: own; the defaults combine the two that leave the packing as it was (overshoot 1.05, damping 0.6)
 _FILL_BASE = {"fill_overshoot": 1.12, "settle_damping": 0.3}
 FILL_LEVERS = {"fill_overshoot1.12_damping0.3": dict(_FILL_BASE),
                "fill_cloud0.28": dict(_FILL_BASE, pour_cloud_fraction=0.28),
@@ -261,6 +261,15 @@ def summarize(res, rows):
              "grain-steps/s = grains in the scene x steps / wall time of the timed window. "
              f"Silo cases time the first {STEPS} steps after the plug opens, from the default packing "
              "(Ds 12.5 mm, Do 5 mm, z0 16 mm, about 2.1k grains).", ""]
+    lines += _scenes_lines(rows) + _levers_lines(rows) + _threads_lines(rows) + _fill_lines(rows)
+    with open(os.path.join(res, "README.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    _plot(res, rows)
+
+
+def _scenes_lines(rows) -> list:
+    """The table of the scenes group: the default discharge against the bare silo and the box."""
+    lines = []
     sc = [r for r in rows if r.get("group") == "scenes"]
     if sc:
         lines += ["## Default discharge against the bare silo and the box ceiling (one thread)", "",
@@ -274,6 +283,12 @@ def summarize(res, rows):
                          f"{_fmt(float(real))} | {_fmt(float(cand))} | {_fmt(float(cand / real) if real else float('nan'))} | "
                          f"{_fmt(float(py), 2)} |")
         lines.append("")
+    return lines
+
+
+def _levers_lines(rows) -> list:
+    """The table of the levers group: each lever against its reference."""
+    lines = []
     lv = [r for r in rows if r.get("group") == "levers"]
     if lv:
         lines += ["## Levers, one at a time (one thread)", "",
@@ -290,6 +305,12 @@ def summarize(res, rows):
             lines.append(f"| {case} | {ref} | {_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | "
                          f"{_fmt(float(np.median(cand))) if cand else '-'} | {_fmt(float(np.median(runs))) if runs else '-'} |")
         lines.append("")
+    return lines
+
+
+def _threads_lines(rows) -> list:
+    """The table of the threads group: -j2 and two runs side by side against -j1, by size."""
+    lines = []
     th = [r for r in rows if r.get("group") == "threads"]
     if th:
         lines += ["## Threads by size (bare silo)", "",
@@ -314,6 +335,12 @@ def summarize(res, rows):
                          f"{_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | {_fmt(pair / j1 if j1 else float('nan'))} | {choice} | "
                          f"{ck_txt} |")
         lines.append("")
+    return lines
+
+
+def _fill_lines(rows) -> list:
+    """The table of the fill group: each fill's cost per phase and the packing it makes."""
+    lines = []
     fl = [r for r in rows if r.get("group") == "fill"]
     if fl:
         lines += ["## The fill: cost per phase and the packing it makes", "",
@@ -340,14 +367,12 @@ def summarize(res, rows):
                          f"{ms('bulk_packing_fraction')} | {ms('core_packing_fraction')} | "
                          f"{ms('orifice_region_packing_fraction')} |")
         lines.append("")
-    with open(os.path.join(res, "README.md"), "w") as fh:
-        fh.write("\n".join(lines) + "\n")
-    _plot(res, rows)
+    return lines
 
 
 def _plot(res, rows):
     try:
-        import matplotlib
+        import matplotlib          # lazy: loaded only where a figure is drawn, not on import
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
         import matplotlib.ticker  # noqa: F401

@@ -195,7 +195,7 @@ def report(out: str) -> int:
 
 
 def plot(out: str, rows: dict) -> None:
-    import matplotlib
+    import matplotlib          # lazy: loaded only where a figure is drawn, not on import
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharey=True)

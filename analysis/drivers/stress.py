@@ -169,7 +169,7 @@ COLOURS = {"accurate": "C2", "flagged": "C1", "stopped": "C3", "clogged": "C4"}
 
 
 def plot(out: str, rows: list) -> None:
-    import matplotlib
+    import matplotlib          # lazy: loaded only where a figure is drawn, not on import
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
