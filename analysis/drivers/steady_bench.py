@@ -32,7 +32,7 @@ import numpy as np
 from yade_scripts.contract import accuracy, schema
 from yade_scripts.contract.params import SiloParams
 
-from analysis.measures import fits
+from analysis.measures import fits, steady
 from analysis.runs.io import RunError, load_run
 from analysis.paths import BENCHMARKS
 from .cases import cases_main, read_meta
@@ -92,7 +92,7 @@ def measure(folder: str, partial_ok: bool = False) -> dict:
                        "resumable): partial; ")
     q = fits.steady_flow(run)
     row.update({"Q_kg_per_s": q.value, "Q_kg_per_s_se": q.stderr})
-    for key, fn in (("rho_ratio", fits.steady_orifice_density), ("Wd_over_Q_J_per_kg", fits.steady_dissipation_ratio)):
+    for key, fn in (("rho_ratio", steady.steady_orifice_density), ("Wd_over_Q_J_per_kg", steady.steady_dissipation_ratio)):
         try:
             e = fn(run)
             row.update({key: e.value, f"{key}_se": e.stderr})
