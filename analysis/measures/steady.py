@@ -30,6 +30,7 @@ g H - v^2/2 and its measured terms (``steady_energy_budget``, ``model_budget_ter
 """
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
@@ -150,10 +151,9 @@ def wall_profile(run: Run, t0: float, head: float, B: float, tan_phi: float) -> 
 
 
 def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
-    """A steady run at its head: Q, rho_o/rho_b, W_d/Q and the pressures, with errors, against the model.
-
-    Long by design: one dict, summary.json's ``steady`` entry, built key by key.
-    """
+    """A steady run at its head: Q, rho_o/rho_b, W_d/Q and the pressures, with errors, against the model
+    (summary.json's ``steady`` entry: ``_flow_entry``, ``_orifice_density_entry``, ``_pressure_entry``,
+    ``_dissipation_entry``, in that order)."""
     p = run.params
     fits.steady_flow(run)               # raises for a clogged run and for one too short for an error
     q_est, t0 = steady_start(run)
@@ -163,6 +163,21 @@ def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
     mass = _estimate(ts["mass_inside_kg"].to_numpy()[after])
     head = float(silo.column_height(mass["value"]))
     model = theory.ModelParams(mu_wall=p.friction_wall, tan_delta=tan_delta)
+    out = _flow_entry(run, q_est, t0, after, mass, head, model)
+    out.update(_orifice_density_entry(run))
+    B, tphi = pressure.walters_closure(run, tan_delta)
+    if run.has(PRESSURE_COLUMNS):
+        out.update(_pressure_entry(run, t0, after, head, B, tphi, tan_delta))
+    if run.has(ENERGY_COLUMNS):
+        out.update(_dissipation_entry(run, mass, model, out.get("pressures")))
+    return out
+
+
+def _flow_entry(run: Run, q_est, t0: float, after, mass: dict, head: float, model: theory.ModelParams) -> dict:
+    """The steady window, the mass inside and its head, Q (with its drift) and the ODE's Q at that mass."""
+    p = run.params
+    ts = run.timeseries
+    silo = run.silo()
     q = q_est.mean
     out = {"steady_from_s": t0, "steady_duration_s": float(ts["time_s"].iloc[-1] - t0),
            "mass_inside_kg": mass, "head_m": head, "head_over_Ds": head / p.silo_diameter,
@@ -173,6 +188,12 @@ def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
            "ode_Q_kg_per_s": float(theory.flow_rate(np.array([mass["value"]]), silo, model, warn=False)[0]),
            "ode_Q_inf_kg_per_s": float(theory.asymptotic_flow_rate(np.array([mass["value"]]), silo, model)[0])}
     out["ode_over_dem"] = out["ode_Q_kg_per_s"] / q
+    return out
+
+
+def _orifice_density_entry(run: Run) -> dict:
+    """rho_o/rho_b with the area mean of v_o(r) and with the grains' mean, or why there is none."""
+    out = {}
     try:
         rho = steady_orifice_density(run)
         out["orifice_density_ratio"] = {"value": rho.value, "stderr": rho.stderr, "error_from": rho.note,
@@ -182,40 +203,49 @@ def summary(run: Run, tan_delta: float = theory.PAPER.tan_delta) -> dict:
                                                    "blocks": rho.details}
     except ValueError as exc:
         out["orifice_density_error"] = str(exc)
-    B, tphi = pressure.walters_closure(run, tan_delta)
-    if run.has(PRESSURE_COLUMNS):
-        press = {}
-        for col, kind, label in pressure.BASE_COMPARISONS:
-            e = _estimate(ts[col].to_numpy()[after])
-            walters = float(pressure.theory_pressure(kind, np.array([head]), silo, B, tphi)[0])
-            press[col] = dict(e, walters_Pa=walters, ratio=e["value"] / walters, ratio_stderr=e["stderr"] / walters,
-                              label=label)
-        out["pressures"] = press
-        out["tan_delta"] = tan_delta
-        try:
-            prof = wall_profile(run, t0, head, B, tphi)
-            out["wall_profile"] = prof.to_dict(orient="list")
-        except ValueError as exc:
-            out["wall_profile_error"] = str(exc)
-    if run.has(ENERGY_COLUMNS):
-        try:
-            wd = steady_dissipation_ratio(run, column="dissipated_cum_J")
-            walters_wd = float(theory.dissipated_power_per_flow(np.array([mass["value"]]), silo, model)[0])
-            d = {"value": wd.value, "stderr": wd.stderr, "model_walters_J_per_kg": walters_wd,
-                 "ratio_walters": wd.value / walters_wd, "ratio_walters_stderr": wd.stderr / walters_wd,
-                 "landing_share_at_most": p.gravity * p.feed_gap / wd.value,
-                 "system": "the grains above the orifice plane (the paper's), W_in included"}
-            if "pressures" in out:
-                srr = out["pressures"]["wall_sigma_rr_mean_Pa"]["value"]
-                szz = out["pressures"]["bottom_sigma_zz_grains_Pa"]["value"]
-                measured = float(theory.dissipated_power_per_flow(np.array([mass["value"]]), silo, model,
-                                                                  sigma_rr_mean=np.array([srr]),
-                                                                  sigma_zz_base=np.array([szz]))[0])
-                d.update(model_measured_pressures_J_per_kg=measured, ratio_measured_pressures=wd.value / measured)
-            out["dissipation_per_mass_J_per_kg"] = d
-        except ValueError as exc:
-            out["dissipation_error"] = str(exc)
     return out
+
+
+def _pressure_entry(run: Run, t0: float, after, head: float, B: float, tphi: float, tan_delta: float) -> dict:
+    """The base comparisons' means against Walters at the head, and the wall's profile band by band."""
+    ts = run.timeseries
+    silo = run.silo()
+    press = {}
+    for col, kind, label in pressure.BASE_COMPARISONS:
+        e = _estimate(ts[col].to_numpy()[after])
+        walters = float(pressure.theory_pressure(kind, np.array([head]), silo, B, tphi)[0])
+        press[col] = dict(e, walters_Pa=walters, ratio=e["value"] / walters, ratio_stderr=e["stderr"] / walters,
+                          label=label)
+    out = {"pressures": press, "tan_delta": tan_delta}
+    try:
+        prof = wall_profile(run, t0, head, B, tphi)
+        out["wall_profile"] = prof.to_dict(orient="list")
+    except ValueError as exc:
+        out["wall_profile_error"] = str(exc)
+    return out
+
+
+def _dissipation_entry(run: Run, mass: dict, model: theory.ModelParams, pressures: dict | None) -> dict:
+    """W_d/Q of the paper's system against [wd] with Walters' pressures and (``pressures``) the measured ones."""
+    p = run.params
+    silo = run.silo()
+    try:
+        wd = steady_dissipation_ratio(run, column="dissipated_cum_J")
+        walters_wd = float(theory.dissipated_power_per_flow(np.array([mass["value"]]), silo, model)[0])
+        d = {"value": wd.value, "stderr": wd.stderr, "model_walters_J_per_kg": walters_wd,
+             "ratio_walters": wd.value / walters_wd, "ratio_walters_stderr": wd.stderr / walters_wd,
+             "landing_share_at_most": p.gravity * p.feed_gap / wd.value,
+             "system": "the grains above the orifice plane (the paper's), W_in included"}
+        if pressures is not None:
+            srr = pressures["wall_sigma_rr_mean_Pa"]["value"]
+            szz = pressures["bottom_sigma_zz_grains_Pa"]["value"]
+            measured = float(theory.dissipated_power_per_flow(np.array([mass["value"]]), silo, model,
+                                                              sigma_rr_mean=np.array([srr]),
+                                                              sigma_zz_base=np.array([szz]))[0])
+            d.update(model_measured_pressures_J_per_kg=measured, ratio_measured_pressures=wd.value / measured)
+        return {"dissipation_per_mass_J_per_kg": d}
+    except ValueError as exc:
+        return {"dissipation_error": str(exc)}
 
 
 def free_flow_at_heads(run: Run, heads, half_width: float, blocks: int = 5) -> list:
@@ -271,7 +301,6 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
     Walters), wd_measured_pressures_J_per_kg, wd_ratio_measured_pressures (measured W_d/Q over it) and
     its stderr}; the last ones None where the run logged no pressures or no energy.
 
-    Long by design: one root search and the quantities at its root, which share the row's mass, silo and rule.
     """
     silo = run.silo()
     mass = float(steady_summary["mass_inside_kg"]["value"])
@@ -283,29 +312,13 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
     lo, hi = bounds
     if rule != "fixed":     # tan(phi) = mu(I) may not exceed tan(delta) [eq-B]
         hi = min(hi, 0.999 * params.tan_delta)
-
-    def rule_params(mu):
-        return theory.apply_low_friction_rule(base, mu, rule)
-
-    def model_q(mu):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return float(theory.flow_rate(np.array([mass]), silo, rule_params(mu), warn=False)[0])
-    q_lo, q_hi = model_q(lo), model_q(hi)
-    q_min, q_max = min(q_lo, q_hi), max(q_lo, q_hi)
-    if q_min <= q <= q_max:
-        mu = float(brentq(lambda x: model_q(x) - q, lo, hi, xtol=1e-9))
-    elif q_err > 0 and min(abs(q - q_min), abs(q - q_max)) <= FIT_BOUND_SIGMAS * q_err:
-        mu = (lo if q_lo == q_min else hi) if q < q_min else (lo if q_lo == q_max else hi)
-    else:
-        raise ValueError(f"{run.path}: rule {rule}: the ODE gives Q = {1e3 * q_min:.3f}-{1e3 * q_max:.3f} g/s for "
-                         f"mu(I) = {lo:g}-{hi:.3g} at M = {1e3 * mass:.2f} g; the run's steady Q is "
-                         f"{1e3 * q:.3f} +- {1e3 * q_err:.3f} g/s")
+    model_q = functools.partial(_rule_q, mass, silo, base, rule)
+    mu = _mu_I_root(run, rule, q, q_err, model_q, lo, hi, mass)
     h = 1e-4 * mu
     a_, b_ = max(lo, mu - h), min(hi, mu + h)
     dq = (model_q(b_) - model_q(a_)) / (b_ - a_)
     mu_err = abs(q_err / dq) if dq else float("nan")
-    p = rule_params(mu)
+    p = theory.apply_low_friction_rule(base, mu, rule)
     a, b = theory.bracket_coefficients(silo, p)
     at_bound = fits.bound_side(mu, (lo, hi))
     out = {"mu_I": mu, "mu_I_stderr": mu_err, "at_bound": at_bound, "is_fit": at_bound is None,
@@ -313,6 +326,38 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
            "alpha": p.alpha, "bracket_a": a, "bracket_b": b, "head_slope": _head_slope(mass, silo, p),
            "sigma_rr_ratio": None, "wd_measured_pressures_J_per_kg": None,
            "wd_ratio_measured_pressures": None, "wd_ratio_measured_pressures_stderr": None}
+    out.update(_rule_against_measured(steady_summary, mass, z, silo, base, rule, mu, mu_err, (a_, b_)))
+    return out
+
+
+def _rule_q(mass: float, silo: theory.Silo, base: theory.ModelParams, rule: str, mu: float) -> float:
+    """The ODE's Q at ``mass`` with mu(I) = ``mu`` under ``rule`` (warnings off: the root search probes far)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return float(theory.flow_rate(np.array([mass]), silo, theory.apply_low_friction_rule(base, mu, rule),
+                                      warn=False)[0])
+
+
+def _mu_I_root(run: Run, rule: str, q: float, q_err: float, model_q, lo: float, hi: float, mass: float) -> float:
+    """The mu(I) in [lo, hi] whose ``model_q`` is the row's Q; the bound where Q lies within FIT_BOUND_SIGMAS
+    errors beyond what the rule reaches; ValueError further out."""
+    q_lo, q_hi = model_q(lo), model_q(hi)
+    q_min, q_max = min(q_lo, q_hi), max(q_lo, q_hi)
+    if q_min <= q <= q_max:
+        return float(brentq(lambda x: model_q(x) - q, lo, hi, xtol=1e-9))
+    if q_err > 0 and min(abs(q - q_min), abs(q - q_max)) <= FIT_BOUND_SIGMAS * q_err:
+        return (lo if q_lo == q_min else hi) if q < q_min else (lo if q_lo == q_max else hi)
+    raise ValueError(f"{run.path}: rule {rule}: the ODE gives Q = {1e3 * q_min:.3f}-{1e3 * q_max:.3f} g/s for "
+                     f"mu(I) = {lo:g}-{hi:.3g} at M = {1e3 * mass:.2f} g; the run's steady Q is "
+                     f"{1e3 * q:.3f} +- {1e3 * q_err:.3f} g/s")
+
+
+def _rule_against_measured(steady_summary: dict, mass: float, z: float, silo: theory.Silo, base: theory.ModelParams,
+                           rule: str, mu: float, mu_err: float, around: tuple) -> dict:
+    """The rule's Walters <sigma_rr> against the measured one, and [wd] with the measured pressures at ``mu``
+    against the measured W_d/Q (its error with mu(I)'s, by the difference over ``around``); {} without them."""
+    out = {}
+    p = theory.apply_low_friction_rule(base, mu, rule)
     press = steady_summary.get("pressures") or {}
     srr, szz = press.get("wall_sigma_rr_mean_Pa"), press.get("bottom_sigma_zz_grains_Pa")
     if srr:
@@ -320,9 +365,11 @@ def fit_mu_I_steady(run: Run, rule: str, steady_summary: dict, params: theory.Mo
     wd = steady_summary.get("dissipation_per_mass_J_per_kg")
     if srr and szz and wd:
         def wd_of(mu_):
-            return float(theory.dissipated_power_per_flow(np.array([mass]), silo, rule_params(mu_),
+            return float(theory.dissipated_power_per_flow(np.array([mass]), silo,
+                                                          theory.apply_low_friction_rule(base, mu_, rule),
                                                           sigma_rr_mean=np.array([srr["value"]]),
                                                           sigma_zz_base=np.array([szz["value"]]))[0])
+        a_, b_ = around
         model = wd_of(mu)
         model_err = abs((wd_of(b_) - wd_of(a_)) / (b_ - a_) * mu_err)     # mu(I)'s error carried into [wd]
         ratio = float(wd["value"]) / model
@@ -433,9 +480,32 @@ def steady_orifice_density(run: Run, mean: str = "area") -> fits.Estimate:
     blocks hold rings (a profile window that opened late), the blocks are MIN_RING_BLOCKS shorter ones
     over the part that does (``details["short"]``; see MIN_SHORT_RING_BLOCK_S; with 6 blocks the error is
     itself good to about +-30 %).  Circle only.
-
-    Long by design: the block values share the ring sums read once at its start.
     """
+    _check_orifice_density(run, mean)
+    est, blocks = _steady_blocks(run)
+    if not est.enough:
+        raise ValueError(f"{run.path}: only {est.blocks} blocks after the transient: run longer for an error")
+    ts = run.timeseries
+    t, out = ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy()
+    rings = _orifice_rings(run)
+    ratio = functools.partial(_block_density_ratio, run, t, out, rings, mean)
+    blocks, short = _ring_blocks(run, t, out, est, blocks, rings, mean)
+    vals = np.array([ratio(rows) for rows in blocks])
+    if not np.all(np.isfinite(vals)):
+        raise ValueError(f"{run.path}: a block without orifice samples or flow: no block error for rho_o/rho_b")
+    whole = ratio(np.concatenate(blocks))
+    n = len(blocks[0])
+    block_s = float(t[blocks[0][-1] + 1] - t[blocks[0][0]])
+    kind = (f"short blocks of {1e3 * block_s:.1f} ms (Q's: {est.block} samples)" if short
+            else f"blocks of {est.block} samples")
+    return fits.Estimate(whole, float(vals.std(ddof=1) / math.sqrt(len(vals))),
+                    f"rho_o/rho_b over {len(vals)} {kind} from t = {t[blocks[0][0]]:.3f} s",
+                    details={"short": short, "count": len(vals), "samples": n, "block_s": block_s,
+                     "q_block_samples": est.block, "from_s": float(t[blocks[0][0]])})
+
+
+def _check_orifice_density(run: Run, mean: str) -> None:
+    """ValueError where ``steady_orifice_density`` cannot measure: an unknown mean, no per-sample rings, no circle."""
     if mean not in fits.ORIFICE_MEANS:
         raise ValueError(f"mean = {mean!r}: allowed {', '.join(fits.ORIFICE_MEANS)}")
     p = run.params
@@ -445,27 +515,42 @@ def steady_orifice_density(run: Run, mean: str = "area") -> fits.Estimate:
                          "runs before they were recorded have none)")
     if p.orifice_shape != "circle":
         raise ValueError(f"{run.path}: the orifice profile is radial; no mean velocity for a {p.orifice_shape} orifice")
-    est, blocks = _steady_blocks(run)
-    if not est.enough:
-        raise ValueError(f"{run.path}: only {est.blocks} blocks after the transient: run longer for an error")
-    ts = run.timeseries
-    t, out = ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy()
+
+
+def _orifice_rings(run: Run) -> tuple:
+    """The per-sample orifice rings of ``snapshots.npz``: (times, sum of v per ring, count per ring, each ring's
+    area, which rings lie on the orifice)."""
+    snaps = run.snapshots
     ring_t = np.asarray(snaps["orifice_ring_times"], float)
     sum_v, count = np.asarray(snaps["orifice_ring_sum_v"], float), np.asarray(snaps["orifice_ring_count"], float)
     e = np.asarray(snaps["orifice_ring_edges"], float)
     area_bin = math.pi * (e[1:] ** 2 - e[:-1] ** 2)
-    inside = e[1:] <= 0.5 * p.orifice_diameter + 1e-12
-    tol = 0.25 * p.sample_interval
+    inside = e[1:] <= 0.5 * run.params.orifice_diameter + 1e-12
+    return ring_t, sum_v, count, area_bin, inside
 
-    def ratio(rows) -> float:
-        t0, t1 = t[rows[0]], t[rows[-1] + 1]          # increment i runs from sample i to i + 1
-        sel = (ring_t > t0 + tol) & (ring_t <= t1 + tol)
-        if not sel.any():
-            return float("nan")
-        sv, c = sum_v[sel].sum(axis=0), count[sel].sum(axis=0)
-        v_o = fits.orifice_velocity(sv[inside], c[inside], area_bin[inside], mean)
-        q = (out[rows[-1] + 1] - out[rows[0]]) / (t1 - t0)
-        return q / (v_o * p.orifice_area) / run.bulk_density if v_o > 0 else float("nan")
+
+def _block_density_ratio(run: Run, t, out, rings: tuple, mean: str, rows) -> float:
+    """rho_o/rho_b of one block of increments (``rows``): its exits' Q over v_o Ao rho_b, v_o from the rings
+    sampled in it; nan where it holds none or no flow."""
+    ring_t, sum_v, count, area_bin, inside = rings
+    p = run.params
+    tol = 0.25 * p.sample_interval
+    t0, t1 = t[rows[0]], t[rows[-1] + 1]          # increment i runs from sample i to i + 1
+    sel = (ring_t > t0 + tol) & (ring_t <= t1 + tol)
+    if not sel.any():
+        return float("nan")
+    sv, c = sum_v[sel].sum(axis=0), count[sel].sum(axis=0)
+    v_o = fits.orifice_velocity(sv[inside], c[inside], area_bin[inside], mean)
+    q = (out[rows[-1] + 1] - out[rows[0]]) / (t1 - t0)
+    return q / (v_o * p.orifice_area) / run.bulk_density if v_o > 0 else float("nan")
+
+
+def _ring_blocks(run: Run, t, out, est, blocks: list, rings: tuple, mean: str) -> tuple:
+    """(blocks, short): Q's blocks that lie in the rings' window, or MIN_RING_BLOCKS shorter ones over that
+    window where fewer of Q's do (``_short_ring_blocks``)."""
+    ring_t, sum_v, count, area_bin, inside = rings
+    p = run.params
+    tol = 0.25 * p.sample_interval
     # the rings are sampled inside the run's profile_window only: blocks before its first ring sample
     # (a window that opens after a discharged fraction) are left out, blocks inside must all have some
     first = ring_t.min() if len(ring_t) else float("inf")
@@ -480,18 +565,7 @@ def steady_orifice_density(run: Run, mean: str = "area") -> fits.Estimate:
         except ValueError as exc:
             raise ValueError(f"{run.path}: only {len(blocks)} of Q's blocks hold orifice samples (need "
                              f"{MIN_RING_BLOCKS}), and {exc}") from None
-    vals = np.array([ratio(rows) for rows in blocks])
-    if not np.all(np.isfinite(vals)):
-        raise ValueError(f"{run.path}: a block without orifice samples or flow: no block error for rho_o/rho_b")
-    whole = ratio(np.concatenate(blocks))
-    n = len(blocks[0])
-    block_s = float(t[blocks[0][-1] + 1] - t[blocks[0][0]])
-    kind = (f"short blocks of {1e3 * block_s:.1f} ms (Q's: {est.block} samples)" if short
-            else f"blocks of {est.block} samples")
-    return fits.Estimate(whole, float(vals.std(ddof=1) / math.sqrt(len(vals))),
-                    f"rho_o/rho_b over {len(vals)} {kind} from t = {t[blocks[0][0]]:.3f} s",
-                    details={"short": short, "count": len(vals), "samples": n, "block_s": block_s,
-                     "q_block_samples": est.block, "from_s": float(t[blocks[0][0]])})
+    return blocks, short
 
 
 def _ratio_residual_tau(t, out, ring_t, sum_v, count, area_bin, inside, mean, p, bulk_density) -> float:

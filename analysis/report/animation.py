@@ -30,23 +30,40 @@ def slice_frames(run: Run) -> tuple[np.ndarray, list[np.ndarray]]:
 
 
 def animate(run: Run, out_base: str, fps: float = 10.0, frames: int = 60, dpi: int = 80) -> list[str]:
-    """Write ``out_base``.gif (and .mp4 with ffmpeg); return the paths written.
-
-    Long by design: one figure whose frames share the patches it sets up.
-    """
+    """Write ``out_base``.gif (and .mp4 with ffmpeg); return the paths written (``_slice_figure`` draws the
+    silo, ``_frame_drawer`` each frame, ``_save_animation`` the files)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib import animation
-    from matplotlib.collections import PatchCollection
-    from matplotlib.patches import Circle
 
     if fps <= 0 or frames < 2:
         raise ValueError(f"fps = {fps!r} must be > 0 and frames = {frames!r} at least 2")
     times, all_frames = slice_frames(run)
     pick = np.unique(np.linspace(0, len(all_frames) - 1, min(frames, len(all_frames))).round().astype(int))
+    fig, pc, label = _slice_figure(run, all_frames)
+    draw = _frame_drawer(run, times, all_frames, pick, pc, label)
+    fig.tight_layout()
+    anim = animation.FuncAnimation(fig, draw, frames=len(pick), blit=False)
+    written = _save_animation(anim, out_base, fps, dpi)
+    # the first frame with grains in flight as a PNG, for the README
+    draw(min(len(pick) - 1, max(1, len(pick) // 3)))
+    png = out_base + "_frame.png"
+    fig.savefig(png, dpi=110)
+    written.append(png)
+    plt.close(fig)
+    return written
+
+
+def _slice_figure(run: Run, all_frames: list):
+    """(figure, its empty patch collection of grains coloured by speed, its title): the silo's wall and orifice
+    at the scale of every frame."""
+    import matplotlib
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PatchCollection
+
     p = run.params
-    r_mm, rs, ro = p.grain_radius * 1e3, p.silo_radius * 1e3, 0.5 * p.orifice_diameter * 1e3
+    rs, ro = p.silo_radius * 1e3, 0.5 * p.orifice_diameter * 1e3
     ztop = max(float(f[:, 1].max(initial=0.0)) for f in all_frames) * 1e3 + 1.0
     speeds = np.concatenate([f[:, 2] for f in all_frames])
     vmax = float(np.percentile(speeds, 99)) if speeds.size else 1.0
@@ -68,6 +85,15 @@ def animate(run: Run, out_base: str, fps: float = 10.0, frames: int = 60, dpi: i
     cb.set_label("speed [m/s]", fontsize=8)
     cb.ax.tick_params(labelsize=7)
     label = ax.set_title("", fontsize=8)
+    return fig, pc, label
+
+
+def _frame_drawer(run: Run, times, all_frames: list, pick, pc, label):
+    """draw(i): frame ``pick[i]`` into the patch collection ``pc``, its time and mass into ``label``."""
+    from matplotlib.patches import Circle
+
+    p = run.params
+    r_mm = p.grain_radius * 1e3
 
     def draw(i):
         f = all_frames[pick[i]]
@@ -77,9 +103,13 @@ def animate(run: Run, out_base: str, fps: float = 10.0, frames: int = 60, dpi: i
         label.set_text(f"t = {t:.3f} s   M = {mass * 1e3:.3f} g\n|y| < {p.slice_half_width * 1e3:g} mm"
                        + ("   (steady flow)" if p.feed else ""))
         return pc, label
+    return draw
 
-    fig.tight_layout()
-    anim = animation.FuncAnimation(fig, draw, frames=len(pick), blit=False)
+
+def _save_animation(anim, out_base: str, fps: float, dpi: int) -> list:
+    """``out_base``.gif, and .mp4 where ffmpeg is on PATH, each written beside and moved into place."""
+    from matplotlib import animation
+
     os.makedirs(os.path.dirname(os.path.abspath(out_base)), exist_ok=True)
     written = []
     gif = out_base + ".gif"
@@ -91,10 +121,4 @@ def animate(run: Run, out_base: str, fps: float = 10.0, frames: int = 60, dpi: i
         anim.save(mp4 + ".tmp.mp4", writer=animation.FFMpegWriter(fps=fps, bitrate=400), dpi=dpi)
         os.replace(mp4 + ".tmp.mp4", mp4)
         written.append(mp4)
-    # the first frame with grains in flight as a PNG, for the README
-    draw(min(len(pick) - 1, max(1, len(pick) // 3)))
-    png = out_base + "_frame.png"
-    fig.savefig(png, dpi=110)
-    written.append(png)
-    plt.close(fig)
     return written

@@ -70,8 +70,8 @@ def fig_pressures(runs, tan_delta_fits: dict | None = None, series_fit: dict | N
     ``series_fit``: the series' fit over all runs together, stated in the title (drawn over no run).
     Right panel: dots, base force / As against eq-szzo (lines); crosses, the grains' mean
     sigma_zz over the bottom Rs against Walters averaged over that layer (dotted, paper's tan delta).
-
-    Long by design: the two panels share each run's colour and Walters lines.
+    The two panels share each run's colour: ``_pressure_points`` then ``_pressure_walters_lines`` draw one run
+    on both.
     """
     own = _own_fits(tan_delta_fits, "fig_pressures")
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
@@ -79,34 +79,11 @@ def fig_pressures(runs, tan_delta_fits: dict | None = None, series_fit: dict | N
     drawn = 0
     for n, run in enumerate(runs):
         c = colors[n % len(colors)]
-        m, srr, szz = fits.pressure_samples(run)
-        silo = run.silo()
         fit = own.get(run.name)
         td_fit = float(fit["value"]) if _is_fit(fit) else None
         nofit = fits.bound_text(fit) if isinstance(fit, dict) and "value" in fit else None
-        axes[0].plot(m * 1e3, srr, ".", ms=2, color=c, alpha=0.5,
-                     label=run_label(run) + (f" (tanδ: {nofit})" if nofit else ""))
-        axes[1].plot(m * 1e3, szz, ".", ms=2, color=c, alpha=0.5,
-                     label="base force / As" if n == 0 else None)
-        ts = run.timeseries
-        frac = 1 - ts["mass_inside_kg"] / run.initial_mass
-        sel = (frac > 0.02) & (frac < 0.98)
-        axes[1].plot(ts.loc[sel, "mass_inside_kg"] * 1e3, ts.loc[sel, "bottom_sigma_zz_grains_Pa"], "x", ms=2,
-                     color=c, alpha=0.3, label="grains' σzz, base to Rs" if n == 0 else None)
-        mm = np.linspace(1e-6, run.initial_mass, 200)
-        z = silo.column_height(mm)
-        for td, ls in ((theory.PAPER.tan_delta, "--"), (td_fit, "-")):
-            if td is None:
-                continue
-            tphi = theory.jenike_tan_phi(run.params.friction_wall, td)
-            B = theory.walters_B(td, tphi)
-            label = f"tanδ = {td:.3f} (fit to this run)" if ls == "-" else None
-            axes[0].plot(mm * 1e3, theory.mean_sigma_rr(z, silo, B, tphi), ls, color=c, lw=1, label=label)
-            axes[1].plot(mm * 1e3, theory.base_pressure(z, silo, B), ls, color=c, lw=1, label=label)
-            drawn += ls == "-"
-        B, _ = pressure.walters_closure(run)
-        axes[1].plot(mm * 1e3, theory.layer_mean_sigma_zz(z, silo, B), ":", color=c, lw=1.2,
-                     label=f"Walters mean over the bottom Rs (tanδ = {theory.PAPER.tan_delta:g})" if n == 0 else None)
+        _pressure_points(axes, run, n, c, nofit)
+        drawn += _pressure_walters_lines(axes, run, n, c, td_fit)
     axes[0].set_ylabel(r"$\langle\sigma_{rr}\rangle$ (wall) [Pa]")
     axes[1].set_ylabel(r"$\sigma_{zz}$ at the bottom [Pa]")
     axes[1].set_title("dots: base force / As vs eq-szzo (lines); x: grains' σzz 0–Rs vs Walters' layer mean (dotted)",
@@ -124,6 +101,42 @@ def fig_pressures(runs, tan_delta_fits: dict | None = None, series_fit: dict | N
     axes[1].legend(fontsize=7)
     fig.tight_layout()
     return fig
+
+
+def _pressure_points(axes, run: Run, n: int, c, nofit) -> None:
+    """One run's measured <sigma_rr> (left), base force / As and the grains' bottom sigma_zz (right)."""
+    m, srr, szz = fits.pressure_samples(run)
+    axes[0].plot(m * 1e3, srr, ".", ms=2, color=c, alpha=0.5,
+                 label=run_label(run) + (f" (tanδ: {nofit})" if nofit else ""))
+    axes[1].plot(m * 1e3, szz, ".", ms=2, color=c, alpha=0.5,
+                 label="base force / As" if n == 0 else None)
+    ts = run.timeseries
+    frac = 1 - ts["mass_inside_kg"] / run.initial_mass
+    sel = (frac > 0.02) & (frac < 0.98)
+    axes[1].plot(ts.loc[sel, "mass_inside_kg"] * 1e3, ts.loc[sel, "bottom_sigma_zz_grains_Pa"], "x", ms=2,
+                 color=c, alpha=0.3, label="grains' σzz, base to Rs" if n == 0 else None)
+
+
+def _pressure_walters_lines(axes, run: Run, n: int, c, td_fit) -> int:
+    """One run's Walters lines at the paper's tan(delta) (dashed) and at its own fit ``td_fit`` (solid), and
+    Walters' mean sigma_zz over the bottom Rs (dotted); the number of solid lines drawn (0 or 1)."""
+    silo = run.silo()
+    drawn = 0
+    mm = np.linspace(1e-6, run.initial_mass, 200)
+    z = silo.column_height(mm)
+    for td, ls in ((theory.PAPER.tan_delta, "--"), (td_fit, "-")):
+        if td is None:
+            continue
+        tphi = theory.jenike_tan_phi(run.params.friction_wall, td)
+        B = theory.walters_B(td, tphi)
+        label = f"tanδ = {td:.3f} (fit to this run)" if ls == "-" else None
+        axes[0].plot(mm * 1e3, theory.mean_sigma_rr(z, silo, B, tphi), ls, color=c, lw=1, label=label)
+        axes[1].plot(mm * 1e3, theory.base_pressure(z, silo, B), ls, color=c, lw=1, label=label)
+        drawn += ls == "-"
+    B, _ = pressure.walters_closure(run)
+    axes[1].plot(mm * 1e3, theory.layer_mean_sigma_zz(z, silo, B), ":", color=c, lw=1.2,
+                 label=f"Walters mean over the bottom Rs (tanδ = {theory.PAPER.tan_delta:g})" if n == 0 else None)
+    return drawn
 
 
 def fig_pressure_ratio(run: Run, window=None, tan_delta: float = theory.PAPER.tan_delta):
