@@ -1,9 +1,12 @@
 """A study's entry: what it varies, its tables, how its runs group into series, its fits and figures.
 
-Standard library and the contract only (each study module builds its entry from these).
+Standard library and the contract only: the registry (``analysis.studies.STUDIES``) names each fit's and
+figure's functions as ``"module:function"`` of a study module (``StudyFunction``), which is imported on
+the first call, so the study drivers start without numpy, scipy or pandas.
 """
 from __future__ import annotations
 
+import importlib
 import os
 from dataclasses import dataclass, fields
 from typing import Callable
@@ -22,6 +25,42 @@ PHYSICS_FIELDS = ("grain_diameter", "grain_density", "young_modulus", "poisson_r
                   "silo_diameter", "orifice_diameter", "orifice_shape", "fill_height")
 
 
+class StudyFunction:
+    """A function of a study module named ``"module:function"`` (``module`` in ``analysis.studies``), called
+    through: the module is imported on the first call (or on ``.function``), not when the registry is."""
+    __slots__ = ("ref", "_function")
+
+    def __init__(self, ref: str):
+        module, sep, name = ref.partition(":")
+        if not (sep and module and name):
+            raise ValueError(f"{ref!r}: a study function is named 'module:function'")
+        self.ref, self._function = ref, None
+
+    @property
+    def function(self) -> Callable:
+        if self._function is None:
+            module, _, name = self.ref.partition(":")
+            self._function = getattr(importlib.import_module(f"analysis.studies.{module}"), name)
+        return self._function
+
+    def __call__(self, *args, **kwargs):
+        return self.function(*args, **kwargs)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, StudyFunction) and other.ref == self.ref
+
+    def __hash__(self) -> int:
+        return hash(self.ref)
+
+    def __repr__(self) -> str:
+        return f"StudyFunction({self.ref!r})"
+
+
+def _function(f):
+    """``f`` itself, or the ``StudyFunction`` its ``"module:function"`` names."""
+    return StudyFunction(f) if isinstance(f, str) else f
+
+
 @dataclass(frozen=True)
 class Fit:
     """An across-run fit of a study: ``compute(accepted runs of a series, {run name: run_summary})`` gives
@@ -29,9 +68,13 @@ class Fit:
     markdown lines.  A ``per_row`` fit is a table of the series' rows, made and shown whatever the number
     of distinct values of what the study varies (the others need two)."""
     name: str
-    compute: Callable
-    render: Callable
+    compute: Callable        # or "module:function" (a StudyFunction)
+    render: Callable         # or "module:function"
     per_row: bool = False
+
+    def __post_init__(self):
+        object.__setattr__(self, "compute", _function(self.compute))
+        object.__setattr__(self, "render", _function(self.render))
 
 
 @dataclass(frozen=True)
@@ -39,7 +82,10 @@ class Figure:
     """A figure of a study: ``draw(series runs, series results, summary, every run)`` gives a matplotlib
     Figure or None (nothing to draw); ``name`` is its file name (without extension)."""
     name: str
-    draw: Callable
+    draw: Callable           # or "module:function" (a StudyFunction)
+
+    def __post_init__(self):
+        object.__setattr__(self, "draw", _function(self.draw))
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,6 @@ import numpy as np
 from analysis.measures import fits, steady
 from analysis.model import theory
 from analysis.studies import common
-from analysis.studies.base import Figure, Fit, Study
 
 PAPER = theory.PAPER
 
@@ -57,101 +56,121 @@ def _fit_mu_I_steady(group, per_run):
     measured one, its Walters <sigma_rr> against the measured one, [wd] with the measured pressures
     against the measured W_d/Q.  The best rule fits the most rows, then has the smallest rms of
     ln(rule's tan(phi) / measured tan(phi)) over them: a rule is a statement about tan(phi) (and alpha).
-
-    Long by design: one pass over the rows, then one per rule, filling the dict summary.json holds (its keys in that order).
     """
-    rows, res = {}, {}
-    for r in sorted(group, key=lambda r: (r.params.friction_grain, r.name)):
+    ordered = sorted(group, key=lambda r: (r.params.friction_grain, r.name))
+    rows = {}
+    for r in ordered:
         st = per_run[r.name].get("steady")
-        row = {"mu": r.params.friction_grain, "steady": bool(st)}
-        if st:
-            row["Q_over_Q_beverloo"] = st["Q_over_Q_beverloo"]
-            row["Q_rel_stderr"] = st["Q_kg_per_s"]["stderr"] / st["Q_kg_per_s"]["value"]
-            row["Q_over_Q_beverloo_stderr"] = row["Q_rel_stderr"] * st["Q_over_Q_beverloo"]   # Q's error only
-            row["Q_kg_per_s"], row["Q_stderr_kg_per_s"] = st["Q_kg_per_s"]["value"], st["Q_kg_per_s"]["stderr"]
-            try:
-                w = steady.steady_wall_friction(r, st)
-                row["tan_phi_measured"], row["tan_phi_measured_stderr"] = w.value, common.finite(w.stderr)
-                row["tan_phi_measured_drift"] = w.drift
-            except ValueError as exc:
-                row["tan_phi_measured_error"] = str(exc)
-            wd = st.get("dissipation_per_mass_J_per_kg")
-            rho = st.get("orifice_density_ratio")
-            if wd:
-                row["wd_measured_J_per_kg"], row["wd_measured_stderr_J_per_kg"] = wd["value"], common.finite(wd["stderr"])
-                budget = steady.steady_energy_budget(r, st)
-                row["wd_over_budget_model_rho"] = wd["value"] / budget
-                e = common.finite(wd["stderr"])
-                row["wd_over_budget_model_rho_stderr"] = None if e is None else e / budget     # W_d's error only
-                if rho:
-                    # the measured rho_o/rho_b is Q / (v_o Ao rho_b) on the full orifice area: paired with it
-                    # (k = 0), v = Q / (rho_o Ao) is the measured v_o, not 1/(1 - k d/Do)^2 of it
-                    budget = steady.steady_energy_budget(r, st, rho["value"], k=0.0)
-                    row["wd_over_budget_measured_rho"] = wd["value"] / budget
-                    row["wd_over_budget_measured_rho_stderr"] = None if e is None else e / budget
-            if rho:
-                row["rho_ratio"], row["rho_ratio_stderr"] = rho["value"], common.finite(rho["stderr"])
-                # the ODE at the paper's mu(I) and alpha with the measured rho_o on its own area, over the row's Q:
-                # v_ODE / v_o (rule-free: the paper's constants, Jenike's tan(phi) from the row's wall friction)
-                pm = ONE_AREA.replace(mu_wall=r.params.friction_wall, rho_ratio=rho["value"])
-                qm = theory.flow_rate(np.array([st["mass_inside_kg"]["value"]]), r.silo(), pm, warn=False)[0]
-                row["one_area_Q_ode_over_Q"] = float(qm) / float(st["Q_kg_per_s"]["value"])
-            rho_g = st.get("orifice_density_ratio_grain_mean")
-            if rho_g:
-                row["rho_ratio_grain_mean"], row["rho_ratio_grain_mean_stderr"] = rho_g["value"], common.finite(rho_g["stderr"])
-            if wd:
-                try:
-                    row["energy_terms"] = steady.steady_energy_terms(r, st)          # the model's: 0.5, Ao of Do - k d
-                    if rho:          # the same measured terms; only the model's change with rho_o and Ao
-                        row["energy_terms_measured_rho"] = dict(row["energy_terms"], **steady.model_budget_terms(
-                            r, st, rho["value"], k=0.0))
-                except ValueError as exc:
-                    row["energy_terms_error"] = str(exc)
-            row["drifting"] = common.drifting(st)
-        else:
-            row["steady_error"] = per_run[r.name].get("steady_error", "no steady summary")
-        rows[r.name] = row
-    for rule in theory.LOW_FRICTION_RULES:
-        per, failed = {}, {}
-        for r in sorted(group, key=lambda r: (r.params.friction_grain, r.name)):
-            st = per_run[r.name].get("steady")
-            if not st:
-                failed[r.name] = rows[r.name]["steady_error"]
-                continue
-            try:
-                f = steady.fit_mu_I_steady(r, rule, st)
-            except ValueError as exc:
-                failed[r.name] = str(exc)
-                continue
-            f = {k: (common.finite(v) if isinstance(v, float) else v) for k, v in f.items()}
-            # the measured rho_o/rho_b (defined on the full orifice area): on Do - k d as the paper sets its 0.55
-            # beside the model's 0.5, and on the full Do it is defined on (ONE_AREA: k = 0 throughout)
-            rho = st.get("orifice_density_ratio")
-            for key, params in (("mu_I_measured_rho", theory.ModelParams()), ("mu_I_one_area", ONE_AREA)):
-                f[key] = f[f"{key}_stderr"] = None
-                if rho:
-                    try:
-                        g = steady.fit_mu_I_steady(r, rule, st, params=params, rho_ratio=rho["value"])
-                        f[key], f[f"{key}_stderr"], f[f"{key}_at_bound"] = g["mu_I"], common.finite(g["mu_I_stderr"]), g["at_bound"]
-                        f[f"{key}_is_fit"], f[f"{key}_bounds"] = g["is_fit"], g["bounds"]
-                        f[f"{key}_head_slope"], f[f"{key}_bracket_a"] = common.finite(g["head_slope"]), g["bracket_a"]
-                    except ValueError as exc:
-                        f[f"{key}_error"] = str(exc)
-            tm = rows[r.name].get("tan_phi_measured")
-            f["tan_phi_over_measured"] = f["tan_phi"] / tm if tm and tm > 0 else None
-            f["wall_drifting"] = bool((rows[r.name].get("tan_phi_measured_drift") or {}).get("drifting"))
-            per[r.name] = dict(f, mu=r.params.friction_grain)
-        # a wall friction still moving over the window is no steady value to judge a rule by, nor is the
-        # tan(phi) of a mu(I) at its bound (no fit: the rule does not reach the row's Q)
-        logs = [math.log(v["tan_phi_over_measured"]) for v in per.values()
-                if v.get("tan_phi_over_measured") and not v["wall_drifting"] and v.get("is_fit", True)]
-        res[rule] = {"per_run": per, "failed": failed,
-                     "at_bound": sorted(n for n, v in per.items() if not v.get("is_fit", True)),
-                     "tan_phi_log_rms": float(np.sqrt(np.mean(np.square(logs)))) if logs else None}
+        rows[r.name] = _steady_row(r, st) if st else {
+            "mu": r.params.friction_grain, "steady": False,
+            "steady_error": per_run[r.name].get("steady_error", "no steady summary")}
+    res = {rule: _steady_rule(ordered, rule, per_run, rows) for rule in theory.LOW_FRICTION_RULES}
     ranked = [k for k in res if res[k]["tan_phi_log_rms"] is not None]
     best = min(ranked, key=lambda k: (len(res[k]["failed"]) + len(res[k]["at_bound"]),
                                       res[k]["tan_phi_log_rms"])) if ranked else None
     return {"rules": res, "rows": rows, "best_rule": best, "steady": True}
+
+
+def _steady_row(r, st) -> dict:
+    """One steady row, whatever the rule: Q against Beverloo, the wall's measured tan(phi), W_d/Q over the
+    budget, rho_o/rho_b and the ODE's Q with it on the full Do, the budget's terms, what drifts."""
+    row = {"mu": r.params.friction_grain, "steady": True}
+    row["Q_over_Q_beverloo"] = st["Q_over_Q_beverloo"]
+    row["Q_rel_stderr"] = st["Q_kg_per_s"]["stderr"] / st["Q_kg_per_s"]["value"]
+    row["Q_over_Q_beverloo_stderr"] = row["Q_rel_stderr"] * st["Q_over_Q_beverloo"]   # Q's error only
+    row["Q_kg_per_s"], row["Q_stderr_kg_per_s"] = st["Q_kg_per_s"]["value"], st["Q_kg_per_s"]["stderr"]
+    try:
+        w = steady.steady_wall_friction(r, st)
+        row["tan_phi_measured"], row["tan_phi_measured_stderr"] = w.value, common.finite(w.stderr)
+        row["tan_phi_measured_drift"] = w.drift
+    except ValueError as exc:
+        row["tan_phi_measured_error"] = str(exc)
+    wd = st.get("dissipation_per_mass_J_per_kg")
+    rho = st.get("orifice_density_ratio")
+    if wd:
+        _add_budget_ratios(row, r, st, wd, rho)
+    if rho:
+        row["rho_ratio"], row["rho_ratio_stderr"] = rho["value"], common.finite(rho["stderr"])
+        # the ODE at the paper's mu(I) and alpha with the measured rho_o on its own area, over the row's Q:
+        # v_ODE / v_o (rule-free: the paper's constants, Jenike's tan(phi) from the row's wall friction)
+        pm = ONE_AREA.replace(mu_wall=r.params.friction_wall, rho_ratio=rho["value"])
+        qm = theory.flow_rate(np.array([st["mass_inside_kg"]["value"]]), r.silo(), pm, warn=False)[0]
+        row["one_area_Q_ode_over_Q"] = float(qm) / float(st["Q_kg_per_s"]["value"])
+    rho_g = st.get("orifice_density_ratio_grain_mean")
+    if rho_g:
+        row["rho_ratio_grain_mean"], row["rho_ratio_grain_mean_stderr"] = rho_g["value"], common.finite(rho_g["stderr"])
+    if wd:
+        try:
+            row["energy_terms"] = steady.steady_energy_terms(r, st)          # the model's: 0.5, Ao of Do - k d
+            if rho:          # the same measured terms; only the model's change with rho_o and Ao
+                row["energy_terms_measured_rho"] = dict(row["energy_terms"], **steady.model_budget_terms(
+                    r, st, rho["value"], k=0.0))
+        except ValueError as exc:
+            row["energy_terms_error"] = str(exc)
+    row["drifting"] = common.drifting(st)
+    return row
+
+
+def _add_budget_ratios(row: dict, r, st, wd: dict, rho) -> None:
+    """A row's measured W_d/Q over the model's budget with rho_o/rho_b = 0.5 and (``rho``) with the measured one."""
+    row["wd_measured_J_per_kg"], row["wd_measured_stderr_J_per_kg"] = wd["value"], common.finite(wd["stderr"])
+    budget = steady.steady_energy_budget(r, st)
+    row["wd_over_budget_model_rho"] = wd["value"] / budget
+    e = common.finite(wd["stderr"])
+    row["wd_over_budget_model_rho_stderr"] = None if e is None else e / budget     # W_d's error only
+    if rho:
+        # the measured rho_o/rho_b is Q / (v_o Ao rho_b) on the full orifice area: paired with it
+        # (k = 0), v = Q / (rho_o Ao) is the measured v_o, not 1/(1 - k d/Do)^2 of it
+        budget = steady.steady_energy_budget(r, st, rho["value"], k=0.0)
+        row["wd_over_budget_measured_rho"] = wd["value"] / budget
+        row["wd_over_budget_measured_rho_stderr"] = None if e is None else e / budget
+
+
+def _steady_rule(ordered, rule: str, per_run, rows: dict) -> dict:
+    """One rule over the rows: each row's mu(I) (``_steady_rule_row``) or why it has none, the rows at a bound,
+    and the rms of ln(tan(phi) / measured tan(phi)) over the rows that judge it."""
+    per, failed = {}, {}
+    for r in ordered:
+        st = per_run[r.name].get("steady")
+        if not st:
+            failed[r.name] = rows[r.name]["steady_error"]
+            continue
+        try:
+            f = steady.fit_mu_I_steady(r, rule, st)
+        except ValueError as exc:
+            failed[r.name] = str(exc)
+            continue
+        per[r.name] = _steady_rule_row(r, rule, st, f, rows[r.name])
+    # a wall friction still moving over the window is no steady value to judge a rule by, nor is the
+    # tan(phi) of a mu(I) at its bound (no fit: the rule does not reach the row's Q)
+    logs = [math.log(v["tan_phi_over_measured"]) for v in per.values()
+            if v.get("tan_phi_over_measured") and not v["wall_drifting"] and v.get("is_fit", True)]
+    return {"per_run": per, "failed": failed,
+            "at_bound": sorted(n for n, v in per.items() if not v.get("is_fit", True)),
+            "tan_phi_log_rms": float(np.sqrt(np.mean(np.square(logs)))) if logs else None}
+
+
+def _steady_rule_row(r, rule: str, st, f: dict, row: dict) -> dict:
+    """A row's fit under one rule (``f``: ``steady.fit_mu_I_steady``), with mu(I) from the measured rho_o/rho_b
+    on Do - k d and on the full Do, and the rule's tan(phi) over the wall's."""
+    f = {k: (common.finite(v) if isinstance(v, float) else v) for k, v in f.items()}
+    # the measured rho_o/rho_b (defined on the full orifice area): on Do - k d as the paper sets its 0.55
+    # beside the model's 0.5, and on the full Do it is defined on (ONE_AREA: k = 0 throughout)
+    rho = st.get("orifice_density_ratio")
+    for key, params in (("mu_I_measured_rho", theory.ModelParams()), ("mu_I_one_area", ONE_AREA)):
+        f[key] = f[f"{key}_stderr"] = None
+        if rho:
+            try:
+                g = steady.fit_mu_I_steady(r, rule, st, params=params, rho_ratio=rho["value"])
+                f[key], f[f"{key}_stderr"], f[f"{key}_at_bound"] = g["mu_I"], common.finite(g["mu_I_stderr"]), g["at_bound"]
+                f[f"{key}_is_fit"], f[f"{key}_bounds"] = g["is_fit"], g["bounds"]
+                f[f"{key}_head_slope"], f[f"{key}_bracket_a"] = common.finite(g["head_slope"]), g["bracket_a"]
+            except ValueError as exc:
+                f[f"{key}_error"] = str(exc)
+    tm = row.get("tan_phi_measured")
+    f["tan_phi_over_measured"] = f["tan_phi"] / tm if tm and tm > 0 else None
+    f["wall_drifting"] = bool((row.get("tan_phi_measured_drift") or {}).get("drifting"))
+    return dict(f, mu=r.params.friction_grain)
 
 
 def _energy_terms_lines(rows) -> list:
@@ -197,9 +216,16 @@ def _mu_I_cell(x, key) -> str:
 
 
 def _render_mu_I_steady(f):
-    """Long by design: the section's text and its tables in the order report.md prints them."""
+    """A steady friction series in report.md: the rows' table and the budget's terms, what drifts, the rules'
+    table, and the notes on a falling Q, the ODE on the full Do and the rows no rule reaches."""
     rows = f["rows"]
-    names = list(rows)
+    lines = _steady_rows_lines(rows) + _energy_terms_lines(rows) + _drifting_rows_lines(rows)
+    lines += _steady_rules_lines(f)
+    return lines + _falling_q_lines(f) + _one_area_lines(rows) + _failed_rule_lines(f)
+
+
+def _steady_rows_lines(rows) -> list:
+    """What the steady rows' μ(I) and errors mean, and the table of the rows."""
     lines = ["Steady rows (one Q per friction coefficient at one head). μ(I): the value that makes the ODE's Q "
              "(Walters closure) at the row's mass equal its Q, ± from Q's error, with the model's ρo/ρb = 0.5 and "
              "[in brackets] with the row's measured ρo/ρb on Do − k d, {in braces} with it on the full Do it is defined on "
@@ -225,29 +251,44 @@ def _render_mu_I_steady(f):
               "| row | μ | Q [g/s] | Q/Q_Bev | ρo/ρb area mean [grain mean] | wall tanφ (measured) | W_d/Q [J/kg] | "
               "÷ budget (ρo/ρb 0.5, Do − k d) | ÷ budget (measured ρo, Do) |",
               "|---|---|---|---|---|---|---|---|---|"]
-
-    def g(x, k, fmt=".3f", scale=1.0):
-        v, e = x.get(k), x.get(k.replace("_kg_per_s", "_stderr_kg_per_s") if k.endswith("_kg_per_s") else k + "_stderr")
-        return common.num(None if v is None else v * scale, fmt, err=None if e is None else e * scale)
-    def wall(x):
-        d = x.get("tan_phi_measured_drift") or {}
-        if x.get("tan_phi_measured") is None:
-            return "–"
-        return g(x, "tan_phi_measured") + (f" drifting ({d['first_third']:.3f} → {d['last_third']:.3f})"
-                                           if d.get("drifting") else "" if d.get("judged") else " (drift not judged)")
     for n, x in rows.items():
-        lines.append(f"| `{n}` | {x['mu']:g} | {g(x, 'Q_kg_per_s', '.2f', 1e3)} | {g(x, 'Q_over_Q_beverloo')} | "
-                     f"{g(x, 'rho_ratio')}" + (f" [{g(x, 'rho_ratio_grain_mean')}]" if x.get('rho_ratio_grain_mean') else "")
-                     + f" | {wall(x)} | "
+        lines.append(f"| `{n}` | {x['mu']:g} | {_row_cell(x, 'Q_kg_per_s', '.2f', 1e3)} | {_row_cell(x, 'Q_over_Q_beverloo')} | "
+                     f"{_row_cell(x, 'rho_ratio')}" + (f" [{_row_cell(x, 'rho_ratio_grain_mean')}]" if x.get('rho_ratio_grain_mean') else "")
+                     + f" | {_wall_cell(x)} | "
                      f"{common.num(x.get('wd_measured_J_per_kg'), err=x.get('wd_measured_stderr_J_per_kg'))} | "
-                     f"{g(x, 'wd_over_budget_model_rho')} | {g(x, 'wd_over_budget_measured_rho')} |")
-    lines += _energy_terms_lines(rows)
+                     f"{_row_cell(x, 'wd_over_budget_model_rho')} | {_row_cell(x, 'wd_over_budget_measured_rho')} |")
+    return lines
+
+
+def _row_cell(x, k, fmt=".3f", scale=1.0) -> str:
+    """A steady row's value ``k`` with its error (``*_stderr``, or ``*_stderr_kg_per_s`` for a ``*_kg_per_s``)."""
+    v, e = x.get(k), x.get(k.replace("_kg_per_s", "_stderr_kg_per_s") if k.endswith("_kg_per_s") else k + "_stderr")
+    return common.num(None if v is None else v * scale, fmt, err=None if e is None else e * scale)
+
+
+def _wall_cell(x) -> str:
+    """A steady row's measured wall tan(phi), with its drift (or that it was not judged)."""
+    d = x.get("tan_phi_measured_drift") or {}
+    if x.get("tan_phi_measured") is None:
+        return "–"
+    return _row_cell(x, "tan_phi_measured") + (f" drifting ({d['first_third']:.3f} → {d['last_third']:.3f})"
+                                               if d.get("drifting") else "" if d.get("judged") else " (drift not judged)")
+
+
+def _drifting_rows_lines(rows) -> list:
+    """The rows still moving over their steady window."""
     moving = [(n, x["drifting"]) for n, x in rows.items() if x.get("drifting")]
-    if moving:
-        lines += ["", "Still moving over the steady window after their own transients (first third → last third, "
-                  f"more than {steady.DRIFT_Z:g} errors apart; Q, M and the pressures checked): their means are "
-                  "averages along a relaxation:"]
-        lines += [f"- `{n}`: " + "; ".join(d) for n, d in moving]
+    if not moving:
+        return []
+    return (["", "Still moving over the steady window after their own transients (first third → last third, "
+             f"more than {steady.DRIFT_Z:g} errors apart; Q, M and the pressures checked): their means are "
+             "averages along a relaxation:"]
+            + [f"- `{n}`: " + "; ".join(d) for n, d in moving])
+
+
+def _steady_rules_lines(f) -> list:
+    """The best rule and the table of each rule's mu(I), tan(phi) and pressures row by row."""
+    rows = f["rows"]
     best = f.get("best_rule")
     steady_walls = [n for n, x in rows.items() if x.get("tan_phi_measured") is not None
                     and not (x.get("tan_phi_measured_drift") or {}).get("drifting")]
@@ -257,12 +298,12 @@ def _render_mu_I_steady(f):
         verdict = "none: every row's measured wall friction drifts over its window"
     else:
         verdict = "none (no row with a measured wall friction)"
-    lines += ["", "Best rule (fits the most rows, then the smallest rms of ln(tanφ ÷ wall) over the rows whose wall "
-              f"friction does not drift): {verdict}", "",
-              "| rule | row | μ(I) [measured ρo] {on Do} | tanφ ÷ wall | ⟨σrr⟩ measured ÷ rule's Walters | W_d/Q ÷ (wd) meas. σ |",
-              "|---|---|---|---|---|---|"]
+    lines = ["", "Best rule (fits the most rows, then the smallest rms of ln(tanφ ÷ wall) over the rows whose wall "
+             f"friction does not drift): {verdict}", "",
+             "| rule | row | μ(I) [measured ρo] {on Do} | tanφ ÷ wall | ⟨σrr⟩ measured ÷ rule's Walters | W_d/Q ÷ (wd) meas. σ |",
+             "|---|---|---|---|---|---|"]
     for rule, v in f["rules"].items():
-        for n in names:
+        for n in rows:
             x = v["per_run"].get(n)
             if x is None:
                 if n in v["failed"]:
@@ -275,16 +316,27 @@ def _render_mu_I_steady(f):
                          f"{common.num(x.get('sigma_rr_ratio'))} | "
                          f"{common.num(x.get('wd_ratio_measured_pressures'), err=x.get('wd_ratio_measured_pressures_stderr'))} |")
         lines.append(f"| {rule} | rms ln(tanφ ÷ wall) | {common.num(v['tan_phi_log_rms'])} | | | |")
+    return lines
+
+
+def _falling_q_lines(f) -> list:
+    """†: the mu(I) with the measured rho_o/rho_b at which the ODE's Q falls as the head rises."""
     falling = [(f"{rule} μ = {x['mu']:g} {br[0]}{br[1]}", x[f"{key}_head_slope"], x[f"{key}_bracket_a"])
                for rule, v in f["rules"].items() for x in v["per_run"].values()
                for key, br in (("mu_I_measured_rho", "[]"), ("mu_I_one_area", "{}")) if _falls(x, key)]
-    if falling:
-        lines += ["", "†: at this μ(I) the ODE's Q falls as the head rises, at the row's own head (d ln Q/d ln M "
-                  "there: " + ", ".join(f"{what}: {sl:+.2f}" for what, sl, _ in falling) + "; 0 on a "
-                  "plateau, +1/2 for Q ∝ √H). With a = 1 − μ(I)/tanφ < 0 (here "
-                  + ", ".join(sorted({f"{a:.2f}" for *_, a in falling})) + ") the bracket F = (Ds/4B)[a x + "
-                  "b (1 − e^{−x})] peaks at x = ln(−b/a) and the flow stops at a finite head. A row at one head cannot "
-                  "test that; the head study's rows compare Q across heads."]
+    if not falling:
+        return []
+    return ["", "†: at this μ(I) the ODE's Q falls as the head rises, at the row's own head (d ln Q/d ln M "
+            "there: " + ", ".join(f"{what}: {sl:+.2f}" for what, sl, _ in falling) + "; 0 on a "
+            "plateau, +1/2 for Q ∝ √H). With a = 1 − μ(I)/tanφ < 0 (here "
+            + ", ".join(sorted({f"{a:.2f}" for *_, a in falling})) + ") the bracket F = (Ds/4B)[a x + "
+            "b (1 − e^{−x})] peaks at x = ln(−b/a) and the flow stops at a finite head. A row at one head cannot "
+            "test that; the head study's rows compare Q across heads."]
+
+
+def _one_area_lines(rows) -> list:
+    """The ODE at the paper's mu(I) with the measured rho_o/rho_b on the full Do, over the rows' Q."""
+    lines = []
     ratio = [x["one_area_Q_ode_over_Q"] for x in rows.values() if x.get("one_area_Q_ode_over_Q")]
     stopped = [x["mu"] for x in rows.values() if x.get("one_area_Q_ode_over_Q") == 0.0]
     if stopped:
@@ -298,10 +350,13 @@ def _render_mu_I_steady(f):
                   "the ODE's orifice velocity over the grains' measured v_o (Q = ρo v_o Ao by ρo's definition)"
                   + ("; to bring it down to the rows' Q the ODE needs more dissipation (a larger μ(I) or α)."
                      if min(ratio) > 1 else ".")]
-    failed = {(rule, n): why for rule, v in f["rules"].items() for n, why in v["failed"].items()}
-    if failed:
-        lines += [""] + [f"- {rule}, `{n}`: {why}" for (rule, n), why in failed.items()]
     return lines
+
+
+def _failed_rule_lines(f) -> list:
+    """Each rule and row without a mu(I), and why."""
+    failed = {(rule, n): why for rule, v in f["rules"].items() for n, why in v["failed"].items()}
+    return [""] + [f"- {rule}, `{n}`: {why}" for (rule, n), why in failed.items()] if failed else []
 
 
 def _render_mu_I(f):
@@ -420,10 +475,3 @@ def fig_friction_steady(result: dict):
     axes[2].legend(fontsize=7)
     fig.tight_layout()
     return fig
-
-
-STUDY = Study(
-    name="friction", title="Friction series", varies=("friction_grain", "friction_wall"),
-    tables=(("pilot", "friction-pilot.table"), ("full", "friction.table")),
-    fits=(Fit("mu_I_per_rule", _fit_mu_I, _render_mu_I),), figures=(Figure("fig8_friction", _fig_friction),),
-    together=True)

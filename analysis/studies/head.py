@@ -14,7 +14,6 @@ import numpy as np
 from analysis.measures import steady
 from analysis.model import theory
 from analysis.studies import common
-from analysis.studies.base import Figure, Fit, Study
 
 PAPER = theory.PAPER
 
@@ -156,16 +155,25 @@ def _fig_q_of_head(group, result, summary, runs=()):
     """The head study: (a) Q / Q(tallest head) beside the ODE's (and its Q / Q_inf); (b) Q against the head, steady
     and, where there is one, a free discharge of the same silo while its column passes each head;
     (c) W_d/Q against (wd) at each head; (d) the wall's sigma_rr(z) at each head against Walters.
-
-    Long by design: four panels of one figure, drawn in order.
     """
     rows = result.get("q_of_head") or []
     if not rows:
         return None
     plt = common.pyplot()
     fig, ax = plt.subplots(2, 2, figsize=(10, 7.5))
+    ds = group[0].params.silo_diameter
+    _panel_relative_q(ax[0, 0], rows)
+    _panel_q_of_head(ax[0, 1], rows, result, summary, ds)
+    _panel_dissipation(ax[1, 0], rows)
+    _panel_wall_profiles(ax[1, 1], rows, summary)
+    fig.suptitle(f"Steady flow at constant head, Ds = {1e3 * ds:g} mm, Do = {1e3 * group[0].params.orifice_diameter:g} mm")
+    fig.tight_layout()
+    return fig
+
+
+def _panel_relative_q(a, rows) -> None:
+    """(a) Q / Q(tallest head), the DEM's beside the ODE's, and the ODE's Q / Q_inf."""
     h = np.array([r["head_over_Ds"] for r in rows])
-    a = ax[0, 0]
     a.errorbar(h, [r["Q_over_Q_tallest"] for r in rows], yerr=[r["Q_over_Q_tallest_stderr"] for r in rows],
                fmt="o", capsize=3, label="DEM, steady flow: Q / Q(tallest head)")
     a.plot(h, [r["ode_Q_over_Q_ode_tallest"] for r in rows], "s--", label="ODE (Walters): Q / Q(tallest head)")
@@ -174,11 +182,14 @@ def _fig_q_of_head(group, result, summary, runs=()):
     a.set_ylabel("relative flow rate")
     a.set_title("(a) Q against the head, relative")
     a.legend(fontsize=8)
-    a = ax[0, 1]
+
+
+def _panel_q_of_head(a, rows, result, summary, ds: float) -> None:
+    """(b) Q against the head: the steady rows, and each free discharge of the validation passing those heads."""
+    h = np.array([r["head_over_Ds"] for r in rows])
     a.errorbar(h, [1e3 * r["Q_kg_per_s"] for r in rows], yerr=[1e3 * r["Q_stderr_kg_per_s"] for r in rows],
                fmt="o", capsize=3, label="steady flow at head H")
     free_runs = sorted({v["free_run"] for v in result.get("validation") or []})
-    ds = group[0].params.silo_diameter
     for name in free_runs:
         f = summary["runs"][name]["flow_at_heads"]
         fh = np.array([x["head_m"] for x in f]) / ds
@@ -189,7 +200,10 @@ def _fig_q_of_head(group, result, summary, runs=()):
     a.set_ylabel("Q [g/s]")
     a.set_title("(b) Q against the head")
     a.legend(fontsize=7, loc="lower left")
-    a = ax[1, 0]
+
+
+def _panel_dissipation(a, rows) -> None:
+    """(c) W_d/Q at each head against (wd) with Walters' and with the measured pressures."""
     wd = [r for r in rows if "wd_J_per_kg" in r]
     if wd:
         hw = [r["head_over_Ds"] for r in wd]
@@ -204,7 +218,10 @@ def _fig_q_of_head(group, result, summary, runs=()):
     a.set_xlabel("head H / Ds")
     a.set_ylabel("W_d / Q [J/kg]")
     a.set_title("(c) dissipation per mass discharged")
-    a = ax[1, 1]
+
+
+def _panel_wall_profiles(a, rows, summary) -> None:
+    """(d) the wall's sigma_rr(z) band by band at each head against Walters' profile."""
     for i, r in enumerate(rows):
         prof = (summary["runs"][r["run"]].get("steady") or {}).get("wall_profile")
         if not prof:
@@ -220,13 +237,3 @@ def _fig_q_of_head(group, result, summary, runs=()):
         a.legend(fontsize=8)
     else:
         a.text(0.5, 0.5, "no wall pressures logged", ha="center", va="center", transform=a.transAxes)
-    fig.suptitle(f"Steady flow at constant head, Ds = {1e3 * ds:g} mm, Do = {1e3 * group[0].params.orifice_diameter:g} mm")
-    fig.tight_layout()
-    return fig
-
-
-STUDY = Study(
-    name="head", title="Steady flow against the head", varies=("fill_height",),
-    tables=(("mini", "head-ds10.table"), ("pilot", "head.table")),
-    fits=(Fit("q_of_head", _fit_q_of_head, _render_q_of_head),), figures=(Figure("fig_q_of_head", _fig_q_of_head),),
-    where=(("feed", True),))

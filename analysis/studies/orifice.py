@@ -14,11 +14,11 @@ import math
 import numpy as np
 import pandas as pd
 
+from analysis import studies
 from analysis.measures import errors, fits, steady
 from analysis.model import theory
 from analysis.runs.io import ENERGY_COLUMNS, PRESSURE_COLUMNS
 from analysis.studies import common
-from analysis.studies.base import Figure, Fit, Study, series_key
 
 PAPER = theory.PAPER
 
@@ -140,78 +140,90 @@ def _render_C_k(o):
 def _fit_orifice_rows(group, per_run):
     """Each row of an orifice series beside the paper's numbers: Q with its error, Q/Q_Beverloo, rho_o/rho_b
     (steady rows: with its block error), rho_b and the packing fractions (bulk: M/(As h), core: 2 d from the
-    walls, base and surface), and at Do = 6 mm Q against the paper's 3.12 g/s.
-
-    Long by design: one dict per row (summary.json's keys in their order), then Q at Do = 6 mm.
+    walls, base and surface), and at Do = 6 mm Q against the paper's 3.12 g/s (``_q_at_6mm``).
     """
-    rows = []
-    for r in sorted(group, key=lambda r: r.params.orifice_diameter):
-        s = per_run[r.name]
-        if "Q_kg_per_s" not in s:
-            continue
-        rho = (s.get("steady") or {}).get("orifice_density_ratio") or {}
-        rho_g = (s.get("steady") or {}).get("orifice_density_ratio_grain_mean") or {}
-        if rho.get("value") is None:
-            rho = {"value": s.get("orifice_density_ratio"), "stderr": None}
-            rho_g = {"value": s.get("orifice_density_ratio_grain_mean"), "stderr": None}
-        rows.append({"run": r.name, "Do_m": r.params.orifice_diameter, "grains": s.get("grains"),
-                     "packing_key": r.params.packing_key(),
-                     "Q_total_stderr_kg_per_s": (None if s.get("Q_stderr_kg_per_s") is None else float(
-                         errors.total_stderr(s["Q_kg_per_s"], s["Q_stderr_kg_per_s"], errors.PACKING_TERM.relative))),
-                     "head_over_Ds": (s.get("steady") or {}).get("head_over_Ds"),
-                     "Q_kg_per_s": s["Q_kg_per_s"], "Q_stderr_kg_per_s": s.get("Q_stderr_kg_per_s"),
-                     "Q_over_Q_beverloo": s.get("Q_over_Q_beverloo"),
-                     "Q_over_Q_beverloo_stderr": (None if s.get("Q_stderr_kg_per_s") is None
-                                                  or s.get("Q_over_Q_beverloo") is None
-                                                  else s["Q_over_Q_beverloo"] * s["Q_stderr_kg_per_s"] / s["Q_kg_per_s"]),
-                     "rho_ratio": rho["value"], "rho_ratio_stderr": rho.get("stderr"),
-                     "rho_ratio_grain_mean": rho_g.get("value"), "rho_ratio_grain_mean_stderr": rho_g.get("stderr"),
-                     "mean_density_ratio": s.get("orifice_mean_density_ratio"),
-                     "bulk_density_kg_per_m3": s.get("bulk_density_kg_per_m3"),
-                     "bulk_packing_fraction": s.get("bulk_packing_fraction"),
-                     "core_packing_fraction": s.get("core_packing_fraction"),
-                     "rho_ratio_error": ((s.get("steady") or {}).get("orifice_density_error")
-                                         if rho.get("stderr") is None else None),
-                     "rho_ratio_short_blocks": rho["blocks"] if (rho.get("blocks") or {}).get("short") else None,
-                     "drifting": common.drifting(s["steady"]) if s.get("steady") else []})
+    rows = [_orifice_row(r, per_run[r.name]) for r in sorted(group, key=lambda r: r.params.orifice_diameter)
+            if "Q_kg_per_s" in per_run[r.name]]
     paper_silo = group and all(abs(r.params.silo_diameter - PAPER.silo_diameter) < 1e-9
                                and abs(r.params.grain_diameter - 1e-3) < 1e-12 for r in group)
     six = [x for x in rows if abs(x["Do_m"] - 6e-3) < 1e-9] if paper_silo else []     # the paper's Q is at Ds = 30 mm
-    q6 = None
-    if six:
-        q = np.array([x["Q_kg_per_s"] for x in six], float)
-        se = np.array([x["Q_stderr_kg_per_s"] or np.nan for x in six], float)
-        if len(six) > 1 and np.all(np.isfinite(se) & (se > 0)):     # replicates: their weighted mean
-            w = 1.0 / se ** 2
-            value, stderr = float(np.sum(w * q) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))
-            chi2 = float(np.sum(w * (q - value) ** 2))
-        else:
-            value, stderr, chi2 = float(q.mean()), (float(se[0]) if len(six) == 1 else None), None
-        v_g = [per_run[x["run"]].get("orifice_velocity_grain_mean_m_per_s") for x in six]
-        v_a = [per_run[x["run"]].get("orifice_velocity_m_per_s") for x in six]
-        packs = [x["packing_key"] for x in six]
-        if np.all(np.isfinite(se) & (se > 0)):
-            m, e, c = errors.mean_over_packings(q, se, packs, errors.PACKING_TERM.relative)
-            with_term = {"value": m, "stderr": e, "chi2": c, "packings": len(set(packs)),
-                         "term": errors.PACKING_TERM.relative,
-                         "beverloo_ratio": float(np.mean([x["Q_over_Q_beverloo"] / x["Q_kg_per_s"] for x in six])) * m
-                         if all(x.get("Q_over_Q_beverloo") for x in six) else None}
-        else:
-            with_term = None
-        q6 = {"value": value, "stderr": stderr, "paper": PAPER.Q_6mm_kg_per_s, "rows": len(six),
-              "replicates_chi2": chi2, "with_packing_term": with_term,
-              # v_o of the orifice profile over its window (the rows' mean): the paper's worked example's other number
-              "v_o_grain_mean_m_per_s": float(np.mean(v_g)) if all(v is not None for v in v_g) else None,
-              "v_o_area_mean_m_per_s": float(np.mean(v_a)) if all(v is not None for v in v_a) else None,
-              "v_o_paper_m_per_s": PAPER.v_o_6mm_m_per_s}
-    return {"orifice_rows": rows, "Q_at_6mm": q6}
+    return {"orifice_rows": rows, "Q_at_6mm": _q_at_6mm(six, per_run) if six else None}
+
+
+def _orifice_row(r, s: dict) -> dict:
+    """One row of an orifice series (``s``: its run_summary), summary.json's keys in their order."""
+    rho = (s.get("steady") or {}).get("orifice_density_ratio") or {}
+    rho_g = (s.get("steady") or {}).get("orifice_density_ratio_grain_mean") or {}
+    if rho.get("value") is None:
+        rho = {"value": s.get("orifice_density_ratio"), "stderr": None}
+        rho_g = {"value": s.get("orifice_density_ratio_grain_mean"), "stderr": None}
+    return {"run": r.name, "Do_m": r.params.orifice_diameter, "grains": s.get("grains"),
+            "packing_key": r.params.packing_key(),
+            "Q_total_stderr_kg_per_s": (None if s.get("Q_stderr_kg_per_s") is None else float(
+                errors.total_stderr(s["Q_kg_per_s"], s["Q_stderr_kg_per_s"], errors.PACKING_TERM.relative))),
+            "head_over_Ds": (s.get("steady") or {}).get("head_over_Ds"),
+            "Q_kg_per_s": s["Q_kg_per_s"], "Q_stderr_kg_per_s": s.get("Q_stderr_kg_per_s"),
+            "Q_over_Q_beverloo": s.get("Q_over_Q_beverloo"),
+            "Q_over_Q_beverloo_stderr": (None if s.get("Q_stderr_kg_per_s") is None
+                                         or s.get("Q_over_Q_beverloo") is None
+                                         else s["Q_over_Q_beverloo"] * s["Q_stderr_kg_per_s"] / s["Q_kg_per_s"]),
+            "rho_ratio": rho["value"], "rho_ratio_stderr": rho.get("stderr"),
+            "rho_ratio_grain_mean": rho_g.get("value"), "rho_ratio_grain_mean_stderr": rho_g.get("stderr"),
+            "mean_density_ratio": s.get("orifice_mean_density_ratio"),
+            "bulk_density_kg_per_m3": s.get("bulk_density_kg_per_m3"),
+            "bulk_packing_fraction": s.get("bulk_packing_fraction"),
+            "core_packing_fraction": s.get("core_packing_fraction"),
+            "rho_ratio_error": ((s.get("steady") or {}).get("orifice_density_error")
+                                if rho.get("stderr") is None else None),
+            "rho_ratio_short_blocks": rho["blocks"] if (rho.get("blocks") or {}).get("short") else None,
+            "drifting": common.drifting(s["steady"]) if s.get("steady") else []}
+
+
+def _q_at_6mm(six: list, per_run) -> dict:
+    """Q at Do = 6 mm (the rows ``six``; replicates: their weighted mean) against the paper's, with the packing
+    term (``_q_at_6mm_with_packing_term``) and v_o there."""
+    q = np.array([x["Q_kg_per_s"] for x in six], float)
+    se = np.array([x["Q_stderr_kg_per_s"] or np.nan for x in six], float)
+    if len(six) > 1 and np.all(np.isfinite(se) & (se > 0)):     # replicates: their weighted mean
+        w = 1.0 / se ** 2
+        value, stderr = float(np.sum(w * q) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))
+        chi2 = float(np.sum(w * (q - value) ** 2))
+    else:
+        value, stderr, chi2 = float(q.mean()), (float(se[0]) if len(six) == 1 else None), None
+    v_g = [per_run[x["run"]].get("orifice_velocity_grain_mean_m_per_s") for x in six]
+    v_a = [per_run[x["run"]].get("orifice_velocity_m_per_s") for x in six]
+    with_term = _q_at_6mm_with_packing_term(six, q, se) if np.all(np.isfinite(se) & (se > 0)) else None
+    return {"value": value, "stderr": stderr, "paper": PAPER.Q_6mm_kg_per_s, "rows": len(six),
+            "replicates_chi2": chi2, "with_packing_term": with_term,
+            # v_o of the orifice profile over its window (the rows' mean): the paper's worked example's other number
+            "v_o_grain_mean_m_per_s": float(np.mean(v_g)) if all(v is not None for v in v_g) else None,
+            "v_o_area_mean_m_per_s": float(np.mean(v_a)) if all(v is not None for v in v_a) else None,
+            "v_o_paper_m_per_s": PAPER.v_o_6mm_m_per_s}
+
+
+def _q_at_6mm_with_packing_term(six: list, q, se) -> dict:
+    """Q at Do = 6 mm over the packings of its rows with the packing term, and Q/Q_Beverloo there."""
+    packs = [x["packing_key"] for x in six]
+    m, e, c = errors.mean_over_packings(q, se, packs, errors.PACKING_TERM.relative)
+    return {"value": m, "stderr": e, "chi2": c, "packings": len(set(packs)),
+            "term": errors.PACKING_TERM.relative,
+            "beverloo_ratio": float(np.mean([x["Q_over_Q_beverloo"] / x["Q_kg_per_s"] for x in six])) * m
+            if all(x.get("Q_over_Q_beverloo") for x in six) else None}
 
 
 def _render_orifice_rows(o):
-    """Long by design: the section's text, its table and its notes in the order report.md prints them."""
+    """An orifice series' rows in report.md: what rho_o/rho_b means, the table of the rows, the comparison with
+    the paper's numbers, and the notes on rho_o's errors and on what drifts."""
     rows = o.get("orifice_rows") or []
     if not rows:
         return []
+    lines = _orifice_rows_table(rows)
+    lines += ["", "- " + "; ".join(x for x in _paper_comparison(rows, o.get("Q_at_6mm")) if x)]
+    return lines + _orifice_row_notes(rows)
+
+
+def _orifice_rows_table(rows) -> list:
+    """What the columns mean, and the table of the rows."""
     lines = ["ρo/ρb = Q/(v_o Ao ρb), Ao = π Do²/4, with v_o the area mean of the profile v_o(r) (the paper's "
              "Appendix C) and, beside it, the mean over the grains in the slab of height d on the orifice (one "
              "reading of the paper's worked example, which gives its 0.55; a volume average of the slab is the "
@@ -238,6 +250,12 @@ def _render_orifice_rows(o):
                      f"{common.num(x.get('mean_density_ratio'))} | "
                      f"{common.num(x['bulk_density_kg_per_m3'], '.0f')} | {common.num(x['bulk_packing_fraction'])} | "
                      f"{common.num(x['core_packing_fraction'])} | {(x.get('packing_key') or '–')[:8]} |")
+    return lines
+
+
+def _paper_comparison(rows, q6) -> list:
+    """The rows' rho_o/rho_b, <rho(r)>/rho_b and rho_b beside the paper's, then Q and v_o at Do = 6 mm
+    (``_q_at_6mm_texts``); '' where there is nothing to say."""
     rho = [x["rho_ratio"] for x in rows if x["rho_ratio"] is not None]
     rho_g = [x["rho_ratio_grain_mean"] for x in rows if x.get("rho_ratio_grain_mean") is not None]
     rb = [x["bulk_density_kg_per_m3"] for x in rows if x["bulk_density_kg_per_m3"]]
@@ -248,36 +266,44 @@ def _render_orifice_rows(o):
     paper = [f"paper: ρo/ρb = {PAPER.rho_ratio:g}" + (f" (ours {ours})" if ours else ""),
              f"⟨ρ(r)⟩/ρb about 1/3 (ours {span(md)})" if md else "",
              f"ρb = {PAPER.bulk_density:g} kg/m³ (ours {span(rb, '.0f')})" if rb else ""]
+    return paper + (_q_at_6mm_texts(q6) if q6 else [])
+
+
+def _q_at_6mm_texts(q6) -> list:
+    """Q(Do = 6 mm) against the paper's, with the packing term, and v_o there against the paper's."""
+    reps = (f", the weighted mean of {q6['rows']} rows (χ² = {q6['replicates_chi2']:.1f} between them, "
+            f"{q6['rows'] - 1} dof)" if (q6.get("rows") or 1) > 1 and q6.get("replicates_chi2") is not None
+            else (f", the mean of {q6['rows']} rows" if (q6.get("rows") or 1) > 1 else ""))
+    texts = [f"Q(Do = 6 mm) = {1e3 * q6['paper']:.2f} g/s (ours {common.num(1e3 * q6['value'], '.3f', None if q6['stderr'] is None else 1e3 * q6['stderr'])} g/s{reps}, "
+             f"{100 * (q6['value'] / q6['paper'] - 1):+.1f} %"
+             + (f", {(q6['value'] - q6['paper']) / q6['stderr']:+.1f} of our errors; the paper quotes none"
+                if q6.get("stderr") else "") + ")"]
+    wt = q6.get("with_packing_term")
+    if wt:
+        shared = " (rows of one packing share it)" if wt["packings"] < q6["rows"] else ""
+        line = (f"with the packing term ({100 * wt['term']:.2g} % of Q{shared}): Q(Do = 6 mm) = "
+                f"{1e3 * wt['value']:.3f} ± {1e3 * wt['stderr']:.3f} g/s, "
+                f"{(wt['value'] - q6['paper']) / wt['stderr']:+.1f} of those errors from the paper's")
+        if wt.get("beverloo_ratio"):
+            ratio_err = wt["beverloo_ratio"] * wt["stderr"] / wt["value"]
+            line += (f"; Q/Q_Bev = {wt['beverloo_ratio']:.3f} ± {ratio_err:.3f}, "
+                     f"{(wt['beverloo_ratio'] - 1) / ratio_err:+.1f} errors from Beverloo's k = {PAPER.k:g}")
+        texts.append(line)
+    if q6.get("v_o_grain_mean_m_per_s") is not None:
+        texts.append(f"v_o(Do = 6 mm) = {q6['v_o_paper_m_per_s']:.4f} m/s over the slab of height d on the orifice "
+                     f"(ours {q6['v_o_grain_mean_m_per_s']:.4f} m/s the grain mean, "
+                     f"{100 * (q6['v_o_grain_mean_m_per_s'] / q6['v_o_paper_m_per_s'] - 1):+.1f} %; "
+                     f"{q6['v_o_area_mean_m_per_s']:.4f} m/s the area mean; at each one's own Q, so the gap holds "
+                     "Q's gap and ρo's)")
+    return texts
+
+
+def _orifice_row_notes(rows) -> list:
+    """The rows whose rho_o/rho_b has no block error or short blocks, and those still moving."""
     moving = [(x["run"], x["drifting"]) for x in rows if x.get("drifting")]
     no_err = [(x["run"], x["rho_ratio_error"]) for x in rows if x.get("rho_ratio_error")]
     short = [(x["run"], x["rho_ratio_short_blocks"]) for x in rows if x.get("rho_ratio_short_blocks")]
-    q6 = o.get("Q_at_6mm")
-    if q6:
-        reps = (f", the weighted mean of {q6['rows']} rows (χ² = {q6['replicates_chi2']:.1f} between them, "
-                f"{q6['rows'] - 1} dof)" if (q6.get("rows") or 1) > 1 and q6.get("replicates_chi2") is not None
-                else (f", the mean of {q6['rows']} rows" if (q6.get("rows") or 1) > 1 else ""))
-        paper.append(f"Q(Do = 6 mm) = {1e3 * q6['paper']:.2f} g/s (ours {common.num(1e3 * q6['value'], '.3f', None if q6['stderr'] is None else 1e3 * q6['stderr'])} g/s{reps}, "
-                     f"{100 * (q6['value'] / q6['paper'] - 1):+.1f} %"
-                     + (f", {(q6['value'] - q6['paper']) / q6['stderr']:+.1f} of our errors; the paper quotes none"
-                        if q6.get("stderr") else "") + ")")
-        wt = q6.get("with_packing_term")
-        if wt:
-            shared = " (rows of one packing share it)" if wt["packings"] < q6["rows"] else ""
-            line = (f"with the packing term ({100 * wt['term']:.2g} % of Q{shared}): Q(Do = 6 mm) = "
-                    f"{1e3 * wt['value']:.3f} ± {1e3 * wt['stderr']:.3f} g/s, "
-                    f"{(wt['value'] - q6['paper']) / wt['stderr']:+.1f} of those errors from the paper's")
-            if wt.get("beverloo_ratio"):
-                ratio_err = wt["beverloo_ratio"] * wt["stderr"] / wt["value"]
-                line += (f"; Q/Q_Bev = {wt['beverloo_ratio']:.3f} ± {ratio_err:.3f}, "
-                         f"{(wt['beverloo_ratio'] - 1) / ratio_err:+.1f} errors from Beverloo's k = {PAPER.k:g}")
-            paper.append(line)
-        if q6.get("v_o_grain_mean_m_per_s") is not None:
-            paper.append(f"v_o(Do = 6 mm) = {q6['v_o_paper_m_per_s']:.4f} m/s over the slab of height d on the orifice "
-                         f"(ours {q6['v_o_grain_mean_m_per_s']:.4f} m/s the grain mean, "
-                         f"{100 * (q6['v_o_grain_mean_m_per_s'] / q6['v_o_paper_m_per_s'] - 1):+.1f} %; "
-                         f"{q6['v_o_area_mean_m_per_s']:.4f} m/s the area mean; at each one's own Q, so the gap holds "
-                         "Q's gap and ρo's)")
-    lines += ["", "- " + "; ".join(x for x in paper if x)]
+    lines = []
     if no_err:
         lines += ["", "ρo/ρb without a block error (the value is the whole window's):"]
         lines += [f"- `{n}`: {why.split(': ', 1)[-1]}" for n, why in no_err]
@@ -379,7 +405,7 @@ def _fig_beverloo(group, result, summary, runs=()):
     table = orifice_table(group, summary["runs"])
     ck = (result["C_free"]["value"], result["k_free"]["value"]) if "C_free" in result else None
     others = []       # the smaller series, each drawn on its own (fitted apart, never mixed into the main one)
-    for o in summary["across_runs"].get(series_key(STUDY) + "_other") or []:
+    for o in summary["across_runs"].get(studies.series_key(studies.get("orifice")) + "_other") or []:
         t = orifice_table([r for r in runs if r.name in o["runs"]], summary["runs"])
         if len(t):
             others.append((t, _series_label(o, runs)))
@@ -469,15 +495,3 @@ def fig_orifice_profiles(runs, mean_density: dict | None = None):
     fig.suptitle(f"Orifice profiles, {common.run_label(runs[0]).split(', ', 1)[1]}", fontsize=9)
     fig.tight_layout()
     return fig
-
-
-STUDY = Study(
-    name="orifice", title="Orifice series", varies=("orifice_diameter",),
-    tables=(("mini", "orifice-mini.table"), ("pilot", "orifice-pilot.table"), ("full", "orifice.table")),
-    fits=(Fit("orifice_rows", _fit_orifice_rows, _render_orifice_rows, per_row=True),
-          Fit("k_with_C_fixed", _fit_k, _render_k),
-          Fit("C_and_k_free", _fit_C_k, _render_C_k),
-          Fit("tan_delta", _fit_tan_delta, _render_tan_delta),
-          Fit("dissipation", _fit_dissipation, _render_dissipation)),
-    figures=(Figure("fig6_beverloo", _fig_beverloo), Figure("fig_orifice_profiles", _fig_orifice_profiles)),
-    where=(("orifice_shape", "circle"),), overview=True)
