@@ -6,8 +6,12 @@ or the value.  The same reading can be run on its own, without YADE::
 
     python -m yade_scripts.command_words [name=value ...]     (prints the run's name, or the error)
 
+A field with a unit ("m", "s", "Pa", "kg/m^3", "m/s^2", "J") takes its value in SI or with a unit of
+that dimension (``orifice_diameter=7mm``, ``stop_time=500ms``, ``young_modulus=70MPa``;
+``contract.units``, scaled as a decimal, so ``6mm`` and ``0.006`` are one run); a bare number is SI.
+
 ``check_types`` refuses a value of the wrong type for its field (text or a list for a number, a
-fraction for an integer) naming the field and the value; without it ``SiloParams``' range checks
+fraction for an integer, a unit of another dimension) naming the field and the value; without it ``SiloParams``' range checks
 would stop on a ``TypeError`` that names neither.  The study driver and the run reader use it too.
 """
 from __future__ import annotations
@@ -18,7 +22,8 @@ import sys
 import warnings
 from typing import Callable, Mapping, Optional
 
-from .contract.params import ParameterError, SiloParams
+from .contract.params import ParameterError, SiloParams, _as_quantity
+from .contract.units import DIMENSION_OF, EXAMPLE_UNIT
 from .contract.words import split_words
 
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -34,16 +39,27 @@ def check_types(values: Mapping) -> None:
     """Refuse (ParameterError naming the field and the value) a value whose type its field cannot hold:
     anything but a number for a number (booleans are not numbers here), a fraction for an integer.
     Names that are not fields are left to ``SiloParams.from_dict`` (it lists the known ones)."""
-    fields = {f.name: f.default for f in dataclasses.fields(SiloParams)}
+    fields = {f.name: f for f in dataclasses.fields(SiloParams)}
     for name, value in values.items():
-        default = fields.get(name, dataclasses.MISSING)
+        f = fields.get(name)
+        default = f.default if f is not None else dataclasses.MISSING
         if isinstance(default, bool) or not isinstance(default, (int, float)):
             continue
+        if isinstance(default, float):
+            value = _as_quantity(name, value, f.metadata["unit"])      # "7mm" for a length: 0.007
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            kind = "an integer" if isinstance(default, int) else "a number (SI units)"
+            unit = f.metadata["unit"]
+            kind = ("an integer" if isinstance(default, int) else
+                    f"a number (SI units: {unit}, or with a unit, e.g. {_example(unit)})" if unit in DIMENSION_OF
+                    else "a number (SI units)")
             raise ParameterError(f"{name} = {value!r} is not allowed: must be {kind}")
         if isinstance(default, int) and isinstance(value, float) and not value.is_integer():
             raise ParameterError(f"{name} = {value!r} is not allowed: must be an integer")
+
+
+def _example(unit: str) -> str:
+    """A value with a unit for a field declared in ``unit``, for a refusal: "7mm" for "m"."""
+    return {"m": "7mm", "s": "500ms", "Pa": "70MPa", "J": "1nJ"}.get(unit, f"1{EXAMPLE_UNIT.get(DIMENSION_OF[unit], unit)}")
 
 
 def checked_params(values: Mapping) -> SiloParams:

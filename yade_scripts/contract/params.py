@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
 from . import accuracy
+from .units import UnitError, scene_value
 from .allowed import POSITIVE, Allowed, at_least, check, interval, one_of
 
 __all__ = ["SiloParams", "ParameterError", "rayleigh_time", "damping_ratio_from_restitution"]
@@ -57,16 +58,29 @@ def damping_ratio_from_restitution(restitution: float) -> float:
     return math.sqrt(5.0 / 6.0) * -log_e / math.sqrt(log_e * log_e + math.pi * math.pi)
 
 
-def _as_tuple(name: str, value: Any) -> tuple:
-    """A list, one number or comma-separated numbers (``0.02,0.5`` on a command line) as a tuple."""
+def _as_quantity(name: str, value: Any, unit: str) -> Any:
+    """A text ``number[unit]`` for a field declared in ``unit`` ("m", "s", "Pa", ...) as a float in SI
+    (``orifice_diameter=7mm`` is 0.007, scaled as a decimal: ``6mm`` and ``0.006`` are one value); a bare
+    number stays SI.  A unit of another dimension is refused naming the field and its unit; every other
+    value is returned as it was."""
+    try:
+        return scene_value(name, value, unit)
+    except UnitError as exc:
+        raise ParameterError(str(exc)) from None
+
+
+def _as_tuple(name: str, value: Any, unit: str = "-") -> tuple:
+    """A list, one number or comma-separated numbers (``0.02,0.5`` on a command line) as a tuple; with a
+    declared ``unit``, each item may carry a unit of it (``snapshot_times=0,500ms,1s``)."""
     if isinstance(value, (list, tuple)):
-        return tuple(value)
+        return tuple(_as_quantity(name, v, unit) for v in value)
     if isinstance(value, str):
+        items = [x.strip() for x in value.replace("[", "").replace("]", "").split(",") if x.strip()]
         try:
-            return tuple(float(x) for x in value.replace("[", "").replace("]", "").split(",") if x.strip())
+            return tuple(float(_as_quantity(name, x, unit)) for x in items)
         except ValueError:
             raise ParameterError(f"{name} = {value!r} is not allowed: give numbers, e.g. [0.1, 0.5] or 0.1,0.5") from None
-    return (value,)
+    return (_as_quantity(name, value, unit),)
 
 
 def _range_error(name: str, value: Any, allowed: str) -> ParameterError:
@@ -332,6 +346,10 @@ class SiloParams:
     def from_dict(cls, data: Mapping[str, Any]) -> "SiloParams":
         """Build from a mapping; unknown names are refused (a typo must not pass silently).
 
+        A field with a unit takes a number in SI or a text with a unit of that dimension
+        (``{"orifice_diameter": "7mm"}``, ``"500ms"``, ``"70MPa"``), scaled as a decimal so that
+        ``"6mm"`` and ``0.006`` give the same parameters and identity; a bare number stays SI.
+
         ``preset`` (a name of ``PRESETS``) sets its fields first; the mapping's own values win.
         """
         if "preset" in data:
@@ -346,16 +364,18 @@ class SiloParams:
             raise ParameterError(f"unknown parameter(s) {unknown}; known: {sorted(known)}")
         kwargs = {}
         for k, v in data.items():
-            default = known[k].default
+            default, unit = known[k].default, known[k].metadata["unit"]
             if isinstance(default, tuple):
-                v = _as_tuple(k, v)
+                v = _as_tuple(k, v, unit)
             elif isinstance(default, bool):
                 v = _as_bool(k, v)
             elif isinstance(default, int):
                 if isinstance(v, float) and v.is_integer():
                     v = int(v)
-            elif isinstance(default, float) and isinstance(v, int) and not isinstance(v, bool):
-                v = float(v)
+            elif isinstance(default, float):
+                v = _as_quantity(k, v, unit)
+                if isinstance(v, int) and not isinstance(v, bool):
+                    v = float(v)
             kwargs[k] = v
         return cls(**kwargs)
 
