@@ -15,7 +15,7 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: test-mutations all run-yade analyse analyze restore-packings export-packing costs test test-unit test-deps-ends test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden studies reference clean deps yade python-env help
+.PHONY: test-mutations all run-yade analyse analyze restore-packings export-packing costs test test-unit test-deps-ends test-installed test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden studies reference clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
@@ -55,14 +55,14 @@ $(STAMP_PY): pyproject.toml
 # --- the default discharge ---
 run-yade: deps
 	mkdir -p $(RESULTS)/runs
-	$(VPY) -m analysis.drivers.packing_for results_dir=$(RESULTS)/runs $(YADE_ARGS)
+	$(VENV)/bin/silo-analysis packing-for results_dir=$(RESULTS)/runs $(YADE_ARGS)
 	yade -n -j $(THREADS) -x yade_scripts/silo_run.py results_dir=$(RESULTS)/runs $(YADE_ARGS) | tee $(RESULTS)/run-yade.log
 	$(VENV)/bin/silo-analysis quick $(RESULTS)/runs --latest
 
 # --- analysis of what is in results/ (never runs a simulation) ---
 analyse analyze: python-env
 	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
-	$(VPY) -m analysis.drivers.error_model --out $(RESULTS)/benchmarks/errors
+	$(VENV)/bin/silo-analysis error-model --out $(RESULTS)/benchmarks/errors
 
 # --- tests: fast unit tier, then the YADE regression tier (YADE required) ---
 # tiers (budgets on this 2-core machine in tests/README.md): unit; regression (short discharges,
@@ -79,6 +79,10 @@ test-unit: python-env
 # the unit tier at both ends of the dependency ranges (newest allowed, and each lower bound pinned)
 test-deps-ends: python-env
 	bash tests/deps/check-ends.sh both
+
+# pip install . (not editable) into a fresh venv without YADE, then silo-analysis run from another folder
+test-installed:
+	bash tests/deps/installed.sh
 
 test-regression: deps
 	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(JOBS) --dist loadgroup -m "yade and not long and not cluster" --durations=12 tests/regression
@@ -116,33 +120,33 @@ regression-power: deps
 bench: bench-speed bench-steady stress
 
 bench-mpi: deps
-	$(VPY) -m analysis.drivers.mpi_bench --results $(RESULTS)/benchmarks/mpi
+	$(VENV)/bin/silo-analysis mpi-bench --results $(RESULTS)/benchmarks/mpi
 
 bench-speed: deps
-	$(VPY) -m analysis.drivers.speed --results $(RESULTS)/benchmarks/speed
+	$(VENV)/bin/silo-analysis speed --results $(RESULTS)/benchmarks/speed
 
 bench-accuracy: deps
-	$(VPY) -m analysis.drivers.bench --results $(RESULTS)/benchmarks
+	$(VENV)/bin/silo-analysis bench --results $(RESULTS)/benchmarks
 
 bench-steady: deps
-	$(VPY) -m analysis.drivers.steady_bench all --out $(RESULTS)/benchmarks/steady
+	$(VENV)/bin/silo-analysis steady-bench all --out $(RESULTS)/benchmarks/steady
 
 stress: deps
-	$(VPY) -m analysis.drivers.stress all --out $(RESULTS)/benchmarks/stress
+	$(VENV)/bin/silo-analysis stress all --out $(RESULTS)/benchmarks/stress
 
 # --- studies (analysis/studies/__init__.py: a table per size + what varies, fits, figures) ---
 # resumable: complete rows are never rerun.  make study-orifice STUDY_SIZE=mini
 STUDY_SIZE ?= pilot
 # what the study rows cost and what the rows left will cost (results/studies/{README.md,costs.csv})
 costs: python-env
-	$(VPY) -m analysis.drivers.costs --results $(RESULTS)/runs --out $(RESULTS)/studies
+	$(VENV)/bin/silo-analysis costs --results $(RESULTS)/runs --out $(RESULTS)/studies
 
 studies: python-env
 	@$(VPY) -c 'from analysis.studies import STUDIES; [print("make study-" + s.name, " sizes", "|".join(s.sizes), " ", s.title) for s in STUDIES]'
 
 
 study-%: deps
-	$(VPY) -m analysis.drivers.study $* --size $(STUDY_SIZE) --jobs $(THREADS) --results $(RESULTS)/runs
+	$(VENV)/bin/silo-analysis study $* --size $(STUDY_SIZE) --jobs $(THREADS) --results $(RESULTS)/runs
 	$(VENV)/bin/silo-analysis analyse $(RESULTS)/runs --out $(RESULTS)/analysis
 
 # --- committed packings (results/packings, yade_scripts/tools/packings.py) ---

@@ -1,13 +1,25 @@
-"""Console command ``silo-analysis``: the only part of the package that writes files.
+"""Console command ``silo-analysis``: one front door for the package's commands.
 
     silo-analysis analyse results/runs --out results/analysis
     silo-analysis quick results/runs --latest       (grains, rho_b, Q +- SE, Q/Q_Beverloo, rho_o/rho_b)
     silo-analysis predict Ds=3m Do=30cm d=4mm z0=10m --out results/predict/big   (the theory, no DEM)
+    silo-analysis study orifice --status            (a study's rows; the drivers below launch YADE)
+    silo-analysis <driver> --help                   (each driver's own options)
+
+The drivers (study, queue, slurm, costs, bench, speed, stress, steady-bench, mpi-bench,
+error-model, migrate, packing-for) are the modules ``analysis.drivers.*``, run with their own
+arguments; ``python -m analysis.drivers.<module>`` runs the same.  Inputs written as
+``name=value`` (predict, packing-for) take no dashes: ``--Ds 3m`` is refused with ``write Ds=3m``.
+
+Limits: monodisperse spheres only (one grain diameter, no size distributions, no non-spherical
+grains); flat-bottomed cylinders with one central orifice (circular or square): no hoppers, no
+eccentric or multiple orifices; Hertz-Mindlin contacts with Coulomb friction, no cohesion.
 
 Exit status: 0 done; 1 nothing to report (no run there, the latest run did not finish or its flow
 rate cannot be fitted, or ``analyse`` found no run it could use: each run it skipped is named on a
 ``warning:`` line); 2 a bad argument, folder or file (a missing or unwritable folder, a corrupt or
-truncated run file, a word ``predict`` cannot read), with one line on stderr that names it.
+truncated run file, a word ``predict`` cannot read), with one line on stderr that names it.  A
+driver's exit status is its own.
 """
 from __future__ import annotations
 
@@ -308,9 +320,75 @@ def _writable_folder(path: str, option: str = "--out") -> None:
         raise InputError(f"{option} {path}: cannot write there ({exc.strerror or exc})") from None
 
 
+#: the drivers' subcommands: name -> (module of ``analysis.drivers``, its entry function, what it does)
+DRIVERS = {
+    "study": ("study", "command", "run a study table's rows that are not complete (yade-batch); --status lists them"),
+    "queue": ("queue", "main", "a queue of study rows over the cores, one worker per core"),
+    "slurm": ("slurm", "main", "submit a study to SLURM as a job array, or its status"),
+    "costs": ("costs", "main", "the state and cost of every study row (results/studies/README.md)"),
+    "bench": ("bench", "main", "the speed levers, the time step against the error, the stress groups"),
+    "speed": ("speed", "main", "the speed benchmark: scenes, levers, threads, fill"),
+    "stress": ("stress", "main", "the stability stress test: run | report | all"),
+    "steady-bench": ("steady_bench", "main", "run time against error on steady flow: run | report | all"),
+    "mpi-bench": ("mpi_bench", "main", "one discharge on several MPI processes against the serial run"),
+    "error-model": ("error_model", "main", "the packing term of a flow rate's error from the golden fills"),
+    "migrate": ("migrate", "main", "bring committed run folders and packings to the current identity"),
+    "packing-for": ("packing_for", "main", "restore the committed packing of a run's name=value words, if any"),
+}
+
+
+def run_driver(name: str, argv) -> int:
+    """``silo-analysis <name> ...``: the driver's own entry function on the rest of the command line."""
+    import importlib
+    module, func, _ = DRIVERS[name]
+    rc = getattr(importlib.import_module(f"analysis.drivers.{module}"), func)(list(argv))
+    return 0 if rc is None else rc
+
+
+def version() -> str:
+    """The installed distribution's version (``importlib.metadata``), else pyproject.toml's beside the package."""
+    from importlib import metadata
+    try:
+        return metadata.version("silo-dem")
+    except metadata.PackageNotFoundError:
+        import re
+        pyproject = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "pyproject.toml")
+        try:
+            with open(pyproject) as fh:
+                found = re.search(r'^version\s*=\s*"([^"]+)"', fh.read(), re.M)
+        except OSError:
+            found = None
+        return found.group(1) if found else "unknown"
+
+
+#: the options of ``predict`` (words that are not inputs), and those that take a value
+_PREDICT_OPTIONS, _PREDICT_VALUED = ("-h", "--help", "--out"), ("--out",)
+
+
+def _flag_word(argv) -> str:
+    """The refusal of an input word written as a flag (``predict --Ds 3m``: ``write Ds=3m``), or ''."""
+    from yade_scripts.contract.words import flag_hint
+    words = list(argv[1:])
+    skip = False
+    for i, word in enumerate(words):
+        if skip:
+            skip = False
+            continue
+        if word in _PREDICT_VALUED:
+            skip = True
+            continue
+        if word in _PREDICT_OPTIONS or word.split("=", 1)[0] in _PREDICT_VALUED:
+            continue
+        hint = flag_hint(words, i)
+        if hint:
+            return hint
+    return ""
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="silo-analysis", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = ap.add_subparsers(dest="cmd", required=True)
+    ap.add_argument("--version", action="version", version=f"silo-analysis (silo-dem) {version()}")
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="command")
     a = sub.add_parser("analyse", help="figures, summary.json and report.md from every complete run; in --out, "
                        "the figures it draws but did not draw from these runs are removed (keep one --out per runs dir)")
     a.add_argument("runs_dir")
@@ -324,12 +402,23 @@ def _parser() -> argparse.ArgumentParser:
     q.add_argument("--latest", action="store_true", help="only the most recent run")
     pr = sub.add_parser("predict", help="Q(M), M(t), Beverloo and pressures from the theory alone (no DEM)",
                         description=_predict_description)
-    pr.add_argument("inputs", nargs="+", help="e.g. Ds=3m Do=30cm d=4mm z0=10m rho_b=1475kg/m3 mu=0.5")
+    pr.add_argument("inputs", nargs="+", help="e.g. Ds=3m Do=30cm d=4mm z0=10m rho_b=1475kg/m3 mu=0.5 delta=30deg; "
+                    "a length, mass, density or angle needs its unit (Ds=3 is refused) unless si=1")
     pr.add_argument("--out", default="results/predict", help="folder for prediction.csv/.json/.png, pressures.csv")
+    for name, (_, _, what) in DRIVERS.items():
+        sub.add_parser(name, help=what, add_help=False)     # listed here; run by run_driver with its own parser
     return ap
 
 
 def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in DRIVERS:
+        return run_driver(argv[0], argv[1:])
+    if argv and argv[0] == "predict":
+        hint = _flag_word(argv)
+        if hint:
+            print(f"silo-analysis predict: {hint}", file=sys.stderr)
+            return 2
     args = _parser().parse_args(argv)
     prog = f"silo-analysis {args.cmd}"
     try:

@@ -1,5 +1,11 @@
 """Where the repository and its results are (one definition for the drivers).
 
+In a checkout (or an editable install) the results are the repository's ``results/``.  Installed
+outside a checkout (``pip install .``: the package in site-packages, no ``results/`` beside it), a
+driver that needs a results folder uses ``./results`` under the current directory instead, as
+``RESULTS`` says; the study tables are the installed ``yade_scripts`` package's
+(``analysis.studies.TABLE_DIR``).
+
 A runs folder (``results/runs`` or one a driver is given) has its cache and its scratch beside it
 (``<runs>/../cache``, ``<runs>/../scratch``), as ``yade_scripts/silo_run.py`` places the cache:
 ``cache_beside`` and ``scratch_beside`` say where.
@@ -8,8 +14,10 @@ import os
 
 #: the repository root (the folder above ``analysis/``)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-#: the committed results: run folders, packings, studies, benchmarks
-RESULTS = os.path.join(REPO, "results")
+#: the folder above ``analysis/`` holds ``results/``: a checkout, not an installed copy
+IN_CHECKOUT = os.path.isdir(os.path.join(REPO, "results"))
+#: the committed results: run folders, packings, studies, benchmarks; outside a checkout ``./results``
+RESULTS = os.path.join(REPO, "results") if IN_CHECKOUT else os.path.abspath("results")
 RUNS = os.path.join(RESULTS, "runs")
 #: the committed packings (``packing-<key>.npz``), restored instead of refilled
 PACKINGS = os.path.join(RESULTS, "packings")

@@ -1,6 +1,6 @@
 """Benchmarks: run time against error, scene choices, stiffness and a stability stress test.
 
-    make bench            (python -m analysis.drivers.bench --results results/benchmarks)
+    make bench            (silo-analysis bench --results results/benchmarks)
 
 Every case starts from the same settled packing of the bench scene (the regression
 test scene: Ds = 10 mm, Do = 4 mm, z0 = 14 mm, about 1000 grains) unless the case
@@ -27,6 +27,7 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 from yade_scripts.contract.words import to_words
 
+from analysis.drivers import prog
 from analysis.measures import fits
 from analysis.runs.io import CONTACT_DISSIPATION_COLUMNS, ENERGY_ALL_COLUMNS, ENERGY_COLUMNS, RunError, load_run
 from analysis import paths
@@ -102,7 +103,7 @@ def run_case(name, results, params, threads=1, timeout=1800):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(prog=prog("bench"))
     ap.add_argument("--results", default=paths.BENCHMARKS)
     ap.add_argument("--only", default="", help="comma list of groups: dt,energy,choices,stiffness,stress")
     ap.add_argument("--stop-time", type=float, default=None,

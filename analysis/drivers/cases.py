@@ -18,6 +18,7 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import ParameterError, SiloParams
 from yade_scripts.contract.words import to_words
 
+from analysis.drivers import prog
 from analysis import paths
 from analysis.paths import REPO
 from .study_rows import SILO_RUN, read_json, yade_env
@@ -81,7 +82,7 @@ def run_cases(out: str, cases: dict, cores=(0, 1)) -> list:
 
 def cases_main(argv, doc: str, cases: dict, report, out: str, tag: str) -> int:
     """The command line of a case driver: ``run | report | all [--cases a,b] [--cores 0,1] [--out DIR]``."""
-    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog=prog(tag), description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=("run", "report", "all"))
     ap.add_argument("--cases", default="", help="comma-separated case names (default: all)")
     ap.add_argument("--cores", default="0,1", help="cores to run on, one case each at a time (default 0,1)")

@@ -1,6 +1,6 @@
 """What the study rows cost here, and what the rows left will cost: ``results/studies/costs.{csv,md}``.
 
-    python -m analysis.drivers.costs [--results results/runs] [--out results/studies]
+    silo-analysis costs [--results results/runs] [--out results/studies]
 
 For every row of the study tables (``analysis.studies``, every size) and of ``single/``: its
 status; for a complete row its grains, the steady seconds (after the start-up transient) or the
@@ -56,6 +56,7 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.measure import steady as steady_rule
 
+from analysis.drivers import prog
 from analysis import paths, studies
 from analysis.model import theory
 from analysis.paths import REPO
@@ -357,7 +358,7 @@ def write(rows: list, model: dict, out: str) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog=prog("costs"), description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--results", default=paths.RUNS)
     ap.add_argument("--out", default=paths.STUDY_RESULTS)
     args = ap.parse_args(argv)

@@ -1,6 +1,6 @@
 """The packing term of Q and its check on held-out fills -> results/benchmarks/errors/.
 
-    python -m analysis.drivers.error_model [--golden tests/regression/golden/precision.json] [--out DIR]
+    silo-analysis error-model [--golden tests/regression/golden/precision.json] [--out DIR]
 
 Reads the independent fills of the precision scene (the golden file of the regression tier: one
 steady-flow run per fill seed, each with Q and its in-run error), sets the packing term on the
@@ -18,6 +18,7 @@ import sys
 
 import numpy as np
 
+from analysis.drivers import prog
 from analysis.measures import errors
 from analysis.paths import BENCHMARKS, REPO
 
@@ -91,7 +92,7 @@ def render(m: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog=prog("error-model"), description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--golden", default=GOLDEN)
     ap.add_argument("--out", default=OUT)
     args = ap.parse_args(argv)

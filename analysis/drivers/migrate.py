@@ -1,6 +1,6 @@
 """Give run folders and committed packings the identity and the key of the current rule.
 
-    python -m analysis.drivers.migrate [--runs results/runs] [--packings results/packings] [--dry-run]
+    silo-analysis migrate [--runs results/runs] [--packings results/packings] [--dry-run]
 
 A run folder written before run identities were stored gets ``identity`` in its ``meta.json``
 (from its parameters: ``yade_scripts.contract.identity``) and the name ``SiloParams.name`` gives
@@ -26,6 +26,7 @@ from yade_scripts.contract import identity, schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.runfiles import atomic_write_bytes, atomic_write_text, npz_bytes
 
+from analysis.drivers import prog
 from analysis.paths import PACKINGS, REPO, RUNS
 
 
@@ -118,7 +119,7 @@ def migrate_runs(root: str, keys: dict, dry_run: bool = False) -> list:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog=prog("migrate"), description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", default=RUNS)
     ap.add_argument("--packings", default=PACKINGS)
     ap.add_argument("--dry-run", action="store_true", help="say what would change and change nothing")

@@ -1,6 +1,6 @@
 """Throughput of the MPI run mode (``silo_run.py mpi=1``) against the serial run, and where its time goes.
 
-    make bench-mpi        (python -m analysis.drivers.mpi_bench --results results/benchmarks/mpi)
+    make bench-mpi        (silo-analysis mpi-bench --results results/benchmarks/mpi)
 
 Cases: the serial run (1 process) and the MPI run with 2, 3 and 4 ranks (a master and 1-3
 workers), each a short window of the default discharge (2812 grains, ``--stop-time`` of flow from
@@ -28,6 +28,7 @@ import numpy as np
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import to_words
 
+from analysis.drivers import prog
 from analysis import paths
 from analysis.paths import CACHE, REPO
 from .cases import write_csv
@@ -119,7 +120,7 @@ def readme(rows: list, stop_time: float, core: int) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog=prog("mpi-bench"), description=__doc__.split("\n\n")[0])
     ap.add_argument("--results", default=os.path.join(paths.BENCHMARKS, "mpi"))
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--stop-time", type=float, default=0.02)

@@ -1,6 +1,6 @@
 """Restore the committed packing of one run before it starts (``make run-yade`` calls this).
 
-    python -m analysis.drivers.packing_for [name=value ...] [results_dir=DIR] [cache_dir=DIR]
+    silo-analysis packing-for [name=value ...] [results_dir=DIR] [cache_dir=DIR]
 
 The words are those of ``yade_scripts/silo_run.py``: the ``SiloParams`` fields decide the packing
 key; ``results_dir`` and ``cache_dir`` say where the cache is (as silo_run.py reads them); any
@@ -22,6 +22,7 @@ from yade_scripts.contract.params import ParameterError, SiloParams
 from yade_scripts.contract.words import split_words
 
 from analysis import paths
+from analysis.drivers import prog
 from analysis.paths import REPO
 from .study_rows import fill_command, restores, yade_env
 
@@ -40,8 +41,12 @@ def plan(words: list) -> tuple:
 
 
 def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ("-h", "--help"):
+        print(f"usage: {prog('packing-for')} [name=value ...] [results_dir=DIR] [cache_dir=DIR]\n\n{__doc__}")
+        return 0
     try:
-        p, cache, cmd = plan(list(sys.argv[1:] if argv is None else argv))
+        p, cache, cmd = plan(argv)
     except ParameterError as exc:
         print(f"[packing] error: {exc}", file=sys.stderr, flush=True)
         return 2

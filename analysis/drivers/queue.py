@@ -1,10 +1,10 @@
 """A queue of study rows for one machine: a worker per core, each running the next row that is
 not complete and that no other worker holds, until none is left.
 
-    python -m analysis.drivers.queue orifice:full friction:full single/discharge-4ds --cores 0,1
-    python -m analysis.drivers.queue orifice:full friction:full --status       (runs nothing)
-    python -m analysis.drivers.queue friction:full --rows mu0.5,mu0.1 --code /work/rows
-    python -m analysis.drivers.queue orifice:full --cores 0+1 --code /work/rows   (one worker, -j2)
+    silo-analysis queue orifice:full friction:full single/discharge-4ds --cores 0,1
+    silo-analysis queue orifice:full friction:full --status       (runs nothing)
+    silo-analysis queue friction:full --rows mu0.5,mu0.1 --code /work/rows
+    silo-analysis queue orifice:full --cores 0+1 --code /work/rows   (one worker, -j2)
 
 Items are studies (``name`` or ``name:size``, size ``pilot`` by default) or table files (a path,
 or one relative to ``yade_scripts/studies``); their rows are queued in the order given.  Each
@@ -46,6 +46,7 @@ import time
 from yade_scripts.contract import schema
 from yade_scripts.contract.words import to_words
 
+from analysis.drivers import prog
 from analysis import paths, studies
 from analysis.paths import REPO
 from .study_rows import OTHER_RUN, SILO_RUN, Lock, fill_command, fill_only_command, in_copy, other_run_reason, \
@@ -337,7 +338,7 @@ class Queue:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog=prog("queue"), description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("items", nargs="+", help="studies (name or name:size) or table files, in queue order")
     ap.add_argument("--cores", default="0,1", help="the cores to run on, one worker (one row) each (default 0,1); "
                                                     "0+1: one worker on both cores, running -j2")

@@ -1,8 +1,8 @@
 """Studies on a SLURM cluster: the same tables, one array task per row.
 
-    python -m analysis.drivers.slurm submit orifice --size full --partition compute --account proj42
-    python -m analysis.drivers.slurm submit orifice --size full --dry-run     (writes the scripts, sends nothing)
-    python -m analysis.drivers.slurm status orifice --size full
+    silo-analysis slurm submit orifice --size full --partition compute --account proj42
+    silo-analysis slurm submit orifice --size full --dry-run     (writes the scripts, sends nothing)
+    silo-analysis slurm status orifice --size full
 
 ``submit`` skips complete rows, writes ``<scratch>/slurm/<table>/`` (the row list, a fill
 script and a row script the user can read and edit), and sends them with ``sbatch``: one
@@ -38,6 +38,7 @@ from yade_scripts.contract import schema
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import to_words
 
+from analysis.drivers import prog
 from analysis import paths
 from analysis.paths import REPO
 from .study_rows import SILO_RUN, packing_file, progress, read_json, read_table, resolve_table, row_params, status
@@ -261,7 +262,7 @@ def status_cmd(args) -> int:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog=prog("slurm"), description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     for name in ("submit", "status"):
         a = sub.add_parser(name)

@@ -1,6 +1,6 @@
 """Speed bench: the default discharge against the bare silo and YADE's own ceiling, each lever, threads, fill.
 
-    make bench-speed      (python -m analysis.drivers.speed --results results/benchmarks/speed)
+    make bench-speed      (silo-analysis speed --results results/benchmarks/speed)
 
 Groups (``--only``, comma list; all by default):
 
@@ -37,6 +37,7 @@ import numpy as np
 from yade_scripts.contract.params import SiloParams
 from yade_scripts.contract.words import to_words
 
+from analysis.drivers import prog
 from analysis import paths
 from analysis.paths import CACHE, REPO
 from .cases import write_csv
@@ -172,7 +173,7 @@ def read_csv(path):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(prog=prog("speed"))
     ap.add_argument("--results", default=os.path.join(paths.BENCHMARKS, "speed"))
     ap.add_argument("--only", default="", help="comma list: scenes,levers,threads,fill")
     ap.add_argument("--repeats", type=int, default=3, help="repeats of the scenes group")

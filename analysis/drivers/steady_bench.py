@@ -1,7 +1,7 @@
 """Run time against error on steady flow: time step, stiffness, Verlet distance, side-wall facets.
 
-    python -m analysis.drivers.steady_bench run [--cases dt0.20,dt0.30] [--jobs 2]
-    python -m analysis.drivers.steady_bench report          (make bench-steady runs both)
+    silo-analysis steady-bench run [--cases dt0.20,dt0.30] [--jobs 2]
+    silo-analysis steady-bench report          (make bench-steady runs both)
 
 The scene (``STEADY_BENCH_SCENE``): steady flow (feed) in Ds = 12.5 mm, Do = 6 mm (the default
 orifice, 6 d), constant head 10 mm, about 1260 grains, mu = 0.5, e = 0.95: the flowing channel

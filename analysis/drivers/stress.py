@@ -1,7 +1,7 @@
 """Stability stress test: every case ends accurate, flagged, stopped or clogged, never silently wrong.
 
-    python -m analysis.drivers.stress run [--cases ...] [--cores 0,1]
-    python -m analysis.drivers.stress report                 (make stress runs both)
+    silo-analysis stress run [--cases ...] [--cores 0,1]
+    silo-analysis stress report                 (make stress runs both)
 
 The scene (``STRESS_SCENE``): steady flow in Ds = 12.5 mm, Do = 6 mm, head 6 mm (about 750
 grains), 0.1 s of flow; each case changes one thing: the step from 0.05 to 1.2 t_R with

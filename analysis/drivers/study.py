@@ -1,9 +1,9 @@
 """Resumable studies with yade-batch: run the rows of a study table whose run is not complete.
 
-    python -m analysis.drivers.study orifice --size pilot --jobs 1 --results results/runs
-    python -m analysis.drivers.study friction --status          (each row's status; runs nothing)
-    python -m analysis.drivers.study yade_scripts/studies/orifice-mini.table
-    python -m analysis.drivers.study friction --size full --rows mu0.5,mu0.1   (those rows only)
+    silo-analysis study orifice --size pilot --jobs 1 --results results/runs
+    silo-analysis study friction --status          (each row's status; runs nothing)
+    silo-analysis study yade_scripts/studies/orifice-mini.table
+    silo-analysis study friction --size full --rows mu0.5,mu0.1   (those rows only)
 
 The study name is looked up in ``analysis.studies.STUDIES`` (which table each size
 uses); a path to a table file is accepted too.  A row's run folder is
@@ -25,6 +25,7 @@ import sys
 
 from yade_scripts.contract import schema
 
+from analysis.drivers import prog
 from analysis import paths, studies
 from .study_rows import OTHER_RUN, SILO_RUN, check_row, make_packing, other_run_reason, progress, read_table, \
     resolve_table, row_lock, row_params, select_rows, status, yade_env
@@ -38,7 +39,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = _Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = _Parser(prog=prog("study"), description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("study", help=f"a study ({', '.join(s.name for s in studies.STUDIES)}) or a table file")
     ap.add_argument("--size", default="pilot", choices=studies.SIZES, help="which table of the study (default pilot)")
     ap.add_argument("--jobs", type=int, default=2)

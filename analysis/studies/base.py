@@ -14,7 +14,7 @@ from typing import Callable
 from analysis.paths import REPO
 from yade_scripts.contract.params import SiloParams
 
-TABLE_DIR = os.path.join(REPO, "yade_scripts", "studies")
+TABLE_DIR = os.path.join(os.path.dirname(importlib.import_module("yade_scripts").__file__), "studies")   # the installed tables
 SIZES = ("mini", "pilot", "full")
 
 #: the fields that define the physics of a run (material and geometry); runs of one series

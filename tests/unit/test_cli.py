@@ -187,3 +187,49 @@ def test_replicate_rows_at_6_mm_give_their_weighted_mean_beside_the_papers_q(tmp
     assert min(qs) < q6["value"] < max(qs)
     text = (tmp_path / "out" / "report.md").read_text()
     assert f"the weighted mean of 2 rows (χ² = {q6['replicates_chi2']:.1f} between them, 1 dof)" in text
+
+
+# ------------------------------------------------------------------------------ the front door
+@pytest.mark.parametrize("name", sorted(cli.DRIVERS))
+def test_each_driver_is_a_subcommand_with_its_own_usage_line(name, capsys):
+    with pytest.raises(SystemExit) as exc:       # the argparse drivers exit; packing-for returns its status
+        raise SystemExit(cli.main([name, "--help"]))
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.startswith(f"usage: silo-analysis {name}")
+
+
+def test_the_subcommand_runs_the_drivers_own_main(tmp_path, capsys):
+    rc = cli.main(["study", "orifice", "--status", "--results", str(tmp_path / "runs")])
+    assert rc == 0
+    assert "orifice-pilot.table: 0 of 3 rows complete" in capsys.readouterr().out
+
+
+def test_version_is_the_distributions(capsys):
+    from importlib import metadata
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0
+    try:
+        want = metadata.version("silo-dem")
+    except metadata.PackageNotFoundError:
+        want = "0.1.0"
+    assert capsys.readouterr().out.strip() == f"silo-analysis (silo-dem) {want}" == f"silo-analysis (silo-dem) {cli.version()}"
+
+
+def test_help_lists_the_drivers_and_the_limits(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    out = capsys.readouterr().out
+    assert all(name in out for name in cli.DRIVERS)
+    assert "monodisperse spheres" in out and "no hoppers" in out
+
+
+def test_the_study_tables_are_package_data():
+    import os
+    import tomllib
+    import yade_scripts
+    from analysis import studies
+    with open(os.path.join(os.path.dirname(os.path.dirname(cli.__file__)), "pyproject.toml"), "rb") as fh:
+        data = tomllib.load(fh)["tool"]["setuptools"]["package-data"]["yade_scripts"]
+    assert set(data) == {"studies/*.table", "studies/single/*.table"}
+    assert studies.TABLE_DIR == os.path.join(os.path.dirname(yade_scripts.__file__), "studies")

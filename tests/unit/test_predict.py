@@ -125,3 +125,70 @@ def test_the_command_refuses_a_typo_with_exit_status_2(tmp_path, capsys):
     assert "unit 'kg' is not a length unit" in capsys.readouterr().err
     with pytest.raises(PredictError, match="unknown input 'Dz'"):
         inputs_from_words(["Dz=3m"])
+
+
+# ------------------------------------------------------------------------------ for engineers
+@pytest.mark.parametrize("word,says", [
+    ("Ds=3", r"Ds=3 is refused: give a unit, e.g. Ds=3m or Ds=3000mm; si=1 takes bare numbers as SI"),
+    ("M0=5", r"M0=5 is refused: give a unit, e.g. M0=5kg or M0=0.005t"),
+    ("delta=30", r"delta=30 is refused: give a unit, e.g. delta=30deg or tan_delta=0.5774"),
+])
+def test_a_bare_number_for_a_dimensional_quantity_is_refused(word, says):
+    with pytest.raises(PredictError, match=says):
+        inputs_from_words(["Ds=3m", "Do=30cm", word] if not word.startswith("Ds") else [word, "Do=30cm", "z0=10m"])
+
+
+def test_the_3km_silo_slip_is_refused_and_si_1_takes_bare_numbers_as_SI(tmp_path, capsys):
+    assert main(["predict", "Ds=3000", "Do=300", "z0=10000", "d=4", "--out", str(tmp_path)]) == 2
+    assert "Ds=3000 is refused: give a unit" in capsys.readouterr().err
+    inp, echo = inputs_from_words(["si=1", "Ds=3", "Do=0.3", "z0=10", "d=0.004"])
+    assert inp == PredictInputs(silo_diameter=3.0, orifice_diameter=0.3, fill_height=10.0, grain_diameter=0.004)
+    assert any("bare numbers taken as SI" in line for line in echo)
+    # the same SI inputs, written with units, give the same numbers
+    with_units, _ = inputs_from_words(["Ds=3m", "Do=300mm", "z0=10m", "d=4mm"])
+    assert with_units == inp
+    assert predict(with_units).flow_rate_initial == predict(inp).flow_rate_initial
+
+
+def test_every_default_is_echoed_with_where_it_comes_from():
+    _, echo = inputs_from_words(["Ds=30mm", "Do=6mm", "z0=60mm"])
+    text = "\n".join(echo)
+    for says in ("rho_b = 1475 kg/m^3", "the paper's settled bulk density", "tan_delta = 0.204 (delta = 11.5 deg)",
+                 "Jenike's rule", "k = 1.72 +- 0.02", "K = 0.8", "Jaky", "C = 0.55536", "mu_I = 0.2", "alpha = 2.5"):
+        assert says in text, says
+    _, echo = inputs_from_words(["Ds=30mm", "Do=6mm", "z0=60mm", "rho_b=1.5t/m3", "K=0.5"])
+    assert not any("bulk density" in line or "Jaky" in line for line in echo)
+
+
+def test_angles_in_degrees_beside_tangents():
+    a, _ = inputs_from_words(["Ds=3m", "Do=30cm", "z0=10m", "delta=30deg", "phi=20deg"])
+    b, _ = inputs_from_words(["Ds=3m", "Do=30cm", "z0=10m", f"tan_delta={math.tan(math.radians(30))!r}",
+                              f"tan_phi={math.tan(math.radians(20))!r}"])
+    assert a.tan_delta == pytest.approx(b.tan_delta, rel=1e-15) and a.tan_phi == pytest.approx(b.tan_phi, rel=1e-15)
+    with pytest.raises(PredictError, match="given twice"):
+        inputs_from_words(["Ds=3m", "Do=30cm", "z0=10m", "delta=30deg", "tan_delta=0.5"])
+    with pytest.raises(PredictError, match="between 0 and 90 degrees"):
+        inputs_from_words(["Ds=3m", "Do=30cm", "z0=10m", "delta=95deg"])
+
+
+def test_the_beverloo_band_is_k_plus_and_minus_its_error():
+    p = predict(PredictInputs(**PAPER_SILO))
+    silo = theory.Silo(0.030, 0.006)
+    assert p.beverloo_band == (theory.beverloo(silo, k=1.74), theory.beverloo(silo, k=1.70))
+    assert p.beverloo_band[0] < p.beverloo < p.beverloo_band[1]
+    assert p.summary()["beverloo_band_kg_per_s"]["k_stderr"] == 0.02
+
+
+@pytest.mark.parametrize("kw,says", [(dict(silo_diameter=300.0, orifice_diameter=0.3, fill_height=10.0), "a silo over 100 m"),
+                                     (dict(silo_diameter=3.0, orifice_diameter=0.3, fill_height=150.0), "z0 = 150 m"),
+                                     (dict(silo_diameter=0.03, orifice_diameter=0.005, fill_height=0.06), "under 6 d")])
+def test_implausible_inputs_are_warned_about(kw, says):
+    assert any(says in w for w in predict(PredictInputs(**kw)).warnings)
+    assert not any("implausible" in w for w in predict(PredictInputs(**PAPER_SILO)).warnings)
+
+
+@pytest.mark.parametrize("argv,says", [(["--Ds", "3m", "Do=30cm"], "--Ds 3m is a flag: write Ds=3m"),
+                                       (["--Ds=3m", "Do=30cm"], "--Ds=3m is a flag: write Ds=3m")])
+def test_a_word_written_as_a_flag_is_told_how_to_write_it(argv, says, tmp_path, capsys):
+    assert main(["predict", *argv, "--out", str(tmp_path)]) == 2
+    assert says in capsys.readouterr().err

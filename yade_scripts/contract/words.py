@@ -27,7 +27,7 @@ def flag_hint(words, i: int) -> str:
     """For a ``name=value`` word written as a flag (``--Ds 3m``, ``--Ds=3m``, ``-Ds``) at ``words[i]``: the
     refusal, ``--Ds 3m is a flag: write Ds=3m``; '' for any other word."""
     word = str(words[i])
-    if not word.startswith("-") or word.lstrip("-")[:1] in ("", "=") or word.lstrip("-")[0].isdigit():
+    if word in ("-h", "--help") or not word.startswith("-") or word.lstrip("-")[:1] in ("", "=") or word.lstrip("-")[0].isdigit():
         return ""
     name = word.lstrip("-")
     if "=" in name:
