@@ -181,6 +181,23 @@ def orifice_density(run: Run) -> OrificeDensity:
     orifice (r_high <= Do/2), A_bin = pi (r_high^2 - r_low^2); circle only.
     rho_o = Q_w / (v_o Ao).  Beside it the mean density, sum(phi(r) A_bin) rho_grain / Ao (over rho_b:
     ``mean_density_ratio``).  Raises ValueError (with the reason) where it cannot be computed.
+
+    Parameters
+    ----------
+    run : Run
+        A complete run with an orifice profile (``log_orifice_profile``), circular orifice.
+
+    Returns
+    -------
+    OrificeDensity
+        ``flow_rate`` Q_w [kg/s], ``mean_velocity`` v_o [m/s], ``density`` rho_o [kg/m^3],
+        ``ratio`` rho_o/rho_b and ``mean_density_ratio``.
+
+    Examples
+    --------
+    >>> from analysis.runs.io import load_run
+    >>> run = load_run("results/runs/Ds15mm_Do6mm_z15mm_mu0.5-0.5_e0.95_seed1_idc9565dec")
+    >>> ratio = orifice_density(run).ratio          # about 0.5-0.6
     """
     p = run.params
     prof = run.orifice_profile
@@ -228,6 +245,23 @@ def steady_flow(run: Run) -> Estimate:
 
     The start-up transient is cut by MSER-5; the error is that of block means with blocks of
     at least 5 autocorrelation times.  Raises ValueError when fewer than 10 blocks fit.
+
+    Parameters
+    ----------
+    run : Run
+        A complete steady-flow run (``feed=true``).
+
+    Returns
+    -------
+    Estimate
+        ``value`` Q [kg/s], ``stderr`` its standard error, ``note`` how it was made.
+
+    Examples
+    --------
+    >>> from analysis.runs.io import load_run
+    >>> q = steady_flow(load_run("results/runs/Ds30mm_Do6mm_z30mm_mu0.5-0.5_e0.95_seed1_feed2"))
+    >>> round(q.value * 1e3, 2)                      # g/s, the paper's silo at Do = 6 mm
+    3.17
     """
     ts = run.timeseries
     t, out = ts["time_s"].to_numpy(), ts["discharged_mass_kg"].to_numpy()
@@ -245,7 +279,30 @@ def steady_flow(run: Run) -> Estimate:
 
 
 def run_plateau(run: Run, window=None) -> Estimate:
-    """Q of a run: the plateau of a free discharge, the steady mean of a steady-flow run."""
+    """Q of a run: the plateau of a free discharge, the steady mean of a steady-flow run.
+
+    Parameters
+    ----------
+    run : Run
+        A complete run (``analysis.runs.io.load_run``).
+    window : tuple of float, optional
+        A free discharge's window of discharged fractions of M0 (default ``DEFAULT_WINDOW``); the
+        steady mean of a steady-flow run (``steady_flow``) takes none.
+
+    Returns
+    -------
+    Estimate
+        ``value`` Q [kg/s], ``stderr`` its standard error (block means), ``note`` the window.
+        Raises ValueError when the flow rate cannot be fitted (too few rows, a clogged run).
+
+    Examples
+    --------
+    >>> from analysis.model import theory
+    >>> from analysis.runs.io import load_run
+    >>> run = load_run("results/runs/Ds15mm_Do6mm_z15mm_mu0.5-0.5_e0.95_seed1_idc9565dec")
+    >>> q = run_plateau(run)
+    >>> ratio = q.value / theory.beverloo(run.silo())            # Q/Q_Beverloo
+    """
     if run.params.feed:
         return steady_flow(run)
     ts = run.timeseries
@@ -264,7 +321,26 @@ def measured_flow_rate(run: Run, window_s: float = DEFAULT_WINDOW_S):
 def fit_k(orifice, q, q_err, bulk_density, grain_diameter: float, C: float = theory.PAPER.C,
           gravity: float = 9.81) -> Estimate:
     """k in Q = C rho_b sqrt(g) (Do - k d)^{5/2} with C fixed (weighted least squares; ``q_err``: the rows'
-    errors, or their covariance where rows share a packing, ``errors.covariance``)."""
+    errors, or their covariance where rows share a packing, ``errors.covariance``).
+
+    Parameters
+    ----------
+    orifice, q, q_err : array_like
+        Do [m], Q [kg/s] and Q's errors (or their covariance matrix) of each row.
+    bulk_density, grain_diameter, gravity : float
+        rho_b [kg/m^3], d [m], g [m/s^2].
+    C : float
+        Beverloo's C, held fixed (default pi sqrt2/8).
+
+    Returns
+    -------
+    Estimate
+        ``value`` k, ``stderr`` its error, ``details`` the fit's chi^2 and degrees of freedom.
+
+    Examples
+    --------
+    >>> k = fit_k([6e-3, 7e-3, 8e-3], [3.2e-3, 4.7e-3, 6.6e-3], [3e-5, 4e-5, 6e-5], 1475.0, 1e-3)
+    """
     orifice, q = np.asarray(orifice, float), np.asarray(q, float)
     rho = np.broadcast_to(np.asarray(bulk_density, float), orifice.shape)
     sigma = _weights(q_err)
@@ -309,7 +385,22 @@ def _weights(q_err):
 
 
 def fit_C_k(orifice, q, q_err, bulk_density, grain_diameter: float, gravity: float = 9.81):
-    """C and k both free; needs three or more orifices."""
+    """C and k both free; needs three or more orifices.
+
+    Parameters
+    ----------
+    orifice, q, q_err, bulk_density, grain_diameter, gravity
+        As for ``fit_k``.
+
+    Returns
+    -------
+    tuple of Estimate
+        (C, k), each with its error.
+
+    Examples
+    --------
+    >>> C, k = fit_C_k([6e-3, 7e-3, 8e-3, 9e-3], [3.2e-3, 4.7e-3, 6.6e-3, 8.8e-3], [3e-5] * 4, 1475.0, 1e-3)
+    """
     orifice, q = np.asarray(orifice, float), np.asarray(q, float)
     if len(np.unique(orifice)) < 3:
         raise ValueError(f"need runs at 3 or more orifice sizes to fit C and k, got {len(np.unique(orifice))}")

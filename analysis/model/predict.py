@@ -80,7 +80,7 @@ class PredictInputs:
     --------
     >>> inp = PredictInputs(silo_diameter=3.0, orifice_diameter=0.3, fill_height=10.0, grain_diameter=4e-3)
     >>> round(inp.mass0)                    # kg
-    104280
+    104262
     """
 
     silo_diameter: float

@@ -172,7 +172,30 @@ def _positive(v) -> bool:
 
 
 def load_run(path: str, require_complete: bool = True, snapshots: bool = False) -> Run:
-    """Load one run folder; refuse it unless ``meta.json`` says ``complete`` (by default)."""
+    """Load one run folder; refuse it unless ``meta.json`` says ``complete`` (by default).
+
+    Parameters
+    ----------
+    path : str
+        A run folder (``results/runs/<run>``) holding ``meta.json`` and ``timeseries.csv``.
+    require_complete : bool
+        Refuse (``RunIncomplete``) a run whose status is not ``complete``.
+    snapshots : bool
+        Also read ``snapshots.npz`` (grain positions, slice frames, orifice rings).
+
+    Returns
+    -------
+    Run
+        ``params`` (``SiloParams``), ``measured`` (grains, M0, rho_b), ``timeseries``, ``crossings``,
+        ``wall_bands``, ``orifice_profile`` and the rest; ``run.silo()`` for the theory.  A bad file is
+        refused (``RunError``) naming the file, line, column and value where known.
+
+    Examples
+    --------
+    >>> run = load_run("results/runs/Ds15mm_Do6mm_z15mm_mu0.5-0.5_e0.95_seed1_idc9565dec")
+    >>> run.params.orifice_diameter, run.measured["grains"]
+    (0.006, 2812)
+    """
     meta_path = os.path.join(path, schema.META)
     try:
         with open(meta_path) as fh:
@@ -235,6 +258,25 @@ def find_runs(root: str, snapshots: bool = False, allow_flagged: bool = False) -
     unless ``allow_flagged``: its numbers may be off by more than the bench's accuracy.  Two folders
     of one run (one name, or one identity: a copy) are never merged: the second is skipped, naming
     the first.  Hidden folders (a complete run's ``.rerun`` copy) are not searched.
+
+    Parameters
+    ----------
+    root : str
+        A folder of run folders (``results/runs``).
+    snapshots : bool
+        Also read each run's ``snapshots.npz``.
+    allow_flagged : bool
+        Keep the runs that their resolution indicators flagged as inaccurate.
+
+    Returns
+    -------
+    (list of Run, list of (str, str))
+        The runs it could use, and (path, reason) for each folder it skipped.
+
+    Examples
+    --------
+    >>> runs, skipped = find_runs("results/runs")
+    >>> steady = [r for r in runs if r.params.feed]         # the steady-flow runs
     """
     runs, skipped = [], []
     if not os.path.isdir(root):
