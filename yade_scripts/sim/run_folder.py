@@ -58,11 +58,8 @@ def run_from_params(p, options: dict, run_class=None, interrupt: Interrupt | Non
         cur = None
     if cur is not None:
         ck.check(cur)                    # refuses a checkpoint of another scene definition
-    meta = sidecar.initial_meta(p)
-    w0 = time.time()
+    meta, w0, run, status = sidecar.initial_meta(p), time.time(), None, schema.FAILED
     timing = str(options.get("timing", "0")).lower() in ("1", "true", "yes")
-    run = None
-    status = schema.FAILED
     interrupt = interrupt or Interrupt()
     try:
         if cur is not None:
@@ -97,14 +94,20 @@ def run_from_params(p, options: dict, run_class=None, interrupt: Interrupt | Non
         raise
     finally:
         meta["wall_time_s"] = time.time() - w0 + old_meta.get("wall_time_s", 0.0) * (cur is not None)
-        if run is not None:
-            run.write(status, meta)
-        else:
-            meta.update({"status": status, "end_time": sidecar.iso_now()})
-            write_meta(out_dir, meta)
-        if status == schema.COMPLETE:
-            ck.remove()
+        _write_end(out_dir, run, status, meta, ck)
     return out_dir, meta
+
+
+def _write_end(out_dir: str, run, status: str, meta: dict, ck) -> None:
+    """The folder as the run ended, whatever ended it: every file (or ``meta.json`` alone when no run was
+    built) with its status; the checkpoint goes only with a complete run."""
+    if run is not None:
+        run.write(status, meta)
+    else:
+        meta.update({"status": status, "end_time": sidecar.iso_now()})
+        write_meta(out_dir, meta)
+    if status == schema.COMPLETE:
+        ck.remove()
 
 
 def _resumed(p, out_dir: str, ck, cur: dict, meta: dict, old_meta: dict, run_class, timing: bool):
