@@ -1,5 +1,6 @@
 """Do the unit tests catch known bugs?  Each mutation below is applied to a throw-away copy of the
-tracked files and the unit tier is run on it; the check passes when every mutated copy fails.
+committed code (``git archive HEAD``) and the unit tier is run on it; the check passes when the
+unmutated copy passes and every mutated copy fails.
 
     python tests/mutations/run.py [NAME ...]        (make test-mutations; about 1-3 min a mutation)
 
@@ -10,7 +11,6 @@ The unit tier runs with ``-x`` (the first failure is enough) and ``-p no:cachepr
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -48,29 +48,30 @@ MUTATIONS = {
 
 
 def _copy(dest: str) -> None:
-    files = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True).stdout.split(b"\0")
-    for f in (x.decode() for x in files if x):
-        if f.startswith("results/"):
-            continue
-        src, dst = os.path.join(REPO, f), os.path.join(dest, f)
-        if os.path.isfile(src):
-            os.makedirs(os.path.dirname(dst), exist_ok=True)
-            shutil.copy2(src, dst)
+    """The committed tree in ``dest``."""
+    tar = subprocess.run(["git", "archive", "--format=tar", "HEAD"], cwd=REPO, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", dest], input=tar, check=True)
+
+
+def _unit_tier(tmp: str, python: str) -> int:
+    env = dict(os.environ, PYTHONPATH=tmp, PYTHONDONTWRITEBYTECODE="1")
+    return subprocess.run([python, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", "tests/unit"],
+                          cwd=tmp, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
 
 
 def check(name: str, python: str) -> str:
-    """'caught', 'MISSED' or 'stale' for one mutation."""
-    path, old, new = MUTATIONS[name]
+    """'caught', 'MISSED' or 'stale' for one mutation ('passes' / 'fails' for the unmutated copy, name None)."""
     with tempfile.TemporaryDirectory(prefix="silo-mutation-") as tmp:
         _copy(tmp)
+        if name is None:
+            return "passes" if _unit_tier(tmp, python) == 0 else "fails"
+        path, old, new = MUTATIONS[name]
         target = os.path.join(tmp, path)
         text = open(target).read()
         if text.count(old) != 1:
             return "stale"
         open(target, "w").write(text.replace(old, new))
-        env = dict(os.environ, PYTHONPATH=tmp, PYTHONDONTWRITEBYTECODE="1")
-        rc = subprocess.run([python, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", "tests/unit"],
-                            cwd=tmp, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
+        rc = _unit_tier(tmp, python)
         return "caught" if rc == 1 else ("MISSED" if rc == 0 else f"error (pytest exit {rc})")
 
 
@@ -82,6 +83,11 @@ def main(argv) -> int:
         return 2
     python = os.path.join(REPO, ".venv", "bin", "python")
     python = python if os.path.exists(python) else sys.executable
+    t0 = time.time()
+    base = check(None, python)
+    print(f"[mutation] the unmutated copy {base}  ({time.time() - t0:.0f} s)", flush=True)
+    if base != "passes":
+        return 2
     verdicts = {}
     for n in names:
         t0 = time.time()
