@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 
-from analysis.measures import errors, fits, ode_discharge, pressure, steady
+from analysis.measures import errors, fits, ode_discharge, pressure, steadiness, steady
 from analysis.measures.energy import approach_comparison, work_fractions
 from analysis.model import theory
 from analysis.runs.io import ENERGY_COLUMNS, PRESSURE_COLUMNS, Run
@@ -38,11 +38,11 @@ def series_refusal(summary: dict) -> list:
     """Why a run is kept out of every series fit ([] when it is not), from its ``run_summary``.
 
     (a) it clogged (``is_clogged``), or has no plateau flow rate; (b) its flow is
-    intermittent and (c) its steady window is too short, both by ``fits.flow_steadiness``
-    over the plateau window: blocks of at least ``fits.BLOCK_S`` = 0.05 s, intermittent when
-    the blocks' coefficient of variation exceeds ``fits.MAX_BLOCK_CV`` = 0.4 or a block flows
-    below ``fits.MIN_BLOCK_OVER_MEDIAN`` = 0.25 x the median block; too short with fewer
-    than ``fits.MIN_BLOCKS`` = 4 blocks or SE(Q)/Q above ``fits.MAX_RELATIVE_SE`` = 10 %.
+    intermittent and (c) its steady window is too short, both by ``steadiness.flow_steadiness``
+    over the plateau window: blocks of at least ``steadiness.BLOCK_S`` = 0.05 s, intermittent when
+    the blocks' coefficient of variation exceeds ``steadiness.MAX_BLOCK_CV`` = 0.4 or a block flows
+    below ``steadiness.MIN_BLOCK_OVER_MEDIAN`` = 0.25 x the median block; too short with fewer
+    than ``steadiness.MIN_BLOCKS`` = 4 blocks or SE(Q)/Q above ``steadiness.MAX_RELATIVE_SE`` = 10 %.
     """
     if summary.get("clogged"):
         return ["clogged: no grain left over the second half of the run, which ended short of its stop fraction"]
@@ -123,7 +123,7 @@ def _add_flow_rate(out: dict, run: Run, window) -> None:
         qb = theory.beverloo(run.silo())
         out.update({"Q_kg_per_s": q.value, "Q_stderr_kg_per_s": common.finite(q.stderr), "Q_fit": q.note,
                     "Q_beverloo_kg_per_s": qb, "Q_over_Q_beverloo": q.value / qb})
-        out["flow_steadiness"] = fits.run_steadiness(run, window, q).as_dict()
+        out["flow_steadiness"] = steadiness.run_steadiness(run, window, q).as_dict()
     except ValueError as exc:
         out["Q_error"] = str(exc)
     out["packing_key"] = run.params.packing_key()

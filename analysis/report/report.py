@@ -5,14 +5,14 @@ Per run: ``analysis.report.per_run.run_summary``.  Across runs, every study of
 ``analysis.studies.STUDIES`` contributes its largest series and the fits its entry names (``Study.fits``:
 each computes numbers for the summary and renders its lines of the report).  A series fit uses only the
 runs that pass ``series_refusal`` (clogged, intermittent, or with too short a steady window: the criteria
-are ``fits.flow_steadiness``'s); the refused runs are listed by name with their reasons.
+are ``steadiness.flow_steadiness``'s); the refused runs are listed by name with their reasons.
 """
 from __future__ import annotations
 
 import warnings
 
 from analysis import studies
-from analysis.measures import fits
+from analysis.measures import steadiness
 from analysis.model import theory
 from analysis.report import run_sections
 from analysis.report.per_run import run_summary
@@ -87,13 +87,13 @@ def build_summary(runs) -> dict:
 #: the criteria of ``series_refusal`` (summary.json and the report state them)
 REFUSAL_CRITERIA = {
     "clogged": "no grain left over the second half of the run (more than 10 samples), ended short of its stop fraction",
-    "block_s": fits.BLOCK_S, "max_block_cv": fits.MAX_BLOCK_CV, "min_block_over_median": fits.MIN_BLOCK_OVER_MEDIAN,
-    "min_blocks": fits.MIN_BLOCKS, "max_relative_se": fits.MAX_RELATIVE_SE,
-    "text": (f"the plateau window is cut into equal blocks of at least {fits.BLOCK_S:g} s; a run is refused as "
-             f"intermittent when the coefficient of variation of the block flow rates exceeds {fits.MAX_BLOCK_CV:g} "
-             f"or a block flows below {fits.MIN_BLOCK_OVER_MEDIAN:g} x the median block, and as too short with "
-             f"fewer than {fits.MIN_BLOCKS} blocks or a relative standard error of Q above "
-             f"{100 * fits.MAX_RELATIVE_SE:g} %"),
+    "block_s": steadiness.BLOCK_S, "max_block_cv": steadiness.MAX_BLOCK_CV, "min_block_over_median": steadiness.MIN_BLOCK_OVER_MEDIAN,
+    "min_blocks": steadiness.MIN_BLOCKS, "max_relative_se": steadiness.MAX_RELATIVE_SE,
+    "text": (f"the plateau window is cut into equal blocks of at least {steadiness.BLOCK_S:g} s; a run is refused as "
+             f"intermittent when the coefficient of variation of the block flow rates exceeds {steadiness.MAX_BLOCK_CV:g} "
+             f"or a block flows below {steadiness.MIN_BLOCK_OVER_MEDIAN:g} x the median block, and as too short with "
+             f"fewer than {steadiness.MIN_BLOCKS} blocks or a relative standard error of Q above "
+             f"{100 * steadiness.MAX_RELATIVE_SE:g} %"),
 }
 
 

@@ -11,7 +11,6 @@ import os
 from dataclasses import dataclass, fields
 from typing import Callable
 
-from analysis.paths import REPO
 from yade_scripts.contract.params import SiloParams
 
 TABLE_DIR = os.path.join(os.path.dirname(importlib.import_module("yade_scripts").__file__), "studies")   # the installed tables

@@ -3,7 +3,7 @@
 Free discharges: mu(I) from each run's Q(M) under each rule of ``theory.LOW_FRICTION_RULES``, the
 best rule by the rms residual.  Steady rows (one Q per friction at one head): mu(I) from the row's
 Q, each rule's tan(phi) against the wall's measured friction, W_d/Q against the energy budget
-(``steady.steady_energy_budget``, ``steady.steady_energy_terms``).  Figure fig8_friction.
+(``steady_model.steady_energy_budget``, ``steady_model.steady_energy_terms``).  Figure fig8_friction.
 """
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from analysis.measures import fits, steady
+from analysis.measures import fits, steady, steady_model
 from analysis.model import theory
 from analysis.studies import common
 
@@ -47,9 +47,9 @@ ONE_AREA = theory.ModelParams(k=0.0)
 
 def _fit_mu_I_steady(group, per_run):
     """A steady friction series.  Per row (any rule): the wall's measured friction tan(phi)
-    (``steady.steady_wall_friction``), measured W_d/Q over the model's energy budget with rho_o/rho_b = 0.5
-    and with the row's measured value (``steady.steady_energy_budget``).  Per rule and row: mu(I) from the
-    row's Q (``steady.fit_mu_I_steady``; also with the measured rho_o/rho_b, on Do - k d as the paper pairs its
+    (``steady_model.steady_wall_friction``), measured W_d/Q over the model's energy budget with rho_o/rho_b = 0.5
+    and with the row's measured value (``steady_model.steady_energy_budget``).  Per rule and row: mu(I) from the
+    row's Q (``steady_model.fit_mu_I_steady``; also with the measured rho_o/rho_b, on Do - k d as the paper pairs its
     0.55 and on the full Do it is defined on (``ONE_AREA``), with the ODE's d ln Q / d ln M there), the
     ODE's Q at the paper's mu(I) with the measured rho_o on the full Do over the row's Q
     (``one_area_Q_ode_over_Q``, the ODE's orifice velocity over v_o), the rule's tan(phi) over the
@@ -80,7 +80,7 @@ def _steady_row(r, st) -> dict:
     row["Q_over_Q_beverloo_stderr"] = row["Q_rel_stderr"] * st["Q_over_Q_beverloo"]   # Q's error only
     row["Q_kg_per_s"], row["Q_stderr_kg_per_s"] = st["Q_kg_per_s"]["value"], st["Q_kg_per_s"]["stderr"]
     try:
-        w = steady.steady_wall_friction(r, st)
+        w = steady_model.steady_wall_friction(r, st)
         row["tan_phi_measured"], row["tan_phi_measured_stderr"] = w.value, common.finite(w.stderr)
         row["tan_phi_measured_drift"] = w.drift
     except ValueError as exc:
@@ -101,9 +101,9 @@ def _steady_row(r, st) -> dict:
         row["rho_ratio_grain_mean"], row["rho_ratio_grain_mean_stderr"] = rho_g["value"], common.finite(rho_g["stderr"])
     if wd:
         try:
-            row["energy_terms"] = steady.steady_energy_terms(r, st)          # the model's: 0.5, Ao of Do - k d
+            row["energy_terms"] = steady_model.steady_energy_terms(r, st)          # the model's: 0.5, Ao of Do - k d
             if rho:          # the same measured terms; only the model's change with rho_o and Ao
-                row["energy_terms_measured_rho"] = dict(row["energy_terms"], **steady.model_budget_terms(
+                row["energy_terms_measured_rho"] = dict(row["energy_terms"], **steady_model.model_budget_terms(
                     r, st, rho["value"], k=0.0))
         except ValueError as exc:
             row["energy_terms_error"] = str(exc)
@@ -114,14 +114,14 @@ def _steady_row(r, st) -> dict:
 def _add_budget_ratios(row: dict, r, st, wd: dict, rho) -> None:
     """A row's measured W_d/Q over the model's budget with rho_o/rho_b = 0.5 and (``rho``) with the measured one."""
     row["wd_measured_J_per_kg"], row["wd_measured_stderr_J_per_kg"] = wd["value"], common.finite(wd["stderr"])
-    budget = steady.steady_energy_budget(r, st)
+    budget = steady_model.steady_energy_budget(r, st)
     row["wd_over_budget_model_rho"] = wd["value"] / budget
     e = common.finite(wd["stderr"])
     row["wd_over_budget_model_rho_stderr"] = None if e is None else e / budget     # W_d's error only
     if rho:
         # the measured rho_o/rho_b is Q / (v_o Ao rho_b) on the full orifice area: paired with it
         # (k = 0), v = Q / (rho_o Ao) is the measured v_o, not 1/(1 - k d/Do)^2 of it
-        budget = steady.steady_energy_budget(r, st, rho["value"], k=0.0)
+        budget = steady_model.steady_energy_budget(r, st, rho["value"], k=0.0)
         row["wd_over_budget_measured_rho"] = wd["value"] / budget
         row["wd_over_budget_measured_rho_stderr"] = None if e is None else e / budget
 
@@ -136,7 +136,7 @@ def _steady_rule(ordered, rule: str, per_run, rows: dict) -> dict:
             failed[r.name] = rows[r.name]["steady_error"]
             continue
         try:
-            f = steady.fit_mu_I_steady(r, rule, st)
+            f = steady_model.fit_mu_I_steady(r, rule, st)
         except ValueError as exc:
             failed[r.name] = str(exc)
             continue
@@ -151,7 +151,7 @@ def _steady_rule(ordered, rule: str, per_run, rows: dict) -> dict:
 
 
 def _steady_rule_row(r, rule: str, st, f: dict, row: dict) -> dict:
-    """A row's fit under one rule (``f``: ``steady.fit_mu_I_steady``), with mu(I) from the measured rho_o/rho_b
+    """A row's fit under one rule (``f``: ``steady_model.fit_mu_I_steady``), with mu(I) from the measured rho_o/rho_b
     on Do - k d and on the full Do, and the rule's tan(phi) over the wall's."""
     f = {k: (common.finite(v) if isinstance(v, float) else v) for k, v in f.items()}
     # the measured rho_o/rho_b (defined on the full orifice area): on Do - k d as the paper sets its 0.55
@@ -161,7 +161,7 @@ def _steady_rule_row(r, rule: str, st, f: dict, row: dict) -> dict:
         f[key] = f[f"{key}_stderr"] = None
         if rho:
             try:
-                g = steady.fit_mu_I_steady(r, rule, st, params=params, rho_ratio=rho["value"])
+                g = steady_model.fit_mu_I_steady(r, rule, st, params=params, rho_ratio=rho["value"])
                 f[key], f[f"{key}_stderr"], f[f"{key}_at_bound"] = g["mu_I"], common.finite(g["mu_I_stderr"]), g["at_bound"]
                 f[f"{key}_is_fit"], f[f"{key}_bounds"] = g["is_fit"], g["bounds"]
                 f[f"{key}_head_slope"], f[f"{key}_bracket_a"] = common.finite(g["head_slope"]), g["bracket_a"]
@@ -175,7 +175,7 @@ def _steady_rule_row(r, rule: str, st, f: dict, row: dict) -> dict:
 
 def _energy_terms_lines(rows) -> list:
     """Where a steady row's W_d/Q stands against the model's budget g H - v^2/2, term by term
-    (``steady.steady_energy_terms``)."""
+    (``steady_model.steady_energy_terms``)."""
     terms = {n: x for n, x in rows.items() if x.get("energy_terms")}
     if not terms:
         return []
@@ -230,7 +230,7 @@ def _steady_rows_lines(rows) -> list:
              "(Walters closure) at the row's mass equal its Q, ± from Q's error, with the model's ρo/ρb = 0.5 and "
              "[in brackets] with the row's measured ρo/ρb on Do − k d, {in braces} with it on the full Do it is defined on "
              "(k = 0: one area throughout, as the budget's measured column) ('no fit (at … bound …)': Q within "
-             f"{steady.FIT_BOUND_SIGMAS:g} errors beyond what the rule reaches, or a μ(I) within "
+             f"{steady_model.FIT_BOUND_SIGMAS:g} errors beyond what the rule reaches, or a μ(I) within "
              f"{100 * fits.BOUND_TOLERANCE:g} % of the span of a bound: the bound, not the row, sets it). "
              "Every rule that reaches a row's Q fits it exactly, and with Walters' pressures "
              "(wd) gives W_d/Q = g z − Q²/(2ρo²Ao²) whatever μ(I), α, tanφ and B (the ODE is the energy balance): "

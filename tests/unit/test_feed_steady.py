@@ -291,7 +291,7 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
     pressures at the fitted mu(I) is the energy budget g z - Q^2/(2 rho_o^2 Ao^2) under every rule."""
     from synthetic import RHO_B, write_run
     from analysis import cli
-    from analysis.measures import steady
+    from analysis.measures import steady, steady_model
     from analysis.model import theory
     from analysis.runs.io import load_run
     ds, do, h, true = 24e-3, 10e-3, 36e-3, "tanphi_equals_muI"
@@ -329,7 +329,7 @@ def test_a_steady_friction_series_fits_mu_I_per_rule_and_the_wall_picks_the_rule
     # the energy-balance identity behind "Q and W_d/Q cannot tell the rules apart"
     run = load_run(str(tmp_path / "runs" / "mu0.2"))
     st = steady.summary(run)
-    budget = steady.steady_energy_budget(run, st)
+    budget = steady_model.steady_energy_budget(run, st)
     for rule, v in rules.items():
         x = v["per_run"].get("mu0.2")
         if x and not x["at_bound"]:
@@ -405,7 +405,7 @@ def test_mu_I_with_the_measured_rho_o_on_one_area_recovers_the_value_a_one_area_
 
 
 def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_further_out_refused(tmp_path):
-    from analysis.measures import steady
+    from analysis.measures import steady, steady_model
     from analysis.model import theory
     from analysis.runs.io import load_run
     run = load_run(_steady_run(tmp_path, "s", 36e-3, 30.0, np.random.default_rng(9), ds=24e-3, do=10e-3, mu=0.5))
@@ -416,12 +416,12 @@ def test_a_steady_q_just_beyond_what_a_rule_reaches_is_fitted_at_the_bound_and_f
     for shift, ok in ((-1.0, True), (-3.0, False)):
         s2 = dict(st, Q_kg_per_s=dict(st["Q_kg_per_s"], value=q_floor + shift * err))
         if ok:
-            f = steady.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
+            f = steady_model.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
             assert f["at_bound"] and f["mu_I"] == pytest.approx(0.999 * 0.204)
         else:
             with pytest.raises(ValueError, match="the run's steady Q is"):
-                steady.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
-    assert not steady.fit_mu_I_steady(run, "fixed", st)["at_bound"] and q > 0
+                steady_model.fit_mu_I_steady(run, "tanphi_equals_muI", s2)
+    assert not steady_model.fit_mu_I_steady(run, "fixed", st)["at_bound"] and q > 0
 
 
 def test_the_eta_of_a_run_stopping_on_a_q_error_waits_for_the_blocks_then_follows_the_error():
@@ -559,7 +559,7 @@ def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_car
     """A steady row whose grains enter at 1.1 H and carry out 0.8 of the model's v^2/2 over the steady window,
     after a start-up whose terms are 3x those (left out, as W_d/Q's window leaves it out): the terms say so, and
     the report's table sets them beside the model's (the friction rows' W_d/Q against g H - v^2/2)."""
-    from analysis.measures import steady
+    from analysis.measures import steady, steady_model
     from analysis.runs.io import load_run
     g, h, ds, do = 9.81, 36e-3, 24e-3, 10e-3
     path = _steady_run(tmp_path, "row", h, 30.0, np.random.default_rng(3), ds=ds, do=do, log_energy=True)
@@ -580,7 +580,7 @@ def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_car
     path = _steady_run(tmp_path, "row1", h, 30.0, np.random.default_rng(3), ds=ds, do=do, log_energy=True,
                        columns_extra=extra)
     run1 = load_run(path)
-    start = steady._steady_blocks(run1)[0].start
+    start = steady.steady_blocks(run1)[0].start
     assert start >= 40                                      # MSER cuts the start-up
     st1 = steady.summary(run1)
     head = float(silo.column_height(st1["mass_inside_kg"]["value"]))
@@ -592,14 +592,14 @@ def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_car
                                           dissipated_cum_J=per_kg(cum, g * 1.1 * head - 0.4 * v * v, start)))
     run = load_run(path)
     st = steady.summary(run)
-    assert steady._steady_blocks(run)[0].start == start
-    terms = steady.steady_energy_terms(run, st)
+    assert steady.steady_blocks(run)[0].start == start
+    terms = steady_model.steady_energy_terms(run, st)
     assert terms["head_m"] == pytest.approx(head, rel=1e-9)
     assert terms["entry_height_m"] / terms["head_m"] == pytest.approx(1.1, rel=1e-9)
     assert terms["gravity_work"] / terms["model_gravity"] == pytest.approx(1.1, rel=1e-9)
     assert terms["kinetic_out"] / terms["model_kinetic_out"] == pytest.approx(0.8, rel=1e-6)
     # with a measured rho_o/rho_b of 0.7 on the full orifice area (k = 0), v is Q / (0.7 rho_b pi Do^2 / 4)
-    full = steady.steady_energy_terms(run, st, 0.7, k=0.0)
+    full = steady_model.steady_energy_terms(run, st, 0.7, k=0.0)
     v_o = st["Q_kg_per_s"]["value"] / (0.7 * silo.bulk_density * math.pi * do ** 2 / 4)
     assert full["model_kinetic_out"] == pytest.approx(0.5 * v_o ** 2, rel=1e-9)
     wd = st["dissipation_per_mass_J_per_kg"]["value"]
@@ -613,7 +613,7 @@ def test_the_budgets_terms_are_measured_where_the_grains_enter_and_what_they_car
         bare = load_run(path)
         bare.timeseries = bare.timeseries.drop(columns=[col])
         with pytest.raises(ValueError, match=f"no {col}"):
-            steady.steady_energy_terms(bare, st)
+            steady_model.steady_energy_terms(bare, st)
 
 
 def test_an_orifice_series_of_steady_rows_fits_k_and_leaves_the_fits_against_m_to_free_discharges(tmp_path):

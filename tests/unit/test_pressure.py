@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis.measures import fits, pressure
+from analysis.measures import fits, pressure, steadiness
 from analysis.report import report
 from analysis.model import theory
 from analysis.runs.io import find_runs, load_run
@@ -92,27 +92,27 @@ def test_a_pressure_walters_cannot_fit_puts_its_tan_delta_at_the_bound(tmp_path)
 def test_block_flow_rates_of_a_known_M_of_t():
     t = np.arange(0, 0.5001, 2.5e-3)
     m = np.where(t < 0.25, 1e-3 * t, 1e-3 * 0.25 + 3e-3 * (t - 0.25))
-    width, q = fits.block_flow_rates(t, m)
+    width, q = steadiness.block_flow_rates(t, m)
     assert width == pytest.approx(0.05) and len(q) == 10
     np.testing.assert_allclose(q, [1e-3] * 5 + [3e-3] * 5, rtol=1e-9)
-    width, q = fits.block_flow_rates(t[:40], m[:40])      # 0.0975 s: one block of 0.0975 s
+    width, q = steadiness.block_flow_rates(t[:40], m[:40])      # 0.0975 s: one block of 0.0975 s
     assert len(q) == 1 and width == pytest.approx(0.0975)
-    assert len(fits.block_flow_rates(t[:10], m[:10])[1]) == 0
+    assert len(steadiness.block_flow_rates(t[:10], m[:10])[1]) == 0
 
 
 def test_steadiness_criteria_with_known_answers():
     t = np.arange(0, 1.0001, 2.5e-3)
-    steady = fits.flow_steadiness(t, 2e-3 * t, fits.Estimate(2e-3, 1e-5))
+    steady = steadiness.flow_steadiness(t, 2e-3 * t, fits.Estimate(2e-3, 1e-5))
     assert steady.intermittent == [] and steady.too_short == [] and steady.cv == pytest.approx(0, abs=1e-9)
     # one block in twenty flows at a tenth of the others: CV small (0.2) but the block is below 0.25 x the median
     rate = np.where((t >= 0.5) & (t < 0.55), 2e-4, 2e-3)
     m = np.concatenate([[0], np.cumsum(rate[:-1] * np.diff(t))])
-    st = fits.flow_steadiness(t, m)
-    assert st.cv < fits.MAX_BLOCK_CV and st.min_over_median < 0.25
+    st = steadiness.flow_steadiness(t, m)
+    assert st.cv < steadiness.MAX_BLOCK_CV and st.min_over_median < 0.25
     assert len(st.intermittent) == 1 and "0.10 x the median block flow rate (limit 0.25)" in st.intermittent[0]
     # the relative error condition and the short window
-    assert "relative standard error of Q is 20.0 %" in fits.flow_steadiness(t, 2e-3 * t, fits.Estimate(2e-3, 4e-4)).too_short[0]
-    short = fits.flow_steadiness(t[:61], 2e-3 * t[:61])
+    assert "relative standard error of Q is 20.0 %" in steadiness.flow_steadiness(t, 2e-3 * t, fits.Estimate(2e-3, 4e-4)).too_short[0]
+    short = steadiness.flow_steadiness(t[:61], 2e-3 * t[:61])
     assert short.too_short and "holds 3 blocks of 0.05 s (need 4)" in short.too_short[0]
 
 
@@ -128,7 +128,7 @@ def intermittent_run(folder, q=2e-3, m0=5e-3, period=0.2, seed=0, orifice=6e-3):
 def test_a_steady_noisy_run_is_accepted_and_an_intermittent_one_refused(tmp_path, seed):
     steady = report.run_summary(load_run(write_run(str(tmp_path / "s"), noise=4e-6, seed=seed)))
     assert steady["series_refusal"] == [], steady["flow_steadiness"]
-    assert 0.05 < steady["flow_steadiness"]["cv"] < fits.MAX_BLOCK_CV
+    assert 0.05 < steady["flow_steadiness"]["cv"] < steadiness.MAX_BLOCK_CV
     bursty = report.run_summary(load_run(intermittent_run(str(tmp_path / "i"), seed=seed)))
     assert not bursty["clogged"] and "Q_kg_per_s" in bursty
     assert bursty["series_refusal"] and all("intermittent" in r for r in bursty["series_refusal"])

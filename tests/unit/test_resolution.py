@@ -204,7 +204,7 @@ def test_short_blocks_start_on_the_increment_that_ends_on_the_first_ring_and_cov
     """Rings from sample 638 on (of 800): increments 637..798 (162 = 6 x 27) make the blocks, nothing skipped."""
     run = _steady_run(tmp_path)
     t = run.timeseries["time_s"].to_numpy()
-    est, _ = steady._steady_blocks(run)
+    est, _ = steady.steady_blocks(run)
     blocks = steady._short_ring_blocks(t, t[638], est, 1.0)
     assert [len(b) for b in blocks] == [27] * 6 and blocks[0][0] == 637 and blocks[-1][-1] == len(t) - 2
     assert np.all(np.diff(np.concatenate(blocks)) == 1)
