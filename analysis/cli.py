@@ -92,25 +92,12 @@ def _is_default_scene(run) -> bool:
     return run.params.replace(run_name="") == SiloParams()
 
 
-def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, allow_flagged: bool = False) -> dict:
-    """Long by design: which figure is drawn from which runs, in one list, then the writes."""
+def _figure_jobs(runs, summary: dict, rep) -> list:
+    """(figure name, builder) of every figure these runs give: which figure is drawn from which runs."""
     from analysis import studies
     from analysis.report import figures, report
-    from analysis.runs.io import ENERGY_COLUMNS, PRESSURE_COLUMNS, find_runs
-    os.makedirs(out_dir, exist_ok=True)
-    with warnings.catch_warnings(record=True):
-        warnings.simplefilter("always")
-        runs, skipped = find_runs(runs_dir, snapshots=True, allow_flagged=allow_flagged)
-    for path, why in skipped:
-        print(f"warning: skipped {path}: {why}", file=sys.stderr)
-    if not runs:
-        raise SystemExit(f"no complete run under {runs_dir}: run `make run-yade` first")
-    summary = report.build_summary(runs)
+    from analysis.runs.io import ENERGY_COLUMNS, PRESSURE_COLUMNS
     across = summary["across_runs"]
-    # one representative run: the default scene (make run-yade's) if present, else the one with most grains
-    rep = max(runs, key=lambda r: (_is_default_scene(r), r.params.friction_grain == 0.5, r.measured.get("grains", 0)))
-    # figures 4, 5 and 7 show the largest series of free discharges of the overview study (and the
-    # representative run): they are drawn against M, and a steady row holds one M (its series has fig. 6)
     overview = next((s for s in studies.STUDIES if s.overview), None)
     main_runs = [r for r in overview.main_series([r for r in runs if not r.params.feed])] if overview else []
     main_fits = report.series_result(across, overview, main_runs) if overview else {}
@@ -150,6 +137,27 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
         jobs.append(("grains_slice", lambda: figures.fig_slice(rep)))
     if rep.orifice_profile is not None:
         jobs.append(("orifice_profile", lambda: figures.fig_orifice_profile(rep)))
+    return jobs
+
+
+def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, allow_flagged: bool = False) -> dict:
+    """Every figure, summary.json and report.md from the complete runs under ``runs_dir`` into ``out_dir``."""
+    from analysis.report import report
+    from analysis.runs.io import find_runs
+    os.makedirs(out_dir, exist_ok=True)
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        runs, skipped = find_runs(runs_dir, snapshots=True, allow_flagged=allow_flagged)
+    for path, why in skipped:
+        print(f"warning: skipped {path}: {why}", file=sys.stderr)
+    if not runs:
+        raise SystemExit(f"no complete run under {runs_dir}: run `make run-yade` first")
+    summary = report.build_summary(runs)
+    # one representative run: the default scene (make run-yade's) if present, else the one with most grains
+    rep = max(runs, key=lambda r: (_is_default_scene(r), r.params.friction_grain == 0.5, r.measured.get("grains", 0)))
+    # figures 4, 5 and 7 show the largest series of free discharges of the overview study (and the
+    # representative run): they are drawn against M, and a steady row holds one M (its series has fig. 6)
+    jobs = _figure_jobs(runs, summary, rep)
     written = []
     for name, build in sorted(jobs, key=lambda j: j[0]):
         fig = build()
