@@ -160,10 +160,10 @@ def test_the_free_c_and_k_are_set_beside_theory_and_the_paper_in_errors():
 
 
 def test_every_figure_analyse_draws_is_one_it_knows_to_remove_when_stale():
-    """The stale-figure removal knows the figures by name: a figure added to ``analyse`` must be named there."""
+    """The stale-figure removal knows the figures by name: a figure added to ``_figure_jobs`` must be named there."""
     import inspect
     import re
-    names = set(re.findall(r'jobs\.append\(\("([a-z0-9_]+)"', inspect.getsource(cli.analyse)))
+    names = set(re.findall(r'jobs\.append\(\("([a-z0-9_]+)"', inspect.getsource(cli._figure_jobs)))
     assert names and names <= set(cli.figure_names())
     assert {f.name for s in studies.STUDIES for f in s.figures} <= set(cli.figure_names())
 
