@@ -34,6 +34,7 @@ import warnings
 
 import numpy as np
 
+from analysis.paths import REPO
 from yade_scripts.contract.params import SiloParams
 
 
@@ -360,7 +361,7 @@ def version() -> str:
         return metadata.version("silo-dem")
     except metadata.PackageNotFoundError:
         import re
-        pyproject = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "pyproject.toml")
+        pyproject = os.path.join(REPO, "pyproject.toml")
         try:
             with open(pyproject) as fh:
                 found = re.search(r'^version\s*=\s*"([^"]+)"', fh.read(), re.M)

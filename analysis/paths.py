@@ -12,12 +12,14 @@ A runs folder (``results/runs`` or one a driver is given) has its cache and its 
 """
 import os
 
-#: the repository root (the folder above ``analysis/``)
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from yade_scripts.contract.paths import REPO_ROOT, RESULTS_DIR, results_path
+
+#: the repository root (the folder above ``analysis/`` and ``yade_scripts/``), ``yade_scripts.contract.paths``
+REPO = REPO_ROOT
 #: the folder above ``analysis/`` holds ``results/``: a checkout, not an installed copy
-IN_CHECKOUT = os.path.isdir(os.path.join(REPO, "results"))
+IN_CHECKOUT = os.path.isdir(results_path())
 #: the committed results: run folders, packings, studies, benchmarks; outside a checkout ``./results``
-RESULTS = os.path.join(REPO, "results") if IN_CHECKOUT else os.path.abspath("results")
+RESULTS = results_path() if IN_CHECKOUT else os.path.abspath(RESULTS_DIR)
 RUNS = os.path.join(RESULTS, "runs")
 #: the committed packings (``packing-<key>.npz``), restored instead of refilled
 PACKINGS = os.path.join(RESULTS, "packings")

@@ -24,14 +24,14 @@ from typing import Callable, Mapping, Optional
 
 from .contract.params import ParameterError, SiloParams, _as_quantity
 from .contract.units import DIMENSION_OF, EXAMPLE_UNIT
+from .contract.paths import REPO_ROOT, results_path
 from .contract.words import split_words
 
-REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def default_options(repo_root: str = REPO_ROOT) -> dict:
     """The run options of ``silo_run.py`` (words that are not ``SiloParams`` fields) and their defaults."""
-    return {"results_dir": os.path.join(repo_root, "results", "runs"), "cache_dir": "", "timing": "0",
+    return {"results_dir": results_path("runs", root=repo_root), "cache_dir": "", "timing": "0",
             "fill_only": "0", "resume": "1", "mpi": "0", "mpi_count_every_step": "0", "clear_contacts": "0"}
 
 

@@ -41,11 +41,12 @@ from yade.wrapper import (Bo1_Sphere_Aabb, Bo1_Wall_Aabb, Facet, ForceResetter, 
                           Omega, Sphere)
 
 from yade_scripts.contract import SiloParams  # noqa: E402
+from yade_scripts.contract.paths import results_path  # noqa: E402
 from yade_scripts.contract.words import split_words  # noqa: E402
 
 O = Omega()
 OPTIONS = {"scene": "bare", "grains": "2000", "steps": "4000", "warm": "2000", "out": "", "wall_rows": "0", "checkpoint": "0",
-           "verlet": "", "cache_dir": os.path.join(REPO_ROOT, "results", "cache")}
+           "verlet": "", "cache_dir": results_path("cache", root=REPO_ROOT)}
 
 
 def box(p, n: int, verlet: float) -> None:

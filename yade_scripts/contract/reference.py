@@ -32,11 +32,12 @@ import sys
 from . import allowed as _allowed
 from . import params as _params
 from . import schema as _schema
+from .paths import REPO_ROOT, RESULTS_DIR
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+ROOT = REPO_ROOT
 #: the documents that hold generated blocks (relative to the repository root)
 DOCS = ("README.md", "yade_scripts/README.md")
-SUMMARY = os.path.join("results", "analysis", "summary.json")
+SUMMARY = os.path.join(RESULTS_DIR, "analysis", "summary.json")
 
 BEGIN = "<!-- generated: {name} -->"
 END = "<!-- end generated -->"

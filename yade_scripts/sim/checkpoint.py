@@ -33,10 +33,10 @@ import time
 from yade.wrapper import Omega
 
 from ..contract import schema
+from ..contract.paths import REPO_ROOT
 from ..contract.runfiles import atomic_write_text
 
 O = Omega()
-REPO_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 #: the code whose text decides what a resumed run computes
 CODE = ("yade_scripts/sim/*.py", "yade_scripts/measure/*.py", "yade_scripts/contract/*.py")
 STATE_VERSION = 1

@@ -1,7 +1,6 @@
 """The run's sidecar: provenance and the first ``meta.json`` of a run (YADE's Python)."""
 from __future__ import annotations
 
-import os
 import platform
 import socket
 import subprocess
@@ -13,9 +12,9 @@ import yade
 from yade.wrapper import Omega
 
 from ..contract import identity, schema
+from ..contract.paths import REPO_ROOT
 
 O = Omega()
-REPO_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def git_state() -> dict:

@@ -36,12 +36,13 @@ import numpy as np  # noqa: E402
 from yade.wrapper import Omega  # noqa: E402
 
 from yade_scripts.contract.params import SiloParams  # noqa: E402
+from yade_scripts.contract.paths import results_path  # noqa: E402
 from yade_scripts.contract.runfiles import atomic_write_bytes, atomic_write_text, npz_bytes  # noqa: E402
 from yade_scripts.sim import packing, probes, scene  # noqa: E402
 
 O = Omega()
-PACKINGS_DIR = os.path.join(REPO_ROOT, "results", "packings")
-CACHE_DIR = os.path.join(REPO_ROOT, "results", "cache")
+PACKINGS_DIR = results_path("packings", root=REPO_ROOT)
+CACHE_DIR = results_path("cache", root=REPO_ROOT)
 
 
 class Refused(Exception):
