@@ -17,7 +17,11 @@
   tall facets in place of the packing's rings) or of the collider (``verlet``).
 
 ``checkpoint=1`` (bare silo): after the window, the time and size of one checkpoint of the
-scene (``sim.checkpoint``: write, then reload).  Each scene steps ``warm`` steps, then times ``steps`` steps with YADE's engine timing on and
+scene (``sim.checkpoint``: write, then reload).  ``profile=FILE``: Linux ``perf record`` (CPU-clock
+samples of this process, no hardware counters needed) over the timed window only, into FILE
+(``analysis.drivers.speed_profile`` splits it by function).  Every case reports the anonymous
+memory backed by transparent huge pages at the end of the window (``/proc/self/smaps_rollup``),
+so a run with ``GLIBC_TUNABLES=glibc.malloc.hugetlb=1`` shows whether it got any.  Each scene steps ``warm`` steps, then times ``steps`` steps with YADE's engine timing on and
 writes one JSON object: grain-steps per second, real contacts, contact candidates,
 collider runs, engine times.  Nothing here is used by a discharge run.
 """
@@ -46,7 +50,7 @@ from yade_scripts.contract.words import split_words  # noqa: E402
 
 O = Omega()
 OPTIONS = {"scene": "bare", "grains": "2000", "steps": "4000", "warm": "2000", "out": "", "wall_rows": "0", "checkpoint": "0",
-           "verlet": "", "cache_dir": results_path("cache", root=REPO_ROOT)}
+           "verlet": "", "profile": "", "cache_dir": results_path("cache", root=REPO_ROOT)}
 
 
 def box(p, n: int, verlet: float) -> None:
@@ -125,6 +129,39 @@ def column(p, cache_dir: str) -> dict:
                                                                                orifice_diameter=p.orifice_diameter)}
 
 
+def memory_kb() -> dict:
+    """Resident and huge-page-backed anonymous memory of this process [kB] (empty where /proc lacks them)."""
+    out = {}
+    try:
+        with open("/proc/self/smaps_rollup") as fh:
+            for line in fh:
+                key, _, rest = line.partition(":")
+                if key in ("Rss", "AnonHugePages"):
+                    out[key] = int(rest.split()[0])
+    except OSError:
+        pass
+    return {"rss_kb": out.get("Rss"), "anon_huge_kb": out.get("AnonHugePages")}
+
+
+def perf_start(path: str):
+    """``perf record`` attached to this process (CPU-clock samples), or None without perf or a path."""
+    import shutil
+    import subprocess
+    if not path or not shutil.which("perf"):
+        return None
+    proc = subprocess.Popen(["perf", "record", "-q", "-e", "cpu-clock", "-F", "499", "-p", str(os.getpid()),
+                             "-o", path], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(1.0)                       # attached before the window starts
+    return proc
+
+
+def perf_stop(proc) -> None:
+    import signal
+    if proc is not None:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=120)
+
+
 def grains() -> int:
     return sum(1 for b in O.bodies if isinstance(b.shape, Sphere))
 
@@ -156,16 +193,20 @@ def main(argv) -> int:
     col = [e for e in O.engines if e.label == "collider"][0]
     runs0 = col.numAction
     n0, steps = grains(), int(opt["steps"])
+    perf = perf_start(opt["profile"])
     t0 = time.time()
     O.run(steps, True)
     wall = time.time() - t0
+    memory = memory_kb()
+    perf_stop(perf)
     n1 = grains()
     out = {"scene": opt["scene"], "threads": O.numThreads, "grains_start": n0, "grains_end": n1, "steps": steps,
            "wall_s": wall, "setup_s": setup, "grain_steps_per_s": 0.5 * (n0 + n1) * steps / wall,
            "real_contacts": sum(1 for i in O.interactions if i.isReal), "candidates": len(O.interactions),
            "facets": sum(1 for b in O.bodies if isinstance(b.shape, Facet)), "collider_runs": col.numAction - runs0,
            "verlet_fraction": col.verletDist / p.grain_radius, "wall_rows": int(opt["wall_rows"]),
-           "engine_s": {(e.label or type(e).__name__): e.execTime * 1e-9 for e in O.engines}}
+           "engine_s": {(e.label or type(e).__name__): e.execTime * 1e-9 for e in O.engines},
+           "profiled": perf is not None, **memory}
     if opt["checkpoint"] == "1" and opt["scene"] != "box":     # the cost of one checkpoint (write + reload)
         import tempfile
         from yade_scripts.sim.checkpoint import Checkpointer, make_key

@@ -12,6 +12,13 @@ Groups (``--only``, comma list; all by default):
   interval), interleaved with the case they are compared with.
 * ``threads``: the bare silo at about 2k, 10k and 40k grains, ``-j1`` against ``-j2``, and
   two one-thread runs side by side (their summed throughput).  Needs both cores free.
+  ``--thread-sizes`` picks sizes of ``SIZES`` or ``PROFILE_SIZES`` (the paper's row: ``23k``).
+* ``sizes``: the bare silo, one thread, at about 3k (the default silo), 12k, 23k (the paper's Ds = 30 mm row) and
+  35k grains, all from committed packings: grain-steps/s, the cost per contact and per grain,
+  where the time goes (``perf record`` over the window, ``speed_profile.split``), and two
+  levers at each size interleaved with it: glibc's malloc on transparent huge pages
+  (``GLIBC_TUNABLES=glibc.malloc.hugetlb=1``, with the huge-page-backed memory the run got)
+  and, at 23k, the ``fast`` preset's material (Y = 7 MPa; its own packing, filled if missing).
 * ``fill``: the fill's cost per phase (steps, wall time) and the packing it makes (bulk,
   core and orifice-region packing fractions) for the default fill and each fill lever,
   over several seeds.
@@ -40,6 +47,7 @@ from yade_scripts.contract.words import to_words
 from analysis.drivers import prog
 from analysis import paths
 from analysis.paths import CACHE, REPO
+from . import speed_profile
 from .cases import write_csv
 from .study_rows import SILO_RUN, yade_env
 
@@ -53,6 +61,16 @@ WARM, STEPS = 0, 16 * _CHUNK
 SIZES = {"2k": {}, "10k": {"silo_diameter": 0.02, "fill_height": 0.03, "orifice_diameter": 0.006},
          "40k": {"silo_diameter": 0.03, "fill_height": 0.045, "orifice_diameter": 0.006}}
 SIZE_STEPS = {"2k": (1000, 4000), "10k": (1000, 2000), "40k": (500, 1000)}
+#: silos of the sizes table, each from a committed packing (results/packings): the default (3k), the
+#: 4-Ds column (Ds 15 mm, z0 60 mm; 12k), the paper's silo at z0 = 1 Ds (23k: its steady rows) and 1.5 Ds (35k)
+PROFILE_SIZES = {"3k": {}, "12k": {"silo_diameter": 0.015, "fill_height": 0.06, "orifice_diameter": 0.006},
+                 "23k": {"silo_diameter": 0.03, "fill_height": 0.03, "orifice_diameter": 0.006},
+                 "35k": {"silo_diameter": 0.03, "fill_height": 0.045, "orifice_diameter": 0.006}}
+PROFILE_STEPS = {"3k": (1000, 4000), "12k": (1000, 2000), "23k": (500, 1000), "35k": (500, 1000)}
+#: levers of the sizes table: (name, sizes, SiloParams changes, environment)
+HUGE_PAGES_ENV = {"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}
+SIZE_LEVERS = (("huge_pages", tuple(PROFILE_SIZES), {}, HUGE_PAGES_ENV),
+               ("fast_preset", ("23k",), {"young_modulus": 7.0e6}, {}))
 #: the reference fill of the fill levers (12 % more grains poured than needed, settle damping 0.3) and each lever on its
 #: own; the defaults combine the two that leave the packing as it was (overshoot 1.05, damping 0.6)
 _FILL_BASE = {"fill_overshoot": 1.12, "settle_damping": 0.3}
@@ -71,12 +89,12 @@ SCENE_LEVERS = {"wall_rows1": {"wall_rows": "1"}, "wall_rows2": {"wall_rows": "2
                 "verlet0.8": {"verlet": "0.8"}}
 
 
-def _yade(script, words, threads, cpu=None, timeout=3600):
+def _yade(script, words, threads, cpu=None, env=None):
     cmd = ["yade", "-n", "-j", str(threads), "-x", script] + list(words)
     if cpu is not None:
         cmd = ["taskset", "-c", str(cpu)] + cmd
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=yade_env(OMP_NUM_THREADS=str(threads)))
+                            env=yade_env(OMP_NUM_THREADS=str(threads), **(env or {})))
 
 
 def _finish(proc, out_json, timeout=3600) -> dict:
@@ -96,15 +114,15 @@ def _finish(proc, out_json, timeout=3600) -> dict:
     return row
 
 
-def scene_case(scene, params=None, threads=1, cpu=None, warm=WARM, steps=STEPS, **opts) -> subprocess.Popen:
-    """Start one speed_scenes.py case; returns (process, json path)."""
+def scene_case(scene, params=None, threads=1, cpu=None, warm=WARM, steps=STEPS, env=None, **opts) -> subprocess.Popen:
+    """Start one speed_scenes.py case (``env``: extra environment); returns (process, json path)."""
     fd, out = tempfile.mkstemp(suffix=".json", prefix="speed-")
     os.close(fd)
     os.unlink(out)
     words = to_words(SiloParams.from_dict(params or {}), only_changed=True)
     words += [f"scene={scene}", f"warm={warm}", f"steps={steps}", f"out={out}", f"cache_dir={CACHE}"]
     words += [f"{k}={v}" for k, v in opts.items()]
-    return _yade(SPEED_SCENES, words, threads, cpu), out
+    return _yade(SPEED_SCENES, words, threads, cpu, env), out
 
 
 def discharge_case(params, threads=1, workdir=None) -> dict:
@@ -128,6 +146,16 @@ def discharge_case(params, threads=1, workdir=None) -> dict:
             "engine_s": meta.get("engine_times_s") or {}, "grains_start": meta.get("grains")}
 
 
+def _write_top(path, case, data) -> None:
+    """The functions with most samples of one profiled case (a small text file beside the tables)."""
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    lines = [f"# {case}: functions with most CPU-clock samples over the timed window (perf record, one thread)", ""]
+    lines += [f"{pct:6.2f} %  {dso:<22} {sym[:110]}  [{speed_profile.part_of(dso, sym)}]"
+              for pct, dso, sym in speed_profile.top_symbols(data, 20)]
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+
+
 class Bench:
     def __init__(self, results):
         self.results, self.rows = results, []
@@ -145,9 +173,23 @@ class Bench:
         self.rows.append(row)
         write_csv(os.path.join(self.results, "speed.csv"), self.rows)
 
-    def scene(self, case, group, repeat, scene, params=None, threads=1, **kw):
+    def scene(self, case, group, repeat, scene, params=None, threads=1, profile=False, **kw):
+        """One speed_scenes.py case; ``profile``: recorded by perf, its split kept in the row and its
+        top functions in ``profiles/<case>.txt``."""
+        data = None
+        if profile:
+            fd, data = tempfile.mkstemp(suffix=".perf", prefix="speed-")
+            os.close(fd)
+            kw["profile"] = data
         proc, out = scene_case(scene, params, threads, **kw)
-        self.add(case, group, repeat, _finish(proc, out), threads=threads, **{"params": json.dumps(params or {})})
+        row = _finish(proc, out)
+        if data:
+            if row.get("profiled"):
+                row["profile"] = json.dumps({k: round(v, 4) for k, v in speed_profile.split(data).items()})
+                _write_top(os.path.join(self.results, "profiles", f"{case}.txt"), case, data)
+            os.unlink(data)
+        self.add(case, group, repeat, row, threads=threads,
+                 **{"params": json.dumps(params or {}), "env": json.dumps(kw.get("env") or {})})
 
     def discharge(self, case, group, repeat, params, threads=1):
         shutil.rmtree(self.work, ignore_errors=True)
@@ -180,6 +222,7 @@ def main(argv=None):
     ap.add_argument("--lever-repeats", type=int, default=2, help="repeats of the levers and threads groups")
     ap.add_argument("--seeds", type=int, default=3, help="fill seeds of the default fill (levers get 2)")
     ap.add_argument("--fill-cases", default="", help="comma list of FILL_LEVERS to (re)run; the other fill rows stay")
+    ap.add_argument("--thread-sizes", default="2k,10k,40k", help="comma list of the threads group's sizes")
     ap.add_argument("--summarize", action="store_true", help="only rebuild README.md and speed.png from speed.csv")
     args = ap.parse_args(argv)
     res = args.results
@@ -187,7 +230,7 @@ def main(argv=None):
     if args.summarize:
         summarize(res, read_csv(os.path.join(res, "speed.csv")))
         return
-    groups = set(filter(None, args.only.split(","))) or {"scenes", "levers", "threads", "fill"}
+    groups = set(filter(None, args.only.split(","))) or {"scenes", "levers", "threads", "fill", "sizes"}
     b = Bench(res)
     old = os.path.join(res, "speed.csv")
     fill_cases = [c for c in args.fill_cases.split(",") if c] or list(FILL_LEVERS)
@@ -212,10 +255,14 @@ def main(argv=None):
             b.discharge("default", "levers", rep, {})
             for name, params in DISCHARGE_LEVERS.items():
                 b.discharge(name, "levers", rep, params)
+    if "sizes" in groups:
+        run_sizes(b, args.lever_repeats)
     if "threads" in groups:
+        sizes = [s for s in args.thread_sizes.split(",") if s]
         for rep in range(args.lever_repeats):
-            for size, params in SIZES.items():
-                warm, steps = SIZE_STEPS[size]
+            for size in sizes:
+                params = SIZES[size] if size in SIZES else PROFILE_SIZES[size]
+                warm, steps = SIZE_STEPS[size] if size in SIZE_STEPS else PROFILE_STEPS[size]
                 for j in (1, 2):
                     b.scene(f"bare_{size}_j{j}", "threads", rep, "bare", params, threads=j, warm=warm, steps=steps,
                             checkpoint="1" if j == 1 else "0")
@@ -227,9 +274,26 @@ def main(argv=None):
     summarize(res, b.rows)
 
 
+def run_sizes(b, repeats) -> None:
+    """The sizes group: per size and repeat the bare silo (profiled in the first repeat), then each
+    lever of ``SIZE_LEVERS`` that applies to the size, interleaved."""
+    for rep in range(repeats):
+        for size, params in PROFILE_SIZES.items():
+            warm, steps = PROFILE_STEPS[size]
+            b.scene(f"size_{size}", "sizes", rep, "bare", params, warm=warm, steps=steps, profile=rep == 0)
+            for name, sizes, changes, env in SIZE_LEVERS:
+                if size in sizes:
+                    b.scene(f"size_{size}_{name}", "sizes", rep, "bare", dict(params, **changes), warm=warm,
+                            steps=steps, env=env, profile=rep == 0 and name == "fast_preset")
+
+
 # ---------------------------------------------------------------------------- tables
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def _median(rows, case, group, key="grain_steps_per_s"):
-    v = [r[key] for r in rows if r.get("case") == case and r.get("group") == group and isinstance(r.get(key), float)]
+    v = [float(r[key]) for r in rows if r.get("case") == case and r.get("group") == group and _number(r.get(key))]
     return float(np.median(v)) if v else float("nan")
 
 
@@ -237,8 +301,8 @@ def paired_ratio(rows, case, ref, group, key="grain_steps_per_s"):
     """Median over repeats of case/ref, each ratio within one repeat; (median, min, max, n)."""
     by = {}
     for r in rows:
-        if r.get("group") == group and isinstance(r.get(key), float):
-            by.setdefault(r.get("repeat"), {})[r["case"]] = r[key]
+        if r.get("group") == group and _number(r.get(key)):
+            by.setdefault(r.get("repeat"), {})[r["case"]] = float(r[key])
     ratios = [d[case] / d[ref] for d in by.values() if case in d and ref in d and d[ref] > 0]
     if not ratios:
         return float("nan"), float("nan"), float("nan"), 0
@@ -262,10 +326,14 @@ def summarize(res, rows):
              "grain-steps/s = grains in the scene x steps / wall time of the timed window. "
              f"Silo cases time the first {STEPS} steps after the plug opens, from the default packing "
              "(Ds 12.5 mm, Do 5 mm, z0 16 mm, about 2.1k grains).", ""]
-    lines += _scenes_lines(rows) + _levers_lines(rows) + _threads_lines(rows) + _fill_lines(rows)
+    lines += (_scenes_lines(rows) + _levers_lines(rows) + _sizes_lines(rows) + _threads_lines(rows)
+              + _sampler_lines(paths.RUNS) + _fill_lines(rows))
+    if any(r.get("group") == "sizes" for r in rows):
+        lines += ["![cost by size and where the time goes](sizes.png)", ""]
     with open(os.path.join(res, "README.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     _plot(res, rows)
+    _plot_sizes(res, rows)
 
 
 def _scenes_lines(rows) -> list:
@@ -319,7 +387,7 @@ def _threads_lines(rows) -> list:
                   "| size | grains | -j1 grain-steps/s | -j2 / -j1 (median, range, n) | pair sum / -j1 | choice | "
                   "one checkpoint: s, MB |",
                   "|---|---|---|---|---|---|---|"]
-        for size in SIZES:
+        for size in _thread_sizes(rows):
             j1 = _median(rows, f"bare_{size}_j1", "threads")
             m, lo, hi, n = paired_ratio(rows, f"bare_{size}_j2", f"bare_{size}_j1", "threads")
             by = {}
@@ -337,6 +405,173 @@ def _threads_lines(rows) -> list:
                          f"{ck_txt} |")
         lines.append("")
     return lines
+
+
+def _thread_sizes(rows) -> list:
+    """The sizes the threads group has rows of, smallest first."""
+    found = {r["case"][len("bare_"):].rsplit("_", 1)[0] for r in rows
+             if r.get("group") == "threads" and str(r.get("case", "")).startswith("bare_")}
+    return sorted(found, key=lambda s: float(s.rstrip("k")))
+
+
+def _profile_of(rows, case) -> dict:
+    """The perf split of a case (its profiled repeat), or {}."""
+    for r in rows:
+        if r.get("group") == "sizes" and r.get("case") == case and r.get("profile"):
+            return json.loads(r["profile"])
+    return {}
+
+
+def _profile_columns(rows, cases, least=0.02) -> list:
+    """The parts of the profile table: those with at least ``least`` of some case's samples, largest
+    first (the rest is summed into "rest")."""
+    total: dict = {}
+    for case in cases:
+        for part, share in _profile_of(rows, case).items():
+            if share >= least or part in total:
+                total[part] = total.get(part, 0.0) + share
+    return sorted(total, key=lambda k: -total[k])
+
+
+def _sizes_lines(rows) -> list:
+    """The tables of the sizes group: cost by size, each lever at its size, the profile split."""
+    sz = [r for r in rows if r.get("group") == "sizes" and r.get("status") == "ok"]
+    if not sz:
+        return []
+    lines = ["## Cost by size (bare silo, one thread)", "",
+             "Each size is a committed packing, discharging (plug open) after its warm-up steps; per-contact and "
+             "per-grain costs are the engine times of the window over its steps. Medians over repeats.", "",
+             "| size | grains | grain-steps/s | ms / step | real contacts / grain | candidates / real | "
+             "InteractionLoop ns per candidate | InteractionLoop ns per real contact | Newton ns per grain | "
+             "collider runs / 1000 steps | RSS MB |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for size in PROFILE_SIZES:
+        sel = [r for r in sz if r["case"] == f"size_{size}"]
+        if not sel:
+            continue
+
+        def med(f):
+            v = [float(x) for x in map(f, sel) if _number(x) and np.isfinite(x)]
+            return float(np.median(v)) if v else float("nan")
+        n = med(lambda r: 0.5 * (r["grains_start"] + r["grains_end"]))
+        loop = med(lambda r: r.get("engine_InteractionLoop_s", np.nan) / r["steps"])
+        lines.append(f"| {size} | {_fmt(n)} | {_fmt(med(lambda r: r['grain_steps_per_s']))} | "
+                     f"{_fmt(med(lambda r: 1e3 * r['wall_s'] / r['steps']))} | "
+                     f"{_fmt(med(lambda r: r['real_contacts'] / r['grains_end']))} | "
+                     f"{_fmt(med(lambda r: r['candidates'] / r['real_contacts']))} | "
+                     f"{_fmt(1e9 * loop / med(lambda r: r['candidates']))} | "
+                     f"{_fmt(1e9 * loop / med(lambda r: r['real_contacts']))} | "
+                     f"{_fmt(med(lambda r: 1e9 * r.get('engine_newton_s', np.nan) / r['steps'] / r['grains_end']))} | "
+                     f"{_fmt(med(lambda r: 1e3 * r['collider_runs'] / r['steps']))} | "
+                     f"{_fmt(med(lambda r: r.get('rss_kb', np.nan) / 1e3))} |")
+    lines += ["", "### Levers at size (one thread, interleaved with the size's own case; a ratio above 1 is faster)", "",
+              "| lever | size | case / size (median, range, n) | huge-page-backed memory: case, size [MB] | what changes |",
+              "|---|---|---|---|---|"]
+    what = {"huge_pages": "glibc's malloc asks for transparent huge pages (`GLIBC_TUNABLES=glibc.malloc.hugetlb=1`); "
+                          "the physics is untouched",
+            "fast_preset": "Y = 7 MPa (`preset=fast`): per step the same cost or not; the steps per simulated second "
+                           "fall by the time-step ratio sqrt(10) = 3.16"}
+    for name, sizes, _, _ in SIZE_LEVERS:
+        for size in sizes:
+            m, lo, hi, n = paired_ratio(rows, f"size_{size}_{name}", f"size_{size}", "sizes")
+            if not n:
+                continue
+            huge = [_median(rows, c, "sizes", "anon_huge_kb") / 1e3 for c in (f"size_{size}_{name}", f"size_{size}")]
+            lines.append(f"| {name} | {size} | {_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | {_fmt(huge[0])}, "
+                         f"{_fmt(huge[1])} | {what.get(name, '')} |")
+    lines += ["", "### Where the time goes (share of CPU-clock samples over the window, `perf record`, first repeat)",
+              "", "Unexported code: YADE functions without an exported symbol (inlined loop bodies, private "
+              "helpers), counted with their library, not guessed into a part. Top functions per case: "
+              "[`profiles/`](profiles/).", ""]
+    cases = [f"size_{s}" for s in PROFILE_SIZES] + [f"size_{s}_{name}" for name, sizes, _, _ in SIZE_LEVERS
+                                                     if name == "fast_preset" for s in sizes]
+    cols = _profile_columns(rows, cases)
+    lines += ["| case | " + " | ".join(cols) + " | rest |", "|---" * (len(cols) + 2) + "|"]
+    for case in cases:
+        prof = _profile_of(rows, case)
+        if prof:
+            rest = 1.0 - sum(prof.get(c, 0.0) for c in cols)
+            lines.append(f"| {case} | " + " | ".join(f"{100 * prof.get(c, 0.0):.1f} %" for c in cols) +
+                         f" | {100 * rest:.1f} % |")
+    lines.append("")
+    return lines
+
+
+def _plot_sizes(res, rows) -> None:
+    """sizes.png: grain-steps/s against grains (with the huge-page lever), and the profile split by size."""
+    if not any(r.get("group") == "sizes" for r in rows):
+        return
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.8))
+    for suffix, mk, label in (("", "o", "bare silo, -j1"), ("_huge_pages", "^", "huge pages")):
+        xs, ys = [], []
+        for size in PROFILE_SIZES:
+            for r in rows:
+                if r.get("group") == "sizes" and r.get("case") == f"size_{size}{suffix}" and r.get("status") == "ok":
+                    xs.append(0.5 * (r["grains_start"] + r["grains_end"]))
+                    ys.append(r["grain_steps_per_s"])
+        ax.plot(xs, ys, mk, label=label, alpha=0.8)
+    ax.set_xscale("log")
+    ax.set_xlabel("grains")
+    ax.set_ylabel("grain-steps / s (one thread)")
+    ax.set_title("cost by size: each point one repeat")
+    ax.legend()
+    sizes = [s for s in PROFILE_SIZES if _profile_of(rows, f"size_{s}")]
+    cols = _profile_columns(rows, [f"size_{s}" for s in sizes])
+    bottom = np.zeros(len(sizes))
+    for k, col in enumerate(cols + ["rest"]):
+        vals = []
+        for s in sizes:
+            prof = _profile_of(rows, f"size_{s}")
+            vals.append(1.0 - sum(prof.get(c, 0.0) for c in cols) if col == "rest" else prof.get(col, 0.0))
+        vals = np.array(vals)
+        if vals.any():
+            bx.bar(range(len(sizes)), vals, bottom=bottom, label=col, color=plt.cm.tab20(k))
+            bottom += vals
+    bx.set_xticks(range(len(sizes)))
+    bx.set_xticklabels(sizes)
+    bx.set_ylabel("share of CPU-clock samples")
+    bx.set_title("where one step's time goes (perf record)")
+    bx.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.tight_layout()
+    fig.savefig(os.path.join(res, "sizes.png"), dpi=110)
+    plt.close(fig)
+
+
+def _sampler_lines(runs_dir) -> list:
+    """The sampler's share of the wall time by size, from the committed runs' meta.json (no new run):
+    whether its O(N) Python passes grow with the scene faster than the steps do."""
+    import glob
+    by = {}
+    for path in glob.glob(os.path.join(runs_dir, "*", "meta.json")):
+        try:
+            with open(path) as fh:
+                meta = json.load(fh)
+        except (OSError, ValueError):
+            continue
+        wall, py = meta.get("discharge_wall_time_s"), meta.get("python_sampling_time_s")
+        n = meta.get("grains") or (meta.get("measured") or {}).get("grains")
+        if not (wall and py and n) or meta.get("status") != "complete":
+            continue
+        steps_per_sample = meta["parameters"]["sample_interval"] / meta["derived"]["timestep_s"]
+        band = next(b for b in (1e3, 3e3, 1e4, 2e4, 3e4, 1e9) if n < b)
+        by.setdefault(band, []).append((n, py / wall, steps_per_sample))
+    if not by:
+        return []
+    lines = ["## The sampler at size (from the committed runs)", "",
+             "`python_sampling_time_s / discharge_wall_time_s` of every complete run folder in `results/runs`: the "
+             "per-sample Python passes over grains and contacts (ledgers, recorders) cost O(N) per sample, as the "
+             "steps between samples do, so their share does not grow with the scene. Runs of other days and loads: "
+             "shares only.", "", "| grains | runs | Python share (median, range) | steps per sample |",
+             "|---|---|---|---|"]
+    for band in sorted(by):
+        v = by[band]
+        shares = [x[1] for x in v]
+        lines.append(f"| {min(x[0] for x in v):.0f}-{max(x[0] for x in v):.0f} | {len(v)} | "
+                     f"{100 * np.median(shares):.1f} % ({100 * min(shares):.1f}-{100 * max(shares):.1f} %) | "
+                     f"{np.median([x[2] for x in v]):.0f} |")
+    return lines + [""]
 
 
 def _fill_lines(rows) -> list:
@@ -399,7 +634,7 @@ def _plot(res, rows):
     ax = axes[1]
     for j, mk in ((1, "o"), (2, "s")):
         xs, ys = [], []
-        for size in SIZES:
+        for size in _thread_sizes(rows):
             for r in rows:
                 if r.get("case") == f"bare_{size}_j{j}" and isinstance(r.get("grain_steps_per_s"), float):
                     xs.append(r.get("grains_start", np.nan)); ys.append(r["grain_steps_per_s"])

@@ -58,3 +58,43 @@ def test_scene_cases_launch_speed_scenes_with_only_the_changed_parameters(monkey
     assert cmd[:8] == ["taskset", "-c", "1", "yade", "-n", "-j", "2", "-x"] and cmd[8] == speed.SPEED_SCENES
     assert "silo_diameter=0.03" in cmd and "scene=bare" in cmd and "wall_rows=1" in cmd and f"out={out}" in cmd
     assert not any(w.startswith("grain_diameter=") for w in cmd) and env["OMP_NUM_THREADS"] == "2"
+
+
+def test_the_profile_names_each_sample_by_its_part_and_never_guesses_unexported_code():
+    from analysis.drivers import speed_profile as sp
+    table = [(0x100, 0x180, "yade::InteractionLoop::action()"), (0x400, 0x480, "yade::NewtonIntegrator::updateEnergy(int)")]
+    assert sp.name_address(table, 0x120) == "yade::InteractionLoop::action()"       # inside an exported extent
+    assert sp.name_address(table, 0x200) == "unexported code after yade::InteractionLoop::action"
+    assert sp.name_address(table, 0x50) == "unexported code after the start of the library"
+    assert sp.part_of("libpkg_dem.so", "yade::Ig2_Sphere_Sphere_ScGeom::go") == "sphere-sphere geometry"
+    assert sp.part_of("libpkg_dem.so", "yade::Ig2_Facet_Sphere_ScGeom::go") == "facet-sphere geometry"
+    assert sp.part_of("libpkg_dem.so", "yade::Law2_ScGeom_MindlinPhys_Mindlin::go") == "contact law"
+    assert sp.part_of("libpkg_dem.so", "yade::ScGeom::rotate") == "contact kinematics (ScGeom)"
+    assert sp.part_of("libm.so.6", "__sincos_fma") == "maths library"
+    assert sp.part_of("libyade.so", "unexported code after yade::InteractionLoop::action") == \
+        "unexported code after InteractionLoop::action (libyade.so)"
+    assert sp.part_of("libyade.so", "0x0000000000660dc9") == "unexported code (libyade.so)"
+    shares = sp.split_rows([(40.0, "libpkg_dem.so", "yade::Law2_ScGeom_MindlinPhys_Mindlin::go"),
+                            (35.0, "libyade.so", "unexported code after yade::InteractionLoop::action"),
+                            (25.0, "libfoo.so", "something_else")])
+    assert list(shares) == ["contact law", "unexported code after InteractionLoop::action (libyade.so)", "other"]
+    assert sum(shares.values()) == pytest.approx(1.0)
+
+
+def test_sizes_table_quotes_costs_per_contact_and_grain_and_the_levers_within_a_repeat(tmp_path):
+    def case(name, rep, rate, **kw):
+        return dict({"case": name, "group": "sizes", "repeat": float(rep), "status": "ok", "grain_steps_per_s": rate,
+                     "grains_start": 1000, "grains_end": 1000, "steps": 100, "wall_s": 2.0, "real_contacts": 2000,
+                     "candidates": 6000, "collider_runs": 5, "engine_InteractionLoop_s": 1.2, "engine_newton_s": 0.3,
+                     "rss_kb": 300000, "anon_huge_kb": 0}, **kw)
+    rows = [case("size_3k", 0, 5e4, profile='{"contact law": 0.5, "sphere-sphere geometry": 0.3, "other": 0.2}'),
+            case("size_3k", 1, 1e5),
+            case("size_3k_huge_pages", 0, 6e4, anon_huge_kb=51200), case("size_3k_huge_pages", 1, 1e5, anon_huge_kb=51200)]
+    speed.summarize(str(tmp_path), rows)
+    text = open(os.path.join(tmp_path, "README.md")).read()
+    # 1.2 s over 100 steps and 6000 candidates: 2000 ns per candidate, 6000 per real contact; Newton 3000 ns per grain
+    assert "| 3k | 1e+03 | 7.5e+04 | 20 | 2 | 3 | 2e+03 | 6e+03 | 3e+03 | 50 | 300 |" in text
+    # within-repeat ratios 1.2 and 1.0: median 1.1, whatever the pooled rates say
+    assert "| huge_pages | 3k | 1.1 (1-1.2, 2) | 51.2, 0 |" in text
+    assert "| size_3k | 50.0 % | 30.0 % | 20.0 % | 0.0 % |" in text
+    assert os.path.exists(os.path.join(tmp_path, "sizes.png"))
