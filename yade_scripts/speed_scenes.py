@@ -16,6 +16,16 @@
 * ``lever``: the bare silo with one change of the side wall (``wall_rows``: that many rows of
   tall facets in place of the packing's rings) or of the collider (``verlet``).
 
+``recreate=N`` (bare silo): every N steps of the window, the interaction container is emptied and the
+collider rebuilds it in one sweep (one step with the integrator off, so nothing moves), each real
+contact gets its geometry and physics back (``history=reuse``: the same objects; ``history=copy``: new
+objects with the same attributes, allocated in the sweep's order) and its ``iterMadeReal`` shifted by
+that step (the contact law tells a fresh contact by it), and a contact the rebuild's step made real is
+left to start afresh in the next step, as it would have; the window's time includes the rebuilds
+(``recreate_s``).  ``check=1``: before
+the window, whether one step after a rebuild gives every contact the force it has one step without it,
+bit for bit (``check_max_force_difference_N``, ``check_contacts``).
+
 ``checkpoint=1`` (bare silo): after the window, the time and size of one checkpoint of the
 scene (``sim.checkpoint``: write, then reload).  ``profile=FILE``: Linux ``perf record`` (CPU-clock
 samples of this process, no hardware counters needed) over the timed window only, into FILE
@@ -50,7 +60,7 @@ from yade_scripts.contract.words import split_words  # noqa: E402
 
 O = Omega()
 OPTIONS = {"scene": "bare", "grains": "2000", "steps": "4000", "warm": "2000", "out": "", "wall_rows": "0", "checkpoint": "0",
-           "verlet": "", "profile": "", "cache_dir": results_path("cache", root=REPO_ROOT)}
+           "verlet": "", "profile": "", "recreate": "0", "history": "reuse", "check": "0", "cache_dir": results_path("cache", root=REPO_ROOT)}
 
 
 def box(p, n: int, verlet: float) -> None:
@@ -162,6 +172,74 @@ def perf_stop(proc) -> None:
         proc.wait(timeout=120)
 
 
+def rebuild_container(history: str) -> int:
+    """Empty the interaction container, let the collider rebuild it in one sweep, and give each real
+    contact its geometry and physics back (the shear history, the previous normal): returns the number
+    of contacts given back.  ``history``: ``reuse`` (the same objects) or ``copy`` (fresh ones)."""
+    kept = [(i.id1, i.id2, i.geom, i.phys, i.iterMadeReal) for i in O.interactions if i.isReal]
+    it0 = O.iter
+    O.interactions.clear()
+    newton = [e for e in O.engines if isinstance(e, NewtonIntegrator)][0]
+    newton.dead = True                    # one step without the integrator: the sweep inserts every overlap (the
+    O.step()                              # container is marked dirty); the loop orders each pair as its functor
+    newton.dead = False                   # wants and makes it real (fresh); its forces are reset by the next
+    back = 0                              # step's ForceResetter.  Nothing moves, but O.iter and O.time count one
+    #                                       step more (neither can be set back; a bench, not a run, uses this)
+    shift = O.iter - it0                  # the contact law tells a fresh contact by O.iter == iterMadeReal
+    had = {(k[0], k[1]) for k in kept}
+    for i in O.interactions:              # a contact the rebuild's step made real is new: it starts afresh in
+        if i.isReal and (i.id1, i.id2) not in had and (i.id2, i.id1) not in had:     # the next step
+            i.geom, i.phys = None, None
+    for id1, id2, geom, phys, made_real in kept:
+        try:
+            i = O.interactions[id1, id2]
+        except IndexError:                # the sweep did not insert the pair
+            MISSED["not inserted"] = MISSED.get("not inserted", 0) + 1
+            continue
+        if i.id1 != id1:                  # inserted in the other order: cannot take a geometry made for this one
+            MISSED["swapped"] = MISSED.get("swapped", 0) + 1
+            continue
+        if history == "copy":
+            geom, phys = type(geom)(**geom.dict()), type(phys)(**phys.dict())
+        i.geom, i.phys = geom, phys
+        i.iterMadeReal = made_real + shift
+        _GIVEN_BACK.append((geom, phys))
+        back += 1
+    return back
+
+
+#: every geometry and physics object handed back to YADE from Python.  boost::python gives YADE a pointer
+#: whose deleter drops a Python reference; YADE drops it inside a step, without the GIL, when the contact
+#: ends, and that must never be the last reference (a crash): this list holds one for the process's life.
+_GIVEN_BACK = []
+#: contacts a rebuild could not give back, by reason (none expected)
+MISSED = {}
+
+
+def contact_forces() -> dict:
+    """(id1, id2) -> (normal force, shear force) of every real contact, as tuples."""
+    return {(i.id1, i.id2): (tuple(i.phys.normalForce), tuple(i.phys.shearForce)) for i in O.interactions if i.isReal}
+
+
+def rebuild_check(history: str) -> dict:
+    """One step without and one step after a rebuild, from the same state: the largest difference of a
+    contact's force between the two (0 if the rebuild keeps every contact's history bit for bit)."""
+    O.saveTmp("rebuild-check")
+    O.loadTmp("rebuild-check")            # both branches from the saved state (loading rounds nothing away twice)
+    O.step()
+    plain = contact_forces()
+    O.loadTmp("rebuild-check")
+    back = rebuild_container(history)
+    O.step()
+    rebuilt = contact_forces()
+    O.loadTmp("rebuild-check")
+    common = set(plain) & set(rebuilt)
+    worst = max((max(abs(a - b) for a, b in zip(plain[k][0] + plain[k][1], rebuilt[k][0] + rebuilt[k][1]))
+                 for k in common), default=float("nan"))
+    return {"check_contacts": len(common), "check_only_one_side": len(set(plain) ^ set(rebuilt)), "given_back": back,
+            "check_max_force_difference_N": worst}
+
+
 def grains() -> int:
     return sum(1 for b in O.bodies if isinstance(b.shape, Sphere))
 
@@ -192,10 +270,21 @@ def main(argv) -> int:
         e.execTime, e.execCount = 0, 0
     col = [e for e in O.engines if e.label == "collider"][0]
     runs0 = col.numAction
-    n0, steps = grains(), int(opt["steps"])
+    check = rebuild_check(opt["history"]) if opt["check"] == "1" else {}
+    n0, steps, every = grains(), int(opt["steps"]), int(opt["recreate"])
     perf = perf_start(opt["profile"])
+    rebuild_s, rebuilds = 0.0, 0
     t0 = time.time()
-    O.run(steps, True)
+    if every > 0:
+        for _ in range(steps // every):
+            r0 = time.time()
+            rebuild_container(opt["history"])
+            rebuild_s, rebuilds = rebuild_s + time.time() - r0, rebuilds + 1
+            O.run(every, True)
+        if steps % every:
+            O.run(steps % every, True)
+    else:
+        O.run(steps, True)
     wall = time.time() - t0
     memory = memory_kb()
     perf_stop(perf)
@@ -206,7 +295,8 @@ def main(argv) -> int:
            "facets": sum(1 for b in O.bodies if isinstance(b.shape, Facet)), "collider_runs": col.numAction - runs0,
            "verlet_fraction": col.verletDist / p.grain_radius, "wall_rows": int(opt["wall_rows"]),
            "engine_s": {(e.label or type(e).__name__): e.execTime * 1e-9 for e in O.engines},
-           "profiled": perf is not None, **memory}
+           "profiled": perf is not None, "recreate_every": every, "history": opt["history"], "rebuilds": rebuilds,
+           "recreate_s": rebuild_s, "rebuild_missed": sum(MISSED.values()), **memory, **check}
     if opt["checkpoint"] == "1" and opt["scene"] != "box":     # the cost of one checkpoint (write + reload)
         import tempfile
         from yade_scripts.sim.checkpoint import Checkpointer, make_key

@@ -69,8 +69,13 @@ PROFILE_SIZES = {"3k": {}, "12k": {"silo_diameter": 0.015, "fill_height": 0.06, 
 PROFILE_STEPS = {"3k": (1000, 4000), "12k": (1000, 2000), "23k": (500, 1000), "35k": (500, 1000)}
 #: levers of the sizes table: (name, sizes, SiloParams changes, environment)
 HUGE_PAGES_ENV = {"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}
-SIZE_LEVERS = (("huge_pages", tuple(PROFILE_SIZES), {}, HUGE_PAGES_ENV),
-               ("fast_preset", ("23k",), {"young_modulus": 7.0e6}, {}))
+#: and speed_scenes.py options; the container rebuilds (every 300 or 1000 steps, each real contact's geometry and
+#: physics given back: the same objects or copies) are checked bit for bit in the first repeat (``check=1``)
+SIZE_LEVERS = (("huge_pages", tuple(PROFILE_SIZES), {}, HUGE_PAGES_ENV, {}),
+               ("fast_preset", ("23k",), {"young_modulus": 7.0e6}, {}, {}),
+               ("rebuild300_reuse", ("35k",), {}, {}, {"recreate": "300", "history": "reuse"}),
+               ("rebuild300_copy", ("35k",), {}, {}, {"recreate": "300", "history": "copy"}),
+               ("rebuild1000_copy", ("35k",), {}, {}, {"recreate": "1000", "history": "copy"}))
 #: the reference fill of the fill levers (12 % more grains poured than needed, settle damping 0.3) and each lever on its
 #: own; the defaults combine the two that leave the packing as it was (overshoot 1.05, damping 0.6)
 _FILL_BASE = {"fill_overshoot": 1.12, "settle_damping": 0.3}
@@ -281,10 +286,11 @@ def run_sizes(b, repeats) -> None:
         for size, params in PROFILE_SIZES.items():
             warm, steps = PROFILE_STEPS[size]
             b.scene(f"size_{size}", "sizes", rep, "bare", params, warm=warm, steps=steps, profile=rep == 0)
-            for name, sizes, changes, env in SIZE_LEVERS:
+            for name, sizes, changes, env, opts in SIZE_LEVERS:
                 if size in sizes:
+                    check = {"check": "1"} if rep == 0 and "recreate" in opts else {}
                     b.scene(f"size_{size}_{name}", "sizes", rep, "bare", dict(params, **changes), warm=warm,
-                            steps=steps, env=env, profile=rep == 0 and name == "fast_preset")
+                            steps=steps, env=env, profile=rep == 0 and name == "fast_preset", **opts, **check)
 
 
 # ---------------------------------------------------------------------------- tables
@@ -433,6 +439,25 @@ def _profile_columns(rows, cases, least=0.02) -> list:
     return sorted(total, key=lambda k: -total[k])
 
 
+def _rebuild_note(rows, case) -> str:
+    """What a rebuild lever's check found: the largest difference of a contact's force one step after a
+    rebuild against one step without it, and the rebuilds' share of the window."""
+    sel = [r for r in rows if r.get("group") == "sizes" and r.get("case") == case and _number(r.get("rebuilds"))
+           and r["rebuilds"] > 0]
+    if not sel:
+        return ""
+    share = float(np.median([r["recreate_s"] / r["wall_s"] for r in sel]))
+    note = f"; rebuilds {100 * share:.0f} % of the window"
+    checked = [r for r in sel if _number(r.get("check_max_force_difference_N"))]
+    if checked:
+        r = checked[0]
+        worst = r["check_max_force_difference_N"]
+        note += (f"; one step after a rebuild, {int(r['check_contacts'])} contacts: " +
+                 ("every force bit for bit the same" if worst == 0 and not r.get("check_only_one_side") else
+                  f"largest force difference {worst:.3g} N, {int(r.get('check_only_one_side', 0))} contacts on one side only"))
+    return note
+
+
 def _sizes_lines(rows) -> list:
     """The tables of the sizes group: cost by size, each lever at its size, the profile split."""
     sz = [r for r in rows if r.get("group") == "sizes" and r.get("status") == "ok"]
@@ -470,19 +495,24 @@ def _sizes_lines(rows) -> list:
                           "the physics is untouched",
             "fast_preset": "Y = 7 MPa (`preset=fast`): per step the same cost or not; the steps per simulated second "
                            "fall by the time-step ratio sqrt(10) = 3.16"}
-    for name, sizes, _, _ in SIZE_LEVERS:
+    for name, _, _, _, opts in SIZE_LEVERS:
+        if "recreate" in opts:
+            what[name] = (f"every {opts['recreate']} steps the container is emptied and rebuilt by the collider in one "
+                          f"sweep, each real contact given back its {'own' if opts['history'] == 'reuse' else 'copied'} "
+                          "geometry and physics; the rebuilds' time is in the window")
+    for name, sizes, _, _, _ in SIZE_LEVERS:
         for size in sizes:
             m, lo, hi, n = paired_ratio(rows, f"size_{size}_{name}", f"size_{size}", "sizes")
             if not n:
                 continue
             huge = [_median(rows, c, "sizes", "anon_huge_kb") / 1e3 for c in (f"size_{size}_{name}", f"size_{size}")]
             lines.append(f"| {name} | {size} | {_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | {_fmt(huge[0])}, "
-                         f"{_fmt(huge[1])} | {what.get(name, '')} |")
+                         f"{_fmt(huge[1])} | {what.get(name, '')}{_rebuild_note(rows, f'size_{size}_{name}')} |")
     lines += ["", "### Where the time goes (share of CPU-clock samples over the window, `perf record`, first repeat)",
               "", "Unexported code: YADE functions without an exported symbol (inlined loop bodies, private "
               "helpers), counted with their library, not guessed into a part. Top functions per case: "
               "[`profiles/`](profiles/).", ""]
-    cases = [f"size_{s}" for s in PROFILE_SIZES] + [f"size_{s}_{name}" for name, sizes, _, _ in SIZE_LEVERS
+    cases = [f"size_{s}" for s in PROFILE_SIZES] + [f"size_{s}_{name}" for name, sizes, _, _, _ in SIZE_LEVERS
                                                      if name == "fast_preset" for s in sizes]
     cols = _profile_columns(rows, cases)
     lines += ["| case | " + " | ".join(cols) + " | rest |", "|---" * (len(cols) + 2) + "|"]

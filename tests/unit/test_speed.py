@@ -98,3 +98,14 @@ def test_sizes_table_quotes_costs_per_contact_and_grain_and_the_levers_within_a_
     assert "| huge_pages | 3k | 1.1 (1-1.2, 2) | 51.2, 0 |" in text
     assert "| size_3k | 50.0 % | 30.0 % | 20.0 % | 0.0 % |" in text
     assert os.path.exists(os.path.join(tmp_path, "sizes.png"))
+
+
+def test_a_container_rebuild_lever_states_its_bit_for_bit_check_and_its_cost():
+    base = {"group": "sizes", "status": "ok", "rebuilds": 3, "recreate_s": 1.0, "wall_s": 10.0}
+    ok = [dict(base, case="size_35k_rebuild300_copy", check_max_force_difference_N=0.0, check_contacts=77000,
+               check_only_one_side=0)]
+    assert speed._rebuild_note(ok, "size_35k_rebuild300_copy") == \
+        "; rebuilds 10 % of the window; one step after a rebuild, 77000 contacts: every force bit for bit the same"
+    bad = [dict(ok[0], check_max_force_difference_N=2e-12)]
+    assert "largest force difference 2e-12 N" in speed._rebuild_note(bad, "size_35k_rebuild300_copy")
+    assert speed._rebuild_note(ok, "size_35k") == ""
