@@ -47,8 +47,10 @@ from yade_scripts.contract.words import to_words
 from analysis.drivers import prog
 from analysis import paths
 from analysis.paths import CACHE, REPO
-from . import speed_profile
+from . import speed_sizes
 from .cases import write_csv
+from .speed_sizes import PROFILE_SIZES, PROFILE_STEPS
+from .speed_stats import fmt as _fmt, median as _median, median_of as _median_of, paired_ratio
 from .study_rows import SILO_RUN, yade_env
 
 SPEED_SCENES = os.path.join(REPO, "yade_scripts", "speed_scenes.py")
@@ -61,21 +63,6 @@ WARM, STEPS = 0, 16 * _CHUNK
 SIZES = {"2k": {}, "10k": {"silo_diameter": 0.02, "fill_height": 0.03, "orifice_diameter": 0.006},
          "40k": {"silo_diameter": 0.03, "fill_height": 0.045, "orifice_diameter": 0.006}}
 SIZE_STEPS = {"2k": (1000, 4000), "10k": (1000, 2000), "40k": (500, 1000)}
-#: silos of the sizes table, each from a committed packing (results/packings): the default (3k), the
-#: 4-Ds column (Ds 15 mm, z0 60 mm; 12k), the paper's silo at z0 = 1 Ds (23k: its steady rows) and 1.5 Ds (35k)
-PROFILE_SIZES = {"3k": {}, "12k": {"silo_diameter": 0.015, "fill_height": 0.06, "orifice_diameter": 0.006},
-                 "23k": {"silo_diameter": 0.03, "fill_height": 0.03, "orifice_diameter": 0.006},
-                 "35k": {"silo_diameter": 0.03, "fill_height": 0.045, "orifice_diameter": 0.006}}
-PROFILE_STEPS = {"3k": (1000, 4000), "12k": (1000, 2000), "23k": (500, 1000), "35k": (500, 1000)}
-#: levers of the sizes table: (name, sizes, SiloParams changes, environment)
-HUGE_PAGES_ENV = {"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}
-#: and speed_scenes.py options; the container rebuilds (every 300 or 1000 steps, each real contact's geometry and
-#: physics given back: the same objects or copies) are checked bit for bit in the first repeat (``check=1``)
-SIZE_LEVERS = (("huge_pages", tuple(PROFILE_SIZES), {}, HUGE_PAGES_ENV, {}),
-               ("fast_preset", ("23k",), {"young_modulus": 7.0e6}, {}, {}),
-               ("rebuild300_reuse", ("35k",), {}, {}, {"recreate": "300", "history": "reuse"}),
-               ("rebuild300_copy", ("35k",), {}, {}, {"recreate": "300", "history": "copy"}),
-               ("rebuild1000_copy", ("35k",), {}, {}, {"recreate": "1000", "history": "copy"}))
 #: the reference fill of the fill levers (12 % more grains poured than needed, settle damping 0.3) and each lever on its
 #: own; the defaults combine the two that leave the packing as it was (overshoot 1.05, damping 0.6)
 _FILL_BASE = {"fill_overshoot": 1.12, "settle_damping": 0.3}
@@ -151,16 +138,6 @@ def discharge_case(params, threads=1, workdir=None) -> dict:
             "engine_s": meta.get("engine_times_s") or {}, "grains_start": meta.get("grains")}
 
 
-def _write_top(path, case, data) -> None:
-    """The functions with most samples of one profiled case (a small text file beside the tables)."""
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    lines = [f"# {case}: functions with most CPU-clock samples over the timed window (perf record, one thread)", ""]
-    lines += [f"{pct:6.2f} %  {dso:<22} {sym[:110]}  [{speed_profile.part_of(dso, sym)}]"
-              for pct, dso, sym in speed_profile.top_symbols(data, 20)]
-    with open(path, "w") as fh:
-        fh.write("\n".join(lines) + "\n")
-
-
 class Bench:
     def __init__(self, results):
         self.results, self.rows = results, []
@@ -190,8 +167,8 @@ class Bench:
         row = _finish(proc, out)
         if data:
             if row.get("profiled"):
-                row["profile"] = json.dumps({k: round(v, 4) for k, v in speed_profile.split(data).items()})
-                _write_top(os.path.join(self.results, "profiles", f"{case}.txt"), case, data)
+                row["profile"] = json.dumps({k: round(v, 4) for k, v in speed_sizes.speed_profile.split(data).items()})
+                speed_sizes.write_top(os.path.join(self.results, "profiles", f"{case}.txt"), case, data)
             os.unlink(data)
         self.add(case, group, repeat, row, threads=threads,
                  **{"params": json.dumps(params or {}), "env": json.dumps(kw.get("env") or {})})
@@ -261,7 +238,7 @@ def main(argv=None):
             for name, params in DISCHARGE_LEVERS.items():
                 b.discharge(name, "levers", rep, params)
     if "sizes" in groups:
-        run_sizes(b, args.lever_repeats)
+        speed_sizes.run_sizes(b, args.lever_repeats)
     if "threads" in groups:
         sizes = [s for s in args.thread_sizes.split(",") if s]
         for rep in range(args.lever_repeats):
@@ -279,52 +256,6 @@ def main(argv=None):
     summarize(res, b.rows)
 
 
-def run_sizes(b, repeats) -> None:
-    """The sizes group: per size and repeat the bare silo (profiled in the first repeat), then each
-    lever of ``SIZE_LEVERS`` that applies to the size, interleaved."""
-    for rep in range(repeats):
-        for size, params in PROFILE_SIZES.items():
-            warm, steps = PROFILE_STEPS[size]
-            b.scene(f"size_{size}", "sizes", rep, "bare", params, warm=warm, steps=steps, profile=rep == 0)
-            for name, sizes, changes, env, opts in SIZE_LEVERS:
-                if size in sizes:
-                    check = {"check": "1"} if rep == 0 and "recreate" in opts else {}
-                    b.scene(f"size_{size}_{name}", "sizes", rep, "bare", dict(params, **changes), warm=warm,
-                            steps=steps, env=env, profile=rep == 0 and name == "fast_preset", **opts, **check)
-
-
-# ---------------------------------------------------------------------------- tables
-def _number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _median(rows, case, group, key="grain_steps_per_s"):
-    v = [float(r[key]) for r in rows if r.get("case") == case and r.get("group") == group and _number(r.get(key))]
-    return float(np.median(v)) if v else float("nan")
-
-
-def paired_ratio(rows, case, ref, group, key="grain_steps_per_s"):
-    """Median over repeats of case/ref, each ratio within one repeat; (median, min, max, n)."""
-    by = {}
-    for r in rows:
-        if r.get("group") == group and _number(r.get(key)):
-            by.setdefault(r.get("repeat"), {})[r["case"]] = float(r[key])
-    ratios = [d[case] / d[ref] for d in by.values() if case in d and ref in d and d[ref] > 0]
-    if not ratios:
-        return float("nan"), float("nan"), float("nan"), 0
-    return float(np.median(ratios)), float(min(ratios)), float(max(ratios)), len(ratios)
-
-
-def _median_of(rows, key) -> float:
-    """Median of ``key`` over the rows that have it (NaN when none does)."""
-    v = [r[key] for r in rows if key in r]
-    return float(np.median(v)) if v else float("nan")
-
-
-def _fmt(v, digits=3):
-    return f"{v:.{digits}g}" if isinstance(v, float) and np.isfinite(v) else "-"
-
-
 def summarize(res, rows):
     lines = ["# Speed bench (make bench-speed)", "",
              "One YADE process per case on this 2-core machine, run one after another; ratios are taken within one "
@@ -332,14 +263,14 @@ def summarize(res, rows):
              "grain-steps/s = grains in the scene x steps / wall time of the timed window. "
              f"Silo cases time the first {STEPS} steps after the plug opens, from the default packing "
              "(Ds 12.5 mm, Do 5 mm, z0 16 mm, about 2.1k grains).", ""]
-    lines += (_scenes_lines(rows) + _levers_lines(rows) + _sizes_lines(rows) + _threads_lines(rows)
-              + _sampler_lines(paths.RUNS) + _fill_lines(rows))
+    lines += (_scenes_lines(rows) + _levers_lines(rows) + speed_sizes.sizes_lines(rows) + _threads_lines(rows)
+              + speed_sizes.sampler_lines(paths.RUNS) + _fill_lines(rows))
     if any(r.get("group") == "sizes" for r in rows):
         lines += ["![cost by size and where the time goes](sizes.png)", ""]
     with open(os.path.join(res, "README.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     _plot(res, rows)
-    _plot_sizes(res, rows)
+    speed_sizes.plot_sizes(res, rows)
 
 
 def _scenes_lines(rows) -> list:
@@ -418,190 +349,6 @@ def _thread_sizes(rows) -> list:
     found = {r["case"][len("bare_"):].rsplit("_", 1)[0] for r in rows
              if r.get("group") == "threads" and str(r.get("case", "")).startswith("bare_")}
     return sorted(found, key=lambda s: float(s.rstrip("k")))
-
-
-def _profile_of(rows, case) -> dict:
-    """The perf split of a case (its profiled repeat), or {}."""
-    for r in rows:
-        if r.get("group") == "sizes" and r.get("case") == case and r.get("profile"):
-            return json.loads(r["profile"])
-    return {}
-
-
-def _profile_columns(rows, cases, least=0.02) -> list:
-    """The parts of the profile table: those with at least ``least`` of some case's samples, largest
-    first (the rest is summed into "rest")."""
-    total: dict = {}
-    for case in cases:
-        for part, share in _profile_of(rows, case).items():
-            if share >= least or part in total:
-                total[part] = total.get(part, 0.0) + share
-    return sorted(total, key=lambda k: -total[k])
-
-
-def _rebuild_note(rows, case) -> str:
-    """What a rebuild lever's check found: the largest difference of a contact's force one step after a
-    rebuild against one step without it, and the rebuilds' share of the window."""
-    sel = [r for r in rows if r.get("group") == "sizes" and r.get("case") == case and _number(r.get("rebuilds"))
-           and r["rebuilds"] > 0]
-    if not sel:
-        return ""
-    share = float(np.median([r["recreate_s"] / r["wall_s"] for r in sel]))
-    note = f"; rebuilds {100 * share:.0f} % of the window"
-    checked = [r for r in sel if _number(r.get("check_max_force_difference_N"))]
-    if checked:
-        r = checked[0]
-        worst = r["check_max_force_difference_N"]
-        note += (f"; one step after a rebuild, {int(r['check_contacts'])} contacts: " +
-                 ("every force bit for bit the same" if worst == 0 and not r.get("check_only_one_side") else
-                  f"largest force difference {worst:.3g} N, {int(r.get('check_only_one_side', 0))} contacts on one side only"))
-    return note
-
-
-def _sizes_lines(rows) -> list:
-    """The tables of the sizes group: cost by size, each lever at its size, the profile split."""
-    sz = [r for r in rows if r.get("group") == "sizes" and r.get("status") == "ok"]
-    if not sz:
-        return []
-    lines = ["## Cost by size (bare silo, one thread)", "",
-             "Each size is a committed packing, discharging (plug open) after its warm-up steps; per-contact and "
-             "per-grain costs are the engine times of the window over its steps. Medians over repeats.", "",
-             "| size | grains | grain-steps/s | ms / step | real contacts / grain | candidates / real | "
-             "InteractionLoop ns per candidate | InteractionLoop ns per real contact | Newton ns per grain | "
-             "collider runs / 1000 steps | RSS MB |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for size in PROFILE_SIZES:
-        sel = [r for r in sz if r["case"] == f"size_{size}"]
-        if not sel:
-            continue
-
-        def med(f):
-            v = [float(x) for x in map(f, sel) if _number(x) and np.isfinite(x)]
-            return float(np.median(v)) if v else float("nan")
-        n = med(lambda r: 0.5 * (r["grains_start"] + r["grains_end"]))
-        loop = med(lambda r: r.get("engine_InteractionLoop_s", np.nan) / r["steps"])
-        lines.append(f"| {size} | {_fmt(n)} | {_fmt(med(lambda r: r['grain_steps_per_s']))} | "
-                     f"{_fmt(med(lambda r: 1e3 * r['wall_s'] / r['steps']))} | "
-                     f"{_fmt(med(lambda r: r['real_contacts'] / r['grains_end']))} | "
-                     f"{_fmt(med(lambda r: r['candidates'] / r['real_contacts']))} | "
-                     f"{_fmt(1e9 * loop / med(lambda r: r['candidates']))} | "
-                     f"{_fmt(1e9 * loop / med(lambda r: r['real_contacts']))} | "
-                     f"{_fmt(med(lambda r: 1e9 * r.get('engine_newton_s', np.nan) / r['steps'] / r['grains_end']))} | "
-                     f"{_fmt(med(lambda r: 1e3 * r['collider_runs'] / r['steps']))} | "
-                     f"{_fmt(med(lambda r: r.get('rss_kb', np.nan) / 1e3))} |")
-    lines += ["", "### Levers at size (one thread, interleaved with the size's own case; a ratio above 1 is faster)", "",
-              "| lever | size | case / size (median, range, n) | huge-page-backed memory: case, size [MB] | what changes |",
-              "|---|---|---|---|---|"]
-    what = {"huge_pages": "glibc's malloc asks for transparent huge pages (`GLIBC_TUNABLES=glibc.malloc.hugetlb=1`); "
-                          "the physics is untouched",
-            "fast_preset": "Y = 7 MPa (`preset=fast`): per step the same cost or not; the steps per simulated second "
-                           "fall by the time-step ratio sqrt(10) = 3.16"}
-    for name, _, _, _, opts in SIZE_LEVERS:
-        if "recreate" in opts:
-            what[name] = (f"every {opts['recreate']} steps the container is emptied and rebuilt by the collider in one "
-                          f"sweep, each real contact given back its {'own' if opts['history'] == 'reuse' else 'copied'} "
-                          "geometry and physics; the rebuilds' time is in the window")
-    for name, sizes, _, _, _ in SIZE_LEVERS:
-        for size in sizes:
-            m, lo, hi, n = paired_ratio(rows, f"size_{size}_{name}", f"size_{size}", "sizes")
-            if not n:
-                continue
-            huge = [_median(rows, c, "sizes", "anon_huge_kb") / 1e3 for c in (f"size_{size}_{name}", f"size_{size}")]
-            lines.append(f"| {name} | {size} | {_fmt(m)} ({_fmt(lo)}-{_fmt(hi)}, {n}) | {_fmt(huge[0])}, "
-                         f"{_fmt(huge[1])} | {what.get(name, '')}{_rebuild_note(rows, f'size_{size}_{name}')} |")
-    lines += ["", "### Where the time goes (share of CPU-clock samples over the window, `perf record`, first repeat)",
-              "", "Unexported code: YADE functions without an exported symbol (inlined loop bodies, private "
-              "helpers), counted with their library, not guessed into a part. Top functions per case: "
-              "[`profiles/`](profiles/).", ""]
-    cases = [f"size_{s}" for s in PROFILE_SIZES] + [f"size_{s}_{name}" for name, sizes, _, _, _ in SIZE_LEVERS
-                                                     if name == "fast_preset" for s in sizes]
-    cols = _profile_columns(rows, cases)
-    lines += ["| case | " + " | ".join(cols) + " | rest |", "|---" * (len(cols) + 2) + "|"]
-    for case in cases:
-        prof = _profile_of(rows, case)
-        if prof:
-            rest = 1.0 - sum(prof.get(c, 0.0) for c in cols)
-            lines.append(f"| {case} | " + " | ".join(f"{100 * prof.get(c, 0.0):.1f} %" for c in cols) +
-                         f" | {100 * rest:.1f} % |")
-    lines.append("")
-    return lines
-
-
-def _plot_sizes(res, rows) -> None:
-    """sizes.png: grain-steps/s against grains (with the huge-page lever), and the profile split by size."""
-    if not any(r.get("group") == "sizes" for r in rows):
-        return
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.8))
-    for suffix, mk, label in (("", "o", "bare silo, -j1"), ("_huge_pages", "^", "huge pages")):
-        xs, ys = [], []
-        for size in PROFILE_SIZES:
-            for r in rows:
-                if r.get("group") == "sizes" and r.get("case") == f"size_{size}{suffix}" and r.get("status") == "ok":
-                    xs.append(0.5 * (r["grains_start"] + r["grains_end"]))
-                    ys.append(r["grain_steps_per_s"])
-        ax.plot(xs, ys, mk, label=label, alpha=0.8)
-    ax.set_xscale("log")
-    ax.set_xlabel("grains")
-    ax.set_ylabel("grain-steps / s (one thread)")
-    ax.set_title("cost by size: each point one repeat")
-    ax.legend()
-    sizes = [s for s in PROFILE_SIZES if _profile_of(rows, f"size_{s}")]
-    cols = _profile_columns(rows, [f"size_{s}" for s in sizes])
-    bottom = np.zeros(len(sizes))
-    for k, col in enumerate(cols + ["rest"]):
-        vals = []
-        for s in sizes:
-            prof = _profile_of(rows, f"size_{s}")
-            vals.append(1.0 - sum(prof.get(c, 0.0) for c in cols) if col == "rest" else prof.get(col, 0.0))
-        vals = np.array(vals)
-        if vals.any():
-            bx.bar(range(len(sizes)), vals, bottom=bottom, label=col, color=plt.cm.tab20(k))
-            bottom += vals
-    bx.set_xticks(range(len(sizes)))
-    bx.set_xticklabels(sizes)
-    bx.set_ylabel("share of CPU-clock samples")
-    bx.set_title("where one step's time goes (perf record)")
-    bx.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
-    fig.tight_layout()
-    fig.savefig(os.path.join(res, "sizes.png"), dpi=110)
-    plt.close(fig)
-
-
-def _sampler_lines(runs_dir) -> list:
-    """The sampler's share of the wall time by size, from the committed runs' meta.json (no new run):
-    whether its O(N) Python passes grow with the scene faster than the steps do."""
-    import glob
-    by = {}
-    for path in glob.glob(os.path.join(runs_dir, "*", "meta.json")):
-        try:
-            with open(path) as fh:
-                meta = json.load(fh)
-        except (OSError, ValueError):
-            continue
-        wall, py = meta.get("discharge_wall_time_s"), meta.get("python_sampling_time_s")
-        n = meta.get("grains") or (meta.get("measured") or {}).get("grains")
-        if not (wall and py and n) or meta.get("status") != "complete":
-            continue
-        steps_per_sample = meta["parameters"]["sample_interval"] / meta["derived"]["timestep_s"]
-        band = next(b for b in (1e3, 3e3, 1e4, 2e4, 3e4, 1e9) if n < b)
-        by.setdefault(band, []).append((n, py / wall, steps_per_sample))
-    if not by:
-        return []
-    lines = ["## The sampler at size (from the committed runs)", "",
-             "`python_sampling_time_s / discharge_wall_time_s` of every complete run folder in `results/runs`: the "
-             "per-sample Python passes over grains and contacts (ledgers, recorders) cost O(N) per sample, as the "
-             "steps between samples do, so their share does not grow with the scene. Runs of other days and loads: "
-             "shares only.", "", "| grains | runs | Python share (median, range) | steps per sample |",
-             "|---|---|---|---|"]
-    for band in sorted(by):
-        v = by[band]
-        shares = [x[1] for x in v]
-        lines.append(f"| {min(x[0] for x in v):.0f}-{max(x[0] for x in v):.0f} | {len(v)} | "
-                     f"{100 * np.median(shares):.1f} % ({100 * min(shares):.1f}-{100 * max(shares):.1f} %) | "
-                     f"{np.median([x[2] for x in v]):.0f} |")
-    return lines + [""]
 
 
 def _fill_lines(rows) -> list:

@@ -4,7 +4,7 @@ import os
 import numpy as np
 import pytest
 
-from analysis.drivers import speed
+from analysis.drivers import speed, speed_sizes
 
 
 def rows_of(values, group="scenes"):
@@ -104,8 +104,8 @@ def test_a_container_rebuild_lever_states_its_bit_for_bit_check_and_its_cost():
     base = {"group": "sizes", "status": "ok", "rebuilds": 3, "recreate_s": 1.0, "wall_s": 10.0}
     ok = [dict(base, case="size_35k_rebuild300_copy", check_max_force_difference_N=0.0, check_contacts=77000,
                check_only_one_side=0)]
-    assert speed._rebuild_note(ok, "size_35k_rebuild300_copy") == \
+    assert speed_sizes._rebuild_note(ok, "size_35k_rebuild300_copy") == \
         "; rebuilds 10 % of the window; one step after a rebuild, 77000 contacts: every force bit for bit the same"
     bad = [dict(ok[0], check_max_force_difference_N=2e-12)]
-    assert "largest force difference 2e-12 N" in speed._rebuild_note(bad, "size_35k_rebuild300_copy")
-    assert speed._rebuild_note(ok, "size_35k") == ""
+    assert "largest force difference 2e-12 N" in speed_sizes._rebuild_note(bad, "size_35k_rebuild300_copy")
+    assert speed_sizes._rebuild_note(ok, "size_35k") == ""
