@@ -264,7 +264,7 @@ def summarize(res, rows):
              f"Silo cases time the first {STEPS} steps after the plug opens, from the default packing "
              "(Ds 12.5 mm, Do 5 mm, z0 16 mm, about 2.1k grains).", ""]
     lines += (_scenes_lines(rows) + _levers_lines(rows) + speed_sizes.sizes_lines(rows) + _threads_lines(rows)
-              + speed_sizes.sampler_lines(paths.RUNS) + _fill_lines(rows))
+              + speed_sizes.preset_lines(paths.RUNS) + speed_sizes.sampler_lines(paths.RUNS) + _fill_lines(rows))
     if any(r.get("group") == "sizes" for r in rows):
         lines += ["![cost by size and where the time goes](sizes.png)", ""]
     with open(os.path.join(res, "README.md"), "w") as fh:

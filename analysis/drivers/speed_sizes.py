@@ -239,3 +239,83 @@ def sampler_lines(runs_dir) -> list:
                      f"{100 * np.median(shares):.1f} % ({100 * min(shares):.1f}-{100 * max(shares):.1f} %) | "
                      f"{np.median([x[2] for x in v]):.0f} |")
     return lines + [""]
+
+
+#: the paper's steady row the fast preset is set against: Ds 30 mm, Do 6 mm, z0 = 1 Ds, mu 0.5, steady flow
+PRESET_ROW = {"silo_diameter": 0.03, "orifice_diameter": 0.006, "fill_height": 0.03, "friction_grain": 0.5,
+              "feed": True}
+
+
+def _preset_rows(runs_dir) -> list:
+    """(meta, summary, W_d/Q estimate or None) of every complete run of ``PRESET_ROW``, any Young's modulus."""
+    import glob
+    from analysis.measures import steady
+    from analysis.runs.io import load_run
+    out = []
+    for path in sorted(glob.glob(os.path.join(runs_dir, "*", "meta.json"))):
+        try:
+            with open(path) as fh:
+                meta = json.load(fh)
+        except (OSError, ValueError):
+            continue
+        par = meta.get("parameters") or {}
+        if meta.get("status") != "complete" or any(par.get(k) != v for k, v in PRESET_ROW.items()):
+            continue
+        run = load_run(os.path.dirname(path), snapshots=True)
+        try:                          # rows stopped on Q's error may have fewer W_d/Q blocks: at least 5, said
+            wdq = steady.steady_dissipation_ratio(run, min_blocks=5)
+        except ValueError:
+            wdq = None
+        out.append((meta, steady.summary(run), wdq))
+    return out
+
+
+def preset_lines(runs_dir) -> list:
+    """The fast preset at the paper's size: its Ds = 30 mm row beside the paper-material rows, with what
+    each cost, and the difference with its error (each row's in-run error and, between packings, the
+    packing term of ``analysis.measures.errors``)."""
+    from analysis.measures.errors import PACKING_TERM, mean_over_packings
+    rows = _preset_rows(runs_dir)
+    materials = sorted({m["parameters"]["young_modulus"] for m, _, _ in rows})
+    if len(materials) < 2:
+        return []
+    lines = ["## Fewer steps at the paper's size: the fast preset (Y = 7 MPa) against the paper's material", "",
+             "Steady rows of Ds = 30 mm, Do = 6 mm, z0 = 1 Ds, mu = 0.5 (`results/runs`), each stopped when its Q had a "
+             "2 % standard error (or at its flow time). CPU-h: the row's discharge wall time on one thread, on the day "
+             "it ran (days differ by 2-3x here: the per-step cost of both materials measured side by side is the "
+             "`fast_preset` lever above).", "",
+             "| run | Y [MPa] | fill seed | feed seed | Q [g/s] | rho_o/rho_b | W_d/Q [J/kg] | flow [s] | steps | "
+             "CPU-h |", "|---|---|---|---|---|---|---|---|---|---|"]
+    by = {}
+    for meta, s, wdq in rows:
+        par = meta["parameters"]
+        q, rho = s["Q_kg_per_s"], s["orifice_density_ratio"]
+        by.setdefault(par["young_modulus"], []).append((par["fill_seed"], q, rho, wdq))
+        lines.append(f"| {meta['run_name'][:48]} | {par['young_modulus'] / 1e6:g} | {par['fill_seed']} | "
+                     f"{par['feed_seed'] or par['fill_seed']} | {1e3 * q['value']:.3f} ± {1e3 * q['stderr']:.3f} | "
+                     f"{rho['value']:.3f} ± {rho['stderr']:.3f} | "
+                     f"{f'{wdq.value:.4f} ± {wdq.stderr:.4f} ({wdq.note.rsplit(chr(44), 1)[-1].strip()})' if wdq is not None else '- (too few blocks)'} | "
+                     f"{s['steady_from_s'] + s['steady_duration_s']:.3f} | {meta['steps']} | "
+                     f"{meta['discharge_wall_time_s'] / 3600:.2f} |")
+    paper, fast = max(materials), min(materials)
+    lines += ["", "Means over each material's rows; between fills the packing term of Q "
+              f"({100 * PACKING_TERM.relative:.2f} %, measured on the small silo) is added to each quantity, and rows of "
+              "one fill share it.", "",
+              "| quantity | fast / paper's material - 1 | difference / its error (packing term included) |",
+              "|---|---|---|"]
+    for label, k in (("Q", 1), ("rho_o/rho_b", 2), ("W_d/Q", 3)):
+        means = []
+        for y in (fast, paper):
+            vals = [(row[0], row[k]) for row in by[y] if row[k] is not None]
+            if not vals:
+                break
+            v = [x["value"] if isinstance(x, dict) else x.value for _, x in vals]
+            e = [x["stderr"] if isinstance(x, dict) else x.stderr for _, x in vals]
+            means.append(mean_over_packings(v, e, [s for s, _ in vals], PACKING_TERM.relative)[:2])
+        if len(means) < 2:
+            lines.append(f"| {label} | - | - |")
+            continue
+        (mf, ef), (mp, ep) = means
+        d, de = mf / mp - 1.0, (mf / mp) * float(np.hypot(ef / mf, ep / mp))
+        lines.append(f"| {label} | {100 * d:+.1f} ± {100 * de:.1f} % | {abs(d) / de:.1f} |")
+    return lines + [""]

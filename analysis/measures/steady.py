@@ -417,14 +417,15 @@ def _ratio_residual_tau(t, out, ring_t, sum_v, count, area_bin, inside, mean, p,
     return autocorrelation_time(q - r * bulk_density * p.orifice_area * v)
 
 
-def steady_dissipation_ratio(run: Run, column: str = "dissipated_all_cum_J") -> fits.Estimate:
+def steady_dissipation_ratio(run: Run, column: str = "dissipated_all_cum_J", min_blocks: int | None = None) -> fits.Estimate:
     """W_d/Q over the steady window [J/kg]: dissipated energy per mass that left.
 
     ``column``: ``dissipated_all_cum_J`` (every grain of the simulation, what YADE's counters
     see) or ``dissipated_cum_J`` (the grains above the orifice plane: the paper's system, the
     one [wd] models).  The ratio R = sum dW_d / sum dM over the window; its error is that of the
     steady mean of the residual increments dW_d - R dM (``measure.steady``, blocks of at least 5
-    correlation times) over the mean dM.
+    correlation times) over the mean dM.  ``min_blocks``: the fewest blocks its error is quoted from
+    (default: ``measure.steady.MIN_BLOCKS``; fewer give a noisier error, and the note says how many).
     """
     ts = run.timeseries
     if column not in ts.columns:
@@ -433,7 +434,8 @@ def steady_dissipation_ratio(run: Run, column: str = "dissipated_all_cum_J") -> 
     dw = np.diff(ts[column].to_numpy())[est.start:]
     dm = np.diff(ts["discharged_mass_kg"].to_numpy())[est.start:]
     r = float(dw.sum() / dm.sum())
-    res = steady_mean(dw - r * dm, start=0)
+    res = steady_mean(dw - r * dm, start=0) if min_blocks is None else steady_mean(dw - r * dm, start=0,
+                                                                                   min_blocks=min_blocks)
     if not res.enough:
         raise ValueError(f"{run.path}: only {res.blocks} blocks for the W_d/Q error: run longer")
     return fits.Estimate(r, float(res.stderr / dm.mean()), f"W_d/Q from t index {est.start}, {res.blocks} blocks")
