@@ -17,7 +17,8 @@
   tall facets in place of the packing's rings) or of the collider (``verlet``).
 
 ``recreate=N`` (bare silo): every N steps of the window, the interaction container is emptied and the
-collider rebuilds it in one sweep (one step with the integrator off, so nothing moves), each real
+collider rebuilds it in one sweep (one step of 1e-30 s with the integrator off: nothing moves, the
+time does not change), each real
 contact gets its geometry and physics back (``history=reuse``: the same objects; ``history=copy``: new
 objects with the same attributes, allocated in the sweep's order) and its ``iterMadeReal`` shifted by
 that step (the contact law tells a fresh contact by it), and a contact the rebuild's step made real is
@@ -180,11 +181,12 @@ def rebuild_container(history: str) -> int:
     it0 = O.iter
     O.interactions.clear()
     newton = [e for e in O.engines if isinstance(e, NewtonIntegrator)][0]
-    newton.dead = True                    # one step without the integrator: the sweep inserts every overlap (the
+    newton.dead, dt = True, O.dt          # one step without the integrator: the sweep inserts every overlap (the
+    O.dt = TINY_DT
     O.step()                              # container is marked dirty); the loop orders each pair as its functor
-    newton.dead = False                   # wants and makes it real (fresh); its forces are reset by the next
-    back = 0                              # step's ForceResetter.  Nothing moves, but O.iter and O.time count one
-    #                                       step more (neither can be set back; a bench, not a run, uses this)
+    newton.dead, O.dt = False, dt         # wants and makes it real (fresh); its forces are reset by the next
+    back = 0                              # step's ForceResetter.  Nothing moves and O.time stays; O.iter counts
+    #                                       one step more (it cannot be set back)
     shift = O.iter - it0                  # the contact law tells a fresh contact by O.iter == iterMadeReal
     had = {(k[0], k[1]) for k in kept}
     for i in O.interactions:              # a contact the rebuild's step made real is new: it starts afresh in
@@ -212,6 +214,9 @@ def rebuild_container(history: str) -> int:
 #: whose deleter drops a Python reference; YADE drops it inside a step, without the GIL, when the contact
 #: ends, and that must never be the last reference (a crash): this list holds one for the process's life.
 _GIVEN_BACK = []
+#: the rebuild step's time step: far below the resolution of O.time, so the time is not moved (O.time cannot
+#: be set back), and positive, which the collider's sweep needs (at 0 it stops finding new contacts)
+TINY_DT = 1e-30
 #: contacts a rebuild could not give back, by reason (none expected)
 MISSED = {}
 
