@@ -52,11 +52,15 @@ def fit(group, per_run) -> dict:
         press = st.get("pressures") or {}
         if not r.params.feed or not all(c in press for c in AT_HEAD):
             continue
-        rows.append({"run": r.name, "Do_m": r.params.orifice_diameter, "Ds_m": r.params.silo_diameter,
-                     "head_over_Ds": st["head_over_Ds"],
-                     "at_head": {c: {k: press[c][k] for k in ("value", "stderr", "walters_Pa", "ratio", "ratio_stderr")}
-                                 for c in AT_HEAD},
-                     "at_rest": janssen_at_rest(r, s)})
+        row = {"run": r.name, "Do_m": r.params.orifice_diameter, "Ds_m": r.params.silo_diameter,
+               "head_over_Ds": st["head_over_Ds"],
+               "at_head": {c: {k: press[c][k] for k in ("value", "stderr", "walters_Pa", "ratio", "ratio_stderr")}
+                           for c in AT_HEAD}}
+        try:
+            row["at_rest"] = janssen_at_rest(r, s)
+        except (KeyError, IndexError, predict.PredictError) as exc:      # no settled sample, or no Janssen for it
+            row["at_rest_error"] = f"{type(exc).__name__}: {exc}"
+        rows.append(row)
     return {"pressures_at_head": rows} if rows else {}
 
 
@@ -72,9 +76,10 @@ def render(o) -> list:
              "⟨σrr⟩ ÷ Janssen |", "|---|---|---|---|---|---|---|"]
     for row in rows:
         at = " | ".join(f"{row['at_head'][c]['ratio']:.3f} ± {row['at_head'][c]['ratio_stderr']:.3f}" for c in AT_HEAD)
-        rest = row["at_rest"]
-        lines.append(f"| {row['run']} | {row['head_over_Ds']:.2f} | {at} | "
-                     f"{rest['base_force_per_silo_area_Pa']['ratio']:.3f} | {rest['wall_sigma_rr_mean_Pa']['ratio']:.3f} |")
+        rest = row.get("at_rest")
+        at_rest = (f"{rest['base_force_per_silo_area_Pa']['ratio']:.3f} | {rest['wall_sigma_rr_mean_Pa']['ratio']:.3f}"
+                   if rest else f"- ({row.get('at_rest_error', 'no settled sample')}) | -")
+        lines.append(f"| {row['run']} | {row['head_over_Ds']:.2f} | {at} | {at_rest} |")
     return lines
 
 
@@ -105,8 +110,8 @@ def figure(group, result, summary, runs=()):
                     color=f"C{k}", label=f"flowing: {label}")
     for k, (col, label) in enumerate((("base_force_per_silo_area_Pa", "at rest: base F/(As − Ao) ÷ Janssen"),
                                       ("wall_sigma_rr_mean_Pa", "at rest: ⟨σrr⟩ ÷ Janssen"))):
-        bx.plot(do, [row["at_rest"][col]["ratio"] for row in rows], "os"[k] + ":", mfc="none", color="k" if k else "gray",
-                label=label)
+        bx.plot(do, [row["at_rest"][col]["ratio"] if "at_rest" in row else np.nan for row in rows], "os"[k] + ":",
+                mfc="none", color="k" if k else "gray", label=label)
     bx.axhline(1.0, color="k", lw=0.8)
     bx.set_xlabel("Do [mm]")
     bx.set_ylabel("measured / theory")

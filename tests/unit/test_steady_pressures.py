@@ -35,3 +35,11 @@ def test_the_table_gives_each_row_its_ratios_with_errors():
     lines = sp.render({"pressures_at_head": [row]})
     assert "| r1 | 0.98 | 0.500 ± 0.010 | 1.500 ± 0.010 | 2.500 ± 0.010 | 1.200 | 1.030 |" in lines
     assert sp.render({}) == []
+
+
+def test_a_row_without_a_settled_sample_keeps_its_flowing_ratios():
+    row = {"run": "r2", "Do_m": 0.006, "Ds_m": 0.03, "head_over_Ds": 1.0, "at_rest_error": "KeyError: 'fill_height_m'",
+           "at_head": {c: {"value": 1.0, "stderr": 0.1, "walters_Pa": 1.0, "ratio": 1.0, "ratio_stderr": 0.01}
+                       for c in sp.AT_HEAD}}
+    lines = sp.render({"pressures_at_head": [row]})
+    assert any(line.startswith("| r2 | 1.00 | 1.000 ± 0.010") and "KeyError" in line for line in lines)
