@@ -40,8 +40,10 @@ STUDIES = (
           together=True),
     Study(name="head", title="Steady flow against the head", varies=("fill_height",),
           tables=(("mini", "head-ds10.table"), ("pilot", "head.table")),
-          fits=(Fit("q_of_head", "head:_fit_q_of_head", "head:_render_q_of_head"),),
-          figures=(Figure("fig_q_of_head", "head:_fig_q_of_head"),),
+          fits=(Fit("q_of_head", "head:_fit_q_of_head", "head:_render_q_of_head"),
+                Fit("tall_column", "tall_column:fit", "tall_column:render")),
+          figures=(Figure("fig_q_of_head", "head:_fig_q_of_head"),
+                   Figure("fig3_energy_budget_tall", "tall_column:figure")),
           where=(("feed", True),)),
 )
 
