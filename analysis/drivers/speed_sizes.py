@@ -21,13 +21,12 @@ PROFILE_SIZES = {"3k": {}, "12k": {"silo_diameter": 0.015, "fill_height": 0.06, 
 PROFILE_STEPS = {"3k": (1000, 4000), "12k": (1000, 2000), "23k": (500, 1000), "35k": (500, 1000)}
 #: levers of the sizes table: (name, sizes, SiloParams changes, environment)
 HUGE_PAGES_ENV = {"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}
-#: and speed_scenes.py options; the container rebuilds (every 300 or 1000 steps, each real contact's geometry and
+#: and speed_scenes.py options; the container rebuilds (every 300 steps, each real contact's geometry and
 #: physics given back: the same objects or copies) are checked bit for bit in the first repeat (``check=1``)
 SIZE_LEVERS = (("huge_pages", tuple(PROFILE_SIZES), {}, HUGE_PAGES_ENV, {}),
                ("fast_preset", ("23k",), {"young_modulus": 7.0e6}, {}, {}),
                ("rebuild300_reuse", ("35k",), {}, {}, {"recreate": "300", "history": "reuse"}),
-               ("rebuild300_copy", ("35k",), {}, {}, {"recreate": "300", "history": "copy"}),
-               ("rebuild1000_copy", ("35k",), {}, {}, {"recreate": "1000", "history": "copy"}))
+               ("rebuild300_copy", ("35k",), {}, {}, {"recreate": "300", "history": "copy"}))
 
 
 def run_sizes(b, repeats) -> None:
@@ -36,12 +35,14 @@ def run_sizes(b, repeats) -> None:
     for rep in range(repeats):
         for size, params in PROFILE_SIZES.items():
             warm, steps = PROFILE_STEPS[size]
-            b.scene(f"size_{size}", "sizes", rep, "bare", params, warm=warm, steps=steps, profile=rep == 0)
+            if rep == 0:                  # perf's sampling costs a little: its own case, never in a ratio
+                b.scene(f"size_{size}_profile", "sizes", rep, "bare", params, warm=warm, steps=steps, profile=True)
+            b.scene(f"size_{size}", "sizes", rep, "bare", params, warm=warm, steps=steps)
             for name, sizes, changes, env, opts in SIZE_LEVERS:
                 if size in sizes:
                     check = {"check": "1"} if rep == 0 and "recreate" in opts else {}
                     b.scene(f"size_{size}_{name}", "sizes", rep, "bare", dict(params, **changes), warm=warm,
-                            steps=steps, env=env, profile=rep == 0 and name == "fast_preset", **opts, **check)
+                            steps=steps, env=env, **opts, **check)
 
 
 # ---------------------------------------------------------------------------- tables
@@ -149,8 +150,7 @@ def sizes_lines(rows) -> list:
               "", "Unexported code: YADE functions without an exported symbol (inlined loop bodies, private "
               "helpers), counted with their library, not guessed into a part. Top functions per case: "
               "[`profiles/`](profiles/).", ""]
-    cases = [f"size_{s}" for s in PROFILE_SIZES] + [f"size_{s}_{name}" for name, sizes, _, _, _ in SIZE_LEVERS
-                                                     if name == "fast_preset" for s in sizes]
+    cases = [f"size_{s}_profile" for s in PROFILE_SIZES]
     cols = _profile_columns(rows, cases)
     lines += ["| case | " + " | ".join(cols) + " | rest |", "|---" * (len(cols) + 2) + "|"]
     for case in cases:
@@ -184,13 +184,13 @@ def plot_sizes(res, rows) -> None:
     ax.set_ylabel("grain-steps / s (one thread)")
     ax.set_title("cost by size: each point one repeat")
     ax.legend()
-    sizes = [s for s in PROFILE_SIZES if _profile_of(rows, f"size_{s}")]
-    cols = _profile_columns(rows, [f"size_{s}" for s in sizes])
+    sizes = [s for s in PROFILE_SIZES if _profile_of(rows, f"size_{s}_profile")]
+    cols = _profile_columns(rows, [f"size_{s}_profile" for s in sizes])
     bottom = np.zeros(len(sizes))
     for k, col in enumerate(cols + ["rest"]):
         vals = []
         for s in sizes:
-            prof = _profile_of(rows, f"size_{s}")
+            prof = _profile_of(rows, f"size_{s}_profile")
             vals.append(1.0 - sum(prof.get(c, 0.0) for c in cols) if col == "rest" else prof.get(col, 0.0))
         vals = np.array(vals)
         if vals.any():

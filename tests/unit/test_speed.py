@@ -87,7 +87,8 @@ def test_sizes_table_quotes_costs_per_contact_and_grain_and_the_levers_within_a_
                      "grains_start": 1000, "grains_end": 1000, "steps": 100, "wall_s": 2.0, "real_contacts": 2000,
                      "candidates": 6000, "collider_runs": 5, "engine_InteractionLoop_s": 1.2, "engine_newton_s": 0.3,
                      "rss_kb": 300000, "anon_huge_kb": 0}, **kw)
-    rows = [case("size_3k", 0, 5e4, profile='{"contact law": 0.5, "sphere-sphere geometry": 0.3, "other": 0.2}'),
+    rows = [case("size_3k_profile", 0, 4e4, profile='{"contact law": 0.5, "sphere-sphere geometry": 0.3, "other": 0.2}'),
+            case("size_3k", 0, 5e4),
             case("size_3k", 1, 1e5),
             case("size_3k_huge_pages", 0, 6e4, anon_huge_kb=51200), case("size_3k_huge_pages", 1, 1e5, anon_huge_kb=51200)]
     speed.summarize(str(tmp_path), rows)
@@ -96,7 +97,7 @@ def test_sizes_table_quotes_costs_per_contact_and_grain_and_the_levers_within_a_
     assert "| 3k | 1e+03 | 7.5e+04 | 20 | 2 | 3 | 2e+03 | 6e+03 | 3e+03 | 50 | 300 |" in text
     # within-repeat ratios 1.2 and 1.0: median 1.1, whatever the pooled rates say
     assert "| huge_pages | 3k | 1.1 (1-1.2, 2) | 51.2, 0 |" in text
-    assert "| size_3k | 50.0 % | 30.0 % | 20.0 % | 0.0 % |" in text
+    assert "| size_3k_profile | 50.0 % | 30.0 % | 20.0 % | 0.0 % |" in text
     assert os.path.exists(os.path.join(tmp_path, "sizes.png"))
 
 
