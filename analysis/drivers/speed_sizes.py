@@ -26,7 +26,7 @@ HUGE_PAGES_ENV = {"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}
 SIZE_LEVERS = (("huge_pages", tuple(PROFILE_SIZES), {}, HUGE_PAGES_ENV, {}),
                ("fast_preset", ("23k",), {"young_modulus": 7.0e6}, {}, {}),
                ("rebuild300_reuse", ("35k",), {}, {}, {"recreate": "300", "history": "reuse"}),
-               ("rebuild300_copy", ("35k",), {}, {}, {"recreate": "300", "history": "copy"}))
+               ("rebuild300_copy", ("3k", "23k", "35k"), {}, {}, {"recreate": "300", "history": "copy"}))
 
 
 def run_sizes(b, repeats) -> None:
