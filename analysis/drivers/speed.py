@@ -216,9 +216,11 @@ def main(argv=None):
     b = Bench(res)
     old = os.path.join(res, "speed.csv")
     fill_cases = [c for c in args.fill_cases.split(",") if c] or list(FILL_LEVERS)
-    if os.path.exists(old):                      # keep the rows of the groups (and fill cases) not rerun now
+    thread_sizes = [s for s in args.thread_sizes.split(",") if s]
+    if os.path.exists(old):                      # keep the rows of the groups (fill cases, thread sizes) not rerun now
         b.rows = [r for r in read_csv(old) if r.get("group") not in groups
-                  or (r.get("group") == "fill" and r.get("case") not in fill_cases)]
+                  or (r.get("group") == "fill" and r.get("case") not in fill_cases)
+                  or (r.get("group") == "threads" and _thread_size(r) not in thread_sizes)]
     if "fill" in groups:                         # first: it builds the default packing the others reuse
         for name, params in FILL_LEVERS.items():
             if name not in fill_cases:
@@ -240,9 +242,8 @@ def main(argv=None):
     if "sizes" in groups:
         speed_sizes.run_sizes(b, args.lever_repeats)
     if "threads" in groups:
-        sizes = [s for s in args.thread_sizes.split(",") if s]
         for rep in range(args.lever_repeats):
-            for size in sizes:
+            for size in thread_sizes:
                 params = SIZES[size] if size in SIZES else PROFILE_SIZES[size]
                 warm, steps = SIZE_STEPS[size] if size in SIZE_STEPS else PROFILE_STEPS[size]
                 for j in (1, 2):
@@ -344,10 +345,14 @@ def _threads_lines(rows) -> list:
     return lines
 
 
+def _thread_size(row) -> str:
+    """The size of a threads row from its case name (``bare_23k_j2`` -> ``23k``)."""
+    return str(row.get("case", ""))[len("bare_"):].rsplit("_", 1)[0]
+
+
 def _thread_sizes(rows) -> list:
     """The sizes the threads group has rows of, smallest first."""
-    found = {r["case"][len("bare_"):].rsplit("_", 1)[0] for r in rows
-             if r.get("group") == "threads" and str(r.get("case", "")).startswith("bare_")}
+    found = {_thread_size(r) for r in rows if r.get("group") == "threads" and str(r.get("case", "")).startswith("bare_")}
     return sorted(found, key=lambda s: float(s.rstrip("k")))
 
 
