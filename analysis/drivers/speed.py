@@ -205,6 +205,8 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=3, help="fill seeds of the default fill (levers get 2)")
     ap.add_argument("--fill-cases", default="", help="comma list of FILL_LEVERS to (re)run; the other fill rows stay")
     ap.add_argument("--thread-sizes", default="2k,10k,40k", help="comma list of the threads group's sizes")
+    ap.add_argument("--sizes", default="", help="comma list of the sizes group's sizes to (re)run (all by default); "
+                                                "the rows of the others stay")
     ap.add_argument("--summarize", action="store_true", help="only rebuild README.md and speed.png from speed.csv")
     args = ap.parse_args(argv)
     res = args.results
@@ -217,10 +219,12 @@ def main(argv=None):
     old = os.path.join(res, "speed.csv")
     fill_cases = [c for c in args.fill_cases.split(",") if c] or list(FILL_LEVERS)
     thread_sizes = [s for s in args.thread_sizes.split(",") if s]
+    sizes = [s for s in args.sizes.split(",") if s] or list(PROFILE_SIZES)
     if os.path.exists(old):                      # keep the rows of the groups (fill cases, thread sizes) not rerun now
         b.rows = [r for r in read_csv(old) if r.get("group") not in groups
                   or (r.get("group") == "fill" and r.get("case") not in fill_cases)
-                  or (r.get("group") == "threads" and _thread_size(r) not in thread_sizes)]
+                  or (r.get("group") == "threads" and _thread_size(r) not in thread_sizes)
+                  or (r.get("group") == "sizes" and speed_sizes.size_of(r) not in sizes)]
     if "fill" in groups:                         # first: it builds the default packing the others reuse
         for name, params in FILL_LEVERS.items():
             if name not in fill_cases:
@@ -240,7 +244,7 @@ def main(argv=None):
             for name, params in DISCHARGE_LEVERS.items():
                 b.discharge(name, "levers", rep, params)
     if "sizes" in groups:
-        speed_sizes.run_sizes(b, args.lever_repeats)
+        speed_sizes.run_sizes(b, args.lever_repeats, sizes)
     if "threads" in groups:
         for rep in range(args.lever_repeats):
             for size in thread_sizes:

@@ -21,19 +21,25 @@ PROFILE_SIZES = {"3k": {}, "12k": {"silo_diameter": 0.015, "fill_height": 0.06, 
 PROFILE_STEPS = {"3k": (1000, 4000), "12k": (1000, 2000), "23k": (500, 1000), "35k": (500, 1000)}
 #: levers of the sizes table: (name, sizes, SiloParams changes, environment)
 HUGE_PAGES_ENV = {"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}
-#: and speed_scenes.py options; the container rebuilds (every 300 steps, each real contact's geometry and
-#: physics given back: the same objects or copies) are checked bit for bit in the first repeat (``check=1``)
-SIZE_LEVERS = (("huge_pages", tuple(PROFILE_SIZES), {}, HUGE_PAGES_ENV, {}),
+#: and speed_scenes.py options; the container rebuild (every 300 steps, each real contact's geometry and
+#: physics given back as copies) is checked bit for bit in the first repeat (``check=1``)
+SIZE_LEVERS = (("huge_pages", ("3k", "12k", "23k"), {}, HUGE_PAGES_ENV, {}),
                ("fast_preset", ("23k",), {"young_modulus": 7.0e6}, {}, {}),
-               ("rebuild300_reuse", ("35k",), {}, {}, {"recreate": "300", "history": "reuse"}),
-               ("rebuild300_copy", ("3k", "23k", "35k"), {}, {}, {"recreate": "300", "history": "copy"}))
+               ("rebuild300_copy", ("3k", "35k"), {}, {}, {"recreate": "300", "history": "copy"}))
 
 
-def run_sizes(b, repeats) -> None:
-    """The sizes group: per size and repeat the bare silo (profiled in the first repeat), then each
-    lever of ``SIZE_LEVERS`` that applies to the size, interleaved."""
+def size_of(row) -> str:
+    """The size of a sizes-group row from its case name (``size_23k_huge_pages`` -> ``23k``)."""
+    return str(row.get("case", "")).split("_")[1] if str(row.get("case", "")).startswith("size_") else ""
+
+
+def run_sizes(b, repeats, sizes=tuple(PROFILE_SIZES)) -> None:
+    """The sizes group: per size and repeat the bare silo (and, in the first repeat, a perf-profiled run
+    of it), then each lever of ``SIZE_LEVERS`` that applies to the size, interleaved."""
     for rep in range(repeats):
         for size, params in PROFILE_SIZES.items():
+            if size not in sizes:
+                continue
             warm, steps = PROFILE_STEPS[size]
             if rep == 0:                  # perf's sampling costs a little: its own case, never in a ratio
                 b.scene(f"size_{size}_profile", "sizes", rep, "bare", params, warm=warm, steps=steps, profile=True)
