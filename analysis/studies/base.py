@@ -149,10 +149,14 @@ class Study:
 
     def main_series(self, runs) -> list:
         """The series of the largest silo (the paper-size one where there is one), among series of one
-        silo the one with most runs (the first of those of equal size); [] when there is none.  The
-        other series are kept apart (``series``): a smaller silo never mixes into its fits."""
+        silo the one in the paper's material (Young's modulus the default's: a series in the ``fast``
+        preset's softer grains never stands for the paper), then the one with most runs (the first of
+        those of equal size); [] when there is none.  The other series are kept apart (``series``): a
+        smaller silo never mixes into its fits."""
         series = self.series(runs)
-        return max(series, key=lambda g: (_params(g[0]).silo_diameter, len(g))) if series else []
+        paper_y = SiloParams().young_modulus
+        return max(series, key=lambda g: (_params(g[0]).silo_diameter, _params(g[0]).young_modulus == paper_y,
+                                          len(g))) if series else []
 
 
 def _params(item) -> SiloParams:

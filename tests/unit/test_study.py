@@ -72,6 +72,9 @@ def test_series_group_by_every_physics_field_but_the_varied_ones_and_by_flow_mod
     paper = [base.replace(silo_diameter=30e-3, fill_height=45e-3, orifice_diameter=do) for do in (6e-3, 7e-3)]
     assert orifice.main_series(ps + paper) == paper        # the paper's silo leads, though it has fewer rows
     assert orifice.series(ps + paper) == [ps, paper]       # and the smaller silo stays a series of its own
+    fast = [p.replace(young_modulus=7.0e6, fill_seed=s) for p in paper for s in (1, 2)]
+    assert orifice.main_series(fast + paper) == paper       # the paper's material leads, though it has fewer rows
+    assert orifice.series(fast + paper) == [fast, paper]
     steady = [p.replace(feed=True) for p in ps]
     assert orifice.series(ps + steady) == [ps, steady]                 # steady rows never join free discharges
     assert orifice.series(ps[:1] + steady[2:]) == []                   # one Do of each mode: no series
