@@ -297,7 +297,7 @@ def preset_lines(runs_dir) -> list:
         par = meta["parameters"]
         q, rho = s["Q_kg_per_s"], s["orifice_density_ratio"]
         by.setdefault(par["young_modulus"], []).append((par["fill_seed"], q, rho, wdq))
-        lines.append(f"| {meta['run_name'][:48]} | {par['young_modulus'] / 1e6:g} | {par['fill_seed']} | "
+        lines.append(f"| `{meta['run_name']}` | {par['young_modulus'] / 1e6:g} | {par['fill_seed']} | "
                      f"{par['feed_seed'] or par['fill_seed']} | {1e3 * q['value']:.3f} ± {1e3 * q['stderr']:.3f} | "
                      f"{rho['value']:.3f} ± {rho['stderr']:.3f} | "
                      f"{f'{wdq.value:.4f} ± {wdq.stderr:.4f} ({wdq.note.rsplit(chr(44), 1)[-1].strip()})' if wdq is not None else '- (too few blocks)'} | "
