@@ -22,7 +22,7 @@ help:
 	@echo "make analyse    figures and fitted numbers from the runs in $(RESULTS)/"
 	@echo "make test       unit tests and regression tests on short discharges"
 	@echo "make bench      speed (bench-speed), time step against error on steady flow (bench-steady), stress test (stress) -> $(RESULTS)/benchmarks/"
-	@echo "make study-NAME run a study of analysis/studies/__init__.py (STUDY_SIZE=mini|pilot|full); make studies lists them"
+	@echo "make study-NAME run a study of analysis/studies/__init__.py (STUDY_SIZE=mini|pilot|full|fast); make studies lists them"
 	@echo "make reference  rewrite the generated tables of the docs (parameters, run-folder columns, the paper's numbers)"
 	@echo "make clean      remove caches and the virtual environment"
 

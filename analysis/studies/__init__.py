@@ -22,7 +22,8 @@ __all__ = ["PHYSICS_FIELDS", "SIZES", "STUDIES", "TABLE_DIR", "Figure", "Fit", "
 
 STUDIES = (
     Study(name="orifice", title="Orifice series", varies=("orifice_diameter",),
-          tables=(("mini", "orifice-mini.table"), ("pilot", "orifice-pilot.table"), ("full", "orifice.table")),
+          tables=(("mini", "orifice-mini.table"), ("pilot", "orifice-pilot.table"), ("full", "orifice.table"),
+                  ("fast", "orifice-fast.table")),
           fits=(Fit("orifice_rows", "orifice:_fit_orifice_rows", "orifice:_render_orifice_rows", per_row=True),
                 Fit("k_with_C_fixed", "orifice:_fit_k", "orifice:_render_k"),
                 Fit("C_and_k_free", "orifice:_fit_C_k", "orifice:_render_C_k"),

@@ -14,7 +14,9 @@ from typing import Callable
 from yade_scripts.contract.params import SiloParams
 
 TABLE_DIR = os.path.join(os.path.dirname(importlib.import_module("yade_scripts").__file__), "studies")   # the installed tables
-SIZES = ("mini", "pilot", "full")
+#: table sizes: ``mini`` and ``pilot`` scaled-down silos, ``full`` the paper's, ``fast`` the paper's silo in the
+#: ``fast`` preset's material (Y = 7 MPa: a third of the steps; its own series, never the paper's)
+SIZES = ("mini", "pilot", "full", "fast")
 
 #: the fields that define the physics of a run (material and geometry); runs of one series
 #: agree on all of these except the study's varied fields, and on the flow mode (``feed``).
