@@ -97,9 +97,11 @@ def render(o) -> list:
     t = o.get("tall_column")
     if not t:
         return []
-    (ao, bo), (ad, bd), (ag, bg) = t["lines"]["out"], t["lines"]["d"], t["lines"]["g"]
+    def line(x, digits):
+        a, b = t["lines"][x]
+        return f"{a:.4f} {'+' if b >= 0 else '−'} {abs(b):.{digits}f} z"
     lines = ["", "The energy budget of a tall column from these rows (the paper's Fig. 3 at any z0): per kilogram that "
-             f"leaves, w_g = {ag:.4f} {bg:+.3f} z, w_out = {ao:.4f} {bo:+.4f} z, w_d = {ad:.4f} {bd:+.3f} z "
+             f"leaves, w_g = {line('g', 3)}, w_out = {line('out', 4)}, w_d = {line('d', 3)} "
              "[J/kg, z in m] (least squares over the rows' steady windows); a free discharge from z0 to z1 then has "
              "W_x = ρb As ∫ w_x dz (quasi-steady). Figure `fig3_energy_budget_tall`.", "",
              "| z0 / Ds | W_out / W_g | W_d / W_g |", "|---|---|---|"]
