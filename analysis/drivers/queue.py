@@ -49,7 +49,7 @@ from yade_scripts.contract.words import to_words
 from analysis.drivers import prog
 from analysis import paths, studies
 from analysis.paths import REPO
-from .study_rows import OTHER_RUN, SILO_RUN, Lock, fill_command, fill_only_command, in_copy, other_run_reason, \
+from .study_rows import OTHER_RUN, ROW_ENV, SILO_RUN, Lock, fill_command, fill_only_command, in_copy, other_run_reason, \
     packing_lock, progress, queue_dir, read_table, resolve_table, restores, row_lock, row_params, status, yade_env
 
 
@@ -176,7 +176,7 @@ class Queue:
         return (["yade", "-n", "-j", str(jobs), "-x", in_copy(self.code, SILO_RUN)] + to_words(p)
                 + [f"results_dir={self.results}", f"cache_dir={self.cache}"])
 
-    def _call(self, core, cmd, log_path: str, key: str, locks=()):
+    def _call(self, core, cmd, log_path: str, key: str, locks=(), env=None):
         """Run ``cmd`` pinned to ``core`` (a tuple of cores: one worker's) in a session of its own (a Ctrl-C reaches the queue, which sends
         SIGTERM), its output appended to ``log_path``, holding ``locks`` while it runs; its return code, or
         None when the queue is stopping (nothing started)."""
@@ -185,7 +185,7 @@ class Queue:
             if self.stopping.is_set():
                 return None
             proc = subprocess.Popen(["taskset", "-c", ",".join(map(str, core))] + cmd, stdout=log,
-                                    stderr=subprocess.STDOUT, env=yade_env(self.code, OMP_NUM_THREADS=str(len(core))),
+                                    stderr=subprocess.STDOUT, env=yade_env(self.code, OMP_NUM_THREADS=str(len(core)), **(env or {})),
                                     start_new_session=True,
                                     pass_fds=tuple(lk.fd for lk in locks if lk.fd is not None))
             self.procs[key] = proc
@@ -292,7 +292,8 @@ class Queue:
             try:
                 self.say(core, f"runs {p.name} (log {self.log(p)})")
                 t0 = time.time()
-                rc = self._call(core, self.run_command(p, len(_as_cores(core))), self.log(p), p.name, (lock,))
+                rc = self._call(core, self.run_command(p, len(_as_cores(core))), self.log(p), p.name, (lock,),
+                                env=ROW_ENV)
                 if rc is None:                 # stopping: not started
                     return
                 with open(self.stamp(p), "w") as fh:     # what the row's folder holds now, the queue wrote

@@ -41,7 +41,7 @@ from yade_scripts.contract.words import to_words
 from analysis.drivers import prog
 from analysis import paths
 from analysis.paths import REPO
-from .study_rows import SILO_RUN, packing_file, progress, read_json, read_table, resolve_table, row_params, status
+from .study_rows import ROW_ENV, SILO_RUN, packing_file, progress, read_json, read_table, resolve_table, row_params, status
 
 #: one-thread throughput [grain-steps/s] of the bare silo at 35k grains (results/benchmarks/speed)
 THROUGHPUT_ONE_THREAD = 2.6e5
@@ -82,7 +82,7 @@ def _header(name: str, minutes: int, threads: int, args, log_dir: str, array: st
     lines += ["set -euo pipefail"]
     lines += list(args.module or []) or ["# module load yade    # (site-specific: the lines of --module go here)"]
     lines += [f"cd {shlex.quote(REPO)}", f"export PYTHONPATH={shlex.quote(REPO)}${{PYTHONPATH:+:$PYTHONPATH}}",
-              f"export OMP_NUM_THREADS={threads}"]
+              f"export OMP_NUM_THREADS={threads}"] + [f"export {k}={v}" for k, v in ROW_ENV.items()]
     return lines
 
 

@@ -27,7 +27,7 @@ from yade_scripts.contract import schema
 
 from analysis.drivers import prog
 from analysis import paths, studies
-from .study_rows import OTHER_RUN, SILO_RUN, check_row, make_packing, other_run_reason, progress, read_table, \
+from .study_rows import OTHER_RUN, ROW_ENV, SILO_RUN, check_row, make_packing, other_run_reason, progress, read_table, \
     resolve_table, row_lock, row_params, select_rows, status, yade_env
 
 
@@ -103,7 +103,7 @@ def run_batch(table: str, header: list, pending: list, locks: list, results: str
     cmd = ["yade-batch", "-j", str(jobs), "--log", log, pend_path, SILO_RUN]
     print("[study] " + " ".join(cmd), flush=True)
     # a copy of silo_run.py finds the package too; yade-batch holds the rows' locks while it runs
-    rc = subprocess.run(cmd, env=yade_env(), pass_fds=tuple(lk.fd for lk in locks)).returncode
+    rc = subprocess.run(cmd, env=yade_env(**ROW_ENV), pass_fds=tuple(lk.fd for lk in locks)).returncode
     for lk in locks:
         lk.release()
     return rc

@@ -195,6 +195,16 @@ def progress(results_dir, p: SiloParams) -> str:
 
 # --- packings and the commands YADE runs ----------------------------------------------------------
 
+#: what a study row's YADE process gets beyond ``yade_env``: glibc's malloc on transparent huge pages (with the
+#: kernel's THP on ``madvise``, as Debian's is).  Measured on the bare silo, one repeat each, interleaved
+#: (results/benchmarks/speed, "Levers at size"): 1.08x at 3k grains, 1.19x at 12k, 1.33x at 23k, growing with
+#: the scene as the memory-bound share of a step does.  The physics is untouched: two short scenes (a free
+#: discharge with every log, a steady flow) wrote every data file byte for byte the same with and without it;
+#: meta.json's resolution summary differed in the last digit of one value (a numpy reduction over arrays
+#: placed elsewhere).  Fills and the default run keep glibc's defaults (their committed bytes are compared).
+ROW_ENV = {"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}
+
+
 def yade_env(code: str = REPO, **extra) -> dict:
     """The environment of a YADE process: the repository root (``code``: the copy whose
     ``yade_scripts`` run) first on PYTHONPATH."""
