@@ -186,6 +186,11 @@ def plot_sizes(res, rows) -> None:
                     ys.append(r["grain_steps_per_s"])
         ax.plot(xs, ys, mk, label=label, alpha=0.8)
     ax.set_xscale("log")
+    import matplotlib.ticker as ticker
+    ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(ticker.NullFormatter())
+    ax.set_xticks([2e3, 5e3, 1e4, 2e4, 4e4])
+    ax.set_xlim(2e3, 4.5e4)
     ax.set_xlabel("grains")
     ax.set_ylabel("grain-steps / s (one thread)")
     ax.set_title("cost by size: each point one repeat")
@@ -208,7 +213,7 @@ def plot_sizes(res, rows) -> None:
     bx.set_title("where one step's time goes (perf record)")
     bx.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
     fig.tight_layout()
-    fig.savefig(os.path.join(res, "sizes.png"), dpi=110)
+    fig.savefig(os.path.join(res, "sizes.png"), dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
