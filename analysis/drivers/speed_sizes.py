@@ -36,6 +36,14 @@ def size_of(row) -> str:
 def run_sizes(b, repeats, sizes=tuple(PROFILE_SIZES)) -> None:
     """The sizes group: per size and repeat the bare silo (and, in the first repeat, a perf-profiled run
     of it), then each lever of ``SIZE_LEVERS`` that applies to the size, interleaved."""
+    from yade_scripts.contract.params import SiloParams
+    from analysis.paths import CACHE
+    from .study_rows import make_packing
+    for size, params in PROFILE_SIZES.items():       # first, every packing: restored where committed, else filled
+        if size in sizes:
+            for _, in_sizes, changes, _, _ in ((None, (size,), {}, None, None),) + SIZE_LEVERS:
+                if size in in_sizes:
+                    make_packing(SiloParams.from_dict(dict(params, **changes)), CACHE, 1)
     for rep in range(repeats):
         for size, params in PROFILE_SIZES.items():
             if size not in sizes:
