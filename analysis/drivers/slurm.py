@@ -70,7 +70,7 @@ def _hhmm(minutes: int) -> str:
     return f"{minutes // 60:d}:{minutes % 60:02d}:00"
 
 
-def _header(name: str, minutes: int, threads: int, args, log_dir: str, array: str) -> list[str]:
+def _header(name: str, minutes: int, threads: int, args, log_dir: str, array: str, env=None) -> list[str]:
     lines = ["#!/bin/bash", f"#SBATCH --job-name={name}", f"#SBATCH --array={array}",
              "#SBATCH --ntasks=1", f"#SBATCH --cpus-per-task={threads}", f"#SBATCH --time={_hhmm(minutes)}",
              f"#SBATCH --signal=B:TERM@{args.grace}",
@@ -82,7 +82,7 @@ def _header(name: str, minutes: int, threads: int, args, log_dir: str, array: st
     lines += ["set -euo pipefail"]
     lines += list(args.module or []) or ["# module load yade    # (site-specific: the lines of --module go here)"]
     lines += [f"cd {shlex.quote(REPO)}", f"export PYTHONPATH={shlex.quote(REPO)}${{PYTHONPATH:+:$PYTHONPATH}}",
-              f"export OMP_NUM_THREADS={threads}"] + [f"export {k}={v}" for k, v in ROW_ENV.items()]
+              f"export OMP_NUM_THREADS={threads}"] + [f"export {k}={v}" for k, v in (env or {}).items()]
     return lines
 
 
@@ -131,7 +131,7 @@ def write_scripts(rows, results: str, cache: str, out_dir: str, args) -> dict:
         scripts["fill"] = os.path.join(out_dir, "fill.sbatch")
         with open(scripts["fill"], "w") as fh:
             fh.write("\n".join(lines) + "\n")
-    lines = _header(f"{tag}-rows", minutes, threads, args, log_dir, f"0-{len(rows) - 1}")
+    lines = _header(f"{tag}-rows", minutes, threads, args, log_dir, f"0-{len(rows) - 1}", ROW_ENV)
     lines += [b.format(list=shlex.quote(row_list), threads=threads) for b in body]
     scripts["rows"] = os.path.join(out_dir, "rows.sbatch")
     with open(scripts["rows"], "w") as fh:
