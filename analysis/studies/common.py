@@ -143,3 +143,9 @@ def drifting(st: dict) -> list:
 def run_label(run: Run) -> str:
     p = run.params
     return f"Do = {p.orifice_diameter * 1e3:g} mm, Ds = {p.silo_diameter * 1e3:g} mm, μ = {p.friction_grain:g}"
+
+
+def same_silo(a: dict, b: dict) -> bool:
+    """Whether two run summaries are of one silo: its size, orifice and grain friction and restitution."""
+    keys = ("silo_diameter_m", "orifice_diameter_m", "orifice_shape", "friction_grain", "friction_wall", "restitution")
+    return all(a.get(k) == b.get(k) for k in keys)

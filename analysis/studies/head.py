@@ -35,11 +35,6 @@ HEAD_HALF_WIDTH_DS = 0.25
 VALIDATION_MIN_COLUMN_DS = 3.9
 
 
-def _same_silo(a: dict, b: dict) -> bool:
-    keys = ("silo_diameter_m", "orifice_diameter_m", "orifice_shape", "friction_grain", "friction_wall", "restitution")
-    return all(a.get(k) == b.get(k) for k in keys)
-
-
 def _fit_q_of_head(group, per_run):
     """Steady Q at each head (the mean column height z = M/(rho_b As) of the steady window) against the
     tallest head's, beside the ODE's Q(H)/Q_inf (Walters closure), W_d/Q against (wd) and the pressures
@@ -93,7 +88,7 @@ def _head_validation(group, per_run, rows) -> list:
     ref = per_run[group[0].name]
     out = []
     for name, s in per_run.items():
-        if not s.get("flow_at_heads") or not _same_silo(s, ref) or s.get("series_refusal"):
+        if not s.get("flow_at_heads") or not common.same_silo(s, ref) or s.get("series_refusal"):
             continue            # a free discharge that clogged or flowed intermittently validates nothing
         if (s.get("fill_height_m") or 0.0) < VALIDATION_MIN_COLUMN_DS * s["silo_diameter_m"]:
             continue

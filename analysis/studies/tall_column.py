@@ -56,14 +56,9 @@ def budget(lines: dict, z0: float, z1: float = 0.0) -> dict:
 
 
 def _free_discharges(rows_silo: dict, per_run: dict) -> list:
-    keys = ("silo_diameter_m", "orifice_diameter_m", "friction_grain", "friction_wall", "restitution")
-    out = []
-    for name, s in per_run.items():
-        if "steady" in s or "kinetic_out_fraction_of_gravity_work" not in s:
-            continue
-        if all(s.get(k) == rows_silo.get(k) for k in keys):
-            out.append((name, s))
-    return out
+    """(name, summary) of the free discharges of the rows' silo (``common.same_silo``) that have a budget."""
+    return [(name, s) for name, s in per_run.items() if "steady" not in s
+            and "kinetic_out_fraction_of_gravity_work" in s and common.same_silo(s, rows_silo)]
 
 
 def fit(group, per_run) -> dict:
