@@ -225,20 +225,29 @@ def plot_sizes(res, rows) -> None:
     plt.close(fig)
 
 
-def sampler_lines(runs_dir) -> list:
-    """The sampler's share of the wall time by size, from the committed runs' meta.json (no new run):
-    whether its O(N) Python passes grow with the scene faster than the steps do."""
+def complete_runs(runs_dir) -> list:
+    """(folder, meta.json) of every complete run folder under ``runs_dir``, in name order (unreadable ones left out)."""
     import glob
-    by = {}
-    for path in glob.glob(os.path.join(runs_dir, "*", "meta.json")):
+    out = []
+    for path in sorted(glob.glob(os.path.join(runs_dir, "*", "meta.json"))):
         try:
             with open(path) as fh:
                 meta = json.load(fh)
         except (OSError, ValueError):
             continue
+        if meta.get("status") == "complete":
+            out.append((os.path.dirname(path), meta))
+    return out
+
+
+def sampler_lines(runs_dir) -> list:
+    """The sampler's share of the wall time by size, from the committed runs' meta.json (no new run):
+    whether its O(N) Python passes grow with the scene faster than the steps do."""
+    by = {}
+    for _, meta in complete_runs(runs_dir):
         wall, py = meta.get("discharge_wall_time_s"), meta.get("python_sampling_time_s")
         n = meta.get("grains") or (meta.get("measured") or {}).get("grains")
-        if not (wall and py and n) or meta.get("status") != "complete":
+        if not (wall and py and n):
             continue
         steps_per_sample = meta["parameters"]["sample_interval"] / meta["derived"]["timestep_s"]
         band = next(b for b in (1e3, 3e3, 1e4, 2e4, 3e4, 1e9) if n < b)
@@ -267,20 +276,14 @@ PRESET_ROW = {"silo_diameter": 0.03, "orifice_diameter": 0.006, "fill_height": 0
 
 def _preset_rows(runs_dir) -> list:
     """(meta, summary, W_d/Q estimate or None) of every complete run of ``PRESET_ROW``, any Young's modulus."""
-    import glob
     from analysis.measures import steady
     from analysis.runs.io import load_run
     out = []
-    for path in sorted(glob.glob(os.path.join(runs_dir, "*", "meta.json"))):
-        try:
-            with open(path) as fh:
-                meta = json.load(fh)
-        except (OSError, ValueError):
-            continue
+    for folder, meta in complete_runs(runs_dir):
         par = meta.get("parameters") or {}
-        if meta.get("status") != "complete" or any(par.get(k) != v for k, v in PRESET_ROW.items()):
+        if any(par.get(k) != v for k, v in PRESET_ROW.items()):
             continue
-        run = load_run(os.path.dirname(path), snapshots=True)
+        run = load_run(folder, snapshots=True)
         try:                          # rows stopped on Q's error may have fewer W_d/Q blocks: at least 5, said
             wdq = steady.steady_dissipation_ratio(run, min_blocks=5)
         except ValueError:
