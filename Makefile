@@ -15,7 +15,7 @@ STAMP_PY := $(VENV)/.installed
 # YADE's Python imports the package as yade_scripts.* from the repository root
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: test-mutations all run-yade analyse analyze restore-packings export-packing costs test test-unit test-deps-ends test-installed test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden studies reference clean deps yade python-env help
+.PHONY: test-mutations all run-yade analyse analyze restore-packings export-packing costs test test-unit test-deps-ends test-installed test-regression test-long test-cluster cluster-deps regression-power bench bench-mpi bench-speed bench-accuracy bench-steady stress golden test-packings studies reference clean deps yade python-env help
 
 help:
 	@echo "make run-yade   default discharge (installs YADE and the Python env if missing)"
@@ -68,10 +68,13 @@ analyse analyze: python-env
 # tiers (budgets on this 2-core machine in tests/README.md): unit; regression (short discharges,
 # checkpoints, the precision tier); cluster (a local SLURM).  One pytest run on two workers; each
 # test file stays on one worker.  The longer precision target is `make test-long`, not part of `make test`.
+# The YADE tier has one xdist worker more than YADE slots (tests/README.md): a test waits for a slot, not
+# for a worker, so a slot given back is taken at once instead of idling while a worker's group is elsewhere.
 JOBS ?= 2
+YADE_WORKERS ?= 3
 test: deps cluster-deps
 	$(VPY) -m pytest -n $(JOBS) tests/unit
-	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(JOBS) --dist loadgroup -m "yade and not long" --durations=12 tests/regression
+	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(YADE_WORKERS) --dist loadgroup -m "yade and not long" --durations=12 tests/regression
 
 test-unit: python-env
 	$(VPY) -m pytest -n $(JOBS) tests/unit
@@ -85,7 +88,7 @@ test-installed:
 	bash tests/deps/installed.sh
 
 test-regression: deps
-	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(JOBS) --dist loadgroup -m "yade and not long and not cluster" --durations=12 tests/regression
+	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(YADE_WORKERS) --dist loadgroup -m "yade and not long and not cluster" --durations=12 tests/regression
 
 # do the unit tests catch known bugs? each mutation of tests/mutations/run.py on a throw-away copy (about 15 min)
 test-mutations: python-env
@@ -109,6 +112,10 @@ cluster-deps:
 # golden spreads of the precision scene (20 seeds, two at a time, about an hour); resumes
 golden: deps
 	cd tests/regression && JOBS=$(JOBS) ../../$(VPY) make_golden.py
+
+# the regression tier's committed packings (a frictionless and an elastic fill of the test scene, about 4 min)
+test-packings: deps
+	cd tests/regression && ../../$(VPY) make_test_packings.py
 
 # what the precision checks catch: known-size changes and a developer's edits (about an hour)
 regression-power: deps

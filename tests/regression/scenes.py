@@ -31,11 +31,42 @@ TEST_SCENE = {
 }
 #: discharged-fraction window of the plateau fit for these short runs
 TEST_WINDOW = (0.03, 0.40)
+#: scenes whose packings are committed (``packings/``, ``make test-packings`` writes them): a frictionless
+#: column settles slowly (its fill took 163 of the 281 s of the frictionless Approach-2 test, 2026-12-21),
+#: a restore re-settles it in about 11 s.  Each name's overrides of the test scene's packing fields.
+COMMITTED_PACKINGS = {
+    "frictionless": {"friction_grain": 0.0, "friction_wall": 0.0},
+    "elastic": {"friction_grain": 0.0, "friction_wall": 0.0, "restitution": 1.0, "pour_damping": 0.3},
+}
+PACKINGS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "packings")
 
 
 def scene_words(name: str, **overrides) -> list:
     """``name=value`` words of the test scene with ``overrides`` (only fields that differ from the defaults)."""
     return to_words(SiloParams.from_dict(dict(TEST_SCENE, run_name=name, **overrides)), only_changed=True)
+
+
+def packing_key(**overrides) -> str:
+    """The packing key of the test scene with ``overrides`` (what the cache and the committed files are named by)."""
+    return SiloParams.from_dict(dict(TEST_SCENE, **overrides)).packing_key()
+
+
+def committed_packing_file(name: str) -> str:
+    """The committed packing of ``COMMITTED_PACKINGS[name]`` (it exists for this code: a unit test checks)."""
+    return os.path.join(PACKINGS_DIR, f"packing-{packing_key(**COMMITTED_PACKINGS[name])}.npz")
+
+
+def restore_packing(name: str, cache_dir: str) -> str:
+    """The committed packing ``name`` rebuilt in ``cache_dir`` (``tools/packings.py restore``) unless it is there."""
+    p = SiloParams.from_dict(dict(TEST_SCENE, **COMMITTED_PACKINGS[name]))
+    target = os.path.join(cache_dir, f"packing-{p.packing_key()}.yade.gz")
+    if not os.path.exists(target):
+        proc = run_yade(os.path.join("tools", "packings.py"), ["restore", committed_packing_file(name), cache_dir],
+                        timeout=120)
+        if proc.returncode != 0:
+            raise RuntimeError(f"restoring the committed packing {name!r} failed (rc {proc.returncode}; "
+                               f"`make test-packings` rewrites them):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    return target
 
 
 def yade_executable() -> str | None:
