@@ -163,7 +163,7 @@ def test_an_interrupted_run_is_never_marked_complete(baseline, workdir):
 def test_square_orifice_and_vtk_output(baseline, workdir):
     """The square orifice option discharges from the same packing; VTK files come when asked."""
     run = load_run(discharge(os.path.join(workdir, "runs"), "square", fill_seed=1, orifice_shape="square",
-                             orifice_diameter=4.5e-3, stop_time=0.1, vtk_interval=0.05))
+                             orifice_diameter=4.5e-3, stop_time=0.05, vtk_interval=0.025))
     assert run.meta["packing_reused"] is True
     assert run.meta["derived"]["orifice_area_m2"] == pytest.approx(4.5e-3 ** 2)
     assert int(run.crossings["direction"].sum()) > 10
