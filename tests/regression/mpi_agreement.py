@@ -93,14 +93,14 @@ def main(argv=None) -> int:
         write_csv(os.path.join(OUT, "agreement.csv"), rows)
     mpi_rows = [r for r in rows if r["mode"] == "mpi"]
     z_all = z_scores([{q: r[q] for q in QUANTITIES} for r in mpi_rows], golden)
-    lines = [f"# MPI run mode against the golden seed spread (`tests/regression/mpi_agreement.py`)", "",
+    lines = ["# MPI run mode against the golden seed spread (`tests/regression/mpi_agreement.py`)", "",
              f"Precision scene (steady flow, {mpi_rows[0]['grains']} grains, 0.5 s), {args.ranks} ranks on one core, "
              f"against the golden spread of {golden['n']} serial seeds; the regression tier's limit |z| < {limit:.2f}.",
              "", "| seed | run | " + " | ".join(QUANTITIES) + " |", "|---|---|" + "---|" * len(QUANTITIES)]
     for r in rows:
         lines.append(f"| {r['seed']} | {r['mode']} | " + " | ".join(f"{r[q]:.5g} (z {r['z_' + q]:+.2f})"
                                                                      for q in QUANTITIES) + " |")
-    lines.append(f"| all MPI seeds | mean | " + " | ".join(f"{z_all[q][0]:.5g} (z {z_all[q][1]:+.2f})" for q in QUANTITIES) + " |")
+    lines.append("| all MPI seeds | mean | " + " | ".join(f"{z_all[q][0]:.5g} (z {z_all[q][1]:+.2f})" for q in QUANTITIES) + " |")
     lines += ["", "golden: " + ", ".join(f"{q} {golden['quantities'][q]['mean']:.5g} +- "
                                         f"{100 * golden['quantities'][q]['relative_sd']:.2f} % (sd)" for q in QUANTITIES),
               "", "The packing fractions are the fill's, before the MPI split: the same packings as the serial runs "

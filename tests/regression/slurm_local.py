@@ -60,7 +60,7 @@ class LocalSlurm:
         for sub in ("state", "spool"):
             os.makedirs(os.path.join(f, sub), exist_ok=True)
         mem = 20000
-        lines = [f"ClusterName=silo", f"SlurmctldHost={self.host}", "SlurmUser=root", "SlurmdUser=root",
+        lines = ["ClusterName=silo", f"SlurmctldHost={self.host}", "SlurmUser=root", "SlurmdUser=root",
                  "AuthType=auth/munge", "ProctrackType=proctrack/linuxproc", "TaskPlugin=task/none",
                  "JobAcctGatherType=jobacct_gather/none", "SelectType=select/cons_tres",
                  "SelectTypeParameters=CR_Core", "ReturnToService=2", "MpiDefault=none", "KillWait=20",

@@ -51,7 +51,7 @@ def runs(baseline, workdir):
     cache = os.path.join(workdir, "cache")
     words = scene_words("mpi", stop_time=STOP) + [f"cache_dir={cache}", "clear_contacts=1"]
     _ok(run_yade("silo_run.py", words + [f"results_dir={root}/serial"]))
-    mpi = _ok(run_yade_mpi("silo_run.py", words + [f"results_dir={root}/mpi", "mpi=1", "mpi_count_every_step=1"]))
+    _ok(run_yade_mpi("silo_run.py", words + [f"results_dir={root}/mpi", "mpi=1", "mpi_count_every_step=1"]))
     out = {"serial": load_run(f"{root}/serial/mpi"), "mpi": load_run(f"{root}/mpi/mpi"), "root": root, "words": words}
     assert out["serial"].meta["packing_reused"] and out["mpi"].meta["packing_reused"], "the baseline's packing was not used"
     return out

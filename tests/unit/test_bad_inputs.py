@@ -401,7 +401,7 @@ def render(results: dict, day: str, versions: str) -> str:
     for entry, by_kind in counts.items():
         out.append(f"| {_cell(entry)} | " + " | ".join(str(by_kind.get(k, "")) for k in KINDS)
                    + f" | {sum(by_kind.values())} |")
-    out.append(f"| all | " + " | ".join(str(sum(c.kind == k for c in CASES)) for k in KINDS) + f" | {len(CASES)} |")
+    out.append("| all | " + " | ".join(str(sum(c.kind == k for c in CASES)) for k in KINDS) + f" | {len(CASES)} |")
     out += ["", HEADER, "|---|---|---|---|---|---|"]
     out += [_row(i, c, results[c.id]) for i, c in enumerate(CASES, 1)]
     return "\n".join(out) + "\n"

@@ -1,6 +1,5 @@
 """Steady flow: where grains are put back (never overlapping) and the steady mean's error."""
 import math
-import warnings
 
 import numpy as np
 import pytest

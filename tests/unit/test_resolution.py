@@ -1,5 +1,4 @@
 """The run's resolution indicators (measure.resolution, contract.accuracy) and what the analysis does with flags."""
-import json
 import math
 import os
 
