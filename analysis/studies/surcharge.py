@@ -35,6 +35,7 @@ from analysis.measures import fits
 from analysis.measures.energy import smoothed_derivative, surcharge_work
 from analysis.model import theory
 from analysis.studies import common
+from yade_scripts.contract.accuracy import THRESHOLDS
 
 #: discharged fractions where Q is read at the start and at the end of a discharge
 START, END = (0.05, 0.25), (0.65, 0.85)
@@ -44,6 +45,8 @@ MASTER_WINDOW = (0.15, 0.75)
 WINDOW_S = 0.05
 #: bins of discharged fraction where the rows' w are set side by side
 MASTER_BINS = np.linspace(MASTER_WINDOW[0], MASTER_WINDOW[1], 7)
+#: the accuracy check's largest overlap / d (a complete run past it is flagged)
+OVERLAP_LIMIT = THRESHOLDS["max_overlap_fraction"]
 
 
 def _flow(run, window) -> dict:
@@ -96,6 +99,32 @@ def master_ratio(run, scaled: bool = True):
     return frac[ok], w[ok]
 
 
+def accuracy_in_windows(run) -> dict:
+    """Whether the run's accuracy flags concern the samples the study reads (discharged fractions up to
+    ``END[1]``): {flagged, flags_after_windows, max_overlap_in_windows_over_d}.
+
+    A flag of the overlap (``contract.accuracy``: the largest sampled overlap past 1.25 % d) is read again
+    from the timeseries' ``max_overlap_m`` (the samples the run's own check took) over the samples up to
+    the end window's last discharged fraction: a forced column's last grains, squeezed between the lid and
+    the base past it, cannot change Q before it.  Any other flag (steps per contact, energy growth: kept
+    for the whole run only) keeps the row out."""
+    flags = list((run.meta.get("resolution") or {}).get("flags") or [])
+    flagged = bool(run.meta.get("flagged")) or bool(flags)
+    out = {"flagged": flagged, "flags_after_windows": [], "max_overlap_in_windows_over_d": None}
+    ts = run.timeseries
+    if "max_overlap_m" not in ts.columns:
+        return out
+    frac = 1.0 - ts["mass_inside_kg"].to_numpy() / run.initial_mass
+    reached = np.flatnonzero(frac >= END[1])
+    upto = int(reached[0]) + 1 if len(reached) else len(frac)
+    largest = float(np.max(ts["max_overlap_m"].to_numpy()[:upto])) / run.params.grain_diameter
+    out["max_overlap_in_windows_over_d"] = largest
+    overlap = [f for f in flags if f.startswith("max_overlap_fraction")]
+    if flagged and overlap and len(overlap) == len(flags) and largest <= OVERLAP_LIMIT:
+        out.update(flagged=False, flags_after_windows=overlap)
+    return out
+
+
 def row_of(run) -> dict:
     """The numbers of one run (the per-row table)."""
     p = run.params
@@ -106,8 +135,8 @@ def row_of(run) -> dict:
     sol = ode(run)
     row = {"run": run.name, "P_Pa": p.surcharge_pressure, "fill_seed": p.fill_seed, "rho_b": rho_b,
            "timestep_fraction": p.timestep_fraction, "Q_beverloo": q_bev, "scaling_kg_per_s": scale or None,
-           "stop_reason": run.meta.get("stop_reason"), "flagged": bool(run.meta.get("flagged")),
-           "friction_wall": p.friction_wall}
+           "stop_reason": run.meta.get("stop_reason"), "friction_wall": p.friction_wall}
+    row.update(accuracy_in_windows(run))
     ts = run.timeseries
     row["discharged_at_stop"] = float(1.0 - ts["mass_inside_kg"].iloc[-1] / run.initial_mass)
     if "wall_force_z_N" in ts.columns and "base_force_N" in ts.columns:
@@ -244,7 +273,8 @@ def render(o) -> list:
             f"{common.pm(r, 'Q_end_over_beverloo')} | {common.cell(r, 'Q_end_over_ode', '{:.3f}')} | "
             f"{common.pm(r, 'c_end')} | {common.pm({'w': r.get('w_mean'), 'w_stderr': r.get('w_sd')}, 'w')} | "
             f"{common.cell(r, 'W_P_over_W_g', '{:.2f}')} | {r.get('stop_reason') or '–'}"
-            f"{' (flagged: kept out of the fits)' if r['flagged'] else ''} |")
+            f"{' (flagged: kept out of the fits)' if r['flagged'] else ''}"
+            f"{' (flagged past the end window only: overlap %.2f %% d up to it)' % (100 * r['max_overlap_in_windows_over_d']) if r.get('flags_after_windows') else ''} |")
     line = o.get("q_end_squared_line")
     lines.append("")
     if line:

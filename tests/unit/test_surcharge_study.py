@@ -149,3 +149,35 @@ def test_a_forced_run_that_stopped_clogged_is_reported_as_jammed_with_the_walls_
     assert "Jammed under P = 10 kPa" in text and f"{100 * row['discharged_at_stop']:.1f} % discharged" in text
     free = surcharge.row_of(load_run(_forced_run(str(tmp_path / "free"), 0.0, meta={"stop_reason": "clogged"})[0]))
     assert "Jammed" not in "\n".join(surcharge.render({"surcharge_rows": [free]})), "a clog without a lid is no jam"
+
+
+def _overlap_flagged(folder, P, *, past_at, other_flag=False):
+    """A forced run flagged for its overlap, whose sampled overlap passes the limit from discharged fraction
+    ``past_at`` on (a second, non-overlap flag with ``other_flag``)."""
+    path, _, _ = _forced_run(folder, P)
+    run = load_run(path)
+    frac = 1.0 - run.timeseries["mass_inside_kg"].to_numpy() / M0
+    d = run.params.grain_diameter
+    overlap = np.where(frac >= past_at, 1.6 * surcharge.OVERLAP_LIMIT * d, 0.8 * surcharge.OVERLAP_LIMIT * d)
+    flags = ["max_overlap_fraction = 0.02 > 0.0125 (grains too soft for this load: raise young_modulus)"]
+    if other_flag:
+        flags.append("min_steps_per_contact = 8.1 < 10 (step too long)")
+    meta = {"flagged": True, "resolution": {"flags": flags}}
+    path = write_run(folder, t=run.timeseries["time_s"].to_numpy(), mass=run.timeseries["mass_inside_kg"].to_numpy(),
+                     m0=M0, seed=1, measured={"initial_mass_kg": M0}, meta=meta, columns={"max_overlap_m": overlap},
+                     surcharge_pressure=P, timestep_fraction=0.2, log_energy=True)
+    return load_run(path)
+
+
+def test_an_overlap_flag_earned_past_the_end_window_keeps_the_row_and_one_inside_it_does_not(tmp_path):
+    late = surcharge.row_of(_overlap_flagged(str(tmp_path / "late"), 2e3, past_at=0.88))
+    assert late["flagged"] is False and late["flags_after_windows"], late
+    assert late["max_overlap_in_windows_over_d"] == pytest.approx(0.8 * surcharge.OVERLAP_LIMIT)
+    inside = surcharge.row_of(_overlap_flagged(str(tmp_path / "inside"), 2e3, past_at=0.80))
+    assert inside["flagged"] is True and not inside["flags_after_windows"]
+    assert inside["max_overlap_in_windows_over_d"] == pytest.approx(1.6 * surcharge.OVERLAP_LIMIT)
+    other = surcharge.row_of(_overlap_flagged(str(tmp_path / "other"), 2e3, past_at=0.88, other_flag=True))
+    assert other["flagged"] is True, "a flag the timeseries cannot place keeps the row out"
+    text = "\n".join(surcharge.render({"surcharge_rows": [late, inside]}))
+    assert "flagged past the end window only: overlap 1.00 % d up to it" in text
+    assert text.count("flagged: kept out of the fits") == 1
