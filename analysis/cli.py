@@ -93,7 +93,7 @@ def _is_default_scene(run) -> bool:
     return run.params.replace(run_name="") == SiloParams()
 
 
-def _figure_jobs(runs, summary: dict, rep) -> list:
+def _figure_jobs(runs, summary: dict, rep, flagged=()) -> list:
     """(figure name, builder) of every figure these runs give: which figure is drawn from which runs."""
     from analysis import studies
     from analysis.report import figures, report
@@ -123,7 +123,7 @@ def _figure_jobs(runs, summary: dict, rep) -> list:
     for study in studies.STUDIES:
         result = across.get(studies.series_key(study))
         if result and not result.get("fits_skipped"):
-            group = [r for r in runs if r.name in result["runs"]]
+            group = [r for r in list(runs) + list(flagged) if r.name in result["runs"]]   # a study's flagged reads too
             jobs += [(f.name, functools.partial(f.draw, group, result, summary, runs)) for f in study.figures]
     along = [r for r in runs if summary["runs"][r.name].get("ode_along_discharge")]
     if along:       # the ODE along the tallest real discharge
@@ -148,17 +148,18 @@ def analyse(runs_dir: str, out_dir: str, fps: float = 10.0, frames: int = 60, al
     os.makedirs(out_dir, exist_ok=True)
     with warnings.catch_warnings(record=True):
         warnings.simplefilter("always")
-        runs, skipped = find_runs(runs_dir, snapshots=True, allow_flagged=allow_flagged)
+        flagged: list = []
+        runs, skipped = find_runs(runs_dir, snapshots=True, allow_flagged=allow_flagged, flagged=flagged)
     for path, why in skipped:
         print(f"warning: skipped {path}: {why}", file=sys.stderr)
     if not runs:
         raise SystemExit(f"no complete run under {runs_dir}: run `make run-yade` first")
-    summary = report.build_summary(runs)
+    summary = report.build_summary(runs, flagged)
     # one representative run: the default scene (make run-yade's) if present, else the one with most grains
     rep = max(runs, key=lambda r: (_is_default_scene(r), r.params.friction_grain == 0.5, r.measured.get("grains", 0)))
     # figures 4, 5 and 7 show the largest series of free discharges of the overview study (and the
     # representative run): they are drawn against M, and a steady row holds one M (its series has fig. 6)
-    jobs = _figure_jobs(runs, summary, rep)
+    jobs = _figure_jobs(runs, summary, rep, flagged)
     written = []
     for name, build in sorted(jobs, key=lambda j: j[0]):
         fig = build()

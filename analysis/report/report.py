@@ -42,24 +42,32 @@ def _series_fits(study: studies.Study, group, per_run: dict) -> dict:
     return o
 
 
-def across_runs(runs, per_run: dict) -> dict:
+def across_runs(runs, per_run: dict, flagged=()) -> dict:
     """For each study with a series: its main series (``Study.main_series``: the largest silo), the runs
     refused from it and the fits; its other series (smaller silos, other materials, the other flow mode) under
     ``<study>_series_other``, each fitted on its own, never mixed with the main one.
 
     A series' fits use only the runs that ``series_refusal`` accepts, and need two distinct values of
-    what the study varies among them.  ``refused``: {run name: [reasons]}.
+    what the study varies among them.  ``refused``: {run name: [reasons]}.  ``flagged``: runs their
+    resolution indicators flagged (kept out of ``runs``); a study with ``reads_flagged`` takes those it can
+    read (``per_run`` has their summaries), and its series says which (``flagged_read``).
     """
     out = {}
     for study in studies.STUDIES:
-        group = study.main_series(runs)
+        read = study.flagged_it_reads(flagged)
+        pool = list(runs) + read
+        group = study.main_series(pool)
         if not group:
             continue
         out[series_key(study)] = _series_fits(study, group, per_run)
         main = [r.name for r in group]
-        others = [g for g in study.series(runs) if [r.name for r in g] != main]
+        others = [g for g in study.series(pool) if [r.name for r in g] != main]
         if others:
             out[series_key(study) + "_other"] = [_series_fits(study, g, per_run) for g in others]
+        for res in [out[series_key(study)]] + out.get(series_key(study) + "_other", []):
+            used = [r.name for r in read if r.name in res["runs"]]
+            if used:
+                res["flagged_read"] = used
     return out
 
 
@@ -74,16 +82,23 @@ def series_result(across: dict, study, group) -> dict:
     return {}
 
 
-def build_summary(runs) -> dict:
-    """{"paper": ..., "runs": {name: run_summary}, "across_runs": {f"{study}_series": ...}}."""
-    per_run = {}
-    for r in runs:
+def build_summary(runs, flagged=()) -> dict:
+    """{"paper": ..., "runs": {name: run_summary}, "across_runs": {f"{study}_series": ...}}.
+
+    ``flagged``: the runs ``find_runs`` skipped as flagged; a study that reads some of them
+    (``Study.reads_flagged``) fits them with its series, and their summaries are under ``flagged_runs_read``."""
+    per_run, read = {}, {}
+    wanted = {r.name for study in studies.STUDIES for r in study.flagged_it_reads(flagged)}
+    for r in list(runs) + [r for r in flagged if r.name in wanted]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            per_run[r.name] = run_summary(r)
+            (read if r.name in wanted else per_run)[r.name] = run_summary(r)
     refused = {name: s["series_refusal"] for name, s in per_run.items() if s["series_refusal"]}
-    return {"paper": PAPER.as_dict(), "runs": per_run, "across_runs": across_runs(runs, per_run),
-            "refused_runs": refused, "series_refusal_criteria": REFUSAL_CRITERIA}
+    out = {"paper": PAPER.as_dict(), "runs": per_run, "across_runs": across_runs(runs, dict(per_run, **read), flagged),
+           "refused_runs": refused, "series_refusal_criteria": REFUSAL_CRITERIA}
+    if read:
+        out["flagged_runs_read"] = read
+    return out
 
 
 #: the criteria of ``series_refusal`` (summary.json and the report state them)
@@ -180,8 +195,17 @@ def _excluded_runs_lines(summary: dict, skipped) -> list:
                   "Their resolution indicators are past the thresholds of `yade_scripts/contract/accuracy.py`: their "
                   "numbers may be off by more than the bench's accuracy.", ""]
         lines += [f"- `{n}`: " + "; ".join(why) for n, why in flagged.items()] + [""]
+    read = {name: study for study in studies.STUDIES
+            for res in [summary["across_runs"].get(series_key(study))] + list(summary["across_runs"].get(series_key(study) + "_other") or [])
+            if res for name in res.get("flagged_read", [])}
     if skipped:
-        lines += ["## Skipped runs", ""] + [f"- `{p}`: {why}" for p, why in skipped] + [""]
+        lines += ["## Skipped runs", ""]
+        for p, why in skipped:
+            name = p.rstrip("/").rsplit("/", 1)[-1]
+            also = (f" (read all the same by the study “{read[name].title}”: its flag concerns samples after "
+                    "the windows that study reads)") if name in read else ""
+            lines.append(f"- `{p}`: {why}{also}")
+        lines.append("")
     return lines
 
 

@@ -252,7 +252,8 @@ def load_run(path: str, require_complete: bool = True, snapshots: bool = False) 
     return run
 
 
-def find_runs(root: str, snapshots: bool = False, allow_flagged: bool = False) -> tuple[list[Run], list[tuple[str, str]]]:
+def find_runs(root: str, snapshots: bool = False, allow_flagged: bool = False,
+              flagged: list | None = None) -> tuple[list[Run], list[tuple[str, str]]]:
     """Every complete run under ``root``; the others come back as (path, reason) and warn.
 
     A complete run that its resolution indicators flagged (``Run.flags``) is skipped too,
@@ -268,6 +269,9 @@ def find_runs(root: str, snapshots: bool = False, allow_flagged: bool = False) -
         Also read each run's ``snapshots.npz``.
     allow_flagged : bool
         Keep the runs that their resolution indicators flagged as inaccurate.
+    flagged : list, optional
+        Where the flagged runs that were skipped go too (loaded, for a study that reads some of them:
+        ``Study.reads_flagged``).
 
     Returns
     -------
@@ -291,6 +295,8 @@ def find_runs(root: str, snapshots: bool = False, allow_flagged: bool = False) -
         try:
             run = load_run(dirpath, snapshots=snapshots)
             if run.flags and not allow_flagged:
+                if flagged is not None and not any(r.identity == run.identity for r in flagged):
+                    flagged.append(run)
                 raise RunError(f"flagged as inaccurate by its resolution indicators ({'; '.join(run.flags)}); "
                                "use it anyway with --allow-flagged")
             for key in (("name", run.name), ("identity", run.identity)):

@@ -101,6 +101,9 @@ class Study:
     where: tuple = ()        # ((field, value), ...) a run must have to belong to the study
     overview: bool = False   # its largest series of free discharges is what figures 4, 5 and 7 show
     main_by: str = "silo"    # how ``main_series`` ranks: "silo" (the largest silo first) or "runs" (most runs first)
+    #: "module:function" (run) -> bool: a run flagged by its resolution indicators that this study can read
+    #: accurately all the same (its flag concerns samples the study does not use); None: it reads none
+    reads_flagged: object = None
 
     def __post_init__(self):
         known = {f.name for f in fields(SiloParams)}
@@ -111,6 +114,12 @@ class Study:
             raise ValueError(f"study {self.name!r}: varies {self.varies}, not all in PHYSICS_FIELDS")
         if self.main_by not in ("silo", "runs"):
             raise ValueError(f"study {self.name!r}: main_by = {self.main_by!r}, use 'silo' or 'runs'")
+        if self.reads_flagged is not None:
+            object.__setattr__(self, "reads_flagged", _function(self.reads_flagged))
+
+    def flagged_it_reads(self, flagged) -> list:
+        """Of the runs their resolution indicators flagged, those this study reads all the same (``reads_flagged``)."""
+        return [r for r in flagged if self.reads_flagged is not None and self.reads_flagged(r)]
 
     # ------------------------------------------------------------------ tables
     @property

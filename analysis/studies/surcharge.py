@@ -125,6 +125,11 @@ def accuracy_in_windows(run) -> dict:
     return out
 
 
+def reads_flagged(run) -> bool:
+    """A flagged run whose flags concern only samples after the windows this study reads (``Study.reads_flagged``)."""
+    return bool(run.params.surcharge_pressure > 0) and not accuracy_in_windows(run)["flagged"]
+
+
 def row_of(run) -> dict:
     """The numbers of one run (the per-row table)."""
     p = run.params

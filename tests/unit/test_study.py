@@ -21,7 +21,7 @@ SINGLE_TABLES = sorted(glob.glob(os.path.join(studies.TABLE_DIR, "single", "*.ta
 BELOW_NEDDERMAN = {"friction.table": 2.4, "head-friction.table": 2.4}
 #: tables that hold several series of their study, and how many: the heads beside the friction series' rows, one
 #: head series per friction coefficient (each joins that coefficient's 1.5-Ds row of friction.table)
-SERIES_PER_TABLE = {"head-friction.table": 3, "surcharge.table": 2}
+SERIES_PER_TABLE = {"head-friction.table": 3, "surcharge.table": 3}
 STUDY_TABLES = [(s, size) for s in studies.STUDIES for size in s.sizes]
 
 

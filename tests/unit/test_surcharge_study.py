@@ -181,3 +181,26 @@ def test_an_overlap_flag_earned_past_the_end_window_keeps_the_row_and_one_inside
     text = "\n".join(surcharge.render({"surcharge_rows": [late, inside]}))
     assert "flagged past the end window only: overlap 1.00 % d up to it" in text
     assert text.count("flagged: kept out of the fits") == 1
+
+
+def test_analyse_reads_a_run_flagged_past_the_end_window_in_the_surcharge_series_only(tmp_path):
+    from analysis.report import report
+    from analysis.runs.io import find_runs
+    root = tmp_path / "runs"
+    for P in (0.0, 1e3):
+        _forced_run(str(root / f"P{P:g}"), P)
+    _overlap_flagged(str(root / "late"), 2e3, past_at=0.88)
+    _overlap_flagged(str(root / "inside"), 3e3, past_at=0.80)
+    flagged = []
+    with pytest.warns(UserWarning, match="flagged as inaccurate"):
+        runs, skipped = find_runs(str(root), flagged=flagged)
+    assert len(runs) == 2 and len(flagged) == 2 and len(skipped) == 2
+    summary = report.build_summary(runs, flagged)
+    series = summary["across_runs"]["surcharge_series"]
+    late = next(r.name for r in flagged if r.path.endswith("late"))
+    assert series["flagged_read"] == [late] and late in series["runs"]
+    assert {r["P_Pa"] for r in series["surcharge_rows"]} == {0.0, 1e3, 2e3}, "the flag inside the window keeps 3 kPa out"
+    assert late not in summary["runs"] and late in summary["flagged_runs_read"]
+    text = report.markdown(summary, skipped)
+    assert text.count("read all the same by the study “A discharge forced by a surcharge”") == 1
+    assert report.build_summary(runs)["across_runs"]["surcharge_series"].get("flagged_read") is None
