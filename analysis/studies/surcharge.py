@@ -192,7 +192,18 @@ def _line_fit(x, y, sy) -> dict:
     chi2 = float(np.sum(w * res ** 2))
     scale = max(1.0, chi2 / dof) if dof > 0 else 1.0
     return {"A": float(a), "A_stderr": float(math.sqrt(cov[0, 0] * scale)), "B": float(b),
-            "B_stderr": float(math.sqrt(cov[1, 1] * scale)), "chi2": chi2, "dof": dof}
+            "B_stderr": float(math.sqrt(cov[1, 1] * scale)), "AB_cov": float(cov[0, 1] * scale), "chi2": chi2, "dof": dof}
+
+
+def doubling_pressure(line: dict) -> tuple:
+    """(P, its standard error) [Pa] where the line Q_end^2 = A + B P gives twice the free discharge's Q_end:
+    P = 3 A / B (first-order errors with the covariance of A and B); (None, None) without a positive A and B."""
+    a, b = line["A"], line["B"]
+    if not (a > 0 and b > 0):
+        return None, None
+    p = 3.0 * a / b
+    rel2 = (line["A_stderr"] / a) ** 2 + (line["B_stderr"] / b) ** 2 - 2.0 * line.get("AB_cov", 0.0) / (a * b)
+    return p, p * math.sqrt(max(rel2, 0.0))
 
 
 def fit(group, per_run) -> dict:
@@ -213,6 +224,8 @@ def fit(group, per_run) -> dict:
         if line["B"] > 0:
             c = math.sqrt(line["B"] / (rho_b * geo))
             line.update(c=c, c_stderr=0.5 * c * line["B_stderr"] / line["B"])
+        line["P_double"], line["P_double_stderr"] = doubling_pressure(line)
+        line["P_max"] = float(p.max())
         # the ODE's Q_end^2 against P over the same rows: its slope, for the same prefactor
         ode_rows = [(r["P_Pa"], r["Q_end_ode"]) for r in ends if r.get("Q_end_ode")]
         if len(ode_rows) >= 2:
@@ -293,6 +306,11 @@ def render(o) -> list:
                      + f"; at the largest P the P term is {line['B'] * p_max / line['A']:.1f} × the free discharge's A. "
                      + ("A straight line fits." if fits_line else
                         "A straight line does not fit within the errors (χ²/dof ≥ 3): Q_end² is not linear in P here."))
+            if line.get("P_double"):
+                pd, pe = line["P_double"], line["P_double_stderr"]
+                text += (f" Q_end doubles (Q_end² = 4A) at P = 3A/B = {pd / 1e3:.1f} ± {pe / 1e3:.1f} kPa, "
+                         + ("within these rows." if pd <= line["P_max"] else
+                            f"beyond the largest P of these rows ({line['P_max'] / 1e3:g} kPa)."))
         else:
             text += ": no slope above twice its error, so Q_end does not grow with P over these rows."
         lines.append(text + " One Do and one Ds: the scaling's Do³/Ds (against Beverloo's Do^5/2) is not tested.")

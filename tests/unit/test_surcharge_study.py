@@ -71,8 +71,10 @@ def test_the_fit_reads_q_at_the_start_and_the_end_and_recovers_the_line_of_q_end
     line = out["q_end_squared_line"]
     assert line["A"] == pytest.approx(A, rel=0.03) and line["B"] == pytest.approx(B, rel=0.03)
     assert line["c"] == pytest.approx(math.sqrt(B / (RHO_B * 6e-3 ** 6 / 20e-3 ** 2)), rel=0.03)
+    assert line["P_double"] == pytest.approx(3 * A / B, rel=0.05) and 0 < line["P_double_stderr"] < 0.05 * line["P_double"]
     text = "\n".join(surcharge.render(out))
     assert "Q_end² against P" in text and "Under P the start rises by" in text and "A straight line fits." in text
+    assert f"Q_end doubles (Q_end² = 4A) at P = 3A/B = {3 * A / B / 1e3:.1f}" in text and "within these rows." in text
 
 
 def test_the_ode_rises_with_the_surcharge_and_is_the_free_discharges_at_zero(tmp_path):
