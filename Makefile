@@ -71,7 +71,7 @@ analyse analyze: python-env
 # The YADE tier has one xdist worker more than YADE slots (tests/README.md): a test waits for a slot, not
 # for a worker, so a slot given back is taken at once instead of idling while a worker's group is elsewhere.
 JOBS ?= 2
-YADE_WORKERS ?= 3
+YADE_WORKERS ?= $(shell echo $$(( $${SILO_YADE_SLOTS:-$$(nproc)} + 1 )))
 test: deps cluster-deps
 	$(VPY) -m pytest -n $(JOBS) tests/unit
 	SILO_REQUIRE_YADE=1 $(VPY) -m pytest -n $(YADE_WORKERS) --dist loadgroup -m "yade and not long" --durations=12 tests/regression

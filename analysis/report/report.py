@@ -88,12 +88,14 @@ def build_summary(runs, flagged=()) -> dict:
     ``flagged``: the runs ``find_runs`` skipped as flagged; a study that reads some of them
     (``Study.reads_flagged``) fits them with its series, and their summaries are under ``flagged_runs_read``."""
     per_run, read = {}, {}
+    names = {r.name for r in runs}
+    flagged = [r for r in flagged if r.name not in names]      # a name is one run: the accepted one keeps it
     wanted = {r.name for study in studies.STUDIES for r in study.flagged_it_reads(flagged)}
     for r in list(runs) + [r for r in flagged if r.name in wanted]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             (read if r.name in wanted else per_run)[r.name] = run_summary(r)
-    refused = {name: s["series_refusal"] for name, s in per_run.items() if s["series_refusal"]}
+    refused = {name: s["series_refusal"] for name, s in dict(per_run, **read).items() if s["series_refusal"]}
     out = {"paper": PAPER.as_dict(), "runs": per_run, "across_runs": across_runs(runs, dict(per_run, **read), flagged),
            "refused_runs": refused, "series_refusal_criteria": REFUSAL_CRITERIA}
     if read:
@@ -198,10 +200,11 @@ def _excluded_runs_lines(summary: dict, skipped) -> list:
     read = {name: study for study in studies.STUDIES
             for res in [summary["across_runs"].get(series_key(study))] + list(summary["across_runs"].get(series_key(study) + "_other") or [])
             if res for name in res.get("flagged_read", [])}
+    folders = {(summary.get("flagged_runs_read") or {}).get(name, {}).get("path"): name for name in read}
     if skipped:
         lines += ["## Skipped runs", ""]
         for p, why in skipped:
-            name = p.rstrip("/").rsplit("/", 1)[-1]
+            name = folders.get(p)
             also = (f" (read all the same by the study “{read[name].title}”: its flag concerns samples after "
                     "the windows that study reads)") if name in read else ""
             lines.append(f"- `{p}`: {why}{also}")

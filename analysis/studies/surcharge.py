@@ -18,7 +18,7 @@ an ordinary free discharge of the same silo).  Per run:
   against the spread of the unscaled W_d'/Q between the same rows.
 
 Across the series: Q_end^2 against P (a straight line in the energy balance, Q_end^2 = A + B P; the papers'
-sqrt(rho_b P) scaling is its slope), Q_start against Beverloo, the spread of w between the rows, and the
+sqrt(rho_b P) scaling is its slope; Q_end doubles at P = 3A/B), Q_start against Beverloo, the spread of w between the rows, and the
 two fills at the largest P.  With one Do and one Ds the geometry of the scaling (Do^3/Ds against Beverloo's
 Do^{5/2}) is not tested here: only its P-dependence and its prefactor at this silo.
 Registered as the ``surcharge`` study (``analysis.studies``); figures ``fig_surcharge_flow`` and
@@ -99,24 +99,29 @@ def master_ratio(run, scaled: bool = True):
     return frac[ok], w[ok]
 
 
+def _end_index(run) -> int:
+    """The first sample at or past the end window's last discharged fraction (the last sample if none is)."""
+    frac = 1.0 - run.timeseries["mass_inside_kg"].to_numpy() / run.initial_mass
+    reached = np.flatnonzero(frac >= END[1])
+    return int(reached[0]) if len(reached) else len(frac) - 1
+
+
 def accuracy_in_windows(run) -> dict:
     """Whether the run's accuracy flags concern the samples the study reads (discharged fractions up to
     ``END[1]``): {flagged, flags_after_windows, max_overlap_in_windows_over_d}.
 
     A flag of the overlap (``contract.accuracy``: the largest sampled overlap past 1.25 % d) is read again
     from the timeseries' ``max_overlap_m`` (the samples the run's own check took) over the samples up to
-    the end window's last discharged fraction: a forced column's last grains, squeezed between the lid and
-    the base past it, cannot change Q before it.  Any other flag (steps per contact, energy growth: kept
+    the end window's last discharged fraction: what happens to the grains after it (a forced column's largest
+    overlaps come as the lid nears the base) cannot change Q before it.  Any other flag (steps per contact, energy growth: kept
     for the whole run only) keeps the row out."""
-    flags = list((run.meta.get("resolution") or {}).get("flags") or [])
-    flagged = bool(run.meta.get("flagged")) or bool(flags)
+    flags = run.flags                 # against the thresholds in force (as find_runs decides)
+    flagged = bool(flags) if isinstance(run.meta.get("resolution"), dict) else bool(run.meta.get("flagged"))
     out = {"flagged": flagged, "flags_after_windows": [], "max_overlap_in_windows_over_d": None}
     ts = run.timeseries
     if "max_overlap_m" not in ts.columns:
         return out
-    frac = 1.0 - ts["mass_inside_kg"].to_numpy() / run.initial_mass
-    reached = np.flatnonzero(frac >= END[1])
-    upto = int(reached[0]) + 1 if len(reached) else len(frac)
+    upto = _end_index(run) + 1
     largest = float(np.max(ts["max_overlap_m"].to_numpy()[:upto])) / run.params.grain_diameter
     out["max_overlap_in_windows_over_d"] = largest
     overlap = [f for f in flags if f.startswith("max_overlap_fraction")]
@@ -176,7 +181,8 @@ def row_of(run) -> dict:
                                   for k in range(1, len(MASTER_BINS))]
     w_p = surcharge_work(run)
     if w_p is not None and "gravity_work_cum_J" in ts.columns:
-        row["W_P_over_W_g"] = float(w_p.iloc[-1] / ts["gravity_work_cum_J"].iloc[-1])
+        k = _end_index(run)             # up to the end window's last discharged fraction, as everything read here
+        row["W_P_over_W_g"] = float(w_p.iloc[k] / ts["gravity_work_cum_J"].iloc[k])
     return row
 
 
@@ -207,8 +213,8 @@ def doubling_pressure(line: dict) -> tuple:
 
 
 def fit(group, per_run) -> dict:
-    """The rows, and across them: Q_end^2 = A + B P, the prefactor of sqrt(rho_b P) Do^3/Ds from B, Q_start
-    against Beverloo, the spread of w, the fills at the largest P."""
+    """The rows, and across them: Q_end^2 = A + B P, the prefactor of sqrt(rho_b P) Do^3/Ds from B, the P where
+    Q_end doubles (3A/B), Q_start against Beverloo, the spread of w, the fills at the largest P."""
     rows = [row_of(r) for r in sorted(group, key=lambda r: (r.params.surcharge_pressure, r.params.fill_seed))]
     out = {"surcharge_rows": rows, "windows": {"start": list(START), "end": list(END), "master": list(MASTER_WINDOW)}}
     ends = [r for r in rows if "Q_end" in r and not r["flagged"]
@@ -278,7 +284,8 @@ def render(o) -> list:
              f"α = {theory.ModelParams().alpha:g} (on a wall smoother than μ(I): μ(I) = tanφ by Jenike's rule, "
              "`theory.model_for_wall`); w = W_d′ ρb / (P̄ Q), P̄ the "
              f"mean normal stress on the wetted wall and the base, averaged over discharged fractions "
-             f"{MASTER_WINDOW[0]:g}–{MASTER_WINDOW[1]:g} (± its sd along the row).", "",
+             f"{MASTER_WINDOW[0]:g}–{MASTER_WINDOW[1]:g} (± its sd along the row); W_P/W_g, the lid's work over "
+             f"gravity's, up to {END[1]:g} discharged.", "",
              "| run | P [kPa] | fill | dt/t_R | ρb | Q start [g/s] | ÷ Beverloo | ÷ ODE | Q end [g/s] | ÷ Beverloo "
              "| ÷ ODE | c end | w | W_P/W_g | stop |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -306,7 +313,7 @@ def render(o) -> list:
                      + f"; at the largest P the P term is {line['B'] * p_max / line['A']:.1f} × the free discharge's A. "
                      + ("A straight line fits." if fits_line else
                         "A straight line does not fit within the errors (χ²/dof ≥ 3): Q_end² is not linear in P here."))
-            if line.get("P_double"):
+            if line.get("P_double") and fits_line:
                 pd, pe = line["P_double"], line["P_double_stderr"]
                 text += (f" Q_end doubles (Q_end² = 4A) at P = 3A/B = {pd / 1e3:.1f} ± {pe / 1e3:.1f} kPa, "
                          + ("within these rows." if pd <= line["P_max"] else

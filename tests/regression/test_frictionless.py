@@ -1,7 +1,7 @@
 """Regression tier: frictionless short discharges of the test scene in YADE, where the energy balance (Approach 2)
 can be held against YADE's own dashpot work (Approach 1): without a lid, with the surcharge's lid, and with
 elastic grains.  Apart from test_discharge.py so that the xdist workers share the tier (these do not need the
-baseline discharge).  Their packings are the committed ones (``packings/``, restored into the session's cache):
+baseline discharge).  Their packings are the committed ones (``packings/``, restored into the tier's cache):
 a frictionless fill takes minutes, its restore seconds.  Tolerances are stated beside each test.
 """
 import math
@@ -22,7 +22,7 @@ FRICTIONLESS, ELASTIC = COMMITTED_PACKINGS["frictionless"], COMMITTED_PACKINGS["
 
 @pytest.fixture(scope="module", autouse=True)
 def committed_packings(workdir):
-    """The frictionless and the elastic packing in the session's cache, restored from the committed files."""
+    """The frictionless and the elastic packing in the tier's cache, restored from the committed files."""
     for name in ("frictionless", "elastic"):
         restore_packing(name, os.path.join(workdir, "cache"))
 
@@ -49,12 +49,14 @@ def test_a_surcharge_lid_rests_on_the_grains_with_its_load_and_its_work_closes_t
     so leaving it out (or counting it twice) misses by far more than 2 %.  The static balances: the lid
     0.1 % (measured 0.009 % and 0.03 % on two packings of this scene; the lid's own weight, if it were
     left out of the load, is 0.7 % of P As here), base and wall the base's own 0.5 % (test_physics;
-    measured 0.03 % and 0.13 %; the load, left out, is 92 % of what they hold).  The logged work is the
+    measured 0.03 % and 0.13 %; the load, left out, is 92 % of what they hold; the lid's weight counted twice,
+    0.64 %, only just).  The logged work is the
     grains' force on the lid integrated over its descent to 5 % (trapezoids over 2.5-ms samples of a force
     that rattles between them: measured 0.5 % and 2.1 % on the two packings, 0.08 % at 1 kPa with friction)."""
     p = 2.0e3
     run = load_run(discharge(os.path.join(workdir, "runs"), "lid", **FRICTIONLESS,
                              contact_dissipation=True, stop_time=0.05, surcharge_pressure=p, timestep_fraction=0.25))
+    assert run.meta["packing_reused"], "the committed frictionless packing was not used"
     s, m = run.meta["surcharge"], run.measured
     assert s["load_N"] == pytest.approx(p * math.pi * (0.5 * run.params.silo_diameter) ** 2, rel=1e-12)
     assert s["settled_lid_grain_force_N"] == pytest.approx(s["load_N"], rel=0.001), s

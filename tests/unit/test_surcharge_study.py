@@ -71,7 +71,11 @@ def test_the_fit_reads_q_at_the_start_and_the_end_and_recovers_the_line_of_q_end
     line = out["q_end_squared_line"]
     assert line["A"] == pytest.approx(A, rel=0.03) and line["B"] == pytest.approx(B, rel=0.03)
     assert line["c"] == pytest.approx(math.sqrt(B / (RHO_B * 6e-3 ** 6 / 20e-3 ** 2)), rel=0.03)
-    assert line["P_double"] == pytest.approx(3 * A / B, rel=0.05) and 0 < line["P_double_stderr"] < 0.05 * line["P_double"]
+    assert line["P_double"] == pytest.approx(3 * line["A"] / line["B"], rel=1e-12)
+    assert line["P_double"] == pytest.approx(3 * A / B, rel=0.05)
+    ra, rb = line["A_stderr"] / line["A"], line["B_stderr"] / line["B"]
+    expected = line["P_double"] * math.sqrt(ra ** 2 + rb ** 2 - 2 * line["AB_cov"] / (line["A"] * line["B"]))
+    assert line["P_double_stderr"] == pytest.approx(expected, rel=1e-9) and line["AB_cov"] != 0
     text = "\n".join(surcharge.render(out))
     assert "Q_end² against P" in text and "Under P the start rises by" in text and "A straight line fits." in text
     assert f"Q_end doubles (Q_end² = 4A) at P = 3A/B = {3 * A / B / 1e3:.1f}" in text and "within these rows." in text
@@ -180,6 +184,14 @@ def test_an_overlap_flag_earned_past_the_end_window_keeps_the_row_and_one_inside
     assert inside["max_overlap_in_windows_over_d"] == pytest.approx(1.6 * surcharge.OVERLAP_LIMIT)
     other = surcharge.row_of(_overlap_flagged(str(tmp_path / "other"), 2e3, past_at=0.88, other_flag=True))
     assert other["flagged"] is True, "a flag the timeseries cannot place keeps the row out"
+    # the first sample at or past the end window's last fraction counts; the one before it does not matter
+    run = _overlap_flagged(str(tmp_path / "edge"), 2e3, past_at=surcharge.END[1])
+    frac = 1.0 - run.timeseries["mass_inside_kg"].to_numpy() / M0
+    assert frac[surcharge._end_index(run)] >= surcharge.END[1] > frac[surcharge._end_index(run) - 1]
+    assert surcharge.row_of(run)["flagged"] is True, "the sample that reaches the end window's end is read"
+    no_column = load_run(_forced_run(str(tmp_path / "nocol"), 2e3, meta={"flagged": True, "resolution": {
+        "flags": ["max_overlap_fraction = 0.02 > 0.0125 (grains too soft)"]}})[0])
+    assert "max_overlap_m" not in no_column.timeseries.columns and surcharge.row_of(no_column)["flagged"] is True
     text = "\n".join(surcharge.render({"surcharge_rows": [late, inside]}))
     assert "flagged past the end window only: overlap 1.00 % d up to it" in text
     assert text.count("flagged: kept out of the fits") == 1
@@ -206,3 +218,6 @@ def test_analyse_reads_a_run_flagged_past_the_end_window_in_the_surcharge_series
     text = report.markdown(summary, skipped)
     assert text.count("read all the same by the study “A discharge forced by a surcharge”") == 1
     assert report.build_summary(runs)["across_runs"]["surcharge_series"].get("flagged_read") is None
+    for key, res in summary["across_runs"].items():          # no other study's series takes it
+        for r in ([res] if isinstance(res, dict) else res):
+            assert key == "surcharge_series" or late not in r.get("runs", []), key
