@@ -64,6 +64,8 @@ def across_runs(runs, per_run: dict, flagged=()) -> dict:
         others = [g for g in study.series(pool) if [r.name for r in g] != main]
         if others:
             out[series_key(study) + "_other"] = [_series_fits(study, g, per_run) for g in others]
+        if study.compare is not None and others:
+            out[series_key(study)].update(study.compare(out[series_key(study)], out[series_key(study) + "_other"]))
         for res in [out[series_key(study)]] + out.get(series_key(study) + "_other", []):
             used = [r.name for r in read if r.name in res["runs"]]
             if used:
@@ -205,8 +207,8 @@ def _excluded_runs_lines(summary: dict, skipped) -> list:
         lines += ["## Skipped runs", ""]
         for p, why in skipped:
             name = folders.get(p)
-            also = (f" (read all the same by the study “{read[name].title}”: its flag concerns samples after "
-                    "the windows that study reads)") if name in read else ""
+            also = (f" (listed all the same by the study “{read[name].title}”, whose table says whether its flag "
+                    "concerns the samples that study fits)") if name in read else ""
             lines.append(f"- `{p}`: {why}{also}")
         lines.append("")
     return lines

@@ -53,7 +53,8 @@ STUDIES = (
           fits=(Fit("surcharge", "surcharge:fit", "surcharge:render"),),
           figures=(Figure("fig_surcharge_flow", "surcharge:figure_flow"),
                    Figure("fig_surcharge_master", "surcharge:figure_master")),
-          where=(("feed", False),), reads_flagged="surcharge:reads_flagged"),
+          where=(("feed", False),), reads_flagged="surcharge:reads_flagged",
+          compare="surcharge:compare_series"),
 )
 
 

@@ -104,6 +104,9 @@ class Study:
     #: "module:function" (run) -> bool: a run flagged by its resolution indicators that this study can read
     #: accurately all the same (its flag concerns samples the study does not use); None: it reads none
     reads_flagged: object = None
+    #: "module:function" (main series' results, [other series' results]) -> dict merged into the main one's: what
+    #: the study sets side by side across its series (the surcharge study: rows in other grains at the same P)
+    compare: object = None
 
     def __post_init__(self):
         known = {f.name for f in fields(SiloParams)}
@@ -114,8 +117,9 @@ class Study:
             raise ValueError(f"study {self.name!r}: varies {self.varies}, not all in PHYSICS_FIELDS")
         if self.main_by not in ("silo", "runs"):
             raise ValueError(f"study {self.name!r}: main_by = {self.main_by!r}, use 'silo' or 'runs'")
-        if self.reads_flagged is not None:
-            object.__setattr__(self, "reads_flagged", _function(self.reads_flagged))
+        for name in ("reads_flagged", "compare"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _function(getattr(self, name)))
 
     def flagged_it_reads(self, flagged) -> list:
         """Of the runs their resolution indicators flagged, those this study reads all the same (``reads_flagged``)."""

@@ -131,8 +131,11 @@ def accuracy_in_windows(run) -> dict:
 
 
 def reads_flagged(run) -> bool:
-    """A flagged run whose flags concern only samples after the windows this study reads (``Study.reads_flagged``)."""
-    return bool(run.params.surcharge_pressure > 0) and not accuracy_in_windows(run)["flagged"]
+    """A forced run flagged for its overlap only (``Study.reads_flagged``): the study lists it, sets it beside
+    stiffer grains at the same P (``compare_series``) and fits it where its samples up to the end window stay
+    within the limit (``accuracy_in_windows``)."""
+    flags = run.flags
+    return bool(run.params.surcharge_pressure > 0 and flags) and all(f.startswith("max_overlap_fraction") for f in flags)
 
 
 def row_of(run) -> dict:
@@ -145,7 +148,8 @@ def row_of(run) -> dict:
     sol = ode(run)
     row = {"run": run.name, "P_Pa": p.surcharge_pressure, "fill_seed": p.fill_seed, "rho_b": rho_b,
            "timestep_fraction": p.timestep_fraction, "Q_beverloo": q_bev, "scaling_kg_per_s": scale or None,
-           "stop_reason": run.meta.get("stop_reason"), "friction_wall": p.friction_wall}
+           "stop_reason": run.meta.get("stop_reason"), "friction_wall": p.friction_wall,
+           "young_modulus_Pa": p.young_modulus}
     row.update(accuracy_in_windows(run))
     ts = run.timeseries
     row["discharged_at_stop"] = float(1.0 - ts["mass_inside_kg"].iloc[-1] / run.initial_mass)
@@ -262,6 +266,33 @@ def fit(group, per_run) -> dict:
     return out
 
 
+def compare_series(main: dict, others: list) -> dict:
+    """The main series' rows beside the rows of another series in other grains (``Study.compare``): pairs of rows
+    at one P, fill and wall friction whose Young's modulus differs, with the ratios of Q at the start and at the
+    end (stiff over soft, first-order errors) and each row's largest overlap up to the end window."""
+    pairs = []
+    key = ("P_Pa", "fill_seed", "friction_wall")
+    for other in others:
+        for a in main.get("surcharge_rows") or []:
+            for b in other.get("surcharge_rows") or []:
+                if any(a[k] != b[k] for k in key) or a["young_modulus_Pa"] == b["young_modulus_Pa"]:
+                    continue
+                soft, stiff = sorted((a, b), key=lambda r: r["young_modulus_Pa"])
+                pair = {"P_Pa": a["P_Pa"], "fill_seed": a["fill_seed"], "friction_wall": a["friction_wall"],
+                        "young_modulus_Pa": [soft["young_modulus_Pa"], stiff["young_modulus_Pa"]],
+                        "runs": [soft["run"], stiff["run"]], "flagged": [soft["flagged"], stiff["flagged"]],
+                        "max_overlap_in_windows_over_d": [soft.get("max_overlap_in_windows_over_d"),
+                                                          stiff.get("max_overlap_in_windows_over_d")]}
+                for w in ("start", "end"):
+                    if f"Q_{w}" in soft and f"Q_{w}" in stiff:
+                        r = stiff[f"Q_{w}"] / soft[f"Q_{w}"]
+                        pair[f"Q_{w}_ratio"] = r
+                        pair[f"Q_{w}_ratio_stderr"] = r * math.hypot(stiff[f"Q_{w}_stderr"] / stiff[f"Q_{w}"],
+                                                                     soft[f"Q_{w}_stderr"] / soft[f"Q_{w}"])
+                pairs.append(pair)
+    return {"stiffness_pairs": pairs} if pairs else {}
+
+
 def _bin_spread(curves) -> dict:
     """The rows' curves at matched bins: the relative sd between the rows in each bin, and its median."""
     rel = []
@@ -367,6 +398,20 @@ def render(o) -> list:
         lines.append(f"Two fills at P = {f['P_Pa'] / 1e3:g} kPa: Q_end {f['Q_end'][0] * 1e3:.3f} and {f['Q_end'][1] * 1e3:.3f} g/s, "
                      f"difference {f['difference'] * 1e3:+.3f} ± {f['difference_stderr'] * 1e3:.3f} g/s"
                      + (f" ({f['z']:+.1f} combined errors)." if f.get("z") is not None else "."))
+    for pr in o.get("stiffness_pairs") or []:
+        ys = [y / 1e6 for y in pr["young_modulus_Pa"]]
+        ov = ["–" if v is None else f"{100 * v:.2f} % d" for v in pr["max_overlap_in_windows_over_d"]]
+        ratios = "; ".join(
+            f"Q at the {w} {pr[f'Q_{w}_ratio']:.3f} ± {pr[f'Q_{w}_ratio_stderr']:.3f}"
+            + (" (within twice its error of 1)" if abs(pr[f"Q_{w}_ratio"] - 1) <= 2 * pr[f"Q_{w}_ratio_stderr"] else
+               " (more than twice its error from 1)")
+            for w in ("start", "end") if f"Q_{w}_ratio" in pr)
+        lines.append("")
+        lines.append(f"Grain stiffness at P = {pr['P_Pa'] / 1e3:g} kPa (fill {pr['fill_seed']}, μ_wall = "
+                     f"{pr['friction_wall']:g}): Y = {ys[1]:g} MPa over Y = {ys[0]:g} MPa, {ratios}; the largest "
+                     f"overlaps up to the end window {ov[0]} and {ov[1]}"
+                     + (" (the softer row is flagged within the windows: this pair says whether its Q holds)."
+                        if pr["flagged"][0] and not pr["flagged"][1] else "."))
     lines.append("")
     lines.append("Figures: `fig_surcharge_flow` (Q along each discharge with the ODE; Q_end² against P), "
                  "`fig_surcharge_master` (w along each discharge).")
@@ -390,8 +435,9 @@ def figure_flow(group, result, summary, runs=()):
         t = ts["time_s"].to_numpy()
         q = smoothed_derivative(t, ts["discharged_mass_kg"].to_numpy(), WINDOW_S)
         frac = 1.0 - ts["mass_inside_kg"].to_numpy() / run.initial_mass
-        label = f"P = {row['P_Pa'] / 1e3:g} kPa" + (f" (fill {row['fill_seed']})" if row["fill_seed"] != 1 else "")
-        ax.plot(frac, q * 1e3, "-", color=f"C{i}", lw=1.2, label=label)
+        label = (f"P = {row['P_Pa'] / 1e3:g} kPa" + (f" (fill {row['fill_seed']})" if row["fill_seed"] != 1 else "")
+                 + (" flagged, not fitted" if row["flagged"] else ""))
+        ax.plot(frac, q * 1e3, ":" if row["flagged"] else "-", color=f"C{i}", lw=1.2, label=label)
         sol = ode(run)
         ax.plot(1.0 - sol.mass / run.initial_mass, sol.flow_rate * 1e3, "--", color=f"C{i}", lw=0.9)
     for lo, hi in (START, END):
@@ -405,7 +451,10 @@ def figure_flow(group, result, summary, runs=()):
         p = np.array([r["P_Pa"] for r in ends]) / 1e3
         q2 = np.array([r["Q_end"] for r in ends]) ** 2 * 1e6
         e2 = 2 * np.array([r["Q_end"] * r["Q_end_stderr"] for r in ends]) * 1e6
-        bx.errorbar(p, q2, yerr=e2, fmt="o", color="C0", label="DEM, end of the discharge")
+        bad = np.array([r["flagged"] for r in ends])
+        bx.errorbar(p[~bad], q2[~bad], yerr=e2[~bad], fmt="o", color="C0", label="DEM, end of the discharge")
+        if bad.any():
+            bx.errorbar(p[bad], q2[bad], yerr=e2[bad], fmt="o", mfc="none", color="C0", label="flagged (not fitted)")
         line = result.get("q_end_squared_line")
         pp = np.linspace(0.0, max(p.max(), 1e-9), 50)
         if line:
@@ -435,7 +484,8 @@ def figure_master(group, result, summary, runs=()):
         if m is None:
             continue
         frac, w = m
-        ax.plot(frac, w, "-", color=f"C{i}", lw=1, label=f"P = {row['P_Pa'] / 1e3:g} kPa, fill {row['fill_seed']}")
+        ax.plot(frac, w, ":" if row["flagged"] else "-", color=f"C{i}", lw=1,
+                label=f"P = {row['P_Pa'] / 1e3:g} kPa, fill {row['fill_seed']}" + (" (flagged)" if row["flagged"] else ""))
         drawn += 1
     if not drawn:
         plt.close(fig)

@@ -212,12 +212,43 @@ def test_analyse_reads_a_run_flagged_past_the_end_window_in_the_surcharge_series
     summary = report.build_summary(runs, flagged)
     series = summary["across_runs"]["surcharge_series"]
     late = next(r.name for r in flagged if r.path.endswith("late"))
-    assert series["flagged_read"] == [late] and late in series["runs"]
-    assert {r["P_Pa"] for r in series["surcharge_rows"]} == {0.0, 1e3, 2e3}, "the flag inside the window keeps 3 kPa out"
+    inside = next(r.name for r in flagged if r.path.endswith("inside"))
+    assert sorted(series["flagged_read"]) == sorted([late, inside]) and late in series["runs"]
+    rows = {r["P_Pa"]: r for r in series["surcharge_rows"]}
+    assert not rows[2e3]["flagged"] and rows[3e3]["flagged"], "listed both, the one flagged inside the windows marked"
+    assert series["q_end_squared_line"]["dof"] == 3 - 2, "the flag inside the windows keeps 3 kPa out of the line"
     assert late not in summary["runs"] and late in summary["flagged_runs_read"]
     text = report.markdown(summary, skipped)
-    assert text.count("read all the same by the study “A discharge forced by a surcharge”") == 1
+    assert text.count("listed all the same by the study “A discharge forced by a surcharge”") == 2
     assert report.build_summary(runs)["across_runs"]["surcharge_series"].get("flagged_read") is None
     for key, res in summary["across_runs"].items():          # no other study's series takes it
         for r in ([res] if isinstance(res, dict) else res):
             assert key == "surcharge_series" or late not in r.get("runs", []), key
+
+
+def test_rows_in_stiffer_grains_at_the_same_pressure_are_set_beside_the_main_series(tmp_path):
+    from analysis.report import report
+    runs = []
+    for y in (7e7, 2.1e8):
+        for P in (0.0, 2e3):
+            path, _, _ = _forced_run(str(tmp_path / f"Y{y:g}_P{P:g}"), P) if y == 7e7 else (None, None, None)
+            if path is None:        # the same Q(M) in grains three times stiffer
+                q = _q_of_frac(P)[0]
+                frac = np.linspace(0.0, 0.92, 4000)
+                t_of_frac = np.concatenate([[0.0], np.cumsum(np.diff(frac) * M0 / q(0.5 * (frac[1:] + frac[:-1])))])
+                t = np.arange(0.0, t_of_frac[-1], 2.5e-3)
+                changes = {"surcharge_pressure": P, "timestep_fraction": 0.2} if P > 0 else {}
+                path = write_run(str(tmp_path / f"Y{y:g}_P{P:g}"), t=t, mass=M0 * (1.0 - np.interp(t, t_of_frac, frac)),
+                                 m0=M0, seed=1, measured={"initial_mass_kg": M0}, young_modulus=y, **changes)
+            runs.append(load_run(path))
+    summary = report.build_summary(runs)
+    main = summary["across_runs"]["surcharge_series"]
+    assert main["young_modulus_Pa"] == 7e7, "the paper's grains are the main series"
+    pairs = main["stiffness_pairs"]
+    assert sorted(p["P_Pa"] for p in pairs) == [0.0, 2e3]
+    for pr in pairs:
+        assert pr["young_modulus_Pa"] == [7e7, 2.1e8]
+        assert pr["Q_start_ratio"] == pytest.approx(1.0, abs=1e-9) and pr["Q_end_ratio"] == pytest.approx(1.0, abs=1e-9)
+        assert pr["Q_end_ratio_stderr"] > 0
+    text = "\n".join(surcharge.render(main))
+    assert text.count("Grain stiffness at P = ") == 2 and "within twice its error of 1" in text
