@@ -97,8 +97,12 @@ def build_summary(runs, flagged=()) -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             (read if r.name in wanted else per_run)[r.name] = run_summary(r)
-    refused = {name: s["series_refusal"] for name, s in dict(per_run, **read).items() if s["series_refusal"]}
-    out = {"paper": PAPER.as_dict(), "runs": per_run, "across_runs": across_runs(runs, dict(per_run, **read), flagged),
+    across = across_runs(runs, dict(per_run, **read), flagged)
+    in_series = {name for res in across.values() for r in ([res] if isinstance(res, dict) else res)
+                 for name in r.get("refused") or {}}
+    refused = {name: s["series_refusal"] for name, s in per_run.items() if s["series_refusal"]}
+    refused.update({name: s["series_refusal"] for name, s in read.items() if name in in_series})   # a read run its series refused
+    out = {"paper": PAPER.as_dict(), "runs": per_run, "across_runs": across,
            "refused_runs": refused, "series_refusal_criteria": REFUSAL_CRITERIA}
     if read:
         out["flagged_runs_read"] = read
