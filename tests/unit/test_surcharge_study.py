@@ -24,7 +24,7 @@ def _q_of_frac(P):
     return lambda f: q_start + slope * (f - mid_start), q_start, q_end
 
 
-def _forced_run(folder, P, seed=1, logged=False, meta=None, dissipation=None):
+def _forced_run(folder, P, seed=1, logged=False, meta=None, dissipation=None, young_modulus=None):
     """A synthetic forced discharge; ``logged``: with energy and pressure columns; ``dissipation(run)``: the
     dissipated energy column to write instead of the generated one (from the run first written)."""
     q, q_start, q_end = _q_of_frac(P)
@@ -33,6 +33,8 @@ def _forced_run(folder, P, seed=1, logged=False, meta=None, dissipation=None):
     t = np.arange(0.0, t_of_frac[-1], 2.5e-3)
     mass = M0 * (1.0 - np.interp(t, t_of_frac, frac))
     changes = {"surcharge_pressure": P, "timestep_fraction": 0.2} if P > 0 else {}
+    if young_modulus is not None:
+        changes["young_modulus"] = young_modulus
     if logged:
         changes.update(log_energy=True, pressures=theory.PAPER.tan_delta, pressure_noise=0.0)
 
@@ -229,17 +231,9 @@ def test_analyse_reads_a_run_flagged_past_the_end_window_in_the_surcharge_series
 def test_rows_in_stiffer_grains_at_the_same_pressure_are_set_beside_the_main_series(tmp_path):
     from analysis.report import report
     runs = []
-    for y in (7e7, 2.1e8):
+    for y in (7e7, 2.1e8):          # the same Q(M) in grains three times stiffer
         for P in (0.0, 2e3):
-            path, _, _ = _forced_run(str(tmp_path / f"Y{y:g}_P{P:g}"), P) if y == 7e7 else (None, None, None)
-            if path is None:        # the same Q(M) in grains three times stiffer
-                q = _q_of_frac(P)[0]
-                frac = np.linspace(0.0, 0.92, 4000)
-                t_of_frac = np.concatenate([[0.0], np.cumsum(np.diff(frac) * M0 / q(0.5 * (frac[1:] + frac[:-1])))])
-                t = np.arange(0.0, t_of_frac[-1], 2.5e-3)
-                changes = {"surcharge_pressure": P, "timestep_fraction": 0.2} if P > 0 else {}
-                path = write_run(str(tmp_path / f"Y{y:g}_P{P:g}"), t=t, mass=M0 * (1.0 - np.interp(t, t_of_frac, frac)),
-                                 m0=M0, seed=1, measured={"initial_mass_kg": M0}, young_modulus=y, **changes)
+            path, _, _ = _forced_run(str(tmp_path / f"Y{y:g}_P{P:g}"), P, young_modulus=y)
             runs.append(load_run(path))
     summary = report.build_summary(runs)
     main = summary["across_runs"]["surcharge_series"]
