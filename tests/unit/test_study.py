@@ -20,8 +20,9 @@ SINGLE_TABLES = sorted(glob.glob(os.path.join(studies.TABLE_DIR, "single", "*.ta
 #: tables allowed below Nedderman's Ds >= 2.5 Do, and why: the paper's own friction silo (Ds 24 mm, Do 10 mm)
 BELOW_NEDDERMAN = {"friction.table": 2.4, "head-friction.table": 2.4}
 #: tables that hold several series of their study, and how many: the heads beside the friction series' rows, one
-#: head series per friction coefficient (each joins that coefficient's 1.5-Ds row of friction.table)
-SERIES_PER_TABLE = {"head-friction.table": 3, "surcharge.table": 3}
+#: head series per friction coefficient (each joins that coefficient's 1.5-Ds row of friction.table); the surcharge's
+#: smooth-wall series in the paper's grains, in grains 3 and 29 times stiffer, and on the rough wall
+SERIES_PER_TABLE = {"head-friction.table": 3, "surcharge.table": 4}
 STUDY_TABLES = [(s, size) for s in studies.STUDIES for size in s.sizes]
 
 
