@@ -32,7 +32,8 @@ from .contract.words import split_words
 def default_options(repo_root: str = REPO_ROOT) -> dict:
     """The run options of ``silo_run.py`` (words that are not ``SiloParams`` fields) and their defaults."""
     return {"results_dir": results_path("runs", root=repo_root), "cache_dir": "", "timing": "0",
-            "fill_only": "0", "resume": "1", "mpi": "0", "mpi_count_every_step": "0", "clear_contacts": "0"}
+            "fill_only": "0", "resume": "1", "mpi": "0", "mpi_count_every_step": "0", "mpi_verify": "0",
+            "clear_contacts": "0"}
 
 
 def check_types(values: Mapping) -> None:

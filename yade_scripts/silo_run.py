@@ -79,12 +79,14 @@ def params_from_command_line(argv: list) -> tuple:
 
 
 def _terminate(signum, frame):
-    """SIGTERM (a batch queue's time limit): the fill or the discharge checkpoints at its next check and stops."""
+    """SIGTERM (a batch queue's time limit), or SIGUSR1 (what ``mpiexec`` forwards to every rank; SIGTERM to it
+    kills them): the fill or the discharge checkpoints at its next check and stops."""
     INTERRUPT.signum = FILL_STOP["signal"] = signum
 
 
 def main(argv: list) -> int:
     signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGUSR1, _terminate)
     got = read_command_line(argv, OPTIONS, _batch_row())     # a bad word: one line [params] error: ..., exit 2
     if got is None:
         return 2

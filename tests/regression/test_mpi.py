@@ -7,17 +7,25 @@ z) oversubscribe this machine's cores: this checks correctness, not speed.
 
 * Step for step: a serial run and an MPI run that both start the discharge from fresh contacts
   (``clear_contacts=1``; a split otherwise loses part of the contacts' shear history) follow one
-  trajectory to round-off.  Measured here: every column of the time series agrees to 2e-8 of its
-  scale over samples 1-3 (1545 steps after the plug opens; sample 0 is the common start), 1e-6 at
-  the fourth, 6e-5 at the fifth; then the two flows diverge as any two granular flows do.  The
-  test asks 1e-6 up to sample 3.  This covers the partial wall forces summed on the master
-  (pressures), the merged contacts (energies, overlaps from the contact forces), the crossings.
+  trajectory to round-off.  Measured here (the workers sampling their own grains, no merge): every
+  column of the time series agrees to the file's 9 digits at samples 1-2 (sample 0 is the common
+  start), to 5e-9 of its scale at sample 3, 2e-7 at the fourth, 3e-6 at the fifth; then the two flows
+  diverge as any two granular flows do.  The test asks 1e-6 up to sample 3, the integer columns
+  equal, and the same crossings (grains, order, times) while the flows agree.  This covers the
+  workers' parts reduced on the master (energies, pressures, overlaps), the crossings kept from
+  the grains whose side changed, and that no scene is merged.
 * Every step counted: over the 0.03 s of the MPI run (6180 steps, the first grains removed below
   the orifice and erased on every rank), the grains the workers own are exactly the master's
   list at every step (number, sum and sum of squares of their ids).
-* What it cannot run is refused by name (checkpoints), and so are the two launch mistakes.
+* Independent of chaos (``mpi_verify=1``, steady flow to 0.035 s): at every sample the scene is
+  also merged and sampled serially; the reduced parts must equal it (counts) or agree to 1e-9 (sums;
+  measured 6e-15; an extreme of numpy's per-contact arithmetic once differed by one ulp), and every
+  grain put back must sit where ``feed.place`` puts it
+  over the merged column.
+* What it cannot run is refused by name (the reference mode's cleared contacts with checkpoints), and so
+  are the two launch mistakes.
 
-About 2 minutes on one core besides the baseline's fill.  Agreement over a whole discharge, within the measured seed spread,
+About 4 minutes on one core besides the baseline's fill.  Agreement over a whole discharge, within the measured seed spread,
 is the benchmark results/benchmarks/mpi/ (a longer run than a test can afford).
 """
 import os
@@ -71,12 +79,26 @@ def test_the_mpi_run_is_the_serial_run_step_for_step(runs):
         x, y = a[col].to_numpy()[:EXACT_SAMPLES], b[col].to_numpy()[:EXACT_SAMPLES]
         scale = max(np.abs(a[col].to_numpy()).max(), 1e-300)
         worst[col] = float(np.abs(x - y).max() / scale)
+    assert m.meta["mpi"]["merges"] == 0, "the workers sample their own grains: no scene is merged"
+    for col in ("grains_inside", "grains_in_flight", "base_contacts", "wall_contacts", "base_seam_doubles"):
+        assert np.array_equal(a[col].to_numpy()[:EXACT_SAMPLES], b[col].to_numpy()[:EXACT_SAMPLES]), col
     bad = {k: v for k, v in worst.items() if not v <= EXACT_TOL}      # a NaN fails too
     assert not bad, f"serial and MPI differ in the first {EXACT_SAMPLES} samples beyond {EXACT_TOL}: {bad}"
     # the comparison has teeth: the energies and pressures move between samples by far more than the tolerance
     for col in ("kinetic_translational_J", "elastic_normal_J", "base_force_N", "wall_sigma_rr_mean_Pa"):
         x = a[col].to_numpy()[:EXACT_SAMPLES]
         assert np.abs(np.diff(x)).max() > 100 * EXACT_TOL * np.abs(x).max(), col
+
+
+def test_the_crossings_ledger_kept_from_the_workers_is_the_serial_one_while_the_flows_agree(runs):
+    s, m = runs["serial"], runs["mpi"]
+    # the first crossings come at sample 4 (12 of them), 22 by sample 7, where the crossing times (9 digits in
+    # the file) differ by 3.8e-9 s (measured): the same grains cross in the same order, at the same times
+    t_end = s.timeseries["time_s"].to_numpy()[EXACT_SAMPLES + 3]
+    a, b = s.crossings[s.crossings["time_s"] < t_end], m.crossings[m.crossings["time_s"] < t_end]
+    assert len(a) > 15, "too few crossings to compare: the test scene's plug opens too late"
+    assert a["grain_id"].tolist() == b["grain_id"].tolist() and a["direction"].tolist() == b["direction"].tolist()
+    assert np.allclose(a["time_s"], b["time_s"], rtol=0, atol=1e-8)
 
 
 def test_every_step_the_workers_own_exactly_the_masters_grains(runs):
@@ -86,8 +108,38 @@ def test_every_step_the_workers_own_exactly_the_masters_grains(runs):
     assert len(runs["mpi"].removals) > 0, "no grain was removed: the erase on every rank was not exercised"
 
 
+VERIFY_STOP = 0.035         # the first put-backs at 0.025 s (the test scene's grains reach the removal plane)
+
+
+@pytest.fixture(scope="module")
+def verified(runs, workdir):
+    """Steady flow under MPI with ``mpi_verify=1``: every sample also merged and sampled serially."""
+    root = os.path.join(workdir, "mpi_verify")
+    words = scene_words("verify", stop_time=VERIFY_STOP, feed=True) + [f"cache_dir={os.path.join(workdir, 'cache')}"]
+    _ok(run_yade_mpi("silo_run.py", words + [f"results_dir={root}", "mpi=1", "mpi_verify=1"]))
+    return load_run(os.path.join(root, "verify"))
+
+
+def test_the_workers_parts_are_the_merged_scenes_to_round_off_and_their_put_backs_the_serial_ones(verified):
+    """The check that does not depend on chaos: the reduced parts against the serial parts of the same
+    scene merged (every contact once: a pair split between workers and counted twice would be off by
+    about 5 % in the elastic energy), counts equal, sums within 1e-9 (measured: 6e-15), and
+    each grain put back at the height ``feed.place`` gives over the merged column (the run stops with an
+    error otherwise)."""
+    m = verified.meta
+    assert m["status"] == "complete" and verified.params.feed
+    v = m["mpi"]["verify"]
+    assert v["samples"] == len(verified.timeseries) - 1 == m["mpi"]["merges"]       # every sample after the split
+    assert v["put_backs_checked"] == len(verified.insertions) > 10
+    diffs = v["largest_relative_difference"]
+    for key in ("EnergyRecorder.normal_all", "EnergyRecorder.shear_all", "EnergyRecorder.all[1]",
+                "PressureRecorder.band_szz", "PressureRecorder.bottom_szz"):
+        assert diffs[key] <= 1e-9, (key, diffs[key])
+
+
 @pytest.mark.parametrize("how, extra, ranks, says", [
-    ("checkpoints under mpi", ["mpi=1", "checkpoint_interval=0.01"], 3, "checkpoint_interval = 0.01"),
+    ("checkpoints of the reference mode", ["mpi=1", "checkpoint_interval=0.01"], 3,      # words: clear_contacts=1
+     "clear_contacts=1 with checkpoint_interval = 0.01"),
     ("mpi on one rank", ["mpi=1"], 1, "at least 2 MPI ranks"),
     ("ranks without mpi=1", [], 2, "without mpi=1"),
 ])

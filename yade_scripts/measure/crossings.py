@@ -56,30 +56,52 @@ class PlaneLedger:
 
     def update(self, t: float, interval: float, ids, pos, vel, ang) -> np.ndarray:
         """Record the crossings since the previous sample; return the mask of grains inside now."""
-        m, g = self.mass, self.gravity
         now = pos[:, 2] > 0.0
         for k, i in enumerate(ids):
             i = int(i)
             was = self.inside.get(i)
             z = float(pos[k, 2])
             if was is not None and was != bool(now[k]):
-                tau, method = crossing_offset(z, float(vel[k, 2]), self.z_prev[i], interval, g)
-                vx, vy = float(vel[k, 0]), float(vel[k, 1])
-                vz = float(vel[k, 2]) - g * tau
-                direction = 1 if was else -1
-                kt = 0.5 * m * (vx * vx + vy * vy + vz * vz)
-                kr = 0.5 * self.inertia * float(ang[k] @ ang[k])
-                self.rows.append({"time_s": t + tau, "grain_id": i, "direction": direction, "mass_kg": m,
-                                  "kinetic_translational_J": kt, "kinetic_rotational_J": kr,
-                                  "vx_m_per_s": vx, "vy_m_per_s": vy, "vz_m_per_s": vz,
-                                  "x_m": float(pos[k, 0]) + vx * tau, "y_m": float(pos[k, 1]) + vy * tau,
-                                  "ballistic": method})
-                self.kinetic_out += direction * (kt + kr)
-                self.momentum_z_out += direction * m * vz
-                self.net_out += direction
+                self._cross(t, interval, i, was, pos[k], vel[k], ang[k], self.z_prev[i])
             self.inside[i] = bool(now[k])
             self.z_prev[i] = z
         return now
+
+    def record_changed(self, t: float, interval: float, ids, pos, vel, ang, z_prev) -> None:
+        """Record the crossings of the grains ``ids`` only, each with its height at the previous sample.
+
+        For a decomposed scene (``yade_scripts.parallel``), where the owners of the grains find the ones
+        whose side changed and keep the previous heights on the grains themselves: given those grains in
+        ascending id order, the rows and running totals are the ones ``update`` records from every grain.
+        The previous heights of the other grains are not kept here then (``z_prev`` goes stale).
+        """
+        now = pos[:, 2] > 0.0
+        for k, i in enumerate(ids):
+            i = int(i)
+            was = self.inside.get(i)
+            if was is None:
+                raise ValueError(f"grain {i} crossed the orifice plane but is not in the ledger")
+            if was != bool(now[k]):
+                self._cross(t, interval, i, was, pos[k], vel[k], ang[k], float(z_prev[k]))
+            self.inside[i] = bool(now[k])
+
+    def _cross(self, t, interval, i, was, x, v, w, z_prev) -> None:
+        """One crossing of grain ``i`` (position ``x``, velocity ``v``, angular velocity ``w`` now)."""
+        m, g = self.mass, self.gravity
+        tau, method = crossing_offset(float(x[2]), float(v[2]), z_prev, interval, g)
+        vx, vy = float(v[0]), float(v[1])
+        vz = float(v[2]) - g * tau
+        direction = 1 if was else -1
+        kt = 0.5 * m * (vx * vx + vy * vy + vz * vz)
+        kr = 0.5 * self.inertia * float(w @ w)
+        self.rows.append({"time_s": t + tau, "grain_id": i, "direction": direction, "mass_kg": m,
+                          "kinetic_translational_J": kt, "kinetic_rotational_J": kr,
+                          "vx_m_per_s": vx, "vy_m_per_s": vy, "vz_m_per_s": vz,
+                          "x_m": float(x[0]) + vx * tau, "y_m": float(x[1]) + vy * tau,
+                          "ballistic": method})
+        self.kinetic_out += direction * (kt + kr)
+        self.momentum_z_out += direction * m * vz
+        self.net_out += direction
 
     def enter(self, i: int, z: float) -> None:
         """A grain put back above the plane (steady flow): inside from now on, no crossing recorded."""

@@ -39,6 +39,24 @@ def check_positions(pos, t: float, dt_text: str, *, wall_circumradius: float, gr
                                  f"{column_top * 1e3:.1f} mm, at t = {t:.4f} s (energy blow-up); {dt_text}")
 
 
+def position_extremes(pos, *, grain_radius: float, orifice_halfspan: float) -> np.ndarray:
+    """The few rows of ``pos`` that decide ``check_positions``: the first non-finite one, or else the
+    grain farthest from the axis, every grain through the base outside the orifice and the highest
+    grain.  ``check_positions`` of them says what it says of ``pos`` (the same error and message), so a
+    decomposed scene's owners send these rows instead of their grains (``yade_scripts.parallel``)."""
+    pos = np.asarray(pos, dtype=float).reshape(-1, 3)
+    if not pos.size:
+        return pos
+    bad = ~np.all(np.isfinite(pos), axis=1)
+    if bad.any():
+        return pos[np.nonzero(bad)[0][:1]]
+    rxy = np.hypot(pos[:, 0], pos[:, 1])
+    through = (pos[:, 2] < 0.0) & (pos[:, 2] > -grain_radius) & (rxy > orifice_halfspan + 2 * grain_radius)
+    keep = np.zeros(len(pos), bool)
+    keep[[int(np.argmax(rxy)), int(np.argmax(pos[:, 2]))]] = True
+    return pos[keep | through]
+
+
 def check_overlap(max_overlap: float, t: float, dt_text: str, *, grain_diameter: float, max_fraction: float) -> None:
     if not math.isfinite(max_overlap) or max_overlap > max_fraction * grain_diameter:
         raise SimulationUnstable(f"overlap {max_overlap / grain_diameter:.3f} d exceeds max_overlap_fraction = "

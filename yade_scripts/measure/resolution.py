@@ -50,6 +50,27 @@ def contact_steps(delta, kno, vn, reduced_mass, dt: float):
     return tc / dt, speed
 
 
+def contact_part(delta, kno, vn, reduced_mass, wall, dt: float) -> dict:
+    """One sample's indicators over the contacts given (``ResolutionLedger.add_parts``): how many,
+    how many under ``COUNT_BELOW_STEPS``, the largest overlap, the fewest steps and the largest speed
+    of the grain-grain and the grain-wall contacts (``wall``: bool array)."""
+    delta = np.asarray(delta, float)
+    part = {"seen": int(delta.size), "under": 0, "max_overlap": 0.0,
+            "min_steps": {"grain_grain": math.inf, "grain_wall": math.inf},
+            "max_speed": {"grain_grain": 0.0, "grain_wall": 0.0}}
+    if not delta.size:
+        return part
+    steps, speed = contact_steps(delta, kno, vn, reduced_mass, dt)
+    wall = np.asarray(wall, bool)
+    part["under"] = int(np.count_nonzero(steps < COUNT_BELOW_STEPS))
+    part["max_overlap"] = float(delta.max())
+    for kind, sel in (("grain_grain", ~wall), ("grain_wall", wall)):
+        if sel.any():
+            part["min_steps"][kind] = float(steps[sel].min())
+            part["max_speed"][kind] = float(speed[sel].max())
+    return part
+
+
 @dataclass
 class ResolutionLedger:
     """Running extremes of the indicators over a run (kept in checkpoints)."""
@@ -66,19 +87,22 @@ class ResolutionLedger:
 
     def add_contacts(self, delta, kno, vn, reduced_mass, wall) -> None:
         """One sample's real contacts; ``wall`` marks grain-wall contacts (bool array)."""
+        self.add_parts([contact_part(delta, kno, vn, reduced_mass, wall, self.dt)])
+
+    def add_parts(self, parts) -> None:
+        """One sample's contacts as the parts of ``contact_part`` (one per subdomain of a decomposed
+        scene, each over the contacts it counts): counts summed, extremes taken, so the ledger is the
+        one ``add_contacts`` keeps from every contact at once."""
         self.samples += 1
-        delta = np.asarray(delta, float)
-        if not delta.size:
-            return
-        steps, speed = contact_steps(delta, kno, vn, reduced_mass, self.dt)
-        wall = np.asarray(wall, bool)
-        self.contacts_seen += int(delta.size)
-        self.contacts_under += int(np.count_nonzero(steps < COUNT_BELOW_STEPS))
-        self.max_overlap_m = max(self.max_overlap_m, float(delta.max()))
-        for kind, sel in (("grain_grain", ~wall), ("grain_wall", wall)):
-            if sel.any():
-                self.min_steps[kind] = min(self.min_steps[kind], float(steps[sel].min()))
-                self.max_speed[kind] = max(self.max_speed[kind], float(speed[sel].max()))
+        for q in parts:
+            if not q["seen"]:
+                continue
+            self.contacts_seen += q["seen"]
+            self.contacts_under += q["under"]
+            self.max_overlap_m = max(self.max_overlap_m, q["max_overlap"])
+            for kind in ("grain_grain", "grain_wall"):
+                self.min_steps[kind] = min(self.min_steps[kind], q["min_steps"][kind])
+                self.max_speed[kind] = max(self.max_speed[kind], q["max_speed"][kind])
 
     def add_energy(self, dissipated: float, gravity_work: float) -> None:
         """The guard's balance at one sample (all grains): a negative dissipation is growth."""

@@ -18,7 +18,7 @@ import numpy as np
 from yade.minieigenHP import Vector3
 from yade.wrapper import Omega, VTKRecorder
 
-from ..contract import schema
+from ..contract import ParameterError, schema
 from ..contract.runfiles import atomic_write_bytes, npz_bytes, write_meta, write_progress, write_table
 from ..measure import feed, guard
 from ..measure.column import bulk_density, core_packing_fraction, free_surface_height, packing_fraction_profile
@@ -208,26 +208,37 @@ class DischargeRun:
         The body is reused: its contacts are erased, then it is moved and stopped.  Returns
         the sample's arrays with those grains where they now are (inside the system).
         """
-        p, m, r = self.p, self.p.grain_mass, self.p.grain_radius
         keep = np.ones(len(pos), bool)
         keep[idx] = False
-        new = feed.place(self.rng, pos[keep & inside], len(idx), radius=r,
-                         inner_radius=self.geo.wall_inradius - 1.02 * r, gap=p.feed_gap,
-                         ceiling=self.geo.band_edges[-1])
+        new = feed.place(self.rng, pos[keep & inside], len(idx), **self._feed_room())
         pos, vel, ang, inside = pos.copy(), vel.copy(), ang.copy(), inside.copy()
         for k, xyz in zip(idx, new):
-            i = self.ids[k]
-            for inter in O.interactions.withBody(i):
-                O.interactions.erase(inter.id1, inter.id2)
-            st = O.bodies[i].state
-            st.pos, st.vel, st.angVel = Vector3(*xyz), Vector3(0, 0, 0), Vector3(0, 0, 0)
-            self.plane.enter(i, float(xyz[2]))
-            u = m * p.gravity * float(xyz[2])
-            self.potential_in += u
-            self.insertions.append({"time_s": t, "grain_id": i, "mass_kg": m, "x_m": float(xyz[0]),
-                                    "y_m": float(xyz[1]), "z_m": float(xyz[2]), "potential_energy_J": u})
+            self._reinsert(t, self.ids[k], xyz)
             pos[k], vel[k], ang[k], inside[k] = xyz, 0.0, 0.0, True
         return pos, vel, ang, inside
+
+    def _feed_room(self) -> dict:
+        """Where ``feed.place`` may put a grain back: inside the wall, under its top."""
+        r = self.p.grain_radius
+        return {"radius": r, "inner_radius": self.geo.wall_inradius - 1.02 * r, "gap": self.p.feed_gap,
+                "ceiling": self.geo.band_edges[-1]}
+
+    def _reinsert(self, t, i: int, xyz) -> None:
+        """Grain ``i`` put back at ``xyz``: moved there, in the system again, its potential energy brought in."""
+        p, m = self.p, self.p.grain_mass
+        self._move_grain(i, xyz)
+        self.plane.enter(i, float(xyz[2]))
+        u = m * p.gravity * float(xyz[2])
+        self.potential_in += u
+        self.insertions.append({"time_s": t, "grain_id": i, "mass_kg": m, "x_m": float(xyz[0]),
+                                "y_m": float(xyz[1]), "z_m": float(xyz[2]), "potential_energy_J": u})
+
+    def _move_grain(self, i: int, xyz) -> None:
+        """Steady flow: grain ``i`` put back at rest at ``xyz``, its contacts erased first."""
+        for inter in O.interactions.withBody(i):
+            O.interactions.erase(inter.id1, inter.id2)
+        st = O.bodies[i].state
+        st.pos, st.vel, st.angVel = Vector3(*xyz), Vector3(0, 0, 0), Vector3(0, 0, 0)
 
     def _contacts(self, inside, vel=None) -> dict:
         """Contact energies (system and all) and base/wall contact counts, one pass over contacts.
@@ -250,10 +261,14 @@ class DischargeRun:
 
     def _guard_positions(self, t, pos) -> None:
         p = self.p
-        half = 0.5 * p.orifice_diameter * (math.sqrt(2) if p.orifice_shape == "square" else 1.0)
         guard.check_positions(pos, t, self._dt_text(), wall_circumradius=self.geo.wall_circumradius,
-                              grain_radius=p.grain_radius, orifice_halfspan=half * 1.01, column_top=self.top0,
+                              grain_radius=p.grain_radius, orifice_halfspan=self._guard_halfspan(), column_top=self.top0,
                               grain_diameter=p.grain_diameter)
+
+    def _guard_halfspan(self) -> float:
+        """The guard's orifice: half its widest span, and 1 %."""
+        p = self.p
+        return 0.5 * p.orifice_diameter * (math.sqrt(2) if p.orifice_shape == "square" else 1.0) * 1.01
 
     def _guard(self, t, pos, row) -> None:
         """Stop with a clear error instead of producing silent garbage (measure.guard); the positions
@@ -350,13 +365,21 @@ class DischargeRun:
         self._w_segment = c0
         state, cur = checkpointer.save(self.state(), {"phase": "discharge", "reason": reason,
                                                       "samples": len(self.rows),
-                                                      "discharge_time_s": O.time - self.t_open})
+                                                      "discharge_time_s": O.time - self.t_open,
+                                                      **self.checkpoint_info()})
         self.dissipation_offset = tuple(a + b for a, b in zip(self.dissipation_offset, before))
         self.geo.apply_lid_load()                 # O.load does not keep permanent forces
         self.checkpoint_count += 1
         self.checkpoint_time += time.time() - c0
         self.checkpoint_bytes = checkpointer.size_bytes()
         self._start_timing()
+
+    #: the run mode a checkpoint records, and the one ``resume`` accepts (``yade_scripts.parallel``: "mpi")
+    MODE = "serial"
+
+    def checkpoint_info(self) -> dict:
+        """What a checkpoint's pointer records of the run mode (an MPI run adds its ranks)."""
+        return {"mode": self.MODE}
 
     def advance(self, progress_every: float = 10.0, checkpointer=None) -> str:
         """Step and sample from where the run stands (the plug open) to a stop rule or a signal.
@@ -441,6 +464,12 @@ class DischargeRun:
     @classmethod
     def resume(cls, p, out_dir: str, checkpointer, cur: dict, timing: bool = False) -> "DischargeRun":
         """The run as it stood at the checkpoint ``cur`` (its scene loaded into O)."""
+        mode = cur.get("mode", "serial")
+        if mode != cls.MODE:
+            name = {"mpi": "an MPI run (mpi=1 under mpiexec)", "serial": "a serial run (one process, without mpi=1)"}
+            raise ParameterError(f"{out_dir} holds a checkpoint of {name.get(mode, mode)} and this is "
+                                 f"{name.get(cls.MODE, cls.MODE)}: resume it as it was run, or pass resume=0 to start "
+                                 "afresh")
         self = cls.__new__(cls)
         self.p, self.out_dir, self.packing, self.timing = p, out_dir, None, timing
         self.inertia = 0.4 * p.grain_mass * p.grain_radius ** 2

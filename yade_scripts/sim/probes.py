@@ -66,7 +66,7 @@ def contact_pairs() -> np.ndarray:
 
 
 def contact_energies(share: dict, plane_of: dict | None = None, index: dict | None = None, vel=None,
-                     overlap_from_force: bool = False) -> dict:
+                     overlap_from_force: bool = False, skip: set | None = None) -> dict:
     """Elastic energies and the largest overlap over the real contacts [J, m].
 
     ``share`` maps a grain id to 1.0 when the grain belongs to the system and 0.0 when
@@ -90,6 +90,10 @@ def contact_energies(share: dict, plane_of: dict | None = None, index: dict | No
     scene merged from MPI subdomains (``yade_scripts.parallel``) has it 0.  On 2812 grains given
     random velocities the two agree to 4e-15 per contact (without the viscous part: 0.8 % low in
     the normal energy, up to 8x off in single colliding contacts).
+
+    With ``skip`` (grain ids) the contacts of those grains are left out: on a subdomain of a decomposed
+    scene, the mirrors of grains owned by a lower rank, whose contacts with this rank's grains that rank
+    counts (``yade_scripts.parallel``: each contact once over the ranks).
     """
     normal_all = shear_all = normal = shear = max_overlap = 0.0      # summed in contact order, as before
     per_plane: dict = {}                  # (grain, plane) -> contacts
@@ -97,6 +101,8 @@ def contact_energies(share: dict, plane_of: dict | None = None, index: dict | No
     res = [] if index is not None else None
     for i in O.interactions.all(True):    # the real ones only, in container order
         id1, id2 = i.id1, i.id2
+        if skip is not None and (id1 in skip or id2 in skip):
+            continue
         if plane_of is not None:
             pl = plane_of.get(id1)
             if pl is not None:

@@ -228,6 +228,12 @@ class FileRecorder(Recorder):
     def collect(self, run, s: Sample) -> None:
         raise NotImplementedError
 
+    def wants(self, run, t: float):
+        """Which grains ``collect`` reads at the sample at ``t``: ``"slab"`` (those within half a grain
+        diameter of the orifice plane), ``"all"`` or ``None``; a decomposed scene gathers only those
+        (``yade_scripts.parallel``), in the run's grain order."""
+        return "all"
+
 
 class OrificeProfileRecorder(FileRecorder):
     """The velocity and packing-fraction profile across the orifice (``orifice_profile.csv``, its rings
@@ -239,11 +245,14 @@ class OrificeProfileRecorder(FileRecorder):
         return bool(p.log_orifice_profile)
 
     def collect(self, run, s):
+        if self.wants(run, s.t):
+            run.profile.add(s.pos, s.vel, s.t)      # reads the grains within d/2 of the plane only
+
+    def wants(self, run, t):
         p = run.p
         frac = run.plane.net_out / run.n0           # discharged fraction (past 1 in steady flow)
         lo, hi = p.profile_window
-        if lo <= frac and (frac <= hi or p.feed):   # steady flow: every sample past lo
-            run.profile.add(s.pos, s.vel, s.t)
+        return "slab" if lo <= frac and (frac <= hi or p.feed) else None    # steady flow: every sample past lo
 
 
 class SnapshotRecorder(FileRecorder):
@@ -257,17 +266,31 @@ class SnapshotRecorder(FileRecorder):
 
     def collect(self, run, s):
         p, t, pos, vel = run.p, s.t, s.pos, s.vel
-        for ts in p.snapshot_times:
-            key = f"t{ts:.4f}"
-            if key not in run.snapshots and t >= ts - 0.5 * p.sample_interval:
-                run.snapshots[key] = np.hstack([pos, vel]).astype(np.float32)
-        if p.slice_interval > 0:
+        for key in self._snapshots_due(run, t):
+            run.snapshots[key] = np.hstack([pos, vel]).astype(np.float32)
+        if self._slice_due(run, t):
             times = run.snapshots.get("slice_times", np.zeros((0, 2)))
-            if t >= len(times) * p.slice_interval - 0.5 * p.sample_interval:
-                sel = np.abs(pos[:, 1]) < p.slice_half_width
-                run.snapshots[f"slice_{len(times):04d}"] = np.column_stack(
-                    [pos[sel, 0], pos[sel, 2], np.linalg.norm(vel[sel], axis=1)]).astype(np.float32)
-                run.snapshots["slice_times"] = np.vstack([times, [t, s.n_in * p.grain_mass]])
+            sel = np.abs(pos[:, 1]) < p.slice_half_width
+            run.snapshots[f"slice_{len(times):04d}"] = np.column_stack(
+                [pos[sel, 0], pos[sel, 2], np.linalg.norm(vel[sel], axis=1)]).astype(np.float32)
+            run.snapshots["slice_times"] = np.vstack([times, [t, s.n_in * p.grain_mass]])
+
+    def wants(self, run, t):
+        return "all" if self._snapshots_due(run, t) or self._slice_due(run, t) else None
+
+    @staticmethod
+    def _snapshots_due(run, t) -> list:
+        p = run.p
+        return [f"t{ts:.4f}" for ts in p.snapshot_times
+                if f"t{ts:.4f}" not in run.snapshots and t >= ts - 0.5 * p.sample_interval]
+
+    @staticmethod
+    def _slice_due(run, t) -> bool:
+        p = run.p
+        if p.slice_interval <= 0:
+            return False
+        times = run.snapshots.get("slice_times", np.zeros((0, 2)))
+        return t >= len(times) * p.slice_interval - 0.5 * p.sample_interval
 
 
 #: the recorders of a sample, in the order they run (the table of contents of a row)
