@@ -23,6 +23,14 @@ with the one-thread throughput 2.6e5 grain-steps/s the speed bench measured at 3
 not cached; a row that still runs out of time resumes in the next submission.
 Threads per task: the table's ``!THREADS`` column when it has one, else ``--threads``
 (default 1: the speed work found two one-thread jobs 1.5-1.7x the throughput of one -j2 job).
+
+``--mpi-ranks N`` runs each row on YADE's MPI decomposition (``mpi=1``: a master and N-1 workers, one
+core each) with ``mpiexec -n $SLURM_NTASKS``; the limit's warning is ``--signal=B:USR1@<grace>``
+and the script forwards it to ``mpiexec`` (which forwards it to every rank; a SIGTERM to ``mpiexec``
+would kill them), so the row stops at its next scheduled checkpoint (``checkpoint_interval``: give
+the grace at least the wall time of one interval and one checkpoint) and a resubmission on the same
+N resumes it.  Its time limit is the cost model's over N-1 workers at an efficiency of 0.5
+(``results/benchmarks/mpi/README.md``, the model).
 """
 from __future__ import annotations
 
@@ -70,10 +78,11 @@ def _hhmm(minutes: int) -> str:
     return f"{minutes // 60:d}:{minutes % 60:02d}:00"
 
 
-def _header(name: str, minutes: int, threads: int, args, log_dir: str, array: str, env=None) -> list[str]:
+def _header(name: str, minutes: int, threads: int, args, log_dir: str, array: str, env=None,
+            ranks: int = 1) -> list[str]:
     lines = ["#!/bin/bash", f"#SBATCH --job-name={name}", f"#SBATCH --array={array}",
-             "#SBATCH --ntasks=1", f"#SBATCH --cpus-per-task={threads}", f"#SBATCH --time={_hhmm(minutes)}",
-             f"#SBATCH --signal=B:TERM@{args.grace}",
+             f"#SBATCH --ntasks={ranks}", f"#SBATCH --cpus-per-task={threads}", f"#SBATCH --time={_hhmm(minutes)}",
+             f"#SBATCH --signal=B:{'USR1' if ranks > 1 else 'TERM'}@{args.grace}",
              f"#SBATCH --output={os.path.join(log_dir, name + '_%A_%a.out')}"]
     if args.mem:
         lines.append(f"#SBATCH --mem={args.mem}")
@@ -110,29 +119,44 @@ def write_scripts(rows, results: str, cache: str, out_dir: str, args) -> dict:
     with open(fill_list, "w") as fh:
         for p in fills:
             fh.write(" ".join(shlex.quote(w) for w in to_words(p) + [f"cache_dir={cache}", "fill_only=1"]) + "\n")
-    body = ['WORDS=$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" {list})',
-            'echo "[slurm] task $SLURM_ARRAY_TASK_ID on $(hostname): $WORDS"',
-            "set +e",
-            f"eval \"yade -n -j {{threads}} -x {shlex.quote(SILO_RUN)} $WORDS\" &",
-            "pid=$!",
-            "trap 'kill -TERM $pid' TERM                  # the time limit's SIGTERM: YADE checkpoints",
-            "wait $pid; rc=$?",
-            "if [ $rc -gt 128 ]; then wait $pid; rc=$?; fi  # woken by the trap: wait for YADE to finish",
-            "if [ $rc -eq 4 ]; then",
-            '  echo "[slurm] interrupted at a checkpoint: submit again to resume"; exit 0',
-            "fi",
-            "exit $rc"]
+    ranks = getattr(args, "mpi_ranks", 0) or 0
+
+    def body(launch: str, trap: str) -> list:
+        return ['WORDS=$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" {list})',
+                'echo "[slurm] task $SLURM_ARRAY_TASK_ID on $(hostname): $WORDS"',
+                "set +e",
+                f'eval "{launch}" &',
+                "pid=$!",
+                trap,
+                "wait $pid; rc=$?",
+                "if [ $rc -gt 128 ]; then wait $pid; rc=$?; fi  # woken by the trap: wait for YADE to finish",
+                "if [ $rc -eq 4 ]; then",
+                '  echo "[slurm] interrupted at a checkpoint: submit again to resume"; exit 0',
+                "fi",
+                "exit $rc"]
+    serial = body(f"yade -n -j {{threads}} -x {shlex.quote(SILO_RUN)} $WORDS",
+                  "trap 'kill -TERM $pid' TERM                  # the time limit's SIGTERM: YADE checkpoints")
+    # the rows on yade.mpy: SIGUSR1 to mpiexec, which forwards it to every rank (SIGTERM to it kills them)
+    mpi = body(f"mpiexec -n $SLURM_NTASKS yade -n -j 1 -x {shlex.quote(SILO_RUN)} $WORDS mpi=1",
+               "trap 'kill -USR1 $pid' USR1 TERM     # the limit's warning, or scancel: every rank checkpoints")
+    if ranks > 1 and args.time is None:
+        minutes = max(5, int(math.ceil(minutes * 2 / (ranks - 1))))       # N-1 workers at an efficiency of 0.5
     scripts = {}
     if fills:
         fill_minutes = args.time if args.time is not None else max(time_limit_minutes(p, False, args.safety, threads)
                                                                    for p in fills)
         lines = _header(f"{tag}-fill", fill_minutes, threads, args, log_dir, f"0-{len(fills) - 1}")
-        lines += [b.format(list=shlex.quote(fill_list), threads=threads) for b in body]
+        lines += [b.format(list=shlex.quote(fill_list), threads=threads) for b in serial]
         scripts["fill"] = os.path.join(out_dir, "fill.sbatch")
         with open(scripts["fill"], "w") as fh:
             fh.write("\n".join(lines) + "\n")
-    lines = _header(f"{tag}-rows", minutes, threads, args, log_dir, f"0-{len(rows) - 1}", ROW_ENV)
-    lines += [b.format(list=shlex.quote(row_list), threads=threads) for b in body]
+    if ranks > 1:
+        lines = _header(f"{tag}-rows", minutes, 1, args, log_dir, f"0-{len(rows) - 1}",
+                        dict(ROW_ENV, OMPI_MCA_mpi_yield_when_idle="1"), ranks=ranks)
+        lines += [b.format(list=shlex.quote(row_list), threads=1) for b in mpi]
+    else:
+        lines = _header(f"{tag}-rows", minutes, threads, args, log_dir, f"0-{len(rows) - 1}", ROW_ENV)
+        lines += [b.format(list=shlex.quote(row_list), threads=threads) for b in serial]
     scripts["rows"] = os.path.join(out_dir, "rows.sbatch")
     with open(scripts["rows"], "w") as fh:
         fh.write("\n".join(lines) + "\n")
@@ -279,6 +303,10 @@ def main(argv=None) -> int:
             a.add_argument("--safety", type=float, default=1.5, help="factor on the cost model's time")
             a.add_argument("--grace", type=int, default=120, help="seconds of SIGTERM warning before the limit")
             a.add_argument("--mem", help="memory per task (e.g. 4G)")
+            a.add_argument("--mpi-ranks", type=int, default=0,
+                           help="run each row on yade.mpy with this many ranks (a master and N-1 workers, one core "
+                                "each; the fills stay serial); the time limit's warning is SIGUSR1, which mpiexec "
+                                "forwards, and each rank checkpoints at its next scheduled checkpoint")
     args = ap.parse_args(argv)
     return submit(args) if args.cmd == "submit" else status_cmd(args)
 

@@ -109,6 +109,22 @@ def test_the_dry_run_writes_an_editable_script_with_the_options(tmp_path, capsys
     assert not os.path.exists(os.path.join(tmp_path, "scratch", "slurm", "t", "submitted.json"))   # nothing sent
 
 
+def test_mpi_rows_get_their_ranks_and_forward_the_limits_warning_to_mpiexec(tmp_path):
+    table = _table(tmp_path / "m.table", [{"description": "a", "stop_time": "0.4", "checkpoint_interval": "0.05"}])
+    results = str(tmp_path / "runs")
+    assert S.main(["submit", table, "--results", results, "--dry-run", "--mpi-ranks", "9", "--grace", "900"]) == 0
+    text = open(os.path.join(tmp_path, "scratch", "slurm", "m", "rows.sbatch")).read()
+    assert "#SBATCH --ntasks=9" in text and "#SBATCH --cpus-per-task=1" in text
+    assert "#SBATCH --signal=B:USR1@900" in text and "trap 'kill -USR1 $pid' USR1 TERM" in text
+    assert 'eval "mpiexec -n $SLURM_NTASKS yade -n -j 1 -x' in text and '$WORDS mpi=1" &' in text
+    assert "export OMPI_MCA_mpi_yield_when_idle=1" in text
+    fill = open(os.path.join(tmp_path, "scratch", "slurm", "m", "fill.sbatch")).read()
+    assert "#SBATCH --ntasks=1" in fill and "mpiexec" not in fill and "B:TERM@900" in fill   # the fill stays serial
+    serial = _table(tmp_path / "s.table", [{"description": "a", "stop_time": "0.4"}])
+    assert S.main(["submit", serial, "--results", results, "--dry-run"]) == 0
+    assert "mpiexec" not in open(os.path.join(tmp_path, "scratch", "slurm", "s", "rows.sbatch")).read()
+
+
 def test_both_rows_complete_through_sbatch_with_one_fill(two_rows):
     table, results, took = two_rows
     sub = json.load(open(os.path.join(os.path.dirname(results), "scratch", "slurm", "tiny", "submitted.json")))

@@ -70,3 +70,42 @@ def test_steady_bench_errors_are_against_the_mean_of_the_reference_runs_with_com
     assert out["Q_kg_per_s_error_se"] == pytest.approx(math.hypot(3e-5, ref["Q_kg_per_s_se"]) / 3.3e-3)
     text = sb.replicate_text({"dt0.30": row(3.0e-3, 3e-5), "dt0.30_r2": row(3.1e-3, 3e-5)})
     assert "Q sd 2.32 %" in text and "quoted errors 0.98 %" in text
+
+
+def _mpi_rows():
+    """Three repeats of the MPI bench's cases as its CSV holds them (synthetic numbers)."""
+    rows = []
+    for rep in range(3):
+        s = 1.0 + 0.05 * rep
+        rows.append({"case": "serial", "ranks": 1, "repeat": rep, "grains": 2812, "steps": 4000, "samples": 8,
+                     "discharge_wall_time_s": 20 * s, "grain_steps_per_s": 5.6e5 / s, "rank0_compute_s": 19.0 * s,
+                     "rank0_exchange_s": 0.0, "rank0_collide_s": 0.0})
+        one = {"case": "master+1", "ranks": 2, "repeat": rep, "grains": 2812, "steps": 4000, "samples": 8,
+               "discharge_wall_time_s": 24 * s, "grain_steps_per_s": 4.7e5 / s, "master_steps_s": 23 * s,
+               "rank0_reduce_s": 0.4, "rank0_compute_s": 0.5, "rank0_exchange_s": 20.0, "rank0_collide_s": 0.3,
+               "rank1_compute_s": 19.5 * s, "rank1_exchange_s": 1.2, "rank1_collide_s": 1.6, "rank1_reduce_s": 0.3,
+               "rank1_owned": 2700, "rank1_mirrors": 0, "rank1_state_bytes_per_step": 0}
+        two = dict(one, case="master+2", ranks=3, grain_steps_per_s=4.9e5 / s,
+                   rank1_compute_s=10.5 * s, rank2_compute_s=10.0 * s, rank2_exchange_s=2.0, rank2_collide_s=1.7,
+                   rank2_reduce_s=0.3, rank1_owned=1350, rank2_owned=1350, rank1_mirrors=150, rank2_mirrors=160,
+                   rank1_state_bytes_per_step=15600, rank2_state_bytes_per_step=16640)
+        rows += [one, two]
+    return rows
+
+
+def test_the_mpi_benchs_model_is_fed_by_its_cases_and_the_readme_names_what_it_could_not_check():
+    from analysis.drivers import mpi_bench
+    rows = _mpi_rows()
+    m = mpi_bench.measured(rows)
+    assert m["serial_compute_per_grain_step_s"] == pytest.approx(19.95 / 4000 / 2812)      # the median repeat
+    assert m["sync_per_step_s"] == pytest.approx(1.2 / 4000)
+    assert m["two_workers_state_bytes_per_step"] == pytest.approx(16120)
+    alpha = mpi_bench.serial_cost_exponent()
+    assert 0.0 < alpha < 0.3                     # the serial cost per grain-step grows slowly with the size
+    steps = [mpi_bench.model(m, w) for w in (1, 8, 64)]
+    one = steps[0]
+    assert one["mirrors_per_worker"] == 0 and one["speed_up"] < 1          # one worker: serial work plus overheads
+    assert one["compute_s"] == pytest.approx(1.2 * one["serial_step_s"])
+    assert steps[1]["speed_up"] > 4 and steps[2]["efficiency"] < steps[1]["efficiency"]
+    text = mpi_bench.readme(rows, 0.02)
+    assert "| master+2 | 2 |" in text and "Not checkable on 2 cores" in text and "| 64 |" in text
