@@ -41,6 +41,23 @@ COMMITTED_PACKINGS = {
 PACKINGS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "packings")
 
 
+#: the checkpoint tiers' small scene (test_checkpoint, test_mpi_checkpoint): about 560 grains, steady flow, so
+#: the put-backs and the generator that places them cross the checkpoints
+CHECKPOINT_SCENE = {"silo_diameter": 9e-3, "orifice_diameter": 3.5e-3, "fill_height": 8e-3, "stop_time": 0.08,
+                    "stop_discharged_fraction": 1.0, "checkpoint_interval": 0.02, "snapshot_times": [0.0, 0.05],
+                    "profile_window": [0.0, 1.0], "feed": True}
+#: the files a resumed run must write byte for byte as the uninterrupted run does
+RESUME_FILES = ("timeseries.csv", "crossings.csv", "removals.csv", "insertions.csv", "wall_bands.csv",
+                "orifice_profile.csv")
+
+
+def same_files(a: str, b: str, what: str = "run") -> None:
+    """Assert that the run folders ``a`` (uninterrupted) and ``b`` (resumed) hold the same ``RESUME_FILES``."""
+    for f in RESUME_FILES:
+        with open(os.path.join(a, f), "rb") as fa, open(os.path.join(b, f), "rb") as fb:
+            assert fa.read() == fb.read(), f"{f} differs between the uninterrupted and the resumed {what}"
+
+
 def scene_words(name: str, **overrides) -> list:
     """``name=value`` words of the test scene with ``overrides`` (only fields that differ from the defaults)."""
     return to_words(SiloParams.from_dict(dict(TEST_SCENE, run_name=name, **overrides)), only_changed=True)

@@ -18,7 +18,7 @@ import time
 import pytest
 
 import budget
-from scenes import REPO, SCRIPTS, yade_executable
+from scenes import CHECKPOINT_SCENE, REPO, SCRIPTS, same_files, yade_executable
 
 from analysis.runs.io import load_run
 
@@ -26,10 +26,7 @@ from yade_scripts.contract import SiloParams
 from yade_scripts.contract.words import to_words
 
 pytestmark = pytest.mark.yade
-SMALL = {"silo_diameter": 9e-3, "orifice_diameter": 3.5e-3, "fill_height": 8e-3, "stop_time": 0.08,
-         "stop_discharged_fraction": 1.0, "checkpoint_interval": 0.02, "snapshot_times": [0.0, 0.05],
-         "profile_window": [0.0, 1.0], "feed": True}
-FILES = ("timeseries.csv", "crossings.csv", "removals.csv", "insertions.csv", "wall_bands.csv", "orifice_profile.csv")
+SMALL = CHECKPOINT_SCENE
 
 
 def start(results, cache, name="ckpt", **over):
@@ -65,12 +62,6 @@ def wait_for_checkpoint(folder, timeout=300):
             pass
         time.sleep(0.2)
     raise AssertionError(f"no checkpoint in {folder} after {timeout} s")
-
-
-def same_files(a, b):
-    for f in FILES:
-        with open(os.path.join(a, f), "rb") as fa, open(os.path.join(b, f), "rb") as fb:
-            assert fa.read() == fb.read(), f"{f} differs between the uninterrupted and the resumed run"
 
 
 @pytest.fixture(scope="module")

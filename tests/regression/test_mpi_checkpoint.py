@@ -9,7 +9,7 @@ resumes, so the run finishes with the uninterrupted run's files byte for byte (a
 the checkpoint, naming its mode).  Two workers: mpy's reallocation between
 more than two subdomains pairs them in an order that is not fixed, so the claim is for two.
 
-The checkpoint tier's small scene (``test_checkpoint.SMALL``: Ds = 9 mm, Do = 3.5 mm, z0 = 8 mm, about
+The checkpoint tier's small scene (``scenes.CHECKPOINT_SCENE``: Ds = 9 mm, Do = 3.5 mm, z0 = 8 mm, about
 560 grains, steady flow, so put-backs and their random generator cross the checkpoints), filled by the
 first run, 0.05 s of discharge with a checkpoint every 0.01 s; 3 ranks oversubscribe this machine's
 cores.  About 3 minutes on the two cores.
@@ -23,17 +23,14 @@ import time
 import pytest
 
 import budget
-from scenes import REPO, SCRIPTS, mpiexec_executable, yade_executable
+from scenes import CHECKPOINT_SCENE, REPO, SCRIPTS, mpiexec_executable, same_files, yade_executable
 
 from yade_scripts.contract import SiloParams
 from yade_scripts.contract.words import to_words
 
 pytestmark = pytest.mark.yade
-#: ``test_checkpoint.SMALL`` with a shorter discharge and checkpoints every 0.01 s
-SMALL = {"silo_diameter": 9e-3, "orifice_diameter": 3.5e-3, "fill_height": 8e-3, "stop_time": 0.05,
-         "stop_discharged_fraction": 1.0, "checkpoint_interval": 0.01, "snapshot_times": [0.0, 0.03],
-         "profile_window": [0.0, 1.0], "feed": True}
-FILES = ("timeseries.csv", "crossings.csv", "removals.csv", "insertions.csv", "wall_bands.csv", "orifice_profile.csv")
+#: the checkpoint tier's scene with a shorter discharge and checkpoints every 0.01 s
+SMALL = dict(CHECKPOINT_SCENE, stop_time=0.05, checkpoint_interval=0.01, snapshot_times=[0.0, 0.03])
 
 
 def start(results, cache, serial=False):
@@ -80,12 +77,6 @@ def wait_for_checkpoint(folder, proc, timeout=600):
 def meta_of(folder):
     with open(os.path.join(folder, "meta.json")) as fh:
         return json.load(fh)
-
-
-def same_files(a, b):
-    for f in FILES:
-        with open(os.path.join(a, f), "rb") as fa, open(os.path.join(b, f), "rb") as fb:
-            assert fa.read() == fb.read(), f"{f} differs between the uninterrupted and the resumed MPI run"
 
 
 @pytest.fixture(scope="module")
@@ -137,6 +128,6 @@ def test_an_mpi_run_stopped_by_sigusr1_then_killed_resumes_each_time_to_the_same
     rc, out = finish(start(res, cache))
     assert rc == 0, out[-4000:]
     assert "[resume] from step-" in out
-    same_files(ref, folder)
+    same_files(ref, folder, "MPI run")
     meta = meta_of(folder)
     assert meta["status"] == "complete" and len(meta["resumes"]) == 2
