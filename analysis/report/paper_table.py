@@ -63,6 +63,8 @@ def _k_lines(main, soft) -> list:
             t = main["k_with_C_fixed_packing_term"]["packing_term"]
             out.append(("", "", _pm(sh["value"], sh["stderr"]), _vs(sh["value"], sh["stderr"], PAPER.k, PAPER.k_stderr),
                         f"the same rows with the small silo's packing term ({100 * t:.2g} %, one offset for the fill)"))
+    out += _borrowed(main, "k_with_C_fixed", lambda b: (b["value"], b["stderr"], PAPER.k, PAPER.k_stderr, 1.0),
+                     lambda b: f"{b['rows']} rows on one fill")
     f = (soft or {}).get("fills_at_size") or {}
     kf = f.get("k_with_C_fixed_measured_term")
     if kf:
@@ -70,6 +72,22 @@ def _k_lines(main, soft) -> list:
                     _pm(kf["value"], kf["stderr"]), _vs(kf["value"], kf["stderr"], PAPER.k, PAPER.k_stderr),
                     f"{_soft(soft)}, {kf['rows']} rows on {kf['packings']} fills, the packing term measured over them "
                     f"({100 * f['term']['relative']:.2g} %)"))
+    return out
+
+
+def _borrowed(main, key, numbers, rows_text) -> list:
+    """Lines of the main series with the packing term measured over the fills of its silo's other series
+    (``fills.compare``): at the term's estimate and at the upper end of its 68 % interval."""
+    p = (main or {}).get("packing_term_from_fills")
+    out = []
+    for at, which in (("at_estimate", "estimate"), ("at_upper", "upper end of its 68 % interval")):
+        b = ((p or {}).get(at) or {}).get(key)
+        if not b:
+            continue
+        x, e, ref, ref_e, scale = numbers(b)
+        out.append(("", "", _pm(x, e, scale=scale), _vs(x, e, ref, ref_e),
+                    f"paper's grains, {rows_text(b)}, with the packing term measured over the {p['fills']} fills of "
+                    f"Y = {p['young_modulus_Pa'] / 1e6:g} MPa at this silo ({which}: {100 * p[at]['term']:.2g} %)"))
     return out
 
 
@@ -88,6 +106,9 @@ def _q6_lines(main, soft) -> list:
                     f"paper's grains, {q6['rows']} row(s) on {wt['packings']} fill, with the small silo's packing term"
                     + (f"; Q/Q_Bev = {wt['beverloo_ratio']:.3f} ± {wt['beverloo_ratio'] * wt['stderr'] / wt['value']:.3f}"
                        if wt.get("beverloo_ratio") else "")))
+    out += _borrowed(main, "Q_at_6mm", lambda b: (b["value"], b["stderr"], PAPER.Q_6mm_kg_per_s, 0.0, 1e3),
+                     lambda b: f"{b['rows']} row(s) on one fill; Q/Q_Bev = {b['beverloo_ratio']:.3f} ± "
+                               f"{b['beverloo_ratio_stderr']:.3f}")
     f = (soft or {}).get("fills_at_size") or {}
     six = [s for s in f.get("sizes") or [] if abs(s["Do_m"] - 6e-3) < 1e-9 and s.get("Q_with_term")]
     if six:

@@ -25,7 +25,8 @@ PAPER = theory.PAPER
 
 def _series_fits(study: studies.Study, group, per_run: dict) -> dict:
     accepted = [r for r in group if not per_run[r.name]["series_refusal"]]
-    o = {"silo_diameter_m": group[0].params.silo_diameter, "young_modulus_Pa": group[0].params.young_modulus,
+    o = {"silo_diameter_m": group[0].params.silo_diameter, "grain_diameter_m": group[0].params.grain_diameter,
+         "young_modulus_Pa": group[0].params.young_modulus,
          "steady_flow": bool(group[0].params.feed),
          "runs": [r.name for r in accepted],
          "refused": {r.name: per_run[r.name]["series_refusal"] for r in group if per_run[r.name]["series_refusal"]}}

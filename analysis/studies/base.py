@@ -107,6 +107,10 @@ class Study:
     #: "module:function" (main series' results, [other series' results]) -> dict merged into the main one's: what
     #: the study sets side by side across its series (the surcharge study: rows in other grains at the same P)
     compare: object = None
+    #: a group at one value of what the study varies is a series too where its runs stand on two or more
+    #: packings (independent fills): its per-row fits are made (the packing term measured over the fills,
+    #: ``analysis.studies.fills``), the fits across values are not
+    replicate_fills: bool = False
 
     def __post_init__(self):
         known = {f.name for f in fields(SiloParams)}
@@ -156,14 +160,16 @@ class Study:
         """Groups of runs (or of ``SiloParams``) that differ only in what the study varies.
 
         Each group keeps the order of ``runs``, holds runs of one YADE version (``meta.json`` ``yade``)
-        and has at least two distinct values of the varied fields; groups come in the order of their first run.
+        and has at least two distinct values of the varied fields, or, with ``replicate_fills``, runs on at least
+        two packings; groups come in the order of their first run.
         """
         groups: dict = {}
         for r in runs:
             p = _params(r)
             if self.admits(p):        # runs of two YADE versions never share a series
                 groups.setdefault(self.key(p) + (("engine", _engine(r)),), []).append(r)
-        return [g for g in groups.values() if len({self.value(_params(r)) for r in g}) >= 2]
+        return [g for g in groups.values() if len({self.value(_params(r)) for r in g}) >= 2
+                or (self.replicate_fills and len({_params(r).packing_key() for r in g}) >= 2)]
 
     def main_series(self, runs) -> list:
         """The series of the largest silo (the paper-size one where there is one), among series of one

@@ -76,7 +76,8 @@ def fit(group, per_run) -> dict:
         entry["ratio_with_term"] = {"value": m, "stderr": e, "z_from_1": (m - 1.0) / e}
         m, e, _ = errors.mean_over_packings([f["Q"] for f in fills], [f["Q_err"] for f in fills], packs, term.relative)
         entry["Q_with_term"] = {"value": m, "stderr": e}
-    out["k_with_C_fixed_measured_term"] = _k_with_term(group, per_run, term.relative)
+    if len({x["Do"] for x in rows}) >= 2:
+        out["k_with_C_fixed_measured_term"] = _k_with_term(group, per_run, term.relative)
     return {"fills_at_size": out}
 
 
@@ -87,6 +88,7 @@ def _size_entry(do: float, fills: list) -> dict:
     mean = float(np.sum(w * q) / np.sum(w))
     chi2 = float(np.sum(w * (q - mean) ** 2))
     return {"Do_m": do, "fills": len(fills), "packings": [f["packing"] for f in fills], "Q_kg_per_s": q.tolist(),
+            "Q_over_Q_beverloo": [f["ratio"] for f in fills],
             "Q_stderr_kg_per_s": se.tolist(), "runs": [f["runs"] for f in fills],
             "relative_sd": float(np.std(q, ddof=1) / np.mean(q)), "median_relative_stderr": float(np.median(se / q)),
             "chi2_in_run_errors": chi2, "dof": len(fills) - 1,
@@ -113,7 +115,7 @@ def _k_with_term(group, per_run, term: float):
 def render(o) -> list:
     f = o.get("fills_at_size")
     if not f:
-        return []
+        return render_borrowed(o)
     small = f["small_silo_term"]
     lines = ["", "Independent fills of this silo (rows of one orifice size on different packings; replicates on one "
              "packing as their weighted mean): their spread against their in-run errors measures the packing term at "
@@ -147,3 +149,120 @@ def render(o) -> list:
                      f"{k['stderr']:.3f} ({common.against(k['value'], k['stderr'], PAPER.k, PAPER.k_stderr)}), "
                      f"{k['rows']} rows on {k['packings']} packings" + common.goodness_text(k))
     return lines
+
+
+def _table_of_rows(o: dict):
+    """The main series' rows (``orifice_rows``) as ``orifice._with_packing_term`` takes them."""
+    import pandas as pd
+    rows = [x for x in o.get("orifice_rows") or [] if x.get("Q_stderr_kg_per_s")]
+    return pd.DataFrame({"Do": [x["Do_m"] for x in rows], "Q": [x["Q_kg_per_s"] for x in rows],
+                         "Q_err": [x["Q_stderr_kg_per_s"] for x in rows],
+                         "rho_b": [x["bulk_density_kg_per_m3"] for x in rows],
+                         "d": [o["grain_diameter_m"]] * len(rows), "packing": [x["packing_key"] for x in rows],
+                         "ratio": [x["Q_over_Q_beverloo"] for x in rows]})
+
+
+def _borrowed(tab, term: float) -> dict:
+    """k with C fixed over ``tab`` (the rows of one fill share ``term``) and Q, Q/Q_Bev at Do = 6 mm with it."""
+    from analysis.studies import orifice
+    out = {"term": term}
+    if tab["Do"].nunique() >= 2:
+        d = float(tab["d"].iloc[0])
+        try:
+            k0 = fits.fit_k(tab["Do"], tab["Q"], tab["Q_err"], tab["rho_b"], d)
+        except (ValueError, RuntimeError):
+            k0 = None
+        if k0 is not None:
+            res = orifice._with_packing_term(tab, fits.fit_k, theory.beverloo_array(tab["Do"], d, tab["rho_b"], PAPER.C, k0.value),
+                                             term=term, bounds=(("shared", True),))
+            if res.get("shared"):
+                out["k_with_C_fixed"] = dict(res["shared"], rows=len(tab), packings=res["packings"])
+    six = tab[(tab["Do"] - 6e-3).abs() < 1e-9]
+    if len(six):
+        m, e, _ = errors.mean_over_packings(six["Q"], six["Q_err"], list(six["packing"]), term)
+        ratio = float(np.mean(six["ratio"] / six["Q"])) * m
+        out["Q_at_6mm"] = {"value": m, "stderr": e, "rows": len(six), "packings": int(six["packing"].nunique()),
+                           "beverloo_ratio": ratio, "beverloo_ratio_stderr": ratio * e / m,
+                           "z_from_1": (ratio - 1.0) / (ratio * e / m)}
+    return out
+
+
+def compare(main: dict, others: list) -> dict:
+    """The packing term of another series of the same silo and flow mode, measured over its fills, applied to the
+    main series where that one measures none (its rows on one packing): ``{"packing_term_from_fills": ...}`` with
+    k and Q(6 mm) at the term's estimate and at the upper end of its 68 % interval; {} where no series measured it."""
+    if (main.get("fills_at_size") or {}).get("term") or not main.get("orifice_rows") or not main.get("grain_diameter_m"):
+        return {}
+    src = [o for o in others if (o.get("fills_at_size") or {}).get("term")
+           and abs((o.get("silo_diameter_m") or 0) - (main.get("silo_diameter_m") or -1)) < 1e-9
+           and o.get("steady_flow") == main.get("steady_flow")]
+    if not src:
+        return {}
+    o = max(src, key=lambda x: x["fills_at_size"]["fills"])
+    f = o["fills_at_size"]
+    t = f["term"]
+    tab = _table_of_rows(main)
+    if not len(tab):
+        return {}
+    out = {"term": t, "young_modulus_Pa": o.get("young_modulus_Pa"), "fills": f["fills"],
+           "runs": o.get("runs"), "at_estimate": _borrowed(tab, t["relative"])}
+    upper = t["interval_68"][1]
+    if upper is not None:
+        out["at_upper"] = _borrowed(tab, upper)
+    six = [s for s in f["sizes"] if abs(s["Do_m"] - 6e-3) < 1e-9 and s.get("ratio_with_term")]
+    if six:
+        out["their_Q_at_6mm"] = {"fills": six[0]["fills"], "Q_with_term": six[0]["Q_with_term"],
+                                 "ratio_with_term": six[0]["ratio_with_term"],
+                                 "ratio_per_fill": six[0].get("Q_over_Q_beverloo")}
+    return {"packing_term_from_fills": out}
+
+
+def _borrowed_lines(b: dict, what: str) -> list:
+    lines = []
+    k = b.get("k_with_C_fixed")
+    if k:
+        lines.append(f"  - {what}: k with C = π√2/8 fixed = {k['value']:.3f} ± {k['stderr']:.3f} "
+                     f"({common.against(k['value'], k['stderr'], PAPER.k, PAPER.k_stderr)}), {k['rows']} rows on "
+                     f"{k['packings']} packing(s) sharing it" + common.goodness_text(k))
+    q = b.get("Q_at_6mm")
+    if q:
+        lines.append(f"  - {what}: Q(Do = 6 mm) = {1e3 * q['value']:.3f} ± {1e3 * q['stderr']:.3f} g/s "
+                     f"({(q['value'] - PAPER.Q_6mm_kg_per_s) / q['stderr']:+.1f} of those errors from the paper's "
+                     f"{1e3 * PAPER.Q_6mm_kg_per_s:.2f}); Q/Q_Bev = {q['beverloo_ratio']:.3f} ± "
+                     f"{q['beverloo_ratio_stderr']:.3f} ({q['z_from_1']:+.1f} errors from Beverloo's k = {PAPER.k:g})")
+    return lines
+
+
+def _verdict(p: dict) -> str:
+    """Whether Q(6 mm) stands above Beverloo beyond the fill-to-fill spread: on the main series at the upper end of
+    the term's interval (the estimate where unbounded) and on the series whose fills measured it."""
+    mine = (p.get("at_upper") or p["at_estimate"]).get("Q_at_6mm")
+    theirs = (p.get("their_Q_at_6mm") or {}).get("ratio_with_term")
+    if not mine or not theirs:
+        return ""
+    where = "the upper end of its 68 % interval" if p.get("at_upper") else "its estimate (the interval is unbounded)"
+    both = min(mine["z_from_1"], theirs["z_from_1"])
+    says = ("above Beverloo beyond the fill-to-fill spread on both" if both > 2.0 else
+            "not beyond twice its error on at least one of them: not shown to be more than the fill-to-fill spread")
+    return (f"- **the 6-mm excess over Beverloo** (k = {PAPER.k:g}), with the measured term at {where}: "
+            f"{mine['beverloo_ratio']:.3f} ± {mine['beverloo_ratio_stderr']:.3f} in the paper's grains "
+            f"({mine['z_from_1']:+.1f}), {theirs['value']:.3f} ± {theirs['stderr']:.3f} over the "
+            f"{p['their_Q_at_6mm']['fills']} fills of Y = {p['young_modulus_Pa'] / 1e6:g} MPa ({theirs['z_from_1']:+.1f}): "
+            + says)
+
+
+def render_borrowed(o) -> list:
+    p = o.get("packing_term_from_fills")
+    if not p:
+        return []
+    t = p["term"]
+    hi = t["interval_68"][1]
+    lines = ["", f"With the packing term measured at this silo over the {p['fills']} independent fills of its "
+             f"Y = {p['young_modulus_Pa'] / 1e6:g} MPa series ({100 * t['relative']:.2f} % of Q, 68 %: "
+             f"{100 * t['interval_68'][0]:.2f}–" + (f"{100 * hi:.2f} %" if hi is not None else "unbounded")
+             + "; a relative term, applied here to the paper's grains, whose rows stand on one packing and share it):"]
+    lines += _borrowed_lines(p["at_estimate"], f"at the estimate ({100 * t['relative']:.2f} %)")
+    if p.get("at_upper"):
+        lines += _borrowed_lines(p["at_upper"], f"at the upper end ({100 * hi:.2f} %)")
+    v = _verdict(p)
+    return lines + ([v] if v else [])

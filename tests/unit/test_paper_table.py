@@ -48,3 +48,18 @@ def test_mu_I_lines_compare_only_above_mu_0_4_and_say_a_bound_is_not_a_fit():
     text = "\n".join(paper_table.lines({"across_runs": {"friction_series": f}}))
     assert "| μ(I) at μ = 0.1 | below 0.2" in text
     assert "| μ(I) at μ = 0.5 | 0.2 | 0.180 ± 0.001 (-10 %) (at its bound: not a fit) | – |" in text
+
+
+def test_the_papers_grains_with_the_term_the_soft_fills_measured_get_their_own_lines():
+    borrowed = {"fills": 3, "young_modulus_Pa": 7e6, "term": {"relative": 0.004, "interval_68": [0.0, 0.02]},
+                "at_estimate": {"term": 0.004, "k_with_C_fixed": {"value": 1.69, "stderr": 0.02, "rows": 6},
+                                "Q_at_6mm": {"value": 3.2e-3, "stderr": 0.04e-3, "rows": 2, "beverloo_ratio": 1.05,
+                                             "beverloo_ratio_stderr": 0.013}},
+                "at_upper": {"term": 0.02, "k_with_C_fixed": {"value": 1.65, "stderr": 0.04, "rows": 6},
+                             "Q_at_6mm": {"value": 3.2e-3, "stderr": 0.08e-3, "rows": 2, "beverloo_ratio": 1.05,
+                                          "beverloo_ratio_stderr": 0.026}}}
+    across = {"orifice_series": dict(_orifice(), packing_term_from_fills=borrowed)}
+    text = "\n".join(paper_table.lines({"across_runs": across}))
+    assert "| 1.690 ± 0.020 | -1.1 | paper's grains, 6 rows on one fill, with the packing term measured over the 3 " \
+           "fills of Y = 7 MPa at this silo (estimate: 0.4 %)" in text              # (1.69 - 1.72) / hypot(0.02, 0.02)
+    assert "| 3.200 ± 0.080 | +1.0 |" in text and "(upper end of its 68 % interval: 2 %)" in text   # 0.08 / 0.08

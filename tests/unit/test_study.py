@@ -81,6 +81,10 @@ def test_series_group_by_every_physics_field_but_the_varied_ones_and_by_flow_mod
     fast = [p.replace(young_modulus=7.0e6, fill_seed=s) for p in paper for s in (1, 2)]
     assert orifice.main_series(fast + paper) == paper       # the paper's material leads, though it has fewer rows
     assert orifice.series(fast + paper) == [fast, paper]
+    fills = [paper[0].replace(young_modulus=7.0e6, fill_seed=s) for s in (1, 2, 3)]
+    assert orifice.series(fills + paper) == [fills, paper]   # one Do on three fills: a series of its own fills
+    assert orifice.series(fills[:1] + paper) == [paper]       # one Do on one fill: none
+    assert friction.series(fills) == []                       # only the orifice study reads replicate fills
     steady = [p.replace(feed=True) for p in ps]
     assert orifice.series(ps + steady) == [ps, steady]                 # steady rows never join free discharges
     assert orifice.series(ps[:1] + steady[2:]) == []                   # one Do of each mode: no series
