@@ -228,10 +228,12 @@ def test_the_cost_table_predicts_every_row_left_and_the_smaller_orifice_costs_mo
     full = {r["row"]: r for r in rows if r["study"] == "orifice" and r["size"] == "full"}
     run = {k: r["predicted_run_cpu_h"] for k, r in full.items()}
     assert run["Do6mm"] > run["Do8mm"] > run["Do10mm"]              # fewer exits per second at a smaller orifice
-    assert [r["predicted_fill_cpu_h"] > 0 for r in full.values()] == [True, False, False, False, False]   # one packing
+    fill = {k: r["predicted_fill_cpu_h"] for k, r in full.items()}
+    assert [fill[k] > 0 for k in ("Do10mm", "Do9mm", "Do8mm", "Do7mm", "Do6mm")] == [True, False, False, False, False]
+    assert fill["Do10mm_fill2"] > 0 and fill["Do10mm_fill3"] > 0                   # a packing each (once per packing)
     costs.write(rows, model, str(tmp_path / "out"))
     text = (tmp_path / "out" / "README.md").read_text()
-    assert "predicted for the rows left" in text and text.count("| orifice full |") == 5
+    assert "predicted for the rows left" in text and text.count("| orifice full |") == 7
 
 
 def test_rows_runs_only_the_rows_named_and_refuses_an_unknown_one(tmp_path, monkeypatch, capsys):
