@@ -211,9 +211,14 @@ def compare(main: dict, others: list) -> dict:
         out["at_upper"] = _borrowed(tab, upper)
     six = [s for s in f["sizes"] if abs(s["Do_m"] - 6e-3) < 1e-9 and s.get("ratio_with_term")]
     if six:
-        out["their_Q_at_6mm"] = {"fills": six[0]["fills"], "Q_with_term": six[0]["Q_with_term"],
-                                 "ratio_with_term": six[0]["ratio_with_term"],
-                                 "ratio_per_fill": six[0].get("Q_over_Q_beverloo")}
+        s = six[0]
+        out["their_Q_at_6mm"] = {"fills": s["fills"], "Q_with_term": s["Q_with_term"],
+                                 "ratio_with_term": s["ratio_with_term"], "ratio_per_fill": s.get("Q_over_Q_beverloo")}
+        if upper is not None and s.get("Q_over_Q_beverloo"):       # their mean at the upper end as well
+            r = np.array(s["Q_over_Q_beverloo"])
+            se = r * np.array(s["Q_stderr_kg_per_s"]) / np.array(s["Q_kg_per_s"])
+            m, e, _ = errors.mean_over_packings(r, se, s["packings"], upper)
+            out["their_Q_at_6mm"]["ratio_at_upper"] = {"value": m, "stderr": e, "z_from_1": (m - 1.0) / e}
     return {"packing_term_from_fills": out}
 
 
@@ -237,7 +242,8 @@ def _verdict(p: dict) -> str:
     """Whether Q(6 mm) stands above Beverloo beyond the fill-to-fill spread: on the main series at the upper end of
     the term's interval (the estimate where unbounded) and on the series whose fills measured it."""
     mine = (p.get("at_upper") or p["at_estimate"]).get("Q_at_6mm")
-    theirs = (p.get("their_Q_at_6mm") or {}).get("ratio_with_term")
+    theirs = p.get("their_Q_at_6mm") or {}
+    theirs = theirs.get("ratio_at_upper") if p.get("at_upper") else theirs.get("ratio_with_term")
     if not mine or not theirs:
         return ""
     where = "the upper end of its 68 % interval" if p.get("at_upper") else "its estimate (the interval is unbounded)"

@@ -96,6 +96,8 @@ def test_a_series_on_one_packing_borrows_the_term_of_a_series_of_the_same_silo_t
     assert q["stderr"] == pytest.approx(q["value"] * math.hypot(0.01, t["relative"]), rel=1e-6)
     assert up["Q_at_6mm"]["stderr"] > q["stderr"] and up["k_with_C_fixed"]["stderr"] > est["k_with_C_fixed"]["stderr"]
     assert q["beverloo_ratio"] == pytest.approx(1.05)
+    theirs = p["their_Q_at_6mm"]        # the verdict reads both series at the upper end of the term's interval
+    assert theirs["ratio_at_upper"]["stderr"] > theirs["ratio_with_term"]["stderr"]
     text = "\n".join(fills.render(dict(main, **fills.compare(main, [soft]))))
     assert "over the 4 independent fills of its Y = 7 MPa series" in text
     assert "not shown to be more than the fill-to-fill spread" in text      # 5 % against a term of about 5 %
