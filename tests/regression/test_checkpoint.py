@@ -124,7 +124,11 @@ def test_sigterm_writes_a_checkpoint_marks_interrupted_and_resumes(reference):
         meta = json.load(fh)
     assert meta["status"] == "interrupted" and "resume" in meta["error"]
     with open(os.path.join(folder, "checkpoint", "current.json")) as fh:
-        assert json.load(fh)["reason"].startswith("signal")
+        cur = json.load(fh)
+    assert cur["reason"].startswith("signal")
+    # a serial run's key digests the scene's code and not the MPI mode's: a change there refuses no serial checkpoint
+    assert "yade_scripts/sim/discharge.py" in cur["key"]["code"]
+    assert not any(f.startswith("yade_scripts/parallel/") for f in cur["key"]["code"])
     rc, out = finish(start(res, cache))
     assert rc == 0, out[-3000:]
     same_files(ref, folder)          # it stopped at its next scheduled checkpoint: the same computation

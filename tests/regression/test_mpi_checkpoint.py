@@ -114,6 +114,9 @@ def test_an_mpi_run_stopped_by_sigusr1_then_killed_resumes_each_time_to_the_same
     with open(os.path.join(folder, "checkpoint", "current.json")) as fh:
         first = json.load(fh)
     assert first["reason"].startswith("signal") and first["mode"] == "mpi" and first["ranks"] == 3
+    code = first["key"]["code"]            # the MPI mode's own files are in its key, beside the scene's
+    assert "yade_scripts/parallel/mpi_run.py" in code and "yade_scripts/parallel/mpi_sample.py" in code
+    assert "yade_scripts/sim/discharge.py" in code
     proc = start(res, cache)                          # resumes; killed after its next checkpoint
     t0 = time.time()
     while wait_for_checkpoint(folder, proc)["iter"] == first["iter"]:

@@ -280,6 +280,7 @@ class MpiDischargeRun(ClearedStart, DischargeRun):
                 b.mask = WALL_MASK
 
     MODE = "mpi"
+    CODE = ("yade_scripts/parallel/*.py",)      # a change to the MPI mode refuses its checkpoints, not the serial ones
     STATE = DischargeRun.STATE + ("mpi", "facets")
 
     def checkpoint_info(self) -> dict:

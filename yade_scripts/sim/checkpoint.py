@@ -17,8 +17,8 @@ reloads what it wrote, so an uninterrupted run and a run resumed from any of its
 carry on from the same bytes: same seed, one thread => the same results.
 
 The key of a checkpoint holds the run's parameters, the schema version and a digest of every
-file of the scene and run code (``CODE``), not the repository commit: a study spans commits
-that do not touch the scene.  A checkpoint with another key is refused, naming what differs.
+file of the scene and run code (``CODE``, and a run mode's own: the MPI mode's ``yade_scripts/parallel``),
+not the repository commit: a study spans commits that do not touch the scene.  A checkpoint with another key is refused, naming what differs.
 """
 from __future__ import annotations
 
@@ -46,19 +46,20 @@ class CheckpointMismatch(RuntimeError):
     """A checkpoint written by another scene definition (the message names the differences)."""
 
 
-def code_digests() -> dict:
-    """{file: sha256[:16]} of the files of ``CODE``."""
+def code_digests(extra: tuple = ()) -> dict:
+    """{file: sha256[:16]} of the files of ``CODE`` and of the patterns ``extra`` (a run mode's own code)."""
     out = {}
-    for pattern in CODE:
+    for pattern in CODE + tuple(extra):
         for path in sorted(glob.glob(os.path.join(REPO_ROOT, pattern))):
             with open(path, "rb") as fh:
                 out[os.path.relpath(path, REPO_ROOT)] = hashlib.sha256(fh.read()).hexdigest()[:16]
     return out
 
 
-def make_key(params: dict) -> dict:
+def make_key(params: dict, extra_code: tuple = ()) -> dict:
+    """The key of a run's checkpoints: its parameters, the versions and the digests of ``CODE`` and ``extra_code``."""
     return {"schema_version": schema.SCHEMA_VERSION, "state_version": STATE_VERSION, "parameters": params,
-            "code": code_digests()}
+            "code": code_digests(extra_code)}
 
 
 def key_differences(saved: dict, wanted: dict) -> list:

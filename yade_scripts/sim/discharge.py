@@ -376,6 +376,8 @@ class DischargeRun:
 
     #: the run mode a checkpoint records, and the one ``resume`` accepts (``yade_scripts.parallel``: "mpi")
     MODE = "serial"
+    #: the run mode's own code, digested into its checkpoints' key beside the scene's (``checkpoint.CODE``)
+    CODE = ()
 
     def checkpoint_info(self) -> dict:
         """What a checkpoint's pointer records of the run mode (an MPI run adds its ranks)."""
@@ -462,14 +464,19 @@ class DischargeRun:
         return {k: getattr(self, k) for k in self.STATE}
 
     @classmethod
-    def resume(cls, p, out_dir: str, checkpointer, cur: dict, timing: bool = False) -> "DischargeRun":
-        """The run as it stood at the checkpoint ``cur`` (its scene loaded into O)."""
+    def check_mode(cls, cur: dict, out_dir: str) -> None:
+        """Refuses the checkpoint ``cur`` of another run mode (serial or MPI), naming both."""
         mode = cur.get("mode", "serial")
         if mode != cls.MODE:
             name = {"mpi": "an MPI run (mpi=1 under mpiexec)", "serial": "a serial run (one process, without mpi=1)"}
             raise ParameterError(f"{out_dir} holds a checkpoint of {name.get(mode, mode)} and this is "
                                  f"{name.get(cls.MODE, cls.MODE)}: resume it as it was run, or pass resume=0 to start "
                                  "afresh")
+
+    @classmethod
+    def resume(cls, p, out_dir: str, checkpointer, cur: dict, timing: bool = False) -> "DischargeRun":
+        """The run as it stood at the checkpoint ``cur`` (its scene loaded into O)."""
+        cls.check_mode(cur, out_dir)
         self = cls.__new__(cls)
         self.p, self.out_dir, self.packing, self.timing = p, out_dir, None, timing
         self.inertia = 0.4 * p.grain_mass * p.grain_radius ** 2

@@ -32,8 +32,11 @@ def _read_json(path: str) -> dict:
         return {}
 
 
-def checkpointer_for(p, out_dir: str) -> Checkpointer:
-    return Checkpointer(os.path.join(out_dir, schema.CHECKPOINT_DIR), make_key(p.to_dict()))
+def checkpointer_for(p, out_dir: str, run_class=None) -> Checkpointer:
+    """The checkpoints of ``p``'s run in ``out_dir``, keyed by its parameters and code (``run_class.CODE``: the
+    run mode's own files, beside the scene's)."""
+    return Checkpointer(os.path.join(out_dir, schema.CHECKPOINT_DIR),
+                        make_key(p.to_dict(), getattr(run_class or DischargeRun, "CODE", ())))
 
 
 def run_from_params(p, options: dict, run_class=None, interrupt: Interrupt | None = None) -> tuple[str, dict]:
@@ -51,12 +54,13 @@ def run_from_params(p, options: dict, run_class=None, interrupt: Interrupt | Non
     if old_meta.get("status") == schema.COMPLETE:
         return rerun_beside(p, options, out_dir, run_class, interrupt)
     os.makedirs(out_dir, exist_ok=True)
-    ck = checkpointer_for(p, out_dir)
+    ck = checkpointer_for(p, out_dir, run_class)
     cur = ck.current()
     if cur is not None and str(options.get("resume", "1")) == "0":
         ck.remove()
         cur = None
     if cur is not None:
+        run_class.check_mode(cur, out_dir)   # refuses another run mode's checkpoint, naming the mode
         ck.check(cur)                    # refuses a checkpoint of another scene definition
     meta, w0, run, status = sidecar.initial_meta(p), time.time(), None, schema.FAILED
     timing = str(options.get("timing", "0")).lower() in ("1", "true", "yes")
