@@ -71,3 +71,23 @@ def test_a_forced_run_stops_when_its_lid_comes_down_to_two_grain_diameters():
     assert loop.stop_reason(run, 0.6, 0.5) == "lid_down"
     run.rows = [{}]                                  # no lid: the rule never fires
     assert loop.stop_reason(run, 0.6, 0.5) is None
+
+
+def test_the_time_left_of_a_free_discharge_is_read_at_its_flow_rate_now():
+    """A column that speeds up (a surcharge) after a slow start: the fraction left at the recent rate, not at the
+    mean since the opening; before five samples, and for no flow, the mean since the opening."""
+    n0, dt = 1000, 0.01
+    times = [dt * i for i in range(1, 101)]
+    fracs = [0.3 * (t / 1.0) ** 2 for t in times]      # d frac/dt = 0.6 t: 0.6 /s at t = 1 s
+    run = _run(stop_discharged_fraction=0.9, stop_time=10.0)
+    run.rows = [{"time_s": t, "grains_inside": n0 * (1 - f)} for t, f in zip(times, fracs)]
+    run.n0 = n0
+    rate = loop.recent_fraction_rate(run, 1.0, 0.3)
+    assert rate == pytest.approx(0.6 * (1 - loop.RECENT_SHARE / 2), rel=0.02)   # the mean slope over [0.8, 1] s
+    # the mean since the opening (0.3 /s) would say 2 s of flow left; the rate now about 1.1 s
+    assert (0.9 - 0.3) / rate == pytest.approx(1.11, rel=0.02)
+    assert loop.recent_fraction_rate(run, 1.0, fracs[-1]) is not None
+    run.rows = run.rows[:4]
+    assert loop.recent_fraction_rate(run, 0.04, fracs[3]) is None                 # fewer than five samples
+    run.rows = [{"time_s": t, "grains_inside": n0} for t in times]
+    assert loop.recent_fraction_rate(run, 1.0, 0.0) is None                       # nothing flows

@@ -46,12 +46,35 @@ def stop_reason(run, t: float, frac: float):
     return None
 
 
+#: the share of the discharge so far over which the progress line reads the flow rate now
+RECENT_SHARE = 0.2
+
+
+def recent_fraction_rate(run, t: float, frac: float):
+    """d(discharged fraction)/dt [1/s] over the last ``RECENT_SHARE`` of the discharge's time so far (at least
+    the last 5 samples), or None before 5 samples or while nothing flows.  The mean since the opening would hold
+    the start-up, and a column under a surcharge speeds up as it drains: the mean rate overstated the time left
+    3-fold (a 2-kPa row said 109 min at 25 % and took 36)."""
+    rows = run.rows
+    if len(rows) < 5 or t <= 0.0:
+        return None
+    i = len(rows) - 5
+    while i > 0 and rows[i - 1]["time_s"] >= (1.0 - RECENT_SHARE) * t:
+        i -= 1
+    dt = t - rows[i]["time_s"]
+    dfrac = frac - (1.0 - rows[i]["grains_inside"] / run.n0)
+    return dfrac / dt if dt > 0.0 and dfrac > 0.0 else None
+
+
 def progress_line(run, t: float, frac: float, now: float) -> str:
-    """``[discharge] t = ...``: how far the run is, its speed and the time it still needs."""
+    """``[discharge] t = ...``: how far the run is, its speed and the time it still needs (a free discharge: at
+    its flow rate now, ``recent_fraction_rate``; steady flow: until its error reaches the target)."""
     p = run.p
     spent = run.wall_time + now - run._w_segment     # since the opening, resumed segments included
-    eta = spent * max(0.0, min((p.stop_discharged_fraction - frac) / max(frac, 1e-9),
-                               (p.stop_time - t) / max(t, 1e-9)))
+    rate_now = recent_fraction_rate(run, t, frac)
+    sim_left = (p.stop_discharged_fraction - frac) / rate_now if rate_now else \
+        t * (p.stop_discharged_fraction - frac) / max(frac, 1e-9)
+    eta = spent / max(t, 1e-9) * max(0.0, min(sim_left, p.stop_time - t))
     rate = (run.sim_iter() - run._steps_stretch) / max(now - run._w_stretch, 1e-9)
     if p.feed:       # steady flow: the fraction means nothing; show the flow rate so far
         q = run.steady_estimate()
