@@ -91,3 +91,21 @@ def test_the_time_left_of_a_free_discharge_is_read_at_its_flow_rate_now():
     assert loop.recent_fraction_rate(run, 0.04, fracs[3]) is None                 # fewer than five samples
     run.rows = [{"time_s": t, "grains_inside": n0} for t in times]
     assert loop.recent_fraction_rate(run, 1.0, 0.0) is None                       # nothing flows
+
+
+def test_the_progress_line_of_a_free_discharge_gives_the_time_left_at_the_rate_now():
+    """``progress_line`` on a stand-in run: 1 s of flow in 100 s of wall time, nothing for 0.5 s and then 0.6 /s,
+    30 % discharged: 1 s of flow to 90 %, 100 s of wall time, where the mean since the opening (0.3 /s) said 200 s."""
+    n0 = 1000
+    times = [0.01 * i for i in range(1, 101)]
+    fracs = [max(0.0, 0.3 * (t - 0.5) / 0.5) for t in times]       # nothing for 0.5 s, then 0.6 /s
+    run = _run(stop_discharged_fraction=0.9, stop_time=10.0)
+    run.rows = [{"time_s": t, "grains_inside": n0 * (1 - f)} for t, f in zip(times, fracs)]
+    run.n0, run.wall_time, run._w_segment, run._w_stretch, run._steps_stretch = n0, 100.0, 0.0, 0.0, 0
+    run.sim_iter = lambda: 1000
+    run.resolution = types.SimpleNamespace(progress_text=lambda: "res")
+    run.grain_steps_per_second = lambda spent, partial=False: 1.0e5
+    line = loop.progress_line(run, 1.0, fracs[-1], 0.0)
+    eta_min = float(line.rsplit("ETA ", 1)[1].split()[0])
+    assert eta_min == pytest.approx(100.0 * (0.9 - 0.3) / 0.6 / 60, rel=0.02)   # at 0.6 /s: 1 s of flow, 100 s
+    assert "discharged  30.0 %" in line
