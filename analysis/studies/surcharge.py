@@ -147,6 +147,7 @@ def row_of(run) -> dict:
     q_bev = theory.beverloo(silo)
     sol = ode(run)
     row = {"run": run.name, "P_Pa": p.surcharge_pressure, "fill_seed": p.fill_seed, "rho_b": rho_b,
+           "orifice_over_d": p.orifice_diameter / p.grain_diameter,
            "timestep_fraction": p.timestep_fraction, "Q_beverloo": q_bev, "scaling_kg_per_s": scale or None,
            "stop_reason": run.meta.get("stop_reason"), "friction_wall": p.friction_wall,
            "young_modulus_Pa": p.young_modulus}
@@ -389,9 +390,12 @@ def render(o) -> list:
         lines.append(f"Jammed under P = {r['P_Pa'] / 1e3:g} kPa (μ_wall = {r['friction_wall']:g}, {r['run']}): "
                      f"{100 * r['discharged_at_stop']:.1f} % discharged, then nothing crossed the orifice for the clog "
                      "time" + (f"; the side wall then held {100 * r['wall_share_at_stop']:.0f} % of the column and its "
-                               "load" if "wall_share_at_stop" in r else "") + ". One reading, not tested here: a rigid lid "
-                     "makes the free surface come down as one piece, so the grains at the wall must slide on it "
-                     "under the surcharge's stress, which a rough wall resists.")
+                               "load" if "wall_share_at_stop" in r else "") + ". "
+                     + ("One reading, not tested here: a rigid lid makes the free surface come down as one piece, so "
+                        "the grains at the wall must slide on it under the surcharge's stress, which a rough wall resists."
+                        if r["friction_wall"] >= 0.5 else
+                        f"The wall is smooth here (μ_wall = {r['friction_wall']:g}), so its friction is not what stops "
+                        f"the column: the orifice (Do = {r['orifice_over_d']:g} d) is bridged under the load."))
     f = o.get("fills_at_top")
     if f:
         lines.append("")

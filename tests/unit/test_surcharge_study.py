@@ -155,6 +155,11 @@ def test_a_forced_run_that_stopped_clogged_is_reported_as_jammed_with_the_walls_
     assert row["discharged_at_stop"] == pytest.approx(1 - ts["mass_inside_kg"].iloc[-1] / M0, rel=1e-12)
     text = "\n".join(surcharge.render({"surcharge_rows": [row]}))
     assert "Jammed under P = 10 kPa" in text and f"{100 * row['discharged_at_stop']:.1f} % discharged" in text
+    # a rough wall's friction may hold the column; on a smooth one the orifice is bridged
+    smooth, rough = (dict(row, friction_wall=mu) for mu in (0.1, 0.5))
+    says = {mu: "\n".join(surcharge.render({"surcharge_rows": [r]})) for mu, r in ((0.1, smooth), (0.5, rough))}
+    assert "a rough wall resists" in says[0.5] and "bridged" not in says[0.5]
+    assert f"the orifice (Do = {row['orifice_over_d']:g} d) is bridged" in says[0.1] and "rough wall" not in says[0.1]
     free = surcharge.row_of(load_run(_forced_run(str(tmp_path / "free"), 0.0, meta={"stop_reason": "clogged"})[0]))
     assert "Jammed" not in "\n".join(surcharge.render({"surcharge_rows": [free]})), "a clog without a lid is no jam"
 
