@@ -134,7 +134,7 @@ def _figure_jobs(runs, summary: dict, rep, flagged=()) -> list:
     if banded:      # K(z) of the run with the tallest column
         tallest = max(banded, key=lambda r: r.initial_column_height)
         jobs.append(("fig_pressure_ratio", lambda: figures.fig_pressure_ratio(tallest)))
-    if rep.snapshots:
+    if any(k.startswith("t") for k in rep.snapshots or {}):      # whole-scene snapshots, not only slice frames
         jobs.append(("grains_slice", lambda: figures.fig_slice(rep)))
     if rep.orifice_profile is not None:
         jobs.append(("orifice_profile", lambda: figures.fig_orifice_profile(rep)))

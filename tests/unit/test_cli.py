@@ -2,6 +2,7 @@
 import json
 import shutil
 import math
+import os
 
 import numpy as np
 import pytest
@@ -233,3 +234,13 @@ def test_the_study_tables_are_package_data():
         data = tomllib.load(fh)["tool"]["setuptools"]["package-data"]["yade_scripts"]
     assert set(data) == {"studies/*.table", "studies/single/*.table"}
     assert studies.TABLE_DIR == os.path.join(os.path.dirname(yade_scripts.__file__), "studies")
+
+
+def test_a_run_whose_snapshots_hold_no_scene_draws_no_grain_slice(tmp_path):
+    """A steady row logs its orifice rings in snapshots.npz and no whole-scene snapshot: the representative run's
+    grain slice is then not drawn (it was drawn and raised)."""
+    runs = tmp_path / "runs"
+    folder = write_run(str(runs / "steady"), q=3e-3, m0=20e-3, noise=1e-7, silo_diameter=30e-3)
+    np.savez(os.path.join(folder, "snapshots.npz"), orifice_ring_times=np.zeros(3))
+    doc = cli.analyse(str(runs), str(tmp_path / "out"))
+    assert "grains_slice.png" not in doc["figures"] and (tmp_path / "out" / "report.md").exists()
