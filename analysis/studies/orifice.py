@@ -19,6 +19,7 @@ from analysis.measures import errors, fits, steady
 from analysis.model import theory
 from analysis.runs.io import ENERGY_COLUMNS, PRESSURE_COLUMNS
 from analysis.studies import common
+from yade_scripts.contract.params import SiloParams
 
 PAPER = theory.PAPER
 
@@ -399,7 +400,9 @@ def _series_label(fits: dict, runs) -> str:
     first = next(r for r in runs if r.name in fits["runs"]) if fits["runs"] else None
     mu = f", μ = {first.params.friction_grain:g}" if first is not None else ""
     mode = {True: ", steady", False: ", free"}.get(fits.get("steady_flow"), "")
-    return f"Ds = {fits['silo_diameter_m'] * 1e3:g} mm{mu}{mode}"
+    y = fits.get("young_modulus_Pa")
+    soft = f", Y = {y / 1e6:g} MPa" if y and y != SiloParams().young_modulus else ""
+    return f"Ds = {fits['silo_diameter_m'] * 1e3:g} mm{mu}{soft}{mode}"
 
 
 def _fig_beverloo(group, result, summary, runs=()):
@@ -439,11 +442,15 @@ def fig_beverloo(table, k_fit=None, Ck_fit=None, label=None, others=()):
     ax.set_ylabel("Q [g/s]")
     ax.set_title(f"(a) {ds}", fontsize=9)
     ax.legend(fontsize=8)
+    drawn = set()
     for i, (t, name) in enumerate([(table, ds)] + list(others)):
         qb = theory.beverloo_array(t["Do"], t["d"], t["rho_b"], theory.C_CIRCLE, theory.PAPER.k)
         ok = np.asarray(qb) > 0                       # an orifice at or below k d has no Beverloo flow
-        bx.errorbar(t["Do"][ok] * 1e3, (t["Q"] / qb)[ok], yerr=(t["Q_err"] / qb)[ok], fmt="os^v"[i % 4], capsize=3,
-                    color=f"C{i}", label=f"DEM, {name}")
+        here = {round(float(x) * 1e3, 6) for x in t["Do"]}
+        shift = 0.08 * i if here & drawn else 0.0     # a series at an orifice drawn already: a little to the right
+        drawn |= here
+        bx.errorbar(t["Do"][ok] * 1e3 + shift, (t["Q"] / qb)[ok], yerr=(t["Q_err"] / qb)[ok], fmt="os^v"[i % 4],
+                    capsize=3, color=f"C{i}", label=f"DEM, {name}" + (f" (drawn at Do + {shift:g} mm)" if shift else ""))
     bx.axhline(1.0, color="gray", ls=":", label=f"Beverloo, C = π√2/8, k = {theory.PAPER.k:g} (paper)")
     bx.set_xlabel("Do [mm]")
     bx.set_ylabel("Q / Q_Beverloo")
