@@ -117,12 +117,12 @@ def test_fig6_draws_the_smaller_series_apart_labelled_by_their_silo_size():
     ys = [np.asarray(c[0].get_ydata(), float) for c in b.containers]     # Q / Q_Beverloo of each series, at the paper's k
     assert np.allclose(ys[0], 1.05) and len(ys[1]) == 1 and np.allclose(ys[1], 0.8)
     assert len(a.containers) == 1                            # panel (a): the main series only
-    assert np.allclose(b.containers[1][0].get_xdata(), [4.0])    # other orifices: drawn where they are
+    assert np.allclose(np.asarray(b.containers[1][0].get_xdata(), float), [4.0])    # other orifices: drawn where they are
     # a series at an orifice the main one has (another material's fills at 6 mm) is drawn beside it, and says so
     fills = table([6e-3, 6e-3], 1.04)
     fig = orifice.fig_beverloo(main, 1.6, None, "Ds = 30 mm", [(fills, "Ds = 30 mm, Y = 7 MPa")])
     b = fig.axes[1]
-    assert np.allclose(b.containers[1][0].get_xdata(), [6.08, 6.08])
+    assert np.allclose(np.asarray(b.containers[1][0].get_xdata(), float), [6.08, 6.08])
     assert "DEM, Ds = 30 mm, Y = 7 MPa (drawn at Do + 0.08 mm)" in b.get_legend_handles_labels()[1]
 
 
