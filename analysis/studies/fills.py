@@ -69,16 +69,21 @@ def fit(group, per_run) -> dict:
     out["small_silo_term_inside"] = bool(term.lower <= errors.PACKING_TERM.relative <= term.upper)  # upper: inf if unbounded
     out["fills"] = len({f["packing"] for _, f in every})
     for entry, fills in zip(out["sizes"], sizes.values()):
-        r = np.array([f["ratio"] for f in fills])
-        se = r * np.array([f["Q_err"] / f["Q"] for f in fills])
-        packs = [f["packing"] for f in fills]
-        m, e, _ = errors.mean_over_packings(r, se, packs, term.relative)
-        entry["ratio_with_term"] = {"value": m, "stderr": e, "z_from_1": (m - 1.0) / e}
-        m, e, _ = errors.mean_over_packings([f["Q"] for f in fills], [f["Q_err"] for f in fills], packs, term.relative)
+        entry["ratio_with_term"] = _ratio_over_fills(entry, term.relative)
+        m, e, _ = errors.mean_over_packings(entry["Q_kg_per_s"], entry["Q_stderr_kg_per_s"], entry["packings"],
+                                            term.relative)
         entry["Q_with_term"] = {"value": m, "stderr": e}
     if len({x["Do"] for x in rows}) >= 2:
         out["k_with_C_fixed_measured_term"] = _k_with_term(group, per_run, term.relative)
     return {"fills_at_size": out}
+
+
+def _ratio_over_fills(entry: dict, term: float) -> dict:
+    """Q/Q_Beverloo over the fills of one size (``_size_entry``) with the packing term ``term``, and its z from 1."""
+    r = np.array(entry["Q_over_Q_beverloo"])
+    se = r * np.array(entry["Q_stderr_kg_per_s"]) / np.array(entry["Q_kg_per_s"])
+    m, e, _ = errors.mean_over_packings(r, se, entry["packings"], term)
+    return {"value": m, "stderr": e, "z_from_1": (m - 1.0) / e}
 
 
 def _size_entry(do: float, fills: list) -> dict:
@@ -99,7 +104,13 @@ def _k_with_term(group, per_run, term: float):
     """Beverloo's k with C fixed over every row of the series, the measured term shared by the rows of one fill
     (``orifice._with_packing_term``); None where the fit cannot be made."""
     from analysis.studies import orifice
-    tab = orifice.orifice_table(group, per_run)
+    return _k_on_table(orifice.orifice_table(group, per_run), term)
+
+
+def _k_on_table(tab, term: float):
+    """k with C fixed over the rows of ``tab`` (``orifice.orifice_table``'s columns), the rows of one packing sharing
+    ``term`` (``orifice._with_packing_term``); None where the fit cannot be made."""
+    from analysis.studies import orifice
     d = float(tab["d"].iloc[0])
     try:
         k0 = fits.fit_k(tab["Do"], tab["Q"], tab["Q_err"], tab["rho_b"], d)
@@ -152,38 +163,33 @@ def render(o) -> list:
 
 
 def _table_of_rows(o: dict):
-    """The main series' rows (``orifice_rows``) as ``orifice._with_packing_term`` takes them."""
+    """The main series' rows (``orifice_rows``) with a Q error, in ``orifice.orifice_table``'s columns."""
     import pandas as pd
     rows = [x for x in o.get("orifice_rows") or [] if x.get("Q_stderr_kg_per_s")]
     return pd.DataFrame({"Do": [x["Do_m"] for x in rows], "Q": [x["Q_kg_per_s"] for x in rows],
                          "Q_err": [x["Q_stderr_kg_per_s"] for x in rows],
                          "rho_b": [x["bulk_density_kg_per_m3"] for x in rows],
-                         "d": [o["grain_diameter_m"]] * len(rows), "packing": [x["packing_key"] for x in rows],
-                         "ratio": [x["Q_over_Q_beverloo"] for x in rows]})
+                         "d": [o["grain_diameter_m"]] * len(rows), "packing": [x["packing_key"] for x in rows]})
 
 
-def _borrowed(tab, term: float) -> dict:
-    """k with C fixed over ``tab`` (the rows of one fill share ``term``) and Q, Q/Q_Bev at Do = 6 mm with it."""
+def _borrowed(o: dict, term: float) -> dict:
+    """The main series ``o`` with ``term``: k with C fixed (the rows of one fill share it) and Q, Q/Q_Bev at
+    Do = 6 mm (``orifice._q_at_6mm_with_packing_term``)."""
     from analysis.studies import orifice
     out = {"term": term}
+    tab = _table_of_rows(o)
     if tab["Do"].nunique() >= 2:
-        d = float(tab["d"].iloc[0])
-        try:
-            k0 = fits.fit_k(tab["Do"], tab["Q"], tab["Q_err"], tab["rho_b"], d)
-        except (ValueError, RuntimeError):
-            k0 = None
-        if k0 is not None:
-            res = orifice._with_packing_term(tab, fits.fit_k, theory.beverloo_array(tab["Do"], d, tab["rho_b"], PAPER.C, k0.value),
-                                             term=term, bounds=(("shared", True),))
-            if res.get("shared"):
-                out["k_with_C_fixed"] = dict(res["shared"], rows=len(tab), packings=res["packings"])
-    six = tab[(tab["Do"] - 6e-3).abs() < 1e-9]
-    if len(six):
-        m, e, _ = errors.mean_over_packings(six["Q"], six["Q_err"], list(six["packing"]), term)
-        ratio = float(np.mean(six["ratio"] / six["Q"])) * m
-        out["Q_at_6mm"] = {"value": m, "stderr": e, "rows": len(six), "packings": int(six["packing"].nunique()),
-                           "beverloo_ratio": ratio, "beverloo_ratio_stderr": ratio * e / m,
-                           "z_from_1": (ratio - 1.0) / (ratio * e / m)}
+        k = _k_on_table(tab, term)
+        if k:
+            out["k_with_C_fixed"] = k
+    six = [x for x in o.get("orifice_rows") or [] if abs(x["Do_m"] - 6e-3) < 1e-9 and x.get("Q_stderr_kg_per_s")
+           and x.get("Q_over_Q_beverloo")]
+    if six:
+        q = orifice._q_at_6mm_with_packing_term(six, [x["Q_kg_per_s"] for x in six],
+                                                [x["Q_stderr_kg_per_s"] for x in six], term=term)
+        ratio_err = q["beverloo_ratio"] * q["stderr"] / q["value"]
+        out["Q_at_6mm"] = dict(q, rows=len(six), beverloo_ratio_stderr=ratio_err,
+                               z_from_1=(q["beverloo_ratio"] - 1.0) / ratio_err)
     return out
 
 
@@ -201,24 +207,20 @@ def compare(main: dict, others: list) -> dict:
     o = max(src, key=lambda x: x["fills_at_size"]["fills"])
     f = o["fills_at_size"]
     t = f["term"]
-    tab = _table_of_rows(main)
-    if not len(tab):
+    if not any(x.get("Q_stderr_kg_per_s") for x in main["orifice_rows"]):
         return {}
     out = {"term": t, "young_modulus_Pa": o.get("young_modulus_Pa"), "fills": f["fills"],
-           "runs": o.get("runs"), "at_estimate": _borrowed(tab, t["relative"])}
+           "runs": o.get("runs"), "at_estimate": _borrowed(main, t["relative"])}
     upper = t["interval_68"][1]
     if upper is not None:
-        out["at_upper"] = _borrowed(tab, upper)
+        out["at_upper"] = _borrowed(main, upper)
     six = [s for s in f["sizes"] if abs(s["Do_m"] - 6e-3) < 1e-9 and s.get("ratio_with_term")]
     if six:
         s = six[0]
         out["their_Q_at_6mm"] = {"fills": s["fills"], "Q_with_term": s["Q_with_term"],
                                  "ratio_with_term": s["ratio_with_term"], "ratio_per_fill": s.get("Q_over_Q_beverloo")}
-        if upper is not None and s.get("Q_over_Q_beverloo"):       # their mean at the upper end as well
-            r = np.array(s["Q_over_Q_beverloo"])
-            se = r * np.array(s["Q_stderr_kg_per_s"]) / np.array(s["Q_kg_per_s"])
-            m, e, _ = errors.mean_over_packings(r, se, s["packings"], upper)
-            out["their_Q_at_6mm"]["ratio_at_upper"] = {"value": m, "stderr": e, "z_from_1": (m - 1.0) / e}
+        if upper is not None:       # their mean at the upper end as well
+            out["their_Q_at_6mm"]["ratio_at_upper"] = _ratio_over_fills(s, upper)
     return {"packing_term_from_fills": out}
 
 

@@ -203,12 +203,14 @@ def _q_at_6mm(six: list, per_run) -> dict:
             "v_o_paper_m_per_s": PAPER.v_o_6mm_m_per_s}
 
 
-def _q_at_6mm_with_packing_term(six: list, q, se) -> dict:
-    """Q at Do = 6 mm over the packings of its rows with the packing term, and Q/Q_Beverloo there."""
+def _q_at_6mm_with_packing_term(six: list, q, se, term: float | None = None) -> dict:
+    """Q at Do = 6 mm over the packings of its rows with the packing term (default ``errors.PACKING_TERM``), and
+    Q/Q_Beverloo there."""
+    term = errors.PACKING_TERM.relative if term is None else term
     packs = [x["packing_key"] for x in six]
-    m, e, c = errors.mean_over_packings(q, se, packs, errors.PACKING_TERM.relative)
+    m, e, c = errors.mean_over_packings(q, se, packs, term)
     return {"value": m, "stderr": e, "chi2": c, "packings": len(set(packs)),
-            "term": errors.PACKING_TERM.relative,
+            "term": term,
             "beverloo_ratio": float(np.mean([x["Q_over_Q_beverloo"] / x["Q_kg_per_s"] for x in six])) * m
             if all(x.get("Q_over_Q_beverloo") for x in six) else None}
 

@@ -36,7 +36,7 @@ def checkpointer_for(p, out_dir: str, run_class=None) -> Checkpointer:
     """The checkpoints of ``p``'s run in ``out_dir``, keyed by its parameters and code (``run_class.CODE``: the
     run mode's own files, beside the scene's)."""
     return Checkpointer(os.path.join(out_dir, schema.CHECKPOINT_DIR),
-                        make_key(p.to_dict(), getattr(run_class or DischargeRun, "CODE", ())))
+                        make_key(p.to_dict(), (run_class or DischargeRun).CODE))
 
 
 def run_from_params(p, options: dict, run_class=None, interrupt: Interrupt | None = None) -> tuple[str, dict]:
