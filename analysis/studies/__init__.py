@@ -54,7 +54,7 @@ STUDIES = (
           figures=(Figure("fig_surcharge_flow", "surcharge:figure_flow"),
                    Figure("fig_surcharge_master", "surcharge:figure_master")),
           where=(("feed", False),), reads_flagged="surcharge:reads_flagged",
-          compare="surcharge:compare_series"),
+          compare="surcharge:compare_series", every_run="surcharge:jams"),
 )
 
 

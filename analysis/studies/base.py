@@ -111,6 +111,10 @@ class Study:
     #: packings (independent fills): its per-row fits are made (the packing term measured over the fills,
     #: ``analysis.studies.fills``), the fits across values are not
     replicate_fills: bool = False
+    #: "module:function" (every run the study admits, those its series refused and those in no series included)
+    #: -> dict merged into the main series' results: what the study reads from runs its fits cannot use (the
+    #: surcharge study: the columns that jammed under the lid, whatever their series)
+    every_run: object = None
 
     def __post_init__(self):
         known = {f.name for f in fields(SiloParams)}
@@ -121,7 +125,7 @@ class Study:
             raise ValueError(f"study {self.name!r}: varies {self.varies}, not all in PHYSICS_FIELDS")
         if self.main_by not in ("silo", "runs"):
             raise ValueError(f"study {self.name!r}: main_by = {self.main_by!r}, use 'silo' or 'runs'")
-        for name in ("reads_flagged", "compare"):
+        for name in ("reads_flagged", "compare", "every_run"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, _function(getattr(self, name)))
 

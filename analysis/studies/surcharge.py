@@ -36,6 +36,7 @@ from analysis.measures.energy import smoothed_derivative, surcharge_work
 from analysis.model import theory
 from analysis.studies import common
 from yade_scripts.contract.accuracy import THRESHOLDS
+from yade_scripts.contract.params import SiloParams
 
 #: discharged fractions where Q is read at the start and at the end of a discharge
 START, END = (0.05, 0.25), (0.65, 0.85)
@@ -138,6 +139,53 @@ def reads_flagged(run) -> bool:
     return bool(run.params.surcharge_pressure > 0 and flags) and all(f.startswith("max_overlap_fraction") for f in flags)
 
 
+def _stop_state(run) -> dict:
+    """How the run stopped: the discharged fraction at its last sample and the share of the column's support
+    (wall and base) the side wall gave there."""
+    ts = run.timeseries
+    out = {"discharged_at_stop": float(1.0 - ts["mass_inside_kg"].iloc[-1] / run.initial_mass)}
+    if "wall_force_z_N" in ts.columns and "base_force_N" in ts.columns:
+        held = float(ts["wall_force_z_N"].iloc[-1] + ts["base_force_N"].iloc[-1])
+        if held > 0:
+            out["wall_share_at_stop"] = float(ts["wall_force_z_N"].iloc[-1]) / held
+    return out
+
+
+def _is_jam(row) -> bool:
+    return row["P_Pa"] > 0 and row.get("stop_reason") == "clogged"
+
+
+def jams(runs) -> dict:
+    """Of every forced run of the study (``Study.every_run``: its series refuse a clogged run, and a series needs
+    two pressures), the columns that jammed under the lid, and at each orifice (Do/d) the bracket between the
+    largest P that ran to its stop and the smallest that jammed: {"jams": [...], "jam_brackets": [...]}."""
+    rows = []
+    for run in runs:
+        p = run.params
+        if p.surcharge_pressure <= 0:
+            continue
+        row = {"run": run.name, "P_Pa": p.surcharge_pressure, "fill_seed": p.fill_seed,
+               "friction_wall": p.friction_wall, "young_modulus_Pa": p.young_modulus,
+               "orifice_over_d": p.orifice_diameter / p.grain_diameter, "stop_reason": run.meta.get("stop_reason")}
+        row.update(_stop_state(run))
+        rows.append(row)
+    brackets = []
+    for ratio in sorted({r["orifice_over_d"] for r in rows}):
+        at = [r for r in rows if r["orifice_over_d"] == ratio]
+        jammed = [r for r in at if _is_jam(r)]
+        ran = [r for r in at if not _is_jam(r)]
+        if jammed:
+            brackets.append({"orifice_over_d": ratio,
+                             "ran_to_stop_max_Pa": max((r["P_Pa"] for r in ran), default=None),
+                             "jammed_min_Pa": min(r["P_Pa"] for r in jammed),
+                             "jammed": len(jammed), "forced": len(at),
+                             "jammed_max_discharged": max(r["discharged_at_stop"] for r in jammed)})
+    out = {"jams": sorted((r for r in rows if _is_jam(r)), key=lambda r: (r["P_Pa"], r["run"]))}
+    if brackets:
+        out["jam_brackets"] = brackets
+    return out
+
+
 def row_of(run) -> dict:
     """The numbers of one run (the per-row table)."""
     p = run.params
@@ -152,12 +200,8 @@ def row_of(run) -> dict:
            "stop_reason": run.meta.get("stop_reason"), "friction_wall": p.friction_wall,
            "young_modulus_Pa": p.young_modulus}
     row.update(accuracy_in_windows(run))
+    row.update(_stop_state(run))
     ts = run.timeseries
-    row["discharged_at_stop"] = float(1.0 - ts["mass_inside_kg"].iloc[-1] / run.initial_mass)
-    if "wall_force_z_N" in ts.columns and "base_force_N" in ts.columns:
-        held = float(ts["wall_force_z_N"].iloc[-1] + ts["base_force_N"].iloc[-1])
-        if held > 0:      # the share of the column's support the side wall gives at the last sample
-            row["wall_share_at_stop"] = float(ts["wall_force_z_N"].iloc[-1]) / held
     for key, window in (("start", START), ("end", END)):
         try:
             q = _flow(run, window)
@@ -384,10 +428,13 @@ def render(o) -> list:
                      + ("scaled by the mean pressure the rows' curves come together (a master curve within "
                         f"{100 * sw:.0f} %)." if sw < 0.1 and sw < su / 3 else
                         "scaling by the mean pressure does not bring the rows' curves together within 10 %."))
-    jams = [r for r in rows if r["P_Pa"] > 0 and r.get("stop_reason") == "clogged"]
-    for r in jams:
+    names = {r["run"] for r in rows}
+    jammed = [r for r in rows if _is_jam(r)] + [r for r in o.get("jams") or [] if r["run"] not in names]
+    paper_y = SiloParams().young_modulus
+    for r in jammed:
+        grains = "" if r["young_modulus_Pa"] == paper_y else f", Y = {r['young_modulus_Pa'] / 1e6:g} MPa"
         lines.append("")
-        lines.append(f"Jammed under P = {r['P_Pa'] / 1e3:g} kPa (μ_wall = {r['friction_wall']:g}, {r['run']}): "
+        lines.append(f"Jammed under P = {r['P_Pa'] / 1e3:g} kPa (μ_wall = {r['friction_wall']:g}{grains}, {r['run']}): "
                      f"{100 * r['discharged_at_stop']:.1f} % discharged, then nothing crossed the orifice for the clog "
                      "time" + (f"; the side wall then held {100 * r['wall_share_at_stop']:.0f} % of the column and its "
                                "load" if "wall_share_at_stop" in r else "") + ". "
@@ -396,6 +443,15 @@ def render(o) -> list:
                         if r["friction_wall"] >= 0.5 else
                         f"The wall is smooth here (μ_wall = {r['friction_wall']:g}), so its friction is not what stops "
                         f"the column: the orifice (Do = {r['orifice_over_d']:g} d) is bridged under the load."))
+    for b in o.get("jam_brackets") or []:
+        ran = b["ran_to_stop_max_Pa"]
+        lines.append("")
+        lines.append(f"At Do = {b['orifice_over_d']:g} d, {b['jammed']} of the {b['forced']} forced runs jammed, each within "
+                     f"{100 * b['jammed_max_discharged']:.1f} % discharged, from P = {b['jammed_min_Pa'] / 1e3:g} kPa on; "
+                     + (f"every run up to {ran / 1e3:g} kPa ran to its stop" if ran is not None and ran < b["jammed_min_Pa"]
+                        else "runs at pressures up to and past the smallest jam ran to their stop" if ran is not None
+                        else "none ran to its stop")
+                     + " (every grain stiffness and wall friction of the study together).")
     f = o.get("fills_at_top")
     if f:
         lines.append("")

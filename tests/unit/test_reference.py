@@ -64,3 +64,26 @@ def test_rewrite_replaces_only_the_marked_body():
 def test_command_line_prints_a_block(capsys):
     assert reference.main(["columns"]) == 0
     assert "crossings.csv" in capsys.readouterr().out
+
+
+def test_paper_table_carries_the_borrowed_packing_term_at_its_upper_end(tmp_path):
+    """The paper's grains with the term of other grains' fills: k and Q(6 mm) at the term's upper end, from the
+    summary's ``packing_term_from_fills`` (absent without it)."""
+    import json
+    k = {"value": 1.6431, "stderr": 0.0272, "chi2": 22.3, "dof": 5}
+    q = {"value": 3.2163e-3, "stderr": 5.77e-5, "beverloo_ratio": 1.0482, "beverloo_ratio_stderr": 0.0188}
+    series = {"silo_diameter_m": 0.03, "orifice_rows": [{"Do_m": 0.006, "bulk_density_kg_per_m3": 1472.0,
+                                                          "rho_ratio": 0.58, "rho_ratio_grain_mean": 0.54}],
+              "packing_term_from_fills": {"young_modulus_Pa": 7e6, "at_upper": {"term": 0.0147, "k_with_C_fixed": k,
+                                                                                "Q_at_6mm": q}}}
+    summary = {"paper": {"k": [1.72, 0.02], "C": 0.555, "bulk_density_kg_per_m3": 1475, "Q_6mm_kg_per_s": 3.12e-3,
+                         "rho_ratio": 0.55, "mu_I": 0.2, "silo_diameter_m": 0.03},
+               "across_runs": {"orifice_series": series}}
+    path = tmp_path / "summary.json"
+    path.write_text(json.dumps(summary))
+    text = reference.render_paper(str(path))
+    assert "| k, C fixed, with the packing term of the Y = 7 MPa fills at its upper end (1.47 %) | 1.643 ± 0.027" in text
+    assert "3.216 ± 0.058 (Q/Q_Bev = 1.048 ± 0.019) | 3.12 |" in text
+    del series["packing_term_from_fills"]
+    path.write_text(json.dumps(summary))
+    assert "upper end" not in reference.render_paper(str(path))

@@ -251,3 +251,30 @@ def test_rows_in_stiffer_grains_at_the_same_pressure_are_set_beside_the_main_ser
         assert pr["Q_end_ratio_stderr"] > 0
     text = "\n".join(surcharge.render(main))
     assert text.count("Grain stiffness at P = ") == 2 and "within twice its error of 1" in text
+
+
+def test_the_report_states_every_jam_of_the_study_whatever_its_series(tmp_path):
+    """A clogged run is refused by its series, and a series needs two pressures: the jams reach the report all the
+    same (``Study.every_run``), with the bracket between the largest P that ran to its stop and the smallest that
+    jammed.  Without the hook neither jam is in the report."""
+    from analysis.report import report
+    runs = [load_run(_forced_run(str(tmp_path / f"P{P:g}"), P)[0]) for P in (0.0, 1e3, 2e3)]
+    runs.append(load_run(_forced_run(str(tmp_path / "jam10"), 1e4, logged=True, meta={"stop_reason": "clogged"})[0]))
+    runs.append(load_run(_forced_run(str(tmp_path / "stiff20"), 2e4, logged=True, young_modulus=2e9,
+                                     meta={"stop_reason": "clogged"})[0]))
+    summary = report.build_summary(runs)
+    main = summary["across_runs"]["surcharge_series"]
+    assert sorted(r["P_Pa"] for r in main["surcharge_rows"]) == [0.0, 1e3, 2e3], "the jams are in no fit"
+    assert sorted(j["P_Pa"] for j in main["jams"]) == [1e4, 2e4]
+    (b,) = main["jam_brackets"]
+    assert (b["ran_to_stop_max_Pa"], b["jammed_min_Pa"], b["jammed"], b["forced"]) == (2e3, 1e4, 2, 4)
+    text = report.markdown(summary, [])
+    assert "Jammed under P = 10 kPa (μ_wall = 0.5, jam10)" in text
+    assert "Jammed under P = 20 kPa (μ_wall = 0.5, Y = 2000 MPa, stiff20)" in text
+    assert "2 of the 4 forced runs jammed" in text and "every run up to 2 kPa ran to its stop" in text
+    # a jam at a pressure below a run that ran to its stop: no clean threshold
+    runs.append(load_run(_forced_run(str(tmp_path / "P3e4"), 3e4)[0]))
+    (b,) = report.build_summary(runs)["across_runs"]["surcharge_series"]["jam_brackets"]
+    assert b["ran_to_stop_max_Pa"] == 3e4
+    assert "up to and past the smallest jam" in "\n".join(surcharge.render(
+        dict(report.build_summary(runs)["across_runs"]["surcharge_series"])))

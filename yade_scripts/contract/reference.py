@@ -154,7 +154,7 @@ def render_paper(summary_path: str | None = None) -> str:
         k_p = paper["k"]
         for key, label in (("k_with_C_fixed", f"k, C = π√2/8 fixed, Do = {span}"),
                            ("k_with_C_fixed_without_smallest",
-                            f"k, C fixed, without Do = {1e3 * o['k_with_C_fixed_without_smallest'].get('without_Do_m', dos[0]):g} mm")):
+                            f"k, C fixed, without Do = {1e3 * (o.get('k_with_C_fixed_without_smallest') or {}).get('without_Do_m', dos[0]):g} mm")):
             k = o.get(key)
             if k:
                 rows.append((label, f"{_pm(k['value'], k['stderr'], 3)} (χ²/dof = {k['chi2']:.1f}/{k['dof']})",
@@ -189,7 +189,7 @@ def render_paper(summary_path: str | None = None) -> str:
         if plateau:
             rows.append((f"μ(I), rule `fixed`, μ ≥ 0.3 (friction series, Ds = {1e3 * f['silo_diameter_m']:g} mm)",
                          _span(plateau, 3), f"{paper['mu_I']:g}"))
-    rows += _paper_fills_rows(runs, paper) + _paper_heads_rows(runs, paper)
+    rows += _paper_fills_rows(runs, paper) + _borrowed_term_rows(o or {}, paper) + _paper_heads_rows(runs, paper)
     lines = ["| quantity | this package | paper |", "|---|---|---|"]
     lines += [f"| {_cell(a)} | {_cell(b)} | {_cell(c)} |" for a, b, c in rows]
     if o:
@@ -216,6 +216,29 @@ def _paper_fills_rows(runs: dict, paper: dict) -> list:
         rows.append((f"packing term of Q at Ds = {1e3 * o['silo_diameter_m']:g} mm ({y} fills)",
                      f"{100 * t['relative']:.2f} % (68 %: {100 * t['interval_68'][0]:.2f}–{100 * t['interval_68'][1]:.2f} %)",
                      ""))
+    return rows
+
+
+def _borrowed_term_rows(o: dict, paper: dict) -> list:
+    """The paper's grains with the packing term measured over the fills of other grains at their silo, at the
+    upper end of its 68 % interval (``packing_term_from_fills``): k with C fixed and Q(Do = 6 mm)."""
+    b = o.get("packing_term_from_fills") or {}
+    up = b.get("at_upper") or {}
+    if not up:
+        return []
+    where = (f"with the packing term of the Y = {b['young_modulus_Pa'] / 1e6:g} MPa fills at its upper end "
+             f"({100 * up['term']:.2f} %)")
+    rows = []
+    k = up.get("k_with_C_fixed")
+    if k:
+        rows.append((f"k, C fixed, {where}", f"{_pm(k['value'], k['stderr'], 3)} (χ²/dof = {k['chi2']:.1f}/{k['dof']})",
+                     f"{paper['k'][0]:g} ± {paper['k'][1]:g}"))
+    q = up.get("Q_at_6mm")
+    if q:
+        ratio = (f" (Q/Q_Bev = {_pm(q['beverloo_ratio'], q['beverloo_ratio_stderr'], 3)})"
+                 if q.get("beverloo_ratio_stderr") else "")
+        rows.append((f"Q(Do = 6 mm) [g/s], {where}", f"{_pm(1e3 * q['value'], 1e3 * q['stderr'], 3)}{ratio}",
+                     f"{1e3 * paper['Q_6mm_kg_per_s']:g}"))
     return rows
 
 
