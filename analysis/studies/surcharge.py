@@ -480,7 +480,8 @@ def render(o) -> list:
 
 def figure_flow(group, result, summary, runs=()):
     """fig_surcharge_flow: (a) Q against the discharged fraction for each P, the ODE dashed; (b) Q_end^2 against P
-    with the straight line and the ODE's."""
+    with the straight line and the ODE's, and the rows and line of each other series of the study (other grains or
+    wall, from ``summary``)."""
     rows = result.get("surcharge_rows") or []
     if not rows:
         return None
@@ -519,6 +520,20 @@ def figure_flow(group, result, summary, runs=()):
         pp = np.linspace(0.0, max(p.max(), 1e-9), 50)
         if line:
             bx.plot(pp, (line["A"] + line["B"] * pp * 1e3) * 1e6, "-", color="C0", lw=1, label="A + B P (fit)")
+        for j, other in enumerate(((summary or {}).get("across_runs") or {}).get("surcharge_series_other") or []):
+            pts = [r for r in other.get("surcharge_rows") or [] if "Q_end" in r and not r["flagged"]]
+            if not pts:
+                continue
+            colour, op = f"C{j + 4}", np.array([r["P_Pa"] for r in pts]) / 1e3
+            oq = np.array([r["Q_end"] for r in pts])
+            grains = f"Y = {other['young_modulus_Pa'] / 1e6:g} MPa, μ_wall = {pts[0]['friction_wall']:g}"
+            bx.errorbar(op, oq ** 2 * 1e6, yerr=2 * oq * np.array([r["Q_end_stderr"] for r in pts]) * 1e6, fmt="D",
+                        ms=4, color=colour, label=f"DEM, {grains}")
+            o_line = other.get("q_end_squared_line")
+            if o_line:
+                po = np.linspace(0.0, op.max(), 50)
+                bx.plot(po, (o_line["A"] + o_line["B"] * po * 1e3) * 1e6, "-", color=colour, lw=1,
+                        label=f"A + B P (fit, Y = {other['young_modulus_Pa'] / 1e6:g} MPa)")
         ode_pts = [(r["P_Pa"] / 1e3, r["Q_end_ode"] ** 2 * 1e6) for r in ends if r.get("Q_end_ode")]
         if ode_pts:
             op, oq = np.array(ode_pts).T

@@ -278,3 +278,19 @@ def test_the_report_states_every_jam_of_the_study_whatever_its_series(tmp_path):
     assert b["ran_to_stop_max_Pa"] == 3e4
     assert "up to and past the smallest jam" in "\n".join(surcharge.render(
         dict(report.build_summary(runs)["across_runs"]["surcharge_series"])))
+
+
+def test_the_flow_figure_sets_each_other_series_beside_the_main_one(tmp_path):
+    from analysis.report import report
+    runs = [load_run(_forced_run(str(tmp_path / f"Y{y:g}_P{P:g}"), P, young_modulus=y)[0])
+            for y in (7e7, 2.1e8) for P in (0.0, 1e3, 3e3)]
+    summary = report.build_summary(runs)
+    main = summary["across_runs"]["surcharge_series"]
+    (other,) = summary["across_runs"]["surcharge_series_other"]
+    assert other["young_modulus_Pa"] == 2.1e8 and "q_end_squared_line" in other
+    group = [r for r in runs if r.name in main["runs"]]
+    fig = surcharge.figure_flow(group, main, summary, runs)
+    labels = [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
+    assert "DEM, Y = 210 MPa, μ_wall = 0.5" in labels and "A + B P (fit, Y = 210 MPa)" in labels, labels
+    assert not any("210" in t.get_text() for t in fig.axes[0].get_legend().get_texts())
+    assert not any("210" in t.get_text() for t in surcharge.figure_flow(group, main, {}, runs).axes[1].get_legend().get_texts())
