@@ -538,8 +538,9 @@ def figure_flow(group, result, summary, runs=()):
         if ode_pts:
             op, oq = np.array(ode_pts).T
             bx.plot(op, oq, "s--", color="C3", ms=4, lw=0.9, label="ODE, same window")
+        bx.set_yscale("log")          # the ODE's Q_end^2 runs to ten times the DEM's: both on one axis
         bx.set_xlabel("P [kPa]")
-        bx.set_ylabel("Q_end² [(g/s)²]")
+        bx.set_ylabel("Q_end² [(g/s)²], log scale")
         bx.set_title("(b) Q² at the end against the surcharge", fontsize=9)
         bx.legend(fontsize=7)
     fig.tight_layout()
