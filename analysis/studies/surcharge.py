@@ -140,10 +140,14 @@ def reads_flagged(run) -> bool:
 
 
 def _stop_state(run) -> dict:
-    """How the run stopped: the discharged fraction at its last sample and the share of the column's support
-    (wall and base) the side wall gave there."""
-    ts = run.timeseries
-    out = {"discharged_at_stop": float(1.0 - ts["mass_inside_kg"].iloc[-1] / run.initial_mass)}
+    """What the run is (its P, fill, wall, grains, Do/d) and how it stopped: its stop reason, the discharged fraction
+    at its last sample and the share of the column's support (wall and base) the side wall gave there.  The
+    fields a row of the table (``row_of``) and a jam (``jams``) share."""
+    p, ts = run.params, run.timeseries
+    out = {"run": run.name, "P_Pa": p.surcharge_pressure, "fill_seed": p.fill_seed, "friction_wall": p.friction_wall,
+           "young_modulus_Pa": p.young_modulus, "orifice_over_d": p.orifice_diameter / p.grain_diameter,
+           "stop_reason": run.meta.get("stop_reason"),
+           "discharged_at_stop": float(1.0 - ts["mass_inside_kg"].iloc[-1] / run.initial_mass)}
     if "wall_force_z_N" in ts.columns and "base_force_N" in ts.columns:
         held = float(ts["wall_force_z_N"].iloc[-1] + ts["base_force_N"].iloc[-1])
         if held > 0:
@@ -159,16 +163,7 @@ def jams(runs) -> dict:
     """Of every forced run of the study (``Study.every_run``: its series refuse a clogged run, and a series needs
     two pressures), the columns that jammed under the lid, and at each orifice (Do/d) the bracket between the
     largest P that ran to its stop and the smallest that jammed: {"jams": [...], "jam_brackets": [...]}."""
-    rows = []
-    for run in runs:
-        p = run.params
-        if p.surcharge_pressure <= 0:
-            continue
-        row = {"run": run.name, "P_Pa": p.surcharge_pressure, "fill_seed": p.fill_seed,
-               "friction_wall": p.friction_wall, "young_modulus_Pa": p.young_modulus,
-               "orifice_over_d": p.orifice_diameter / p.grain_diameter, "stop_reason": run.meta.get("stop_reason")}
-        row.update(_stop_state(run))
-        rows.append(row)
+    rows = [_stop_state(run) for run in runs if run.params.surcharge_pressure > 0]
     brackets = []
     for ratio in sorted({r["orifice_over_d"] for r in rows}):
         at = [r for r in rows if r["orifice_over_d"] == ratio]
@@ -194,13 +189,9 @@ def row_of(run) -> dict:
     scale = math.sqrt(rho_b * p.surcharge_pressure) * p.orifice_diameter ** 3 / p.silo_diameter
     q_bev = theory.beverloo(silo)
     sol = ode(run)
-    row = {"run": run.name, "P_Pa": p.surcharge_pressure, "fill_seed": p.fill_seed, "rho_b": rho_b,
-           "orifice_over_d": p.orifice_diameter / p.grain_diameter,
-           "timestep_fraction": p.timestep_fraction, "Q_beverloo": q_bev, "scaling_kg_per_s": scale or None,
-           "stop_reason": run.meta.get("stop_reason"), "friction_wall": p.friction_wall,
-           "young_modulus_Pa": p.young_modulus}
+    row = _stop_state(run)
+    row.update(rho_b=rho_b, timestep_fraction=p.timestep_fraction, Q_beverloo=q_bev, scaling_kg_per_s=scale or None)
     row.update(accuracy_in_windows(run))
-    row.update(_stop_state(run))
     ts = run.timeseries
     for key, window in (("start", START), ("end", END)):
         try:
