@@ -65,8 +65,8 @@ def across_runs(runs, per_run: dict, flagged=()) -> dict:
         others = [g for g in study.series(pool) if [r.name for r in g] != main]
         if others:
             out[series_key(study) + "_other"] = [_series_fits(study, g, per_run) for g in others]
-        if study.compare is not None and others:
-            out[series_key(study)].update(study.compare(out[series_key(study)], out[series_key(study) + "_other"]))
+        if study.compare is not None:
+            out[series_key(study)].update(study.compare(out[series_key(study)], out.get(series_key(study) + "_other", [])))
         if study.every_run is not None:
             out[series_key(study)].update(study.every_run([r for r in pool if study.admits(r.params)]))
         for res in [out[series_key(study)]] + out.get(series_key(study) + "_other", []):

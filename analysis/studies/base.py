@@ -104,8 +104,9 @@ class Study:
     #: "module:function" (run) -> bool: a run flagged by its resolution indicators that this study can read
     #: accurately all the same (its flag concerns samples the study does not use); None: it reads none
     reads_flagged: object = None
-    #: "module:function" (main series' results, [other series' results]) -> dict merged into the main one's: what
-    #: the study sets side by side across its series (the surcharge study: rows in other grains at the same P)
+    #: "module:function" (main series' results, [other series' results], [] where there are none) -> dict merged
+    #: into the main one's: what the study sets side by side across its series (the surcharge study: rows in
+    #: other grains at the same P, and the papers' claims each read in the series that can test it)
     compare: object = None
     #: a group at one value of what the study varies is a series too where its runs stand on two or more
     #: packings (independent fills): its per-row fits are made (the packing term measured over the fills,

@@ -256,7 +256,11 @@ def fit(group, per_run) -> dict:
     """The rows, and across them: Q_end^2 = A + B P, the prefactor of sqrt(rho_b P) Do^3/Ds from B, the P where
     Q_end doubles (3A/B), Q_start against Beverloo, the spread of w, the fills at the largest P."""
     rows = [row_of(r) for r in sorted(group, key=lambda r: (r.params.surcharge_pressure, r.params.fill_seed))]
-    out = {"surcharge_rows": rows, "windows": {"start": list(START), "end": list(END), "master": list(MASTER_WINDOW)}}
+    out = {"surcharge_rows": rows, "windows": {"start": list(START), "end": list(END), "master": list(MASTER_WINDOW)},
+           "column_over_Ds": group[0].params.fill_height / group[0].params.silo_diameter}
+    # the share of P that Walters' slice balance passes to the base of the settled column: e^{-4 B z0/Ds}
+    b = theory.model_for_wall(group[0].params.friction_wall).B_value
+    out["surcharge_at_base_walters"] = math.exp(-4.0 * b * out["column_over_Ds"])
     ends = [r for r in rows if "Q_end" in r and not r["flagged"]
             and math.isfinite(r.get("Q_end_stderr", float("nan"))) and r["Q_end_stderr"] > 0]
     if len({r["P_Pa"] for r in ends}) >= 3:
@@ -326,7 +330,161 @@ def compare_series(main: dict, others: list) -> dict:
                         pair[f"Q_{w}_ratio_stderr"] = r * math.hypot(stiff[f"Q_{w}_stderr"] / stiff[f"Q_{w}"],
                                                                      soft[f"Q_{w}_stderr"] / soft[f"Q_{w}"])
                 pairs.append(pair)
-    return {"stiffness_pairs": pairs} if pairs else {}
+    out = {"stiffness_pairs": pairs} if pairs else {}
+    claims = scalings([dict(main, **out)] + list(others))
+    if claims:
+        out["scalings"] = claims
+    return out
+
+
+#: the papers whose claims ``scalings`` reads: the abstract of the first forced-discharge paper and the forced
+#: discharge's simulation and theory
+CLAIMS_FROM = {"flow": "arXiv:1703.03519", "theory": "arXiv:2509.04368"}
+
+
+#: a column is tall for the start's claim where Walters passes less than this share of P to its base (the
+#: few-per-cent error of a Q reading)
+TALL_SHARE = 0.05
+
+
+def _first(series, key):
+    """The first series (the main one first) that has ``key``, with it; (None, None) where none has."""
+    for o in series:
+        if o.get(key):
+            return o, o[key]
+    return None, None
+
+
+def _grains(o) -> str:
+    y = o.get("young_modulus_Pa")
+    return "" if not y else f"Y = {y / 1e6:g} MPa"
+
+
+def _claim(claim, source, o, reading, verdict) -> dict:
+    return {"claim": claim, "source": CLAIMS_FROM[source], "series": _grains(o) if o else "", "reading": reading,
+            "verdict": verdict}
+
+
+def _claim_start(series) -> dict:
+    claim = "Q at the start of a tall forced column scales as Beverloo's (P does not change it)"
+    o = next((x for x in series if (x.get("q_start_over_beverloo") or {}).get("P_Pa", [None])[0] == 0
+              and len(x["q_start_over_beverloo"]["P_Pa"]) >= 2), None)
+    if o is None:
+        return _claim(claim, "theory", None, "needs a free discharge and a forced one of one fill", "not tested")
+    st = o["q_start_over_beverloo"]
+    v0, e0 = st["value"][0], st["stderr"][0]
+    k = max(range(1, len(st["value"])), key=lambda i: abs(st["value"][i] / v0 - 1.0))
+    v, e = st["value"][k], st["stderr"][k]
+    c, ce = v / v0 - 1.0, math.hypot(e / v0, v * e0 / v0 ** 2)
+    h, share = o.get("column_over_Ds"), o.get("surcharge_at_base_walters")
+    reading = (f"Q_start/Beverloo {v0:.3f} ± {e0:.3f} at P = 0, {v:.3f} ± {e:.3f} at {st['P_Pa'][k] / 1e3:g} kPa: "
+               f"{100 * c:+.0f} ± {100 * ce:.0f} %" + (f"; a column {h:.1f} Ds tall, to whose base Walters passes "
+                                                      f"{share:.2f} of P" if h and share else ""))
+    if abs(c) < max(0.1, 2 * ce):
+        return _claim(claim, "theory", o, reading, "reproduced")
+    short = share is not None and share > TALL_SHARE
+    return _claim(claim, "theory", o, reading, "not reproduced" + (" (not a tall column)" if short else ""))
+
+
+def _claim_end(series) -> dict:
+    o, line = _first(series, "q_end_squared_line")
+    claim = "Q at the end scales as √(ρb P) Do³/Ds"
+    if not line:
+        return _claim(claim, "theory", o, "needs rows at three pressures with an end window", "not tested")
+    fits_line = line["dof"] > 0 and line["chi2"] / line["dof"] < 3
+    if not (line["B"] > 2 * line["B_stderr"]) or not fits_line:
+        reading = (f"Q_end² = A + B P: B = {line['B'] * 1e9:.3f} ± {line['B_stderr'] * 1e9:.3f} (g/s)²/kPa, "
+                   f"χ²/dof = {line['chi2']:.1f}/{line['dof']}")
+        return _claim(claim, "theory", o, reading, "not reproduced")
+    ratio = line["B"] * line["P_max"] / line["A"]
+    reading = (f"Q_end² = A + B P fits (χ²/dof = {line['chi2']:.1f}/{line['dof']}), c = {line['c']:.3f} ± "
+               f"{line['c_stderr']:.3f}; at the largest P ({line['P_max'] / 1e3:g} kPa) B P = {ratio:.1f} A"
+               + ("" if ratio >= 3 else ", so the pure √P regime (B P ≫ A) lies beyond these rows")
+               + "; one Do and one Ds: Do³/Ds not tested")
+    return _claim(claim, "theory", o, reading, "reproduced" if ratio >= 3 else "in part")
+
+
+def _rise(row):
+    r = row["Q_end"] / row["Q_start"]
+    return r - 1.0, r * math.hypot(row["Q_end_stderr"] / row["Q_end"], row["Q_start_stderr"] / row["Q_start"])
+
+
+def _claim_rise(series) -> dict:
+    claim = "under P the flow rate increases during the discharge"
+    for o in series:
+        rows = [r for r in o.get("surcharge_rows") or [] if not r["flagged"] and "Q_start" in r and "Q_end" in r
+                and r["fill_seed"] == 1]
+        free = [r for r in rows if r["P_Pa"] == 0]
+        forced = [r for r in rows if r["P_Pa"] > 0]
+        if not (free and forced):
+            continue
+        top = max(forced, key=lambda r: r["P_Pa"])
+        (c, ce), (c0, ce0) = _rise(top), _rise(free[0])
+        reading = (f"Q_end/Q_start − 1 = {100 * c:+.0f} ± {100 * ce:.0f} % at {top['P_Pa'] / 1e3:g} kPa, "
+                   f"{100 * c0:+.0f} ± {100 * ce0:.0f} % at P = 0")
+        if c > 2 * ce and c - c0 > 2 * math.hypot(ce, ce0):
+            verdict = "reproduced"
+        elif c > 2 * ce:
+            verdict, reading = "in part", reading + ": a rise, not told apart from the free discharge's"
+        else:
+            verdict = "not seen"
+        return _claim(claim, "flow", o, reading, verdict)
+    return _claim(claim, "flow", None, "needs a free discharge and a forced one with both windows", "not tested")
+
+
+def _claim_material(series) -> dict:
+    claim = "under P the flow rate becomes sensitive to the material properties"
+    o, pairs = _first(series, "stiffness_pairs")
+    forced = [p for p in pairs or [] if p["P_Pa"] > 0 and "Q_end_ratio" in p]
+    if not forced:
+        return _claim(claim, "flow", o, "needs rows in other grains at one P (a stiffness pair)", "not tested")
+    out = lambda p: abs(p["Q_end_ratio"] - 1.0) > 2 * p["Q_end_ratio_stderr"]
+    free = [p for p in pairs if p["P_Pa"] == 0 and "Q_end_ratio" in p]
+    ys = forced[0]["young_modulus_Pa"]
+    reading = (f"Y {ys[0] / 1e6:g} → {ys[1] / 1e6:g} MPa: Q_end × "
+               + ", ".join(f"{p['Q_end_ratio']:.3f} ± {p['Q_end_ratio_stderr']:.3f} at {p['P_Pa'] / 1e3:g} kPa"
+                           + (" (the softer row past the overlap limit)" if p["flagged"][0] else "") for p in forced)
+               + "".join(f", {p['Q_end_ratio']:.3f} ± {p['Q_end_ratio_stderr']:.3f} at P = 0" for p in free[:1]))
+    if any(out(p) for p in forced) and not any(out(p) for p in free):
+        verdict = "reproduced"
+    else:
+        verdict = "not seen"
+        reading += "; grain stiffness only (wall friction: see the jams)"
+    return _claim(claim, "flow", o, reading, verdict)
+
+
+def _claim_master(series) -> dict:
+    claim = "W_d′ ρb/(P̄ Q) follows one master curve"
+    o, m = _first(series, "master")
+    if not m or m["w"]["median_relative_spread"] is None or m["u"]["median_relative_spread"] is None:
+        return _claim(claim, "flow", o, "needs rows at two pressures with the energy and pressure logs", "not tested")
+    sw, su = m["w"]["median_relative_spread"], m["u"]["median_relative_spread"]
+    reading = f"spread {100 * sw:.0f} % between the rows (median over the bins), the unscaled W_d′/Q {100 * su:.0f} %"
+    verdict = ("reproduced" if sw < 0.1 and sw < su / 3 else "in part" if sw < su / 2 else "not reproduced")
+    return _claim(claim, "flow", o, reading, verdict)
+
+
+def _claim_ode(series) -> dict:
+    claim = "the work–energy ODE (the lid's work, μ(I), Walters) predicts these scalings only in part"
+    o, line = _first(series, "q_end_squared_line")
+    if not line or "c" not in line or "c_ode" not in line:
+        return _claim(claim, "theory", o, "needs the line of Q_end² with the ODE beside each row", "not tested")
+    r, re_ = line["c_ode"] / line["c"], line["c_ode"] / line["c"] * line["c_stderr"] / line["c"]
+    starts = [x["Q_start_over_ode"] for x in o["surcharge_rows"] if x["P_Pa"] > 0 and not x["flagged"]
+              and x.get("Q_start_over_ode")]
+    reading = (f"the ODE's slope gives c = {line['c_ode']:.3f}, {r:.1f} ± {re_:.1f} × the runs'"
+               + (f"; the runs' Q_start under P is {min(starts):.2f}–{max(starts):.2f} × the ODE's" if starts else ""))
+    agrees = abs(line["c_ode"] - line["c"]) <= 2 * line["c_stderr"]
+    return _claim(claim, "theory", o, reading, "not reproduced (the ODE's slope agrees)" if agrees else "reproduced")
+
+
+def scalings(series) -> list:
+    """The forced-discharge papers' claims, each against the first series (the main one first) that can test it:
+    [{"claim", "source", "series", "reading", "verdict"}], verdict one of "reproduced", "in part", "not seen"
+    (an effect within twice its error), "not reproduced" (the runs contradict it), "not tested"."""
+    if not any(o.get("surcharge_rows") for o in series):
+        return []
+    return [f(series) for f in (_claim_start, _claim_end, _claim_rise, _claim_material, _claim_master, _claim_ode)]
 
 
 def _bin_spread(curves) -> dict:
@@ -463,6 +621,12 @@ def render(o) -> list:
                      f"overlaps up to the end window {ov[0]} and {ov[1]}"
                      + (" (the softer row is flagged within the windows: this pair says whether its Q holds)."
                         if pr["flagged"][0] and not pr["flagged"][1] else "."))
+    if o.get("scalings"):
+        lines += ["", "The papers' claims against these runs (each read in the first series that can test it; "
+                  "“not seen”: an effect within twice its error; “not reproduced”: the runs contradict it):", "",
+                  "| claim | paper | series | these runs | verdict |", "|---|---|---|---|---|"]
+        lines += [f"| {c['claim']} | {c['source']} | {c['series'] or '–'} | {c['reading']} | {c['verdict']} |"
+                  for c in o["scalings"]]
     lines.append("")
     lines.append("Figures: `fig_surcharge_flow` (Q along each discharge with the ODE; Q_end² against P), "
                  "`fig_surcharge_master` (w along each discharge).")

@@ -294,3 +294,76 @@ def test_the_flow_figure_sets_each_other_series_beside_the_main_one(tmp_path):
     assert "DEM, Y = 210 MPa, μ_wall = 0.5" in labels and "A + B P (fit, Y = 210 MPa)" in labels, labels
     assert not any("210" in t.get_text() for t in fig.axes[0].get_legend().get_texts())
     assert not any("210" in t.get_text() for t in surcharge.figure_flow(group, main, {}, runs).axes[1].get_legend().get_texts())
+
+
+def _series(y=7e7, **kw):
+    """A series' results as ``fit`` writes them, with only what ``scalings`` reads."""
+    o = {"young_modulus_Pa": y, "surcharge_rows": [], "column_over_Ds": 2.0, "surcharge_at_base_walters": 0.3}
+    o.update(kw)
+    return o
+
+
+def _row(P, qs, qe, err=0.02e-3, flagged=False, over_ode=0.4):
+    return {"P_Pa": P, "fill_seed": 1, "flagged": flagged, "Q_start": qs, "Q_start_stderr": err, "Q_end": qe,
+            "Q_end_stderr": err, "Q_start_over_ode": over_ode}
+
+
+def _verdicts(series):
+    return {c["claim"].split()[0] + " " + c["claim"].split()[-1]: c["verdict"] for c in surcharge.scalings(series)}
+
+
+def test_each_claim_of_the_papers_is_read_in_the_first_series_that_can_test_it_and_its_verdict_follows_the_numbers():
+    start = lambda v, e=0.03: {"P_Pa": [0.0, 3e3], "value": [1.0, v], "stderr": [e, e]}
+    line = lambda b, chi2=1.0, p_max=3e3, c_ode=0.4: {"A": 3.4e-6, "A_stderr": 0.5e-6, "B": b, "B_stderr": 0.27e-9,
+                                                     "chi2": chi2, "dof": 1, "c": 0.08, "c_stderr": 0.012,
+                                                     "c_ode": c_ode, "P_max": p_max}
+    master = lambda sw, su: {"w": {"median_relative_spread": sw}, "u": {"median_relative_spread": su}}
+    pair = lambda P, r, e=0.04, flagged=False: {"P_Pa": P, "Q_end_ratio": r, "Q_end_ratio_stderr": e,
+                                                 "young_modulus_Pa": [7e7, 2.1e8], "flagged": [flagged, False]}
+    # the main series tests nothing but the stiffness pairs; the other series the rest
+    main = _series(stiffness_pairs=[pair(0.0, 0.96, 0.09), pair(2e3, 0.95)],
+                   surcharge_rows=[_row(0.0, 1.76e-3, 1.98e-3), _row(2e3, 2.06e-3, 2.38e-3, flagged=True)],
+                   q_start_over_beverloo={"P_Pa": [0.0], "value": [1.1], "stderr": [0.04]})
+    other = _series(2.1e8, q_start_over_beverloo=start(1.31), q_end_squared_line=line(0.97e-9),
+                    master=master(0.16, 0.83),
+                    surcharge_rows=[_row(0.0, 1.80e-3, 1.90e-3), _row(3e3, 2.36e-3, 2.61e-3, err=0.05e-3)])
+    claims = surcharge.scalings([main, other])
+    assert [c["series"] for c in claims] == ["Y = 210 MPa", "Y = 210 MPa", "Y = 210 MPa", "Y = 70 MPa",
+                                             "Y = 210 MPa", "Y = 210 MPa"]
+    assert [c["verdict"] for c in claims] == ["not reproduced (not a tall column)", "in part", "in part", "not seen",
+                                              "in part", "reproduced"]
+    assert "+31 ± 5 %" in claims[0]["reading"] and "B P = 0.9 A" in claims[1]["reading"]
+    # each verdict turns with its numbers
+    tall = dict(other, surcharge_at_base_walters=0.01)
+    assert surcharge.scalings([tall])[0]["verdict"] == "not reproduced"
+    assert surcharge.scalings([dict(other, q_start_over_beverloo=start(1.04))])[0]["verdict"] == "reproduced"
+    assert surcharge.scalings([dict(other, q_end_squared_line=line(0.97e-9, p_max=2e4))])[1]["verdict"] == "reproduced"
+    assert surcharge.scalings([dict(other, q_end_squared_line=line(0.97e-9, chi2=9.0))])[1]["verdict"] == "not reproduced"
+    assert surcharge.scalings([dict(other, q_end_squared_line=line(0.3e-9))])[1]["verdict"] == "not reproduced"
+    rise = dict(other, surcharge_rows=[_row(0.0, 1.80e-3, 1.80e-3), _row(3e3, 2.0e-3, 2.6e-3)])
+    assert surcharge.scalings([rise])[2]["verdict"] == "reproduced"
+    flat = dict(other, surcharge_rows=[_row(0.0, 1.80e-3, 1.90e-3), _row(3e3, 2.4e-3, 2.41e-3)])
+    assert surcharge.scalings([flat])[2]["verdict"] == "not seen"
+    flagged_top = dict(other, surcharge_rows=other["surcharge_rows"] + [_row(4e3, 2.0e-3, 2.9e-3, flagged=True)])
+    assert "at 3 kPa" in surcharge.scalings([flagged_top])[2]["reading"], "a flagged row is not read"
+    sensitive = dict(main, stiffness_pairs=[pair(0.0, 0.99), pair(2e3, 0.80)])
+    assert surcharge.scalings([sensitive])[3]["verdict"] == "reproduced"
+    assert surcharge.scalings([dict(other, master=master(0.05, 0.83))])[4]["verdict"] == "reproduced"
+    assert surcharge.scalings([dict(other, master=master(0.6, 0.83))])[4]["verdict"] == "not reproduced"
+    assert surcharge.scalings([dict(other, q_end_squared_line=line(0.97e-9, c_ode=0.09))])[5]["verdict"].startswith(
+        "not reproduced")
+    # nothing to test: each claim says so
+    assert {c["verdict"] for c in surcharge.scalings([_series(surcharge_rows=[_row(0.0, 1e-3, 1e-3)])])} == {"not tested"}
+    assert surcharge.scalings([_series()]) == []
+
+
+def test_the_report_sets_the_papers_claims_beside_the_runs_even_with_one_series(tmp_path):
+    from analysis.report import report
+    runs = [load_run(_forced_run(str(tmp_path / f"P{P:g}"), P)[0]) for P in (0.0, 1e3, 3e3)]
+    summary = report.build_summary(runs)
+    main = summary["across_runs"]["surcharge_series"]
+    assert "surcharge_series_other" not in summary["across_runs"]
+    claims = {c["claim"]: c for c in main["scalings"]}
+    end = claims["Q at the end scales as √(ρb P) Do³/Ds"]
+    assert end["verdict"] in ("in part", "reproduced") and "χ²/dof" in end["reading"]
+    assert "| claim | paper | series | these runs | verdict |" in report.markdown(summary, [])
