@@ -157,7 +157,7 @@ def _fig_q_of_head(group, result, summary, runs=()):
     plt = common.pyplot()
     fig, ax = plt.subplots(2, 2, figsize=(10, 7.5))
     ds = group[0].params.silo_diameter
-    _panel_relative_q(ax[0, 0], rows)
+    _panel_relative_q(ax[0, 0], rows, (summary.get("across_runs") or {}).get("head_series_other") or [])
     _panel_q_of_head(ax[0, 1], rows, result, summary, ds)
     _panel_dissipation(ax[1, 0], rows)
     _panel_wall_profiles(ax[1, 1], rows, summary)
@@ -166,13 +166,21 @@ def _fig_q_of_head(group, result, summary, runs=()):
     return fig
 
 
-def _panel_relative_q(a, rows) -> None:
-    """(a) Q / Q(tallest head), the DEM's beside the ODE's, and the ODE's Q / Q_inf."""
+def _panel_relative_q(a, rows, others=()) -> None:
+    """(a) Q / Q(tallest head), the DEM's beside the ODE's, and the ODE's Q / Q_inf; each other series of the study
+    with two heads or more (another silo) beside them, its DEM and its ODE in one colour."""
     h = np.array([r["head_over_Ds"] for r in rows])
     a.errorbar(h, [r["Q_over_Q_tallest"] for r in rows], yerr=[r["Q_over_Q_tallest_stderr"] for r in rows],
                fmt="o", capsize=3, label="DEM, steady flow: Q / Q(tallest head)")
     a.plot(h, [r["ode_Q_over_Q_ode_tallest"] for r in rows], "s--", label="ODE (Walters): Q / Q(tallest head)")
     a.plot(h, [r["ode_Q_over_Q_inf"] for r in rows], "x:", color="C1", label="ODE (Walters): Q / Q_inf")
+    for k, o in enumerate(x for x in others if len(x.get("q_of_head") or []) >= 2):
+        orow, colour = o["q_of_head"], f"C{4 + k}"
+        oh = [r["head_over_Ds"] for r in orow]
+        ds = f"Ds = {1e3 * o['silo_diameter_m']:g} mm"
+        a.errorbar(oh, [r["Q_over_Q_tallest"] for r in orow], yerr=[r["Q_over_Q_tallest_stderr"] for r in orow],
+                   fmt="D", mfc="none", color=colour, capsize=3, label=f"DEM, {ds}")
+        a.plot(oh, [r["ode_Q_over_Q_ode_tallest"] for r in orow], "--", color=colour, label=f"ODE (Walters), {ds}")
     a.set_xlabel("head H / Ds")
     a.set_ylabel("relative flow rate")
     a.set_title("(a) Q against the head, relative")

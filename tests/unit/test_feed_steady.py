@@ -270,6 +270,24 @@ def test_the_head_figure_draws_runs_with_energy_but_no_pressures(tmp_path):
     assert len(fig.axes) == 4 and len(fig.axes[2].lines) >= 2      # DEM and (wd) Walters; no measured-pressure line
 
 
+def test_the_head_figure_sets_another_silos_heads_beside_the_main_series(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    from analysis import studies
+    from analysis.report import report
+    from analysis.runs.io import load_run
+    rng = np.random.default_rng(3)
+    runs = [load_run(_steady_run(tmp_path, f"h{h}", h * 10e-3, 2.0, rng)) for h in (1, 2, 3)]
+    runs += [load_run(_steady_run(tmp_path, f"wide{h}", h * 12e-3, 2.0, rng, ds=12e-3)) for h in (1, 1.5)]
+    summary = report.build_summary(runs)
+    head = summary["across_runs"][report.series_key(studies.get("head"))]
+    assert head["silo_diameter_m"] == 10e-3, "the series with the most runs is the main one"
+    labels = [t.get_text() for t in head_study._fig_q_of_head(runs[:3], head, summary).axes[0].get_legend().get_texts()]
+    assert "DEM, Ds = 12 mm" in labels and "ODE (Walters), Ds = 12 mm" in labels, labels
+    alone = head_study._fig_q_of_head(runs[:3], head, dict(summary, across_runs={})).axes[0].get_legend().get_texts()
+    assert not any("12 mm" in t.get_text() for t in alone)
+
+
 def test_a_flow_rates_blocks_are_at_least_50_ms_so_a_short_window_quotes_no_error():
     from yade_scripts.measure import steady
     rng = np.random.default_rng(4)
