@@ -252,15 +252,52 @@ def doubling_pressure(line: dict) -> tuple:
     return p, p * math.sqrt(max(rel2, 0.0))
 
 
+def start_column(run) -> float:
+    """The column's height over Ds in the middle of the start window: z0 (1 - the window's mean fraction)."""
+    return run.initial_column_height * (1.0 - float(np.mean(START))) / run.params.silo_diameter
+
+
+def surcharge_share_at_base(run) -> float:
+    """The share of the base's sigma_zz that the surcharge gives by Walters' slice balance in the middle of the
+    start window, P e^{-4 B z/Ds} over that plus the column's own g rho_b Ds/(4B) (1 - e^{-4 B z/Ds}) (the B of
+    the run's wall, ``theory.model_for_wall``): near 0 where the column screens P from the orifice (the papers'
+    tall column), near 1 where P sets the stress at the orifice."""
+    silo = run.silo()
+    if silo.surcharge_pressure <= 0:
+        return 0.0
+    z = start_column(run) * run.params.silo_diameter
+    b = theory.model_for_wall(run.params.friction_wall).B_value
+    total = float(theory.walters_sigma_zz(z, silo, b))
+    return silo.surcharge_pressure * math.exp(-4.0 * b * z / silo.silo_diameter) / total
+
+
+def _ratio(a, ea, b, eb) -> tuple:
+    """a/b and its first-order error from independent errors of a and b."""
+    r = a / b
+    return r, abs(r) * math.hypot(ea / a, eb / b)
+
+
+def _line_fits(line) -> bool:
+    """A straight line fits within the errors: chi^2/dof < 3."""
+    return line["dof"] > 0 and line["chi2"] / line["dof"] < 3
+
+
+def start_change(st) -> tuple:
+    """Of ``q_start_over_beverloo`` (its first entry P = 0): the largest relative change of Q_start under P, its
+    error and the index of its P; None without a free discharge and a forced one."""
+    if not st or st["P_Pa"][0] != 0 or len(st["P_Pa"]) < 2:
+        return None
+    v0, e0 = st["value"][0], st["stderr"][0]
+    change = [_ratio(v, e, v0, e0) for v, e in zip(st["value"][1:], st["stderr"][1:])]
+    k = max(range(len(change)), key=lambda i: abs(change[i][0] - 1.0))
+    return change[k][0] - 1.0, change[k][1], k + 1
+
+
 def fit(group, per_run) -> dict:
     """The rows, and across them: Q_end^2 = A + B P, the prefactor of sqrt(rho_b P) Do^3/Ds from B, the P where
     Q_end doubles (3A/B), Q_start against Beverloo, the spread of w, the fills at the largest P."""
     rows = [row_of(r) for r in sorted(group, key=lambda r: (r.params.surcharge_pressure, r.params.fill_seed))]
-    out = {"surcharge_rows": rows, "windows": {"start": list(START), "end": list(END), "master": list(MASTER_WINDOW)},
-           "column_over_Ds": group[0].params.fill_height / group[0].params.silo_diameter}
-    # the share of P that Walters' slice balance passes to the base of the settled column: e^{-4 B z0/Ds}
-    b = theory.model_for_wall(group[0].params.friction_wall).B_value
-    out["surcharge_at_base_walters"] = math.exp(-4.0 * b * out["column_over_Ds"])
+    out = {"surcharge_rows": rows, "windows": {"start": list(START), "end": list(END), "master": list(MASTER_WINDOW)}}
     ends = [r for r in rows if "Q_end" in r and not r["flagged"]
             and math.isfinite(r.get("Q_end_stderr", float("nan"))) and r["Q_end_stderr"] > 0]
     if len({r["P_Pa"] for r in ends}) >= 3:
@@ -287,9 +324,13 @@ def fit(group, per_run) -> dict:
         out["q_end_squared_line"] = line
     starts = [r for r in rows if "Q_start_over_beverloo" in r and not r["flagged"] and r["fill_seed"] == rows[0]["fill_seed"]]
     if starts:
+        by_name = {r.name: r for r in group}
         out["q_start_over_beverloo"] = {"P_Pa": [r["P_Pa"] for r in starts],
                                         "value": [r["Q_start_over_beverloo"] for r in starts],
-                                        "stderr": [r["Q_start_over_beverloo_stderr"] for r in starts]}
+                                        "stderr": [r["Q_start_over_beverloo_stderr"] for r in starts],
+                                        "column_over_Ds": [start_column(by_name[r["run"]]) for r in starts],
+                                        "surcharge_share_at_base": [surcharge_share_at_base(by_name[r["run"]])
+                                                                    for r in starts]}
     ws = [r for r in rows if r.get("w_bins") and r.get("u_bins") and not r["flagged"]]
     if len({r["P_Pa"] for r in ws}) >= 2:
         out["master"] = {"P_Pa": [r["P_Pa"] for r in ws], "w_means": [r["w_mean"] for r in ws],
@@ -325,10 +366,8 @@ def compare_series(main: dict, others: list) -> dict:
                                                           stiff.get("max_overlap_in_windows_over_d")]}
                 for w in ("start", "end"):
                     if f"Q_{w}" in soft and f"Q_{w}" in stiff:
-                        r = stiff[f"Q_{w}"] / soft[f"Q_{w}"]
-                        pair[f"Q_{w}_ratio"] = r
-                        pair[f"Q_{w}_ratio_stderr"] = r * math.hypot(stiff[f"Q_{w}_stderr"] / stiff[f"Q_{w}"],
-                                                                     soft[f"Q_{w}_stderr"] / soft[f"Q_{w}"])
+                        pair[f"Q_{w}_ratio"], pair[f"Q_{w}_ratio_stderr"] = _ratio(
+                            stiff[f"Q_{w}"], stiff[f"Q_{w}_stderr"], soft[f"Q_{w}"], soft[f"Q_{w}_stderr"])
                 pairs.append(pair)
     out = {"stiffness_pairs": pairs} if pairs else {}
     claims = scalings([dict(main, **out)] + list(others))
@@ -340,19 +379,14 @@ def compare_series(main: dict, others: list) -> dict:
 #: the papers whose claims ``scalings`` reads: the abstract of the first forced-discharge paper and the forced
 #: discharge's simulation and theory
 CLAIMS_FROM = {"flow": "arXiv:1703.03519", "theory": "arXiv:2509.04368"}
-
-
-#: a column is tall for the start's claim where Walters passes less than this share of P to its base (the
-#: few-per-cent error of a Q reading)
-TALL_SHARE = 0.05
-
-
-def _first(series, key):
-    """The first series (the main one first) that has ``key``, with it; (None, None) where none has."""
-    for o in series:
-        if o.get(key):
-            return o, o[key]
-    return None, None
+#: a claim of no change holds within this relative change (and needs its twice-error below it)
+NO_CHANGE = 0.1
+#: a column is tall for the start's claim where the surcharge gives less than this share of the base's stress
+#: (Walters) at the largest P
+TALL_SHARE = 0.1
+#: the verdicts: an effect the claim expects stays within twice its error ("not seen"); the runs contradict the
+#: claim ("not reproduced"); a claim of no change whose twice-error exceeds NO_CHANGE ("inconclusive")
+VERDICTS = ("reproduced", "in part", "not seen", "not reproduced", "inconclusive", "not tested")
 
 
 def _grains(o) -> str:
@@ -360,128 +394,153 @@ def _grains(o) -> str:
     return "" if not y else f"Y = {y / 1e6:g} MPa"
 
 
-def _claim(claim, source, o, reading, verdict) -> dict:
+def _claim(claim, source, o, reading, verdict, why="") -> dict:
+    assert verdict in VERDICTS, verdict
     return {"claim": claim, "source": CLAIMS_FROM[source], "series": _grains(o) if o else "", "reading": reading,
-            "verdict": verdict}
+            "verdict": verdict + (f" ({why})" if why else "")}
+
+
+def _good(row, *keys) -> bool:
+    """The row is unflagged and has each Q with a finite, positive error."""
+    return not row["flagged"] and all(k in row and math.isfinite(row.get(f"{k}_stderr", float("nan")))
+                                      and row[f"{k}_stderr"] > 0 for k in keys)
 
 
 def _claim_start(series) -> dict:
     claim = "Q at the start of a tall forced column scales as Beverloo's (P does not change it)"
-    o = next((x for x in series if (x.get("q_start_over_beverloo") or {}).get("P_Pa", [None])[0] == 0
-              and len(x["q_start_over_beverloo"]["P_Pa"]) >= 2), None)
+    o = next((x for x in series if start_change(x.get("q_start_over_beverloo"))), None)
     if o is None:
         return _claim(claim, "theory", None, "needs a free discharge and a forced one of one fill", "not tested")
     st = o["q_start_over_beverloo"]
-    v0, e0 = st["value"][0], st["stderr"][0]
-    k = max(range(1, len(st["value"])), key=lambda i: abs(st["value"][i] / v0 - 1.0))
-    v, e = st["value"][k], st["stderr"][k]
-    c, ce = v / v0 - 1.0, math.hypot(e / v0, v * e0 / v0 ** 2)
-    h, share = o.get("column_over_Ds"), o.get("surcharge_at_base_walters")
-    reading = (f"Q_start/Beverloo {v0:.3f} ± {e0:.3f} at P = 0, {v:.3f} ± {e:.3f} at {st['P_Pa'][k] / 1e3:g} kPa: "
-               f"{100 * c:+.0f} ± {100 * ce:.0f} %" + (f"; a column {h:.1f} Ds tall, to whose base Walters passes "
-                                                      f"{share:.2f} of P" if h and share else ""))
-    if abs(c) < max(0.1, 2 * ce):
-        return _claim(claim, "theory", o, reading, "reproduced")
-    short = share is not None and share > TALL_SHARE
-    return _claim(claim, "theory", o, reading, "not reproduced" + (" (not a tall column)" if short else ""))
+    c, ce, k = start_change(st)
+    share = max(st.get("surcharge_share_at_base") or [0.0])
+    reading = (f"Q_start/Beverloo {st['value'][0]:.3f} ± {st['stderr'][0]:.3f} at P = 0, {st['value'][k]:.3f} ± "
+               f"{st['stderr'][k]:.3f} at {st['P_Pa'][k] / 1e3:g} kPa: {100 * c:+.0f} ± {100 * ce:.0f} %")
+    if st.get("column_over_Ds"):
+        reading += (f"; a column {max(st['column_over_Ds']):.1f} Ds tall at the start, where P gives {share:.2f} of "
+                    "the base's σzz (Walters)")
+    if share >= TALL_SHARE:
+        return _claim(claim, "theory", o, reading, "not tested",
+                      f"not a tall column: P gives {100 * TALL_SHARE:g} % or more of the base's stress")
+    if abs(c) > max(NO_CHANGE, 2 * ce):
+        return _claim(claim, "theory", o, reading, "not reproduced")
+    return _claim(claim, "theory", o, reading, "reproduced" if 2 * ce < NO_CHANGE else "inconclusive")
 
 
 def _claim_end(series) -> dict:
-    o, line = _first(series, "q_end_squared_line")
     claim = "Q at the end scales as √(ρb P) Do³/Ds"
-    if not line:
-        return _claim(claim, "theory", o, "needs rows at three pressures with an end window", "not tested")
-    fits_line = line["dof"] > 0 and line["chi2"] / line["dof"] < 3
-    if not (line["B"] > 2 * line["B_stderr"]) or not fits_line:
-        reading = (f"Q_end² = A + B P: B = {line['B'] * 1e9:.3f} ± {line['B_stderr'] * 1e9:.3f} (g/s)²/kPa, "
-                   f"χ²/dof = {line['chi2']:.1f}/{line['dof']}")
-        return _claim(claim, "theory", o, reading, "not reproduced")
-    ratio = line["B"] * line["P_max"] / line["A"]
-    reading = (f"Q_end² = A + B P fits (χ²/dof = {line['chi2']:.1f}/{line['dof']}), c = {line['c']:.3f} ± "
-               f"{line['c_stderr']:.3f}; at the largest P ({line['P_max'] / 1e3:g} kPa) B P = {ratio:.1f} A"
-               + ("" if ratio >= 3 else ", so the pure √P regime (B P ≫ A) lies beyond these rows")
-               + "; one Do and one Ds: Do³/Ds not tested")
-    return _claim(claim, "theory", o, reading, "reproduced" if ratio >= 3 else "in part")
+    o = next((x for x in series if x.get("q_end_squared_line")), None)
+    if o is None:
+        return _claim(claim, "theory", None, "needs rows at three pressures with an end window", "not tested")
+    line = o["q_end_squared_line"]
+    reading = (f"Q_end² = A + B P: B = {line['B'] * 1e9:.3f} ± {line['B_stderr'] * 1e9:.3f} (g/s)²/kPa, "
+               f"χ²/dof = {line['chi2']:.1f}/{line['dof']}")
+    if not _line_fits(line):
+        return _claim(claim, "theory", o, reading, "not reproduced", "Q_end² is not linear in P")
+    if not line["B"] > 2 * line["B_stderr"]:
+        return _claim(claim, "theory", o, reading, "not seen")
+    reading += f", c = {line['c']:.3f} ± {line['c_stderr']:.3f}"
+    if line["A"] > 0:
+        reading += f"; at the largest P ({line['P_max'] / 1e3:g} kPa) B P = {line['B'] * line['P_max'] / line['A']:.1f} A"
+    return _claim(claim, "theory", o, reading, "in part",
+                  "its P-dependence; one Do and one Ds: Do³/Ds not tested"
+                  + ("" if line["A"] > 0 and line["B"] * line["P_max"] >= 3 * line["A"]
+                     else "; the pure √P regime (B P ≫ A) lies beyond these rows"))
 
 
-def _rise(row):
-    r = row["Q_end"] / row["Q_start"]
-    return r - 1.0, r * math.hypot(row["Q_end_stderr"] / row["Q_end"], row["Q_start_stderr"] / row["Q_start"])
+def _rise(row) -> tuple:
+    r, e = _ratio(row["Q_end"], row["Q_end_stderr"], row["Q_start"], row["Q_start_stderr"])
+    return r - 1.0, e
 
 
 def _claim_rise(series) -> dict:
     claim = "under P the flow rate increases during the discharge"
     for o in series:
-        rows = [r for r in o.get("surcharge_rows") or [] if not r["flagged"] and "Q_start" in r and "Q_end" in r
-                and r["fill_seed"] == 1]
-        free = [r for r in rows if r["P_Pa"] == 0]
-        forced = [r for r in rows if r["P_Pa"] > 0]
+        rows = [r for r in o.get("surcharge_rows") or [] if _good(r, "Q_start", "Q_end")]
+        if not rows:
+            continue
+        first = min(r["fill_seed"] for r in rows)
+        free = [r for r in rows if r["P_Pa"] == 0 and r["fill_seed"] == first]
+        forced = [r for r in rows if r["P_Pa"] > 0 and r["fill_seed"] == first]
         if not (free and forced):
             continue
         top = max(forced, key=lambda r: r["P_Pa"])
         (c, ce), (c0, ce0) = _rise(top), _rise(free[0])
         reading = (f"Q_end/Q_start − 1 = {100 * c:+.0f} ± {100 * ce:.0f} % at {top['P_Pa'] / 1e3:g} kPa, "
                    f"{100 * c0:+.0f} ± {100 * ce0:.0f} % at P = 0")
-        if c > 2 * ce and c - c0 > 2 * math.hypot(ce, ce0):
-            verdict = "reproduced"
-        elif c > 2 * ce:
-            verdict, reading = "in part", reading + ": a rise, not told apart from the free discharge's"
-        else:
-            verdict = "not seen"
-        return _claim(claim, "flow", o, reading, verdict)
+        if c < -2 * ce:
+            return _claim(claim, "flow", o, reading, "not reproduced", "Q falls")
+        if c <= 2 * ce:
+            return _claim(claim, "flow", o, reading, "not seen")
+        if c - c0 > 2 * math.hypot(ce, ce0):
+            return _claim(claim, "flow", o, reading, "reproduced")
+        return _claim(claim, "flow", o, reading, "in part", "a rise, not told apart from the free discharge's")
     return _claim(claim, "flow", None, "needs a free discharge and a forced one with both windows", "not tested")
 
 
 def _claim_material(series) -> dict:
     claim = "under P the flow rate becomes sensitive to the material properties"
-    o, pairs = _first(series, "stiffness_pairs")
-    forced = [p for p in pairs or [] if p["P_Pa"] > 0 and "Q_end_ratio" in p]
+    o = next((x for x in series if x.get("stiffness_pairs")), None)
+    pairs = [p for p in (o or {}).get("stiffness_pairs") or [] if "Q_end_ratio" in p
+             and math.isfinite(p["Q_end_ratio_stderr"]) and p["Q_end_ratio_stderr"] > 0]
+    forced = [p for p in pairs if p["P_Pa"] > 0]
     if not forced:
         return _claim(claim, "flow", o, "needs rows in other grains at one P (a stiffness pair)", "not tested")
-    out = lambda p: abs(p["Q_end_ratio"] - 1.0) > 2 * p["Q_end_ratio_stderr"]
-    free = [p for p in pairs if p["P_Pa"] == 0 and "Q_end_ratio" in p]
-    ys = forced[0]["young_modulus_Pa"]
-    reading = (f"Y {ys[0] / 1e6:g} → {ys[1] / 1e6:g} MPa: Q_end × "
-               + ", ".join(f"{p['Q_end_ratio']:.3f} ± {p['Q_end_ratio_stderr']:.3f} at {p['P_Pa'] / 1e3:g} kPa"
-                           + (" (the softer row past the overlap limit)" if p["flagged"][0] else "") for p in forced)
-               + "".join(f", {p['Q_end_ratio']:.3f} ± {p['Q_end_ratio_stderr']:.3f} at P = 0" for p in free[:1]))
-    if any(out(p) for p in forced) and not any(out(p) for p in free):
-        verdict = "reproduced"
-    else:
-        verdict = "not seen"
-        reading += "; grain stiffness only (wall friction: see the jams)"
-    return _claim(claim, "flow", o, reading, verdict)
+    moved = lambda p: abs(p["Q_end_ratio"] - 1.0) > 2 * p["Q_end_ratio_stderr"]
+    text = lambda p, where: (f"Y {p['young_modulus_Pa'][0] / 1e6:g} → {p['young_modulus_Pa'][1] / 1e6:g} MPa: Q_end × "
+                             f"{p['Q_end_ratio']:.3f} ± {p['Q_end_ratio_stderr']:.3f} {where}"
+                             + (" (a row past the overlap limit)" if any(p["flagged"]) else ""))
+    reading = "; ".join([text(p, f"at {p['P_Pa'] / 1e3:g} kPa") for p in forced]
+                        + [text(p, "at P = 0") for p in pairs if p["P_Pa"] == 0]) + "; grain stiffness only"
+    if not any(moved(p) for p in forced):
+        return _claim(claim, "flow", o, reading, "not seen")
+    if any(moved(p) for p in pairs if p["P_Pa"] == 0):
+        return _claim(claim, "flow", o, reading, "not reproduced", "the grains matter at P = 0 as well")
+    if all(any(p["flagged"]) for p in forced if moved(p)):
+        return _claim(claim, "flow", o, reading, "inconclusive", "each pair that moves has a row past the overlap limit")
+    return _claim(claim, "flow", o, reading, "reproduced")
 
 
 def _claim_master(series) -> dict:
     claim = "W_d′ ρb/(P̄ Q) follows one master curve"
-    o, m = _first(series, "master")
-    if not m or m["w"]["median_relative_spread"] is None or m["u"]["median_relative_spread"] is None:
-        return _claim(claim, "flow", o, "needs rows at two pressures with the energy and pressure logs", "not tested")
-    sw, su = m["w"]["median_relative_spread"], m["u"]["median_relative_spread"]
+    o = next((x for x in series if (x.get("master") or {}).get("w", {}).get("median_relative_spread") is not None
+              and x["master"]["u"]["median_relative_spread"] is not None), None)
+    if o is None:
+        return _claim(claim, "flow", None, "needs rows at two pressures with the energy and pressure logs", "not tested")
+    sw, su = o["master"]["w"]["median_relative_spread"], o["master"]["u"]["median_relative_spread"]
     reading = f"spread {100 * sw:.0f} % between the rows (median over the bins), the unscaled W_d′/Q {100 * su:.0f} %"
-    verdict = ("reproduced" if sw < 0.1 and sw < su / 3 else "in part" if sw < su / 2 else "not reproduced")
-    return _claim(claim, "flow", o, reading, verdict)
+    if sw < 0.1 and sw < su / 3:
+        return _claim(claim, "flow", o, reading, "reproduced")
+    if sw < su / 2:
+        return _claim(claim, "flow", o, reading, "in part", "closer together, not within 10 %")
+    return _claim(claim, "flow", o, reading, "not reproduced")
 
 
 def _claim_ode(series) -> dict:
     claim = "the work–energy ODE (the lid's work, μ(I), Walters) predicts these scalings only in part"
-    o, line = _first(series, "q_end_squared_line")
-    if not line or "c" not in line or "c_ode" not in line:
-        return _claim(claim, "theory", o, "needs the line of Q_end² with the ODE beside each row", "not tested")
-    r, re_ = line["c_ode"] / line["c"], line["c_ode"] / line["c"] * line["c_stderr"] / line["c"]
+    o = next((x for x in series if "c_ode" in (x.get("q_end_squared_line") or {})
+              and "c" in x["q_end_squared_line"]), None)
+    if o is None:
+        return _claim(claim, "theory", None, "needs the line of Q_end² with the ODE beside each row", "not tested")
+    line = o["q_end_squared_line"]
+    r, re_ = _ratio(line["c_ode"], 0.0, line["c"], line["c_stderr"])
     starts = [x["Q_start_over_ode"] for x in o["surcharge_rows"] if x["P_Pa"] > 0 and not x["flagged"]
               and x.get("Q_start_over_ode")]
     reading = (f"the ODE's slope gives c = {line['c_ode']:.3f}, {r:.1f} ± {re_:.1f} × the runs'"
                + (f"; the runs' Q_start under P is {min(starts):.2f}–{max(starts):.2f} × the ODE's" if starts else ""))
-    agrees = abs(line["c_ode"] - line["c"]) <= 2 * line["c_stderr"]
-    return _claim(claim, "theory", o, reading, "not reproduced (the ODE's slope agrees)" if agrees else "reproduced")
+    misses = []
+    if abs(line["c_ode"] - line["c"]) > 2 * line["c_stderr"]:
+        misses.append("its prefactor of √P")
+    if starts and max(abs(x - 1.0) for x in starts) > NO_CHANGE:
+        misses.append("Q at the start")
+    if not misses:
+        return _claim(claim, "theory", o, reading, "not reproduced", "the ODE agrees with the runs")
+    return _claim(claim, "theory", o, reading, "reproduced", "the ODE misses " + " and ".join(misses))
 
 
 def scalings(series) -> list:
     """The forced-discharge papers' claims, each against the first series (the main one first) that can test it:
-    [{"claim", "source", "series", "reading", "verdict"}], verdict one of "reproduced", "in part", "not seen"
-    (an effect within twice its error), "not reproduced" (the runs contradict it), "not tested"."""
+    [{"claim", "source", "series", "reading", "verdict"}], the verdict one of ``VERDICTS`` with its reason."""
     if not any(o.get("surcharge_rows") for o in series):
         return []
     return [f(series) for f in (_claim_start, _claim_end, _claim_rise, _claim_material, _claim_master, _claim_ode)]
@@ -528,7 +587,7 @@ def render(o) -> list:
     line = o.get("q_end_squared_line")
     lines.append("")
     if line:
-        fits_line = line["dof"] > 0 and line["chi2"] / line["dof"] < 3
+        fits_line = _line_fits(line)
         text = (f"Q_end² against P: A + B P with A = {line['A'] * 1e6:.3f} ± {line['A_stderr'] * 1e6:.3f} (g/s)², "
                 f"B = {line['B'] * 1e9:.4f} ± {line['B_stderr'] * 1e9:.4f} (g/s)²/kPa, χ²/dof = {line['chi2']:.1f}/{line['dof']}")
         if line["B"] > 2 * line["B_stderr"]:
@@ -553,12 +612,10 @@ def render(o) -> list:
         pairs = ", ".join(f"{p / 1e3:g} kPa: {v:.3f} ± {e:.3f}" for p, v, e in zip(st["P_Pa"], st["value"], st["stderr"]))
         lines.append("")
         text = f"Q at the start over Beverloo: {pairs}."
-        if st["P_Pa"][0] == 0 and len(st["P_Pa"]) > 1:
-            v0, e0 = st["value"][0], st["stderr"][0]
-            change = [(v / v0 - 1.0, math.hypot(e / v0, v * e0 / v0 ** 2)) for v, e in zip(st["value"][1:], st["stderr"][1:])]
-            k = max(range(len(change)), key=lambda i: abs(change[i][0]))
-            c, e = change[k]
-            where = f"{st['P_Pa'][k + 1] / 1e3:g} kPa"
+        if start_change(st):
+            v0 = st["value"][0]
+            c, e, k = start_change(st)
+            where = f"{st['P_Pa'][k] / 1e3:g} kPa"
             if abs(c) < max(0.1, 2 * e):
                 text += (f" Under P the start stays within 10 % of the free discharge's (at most {100 * c:+.0f} ± "
                          f"{100 * e:.0f} %, at {where}): the column screens the surcharge from the orifice (Janssen).")

@@ -298,63 +298,107 @@ def test_the_flow_figure_sets_each_other_series_beside_the_main_one(tmp_path):
 
 def _series(y=7e7, **kw):
     """A series' results as ``fit`` writes them, with only what ``scalings`` reads."""
-    o = {"young_modulus_Pa": y, "surcharge_rows": [], "column_over_Ds": 2.0, "surcharge_at_base_walters": 0.3}
+    o = {"young_modulus_Pa": y, "surcharge_rows": []}
     o.update(kw)
     return o
 
 
-def _row(P, qs, qe, err=0.02e-3, flagged=False, over_ode=0.4):
-    return {"P_Pa": P, "fill_seed": 1, "flagged": flagged, "Q_start": qs, "Q_start_stderr": err, "Q_end": qe,
+def _row(P, qs, qe, err=0.02e-3, flagged=False, over_ode=0.4, fill=1):
+    return {"P_Pa": P, "fill_seed": fill, "flagged": flagged, "Q_start": qs, "Q_start_stderr": err, "Q_end": qe,
             "Q_end_stderr": err, "Q_start_over_ode": over_ode}
 
 
-def _verdicts(series):
-    return {c["claim"].split()[0] + " " + c["claim"].split()[-1]: c["verdict"] for c in surcharge.scalings(series)}
+def _start(v, e=0.03, share=0.01):
+    return {"P_Pa": [0.0, 3e3], "value": [1.0, v], "stderr": [e, e], "column_over_Ds": [1.7, 1.7],
+            "surcharge_share_at_base": [0.0, share]}
 
 
-def test_each_claim_of_the_papers_is_read_in_the_first_series_that_can_test_it_and_its_verdict_follows_the_numbers():
-    start = lambda v, e=0.03: {"P_Pa": [0.0, 3e3], "value": [1.0, v], "stderr": [e, e]}
-    line = lambda b, chi2=1.0, p_max=3e3, c_ode=0.4: {"A": 3.4e-6, "A_stderr": 0.5e-6, "B": b, "B_stderr": 0.27e-9,
-                                                     "chi2": chi2, "dof": 1, "c": 0.08, "c_stderr": 0.012,
-                                                     "c_ode": c_ode, "P_max": p_max}
-    master = lambda sw, su: {"w": {"median_relative_spread": sw}, "u": {"median_relative_spread": su}}
-    pair = lambda P, r, e=0.04, flagged=False: {"P_Pa": P, "Q_end_ratio": r, "Q_end_ratio_stderr": e,
-                                                 "young_modulus_Pa": [7e7, 2.1e8], "flagged": [flagged, False]}
-    # the main series tests nothing but the stiffness pairs; the other series the rest
-    main = _series(stiffness_pairs=[pair(0.0, 0.96, 0.09), pair(2e3, 0.95)],
+def _line(b, chi2=1.0, p_max=3e3, c_ode=0.4, a=3.4e-6):
+    return {"A": a, "A_stderr": 0.5e-6, "B": b, "B_stderr": 0.27e-9, "chi2": chi2, "dof": 1, "c": 0.08,
+            "c_stderr": 0.012, "c_ode": c_ode, "P_max": p_max}
+
+
+def _master(sw, su):
+    return {"w": {"median_relative_spread": sw}, "u": {"median_relative_spread": su}}
+
+
+def _pair(P, r, e=0.04, flagged=False):
+    return {"P_Pa": P, "Q_end_ratio": r, "Q_end_ratio_stderr": e, "young_modulus_Pa": [7e7, 2.1e8],
+            "flagged": [flagged, False]}
+
+
+def _verdict(series, k):
+    return surcharge.scalings(series)[k]["verdict"]
+
+
+def test_each_claim_of_the_papers_is_read_in_the_first_series_that_can_test_it():
+    # the main series: every row flagged but the free one, so only its stiffness pairs test anything
+    main = _series(stiffness_pairs=[_pair(0.0, 0.96, 0.09), _pair(2e3, 0.95)],
                    surcharge_rows=[_row(0.0, 1.76e-3, 1.98e-3), _row(2e3, 2.06e-3, 2.38e-3, flagged=True)],
                    q_start_over_beverloo={"P_Pa": [0.0], "value": [1.1], "stderr": [0.04]})
-    other = _series(2.1e8, q_start_over_beverloo=start(1.31), q_end_squared_line=line(0.97e-9),
-                    master=master(0.16, 0.83),
+    other = _series(2.1e8, q_start_over_beverloo=_start(1.31, share=0.86), q_end_squared_line=_line(0.97e-9),
+                    master=_master(0.16, 0.83),
                     surcharge_rows=[_row(0.0, 1.80e-3, 1.90e-3), _row(3e3, 2.36e-3, 2.61e-3, err=0.05e-3)])
     claims = surcharge.scalings([main, other])
-    assert [c["series"] for c in claims] == ["Y = 210 MPa", "Y = 210 MPa", "Y = 210 MPa", "Y = 70 MPa",
-                                             "Y = 210 MPa", "Y = 210 MPa"]
-    assert [c["verdict"] for c in claims] == ["not reproduced (not a tall column)", "in part", "in part", "not seen",
-                                              "in part", "reproduced"]
+    assert [c["series"] for c in claims] == ["Y = 210 MPa"] * 3 + ["Y = 70 MPa"] + ["Y = 210 MPa"] * 2
+    assert [c["verdict"].split(" (")[0] for c in claims] == ["not tested", "in part", "in part", "not seen",
+                                                             "in part", "reproduced"]
     assert "+31 ± 5 %" in claims[0]["reading"] and "B P = 0.9 A" in claims[1]["reading"]
-    # each verdict turns with its numbers
-    tall = dict(other, surcharge_at_base_walters=0.01)
-    assert surcharge.scalings([tall])[0]["verdict"] == "not reproduced"
-    assert surcharge.scalings([dict(other, q_start_over_beverloo=start(1.04))])[0]["verdict"] == "reproduced"
-    assert surcharge.scalings([dict(other, q_end_squared_line=line(0.97e-9, p_max=2e4))])[1]["verdict"] == "reproduced"
-    assert surcharge.scalings([dict(other, q_end_squared_line=line(0.97e-9, chi2=9.0))])[1]["verdict"] == "not reproduced"
-    assert surcharge.scalings([dict(other, q_end_squared_line=line(0.3e-9))])[1]["verdict"] == "not reproduced"
-    rise = dict(other, surcharge_rows=[_row(0.0, 1.80e-3, 1.80e-3), _row(3e3, 2.0e-3, 2.6e-3)])
-    assert surcharge.scalings([rise])[2]["verdict"] == "reproduced"
-    flat = dict(other, surcharge_rows=[_row(0.0, 1.80e-3, 1.90e-3), _row(3e3, 2.4e-3, 2.41e-3)])
-    assert surcharge.scalings([flat])[2]["verdict"] == "not seen"
-    flagged_top = dict(other, surcharge_rows=other["surcharge_rows"] + [_row(4e3, 2.0e-3, 2.9e-3, flagged=True)])
-    assert "at 3 kPa" in surcharge.scalings([flagged_top])[2]["reading"], "a flagged row is not read"
-    sensitive = dict(main, stiffness_pairs=[pair(0.0, 0.99), pair(2e3, 0.80)])
-    assert surcharge.scalings([sensitive])[3]["verdict"] == "reproduced"
-    assert surcharge.scalings([dict(other, master=master(0.05, 0.83))])[4]["verdict"] == "reproduced"
-    assert surcharge.scalings([dict(other, master=master(0.6, 0.83))])[4]["verdict"] == "not reproduced"
-    assert surcharge.scalings([dict(other, q_end_squared_line=line(0.97e-9, c_ode=0.09))])[5]["verdict"].startswith(
-        "not reproduced")
-    # nothing to test: each claim says so
+    assert "not a tall column" in claims[0]["verdict"] and "beyond these rows" in claims[1]["verdict"]
     assert {c["verdict"] for c in surcharge.scalings([_series(surcharge_rows=[_row(0.0, 1e-3, 1e-3)])])} == {"not tested"}
     assert surcharge.scalings([_series()]) == []
+
+
+@pytest.mark.parametrize("k, series, verdict", [
+    # the start: no change within 10 % (and an error that could see 10 %), in a column that screens P
+    (0, dict(q_start_over_beverloo=_start(1.31)), "not reproduced"),
+    (0, dict(q_start_over_beverloo=_start(1.04)), "reproduced"),
+    (0, dict(q_start_over_beverloo=_start(1.04, e=0.08)), "inconclusive"),
+    (0, dict(q_start_over_beverloo=_start(1.04, share=0.3)), "not tested"),
+    # the end: a line (its P-dependence at most: one silo), a bad line, no slope, no free discharge's A
+    (1, dict(q_end_squared_line=_line(0.97e-9, p_max=2e4)), "in part (its P-dependence; one Do and one Ds: Do³/Ds not tested)"),
+    (1, dict(q_end_squared_line=_line(0.97e-9, chi2=9.0)), "not reproduced"),
+    (1, dict(q_end_squared_line=_line(0.3e-9)), "not seen"),
+    (1, dict(q_end_squared_line=_line(0.97e-9, a=0.0)), "in part"),
+    # the rise along the discharge: beyond the free discharge's, not at all, a fall, an error that is NaN
+    (2, dict(surcharge_rows=[_row(0.0, 1.8e-3, 1.8e-3), _row(3e3, 2.0e-3, 2.6e-3)]), "reproduced"),
+    (2, dict(surcharge_rows=[_row(0.0, 1.8e-3, 1.9e-3), _row(3e3, 2.4e-3, 2.41e-3)]), "not seen"),
+    (2, dict(surcharge_rows=[_row(0.0, 1.8e-3, 1.9e-3), _row(3e3, 2.6e-3, 2.0e-3)]), "not reproduced"),
+    (2, dict(surcharge_rows=[_row(0.0, 1.8e-3, 1.9e-3), _row(3e3, 2.0e-3, 2.6e-3, err=float("nan"))]), "not tested"),
+    (2, dict(surcharge_rows=[_row(0.0, 1.8e-3, 1.8e-3), _row(3e3, 2.0e-3, 2.6e-3),
+                             _row(4e3, 2.0e-3, 2.0e-3, flagged=True)]), "reproduced"),
+    # the grains: Q moves under P only, under P and at 0, only in a pair with a flagged row, not at all
+    (3, dict(stiffness_pairs=[_pair(0.0, 0.99), _pair(2e3, 0.80)]), "reproduced"),
+    (3, dict(stiffness_pairs=[_pair(0.0, 0.80), _pair(2e3, 0.80)]), "not reproduced"),
+    (3, dict(stiffness_pairs=[_pair(0.0, 0.99), _pair(2e3, 0.80, flagged=True)]), "inconclusive"),
+    (3, dict(stiffness_pairs=[_pair(0.0, 0.99), _pair(2e3, 0.97)]), "not seen"),
+    # the master curve: within 10 % and 3 x closer, only twice as close, not closer
+    (4, dict(master=_master(0.05, 0.83)), "reproduced"),
+    (4, dict(master=_master(0.3, 0.83)), "in part"),
+    (4, dict(master=_master(0.6, 0.83)), "not reproduced"),
+    # the ODE: right prefactor and start (the papers' "in part" not seen), a wrong prefactor
+    (5, dict(q_end_squared_line=_line(0.97e-9, c_ode=0.09), surcharge_rows=[_row(3e3, 2e-3, 2e-3, over_ode=1.02)]),
+     "not reproduced"),
+    (5, dict(q_end_squared_line=_line(0.97e-9, c_ode=0.4), surcharge_rows=[_row(3e3, 2e-3, 2e-3, over_ode=1.02)]),
+     "reproduced (the ODE misses its prefactor of √P)"),
+])
+def test_each_verdict_on_the_papers_claims_follows_its_numbers(k, series, verdict):
+    o = _series(**dict({"surcharge_rows": [_row(0.0, 1e-3, 1e-3)]}, **series))
+    got = _verdict([o], k)
+    assert got == verdict or got.split(" (")[0] == verdict, got
+
+
+def test_the_share_of_the_base_stress_that_the_surcharge_gives_follows_walters(tmp_path):
+    run = load_run(_forced_run(str(tmp_path / "P3"), 3e3)[0])
+    free = load_run(_forced_run(str(tmp_path / "P0"), 0.0)[0])
+    z = run.initial_column_height * (1.0 - np.mean(surcharge.START))
+    assert surcharge.start_column(run) == pytest.approx(z / run.params.silo_diameter)
+    b = theory.model_for_wall(run.params.friction_wall).B_value
+    x = 4 * b * z / run.params.silo_diameter
+    weight = 9.81 * run.bulk_density * run.params.silo_diameter / (4 * b) * (1 - math.exp(-x))
+    p = 3e3 * math.exp(-x)
+    assert surcharge.surcharge_share_at_base(run) == pytest.approx(p / (p + weight), rel=1e-9)
+    assert surcharge.surcharge_share_at_base(free) == 0.0
 
 
 def test_the_report_sets_the_papers_claims_beside_the_runs_even_with_one_series(tmp_path):
@@ -365,5 +409,7 @@ def test_the_report_sets_the_papers_claims_beside_the_runs_even_with_one_series(
     assert "surcharge_series_other" not in summary["across_runs"]
     claims = {c["claim"]: c for c in main["scalings"]}
     end = claims["Q at the end scales as √(ρb P) Do³/Ds"]
-    assert end["verdict"] in ("in part", "reproduced") and "χ²/dof" in end["reading"]
+    assert end["verdict"].startswith("in part (its P-dependence") and "χ²/dof" in end["reading"]
+    start = claims["Q at the start of a tall forced column scales as Beverloo's (P does not change it)"]
+    assert "where P gives" in start["reading"] and start["verdict"] != "not tested"
     assert "| claim | paper | series | these runs | verdict |" in report.markdown(summary, [])
