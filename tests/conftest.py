@@ -25,3 +25,12 @@ def pytest_collection_modifyitems(config, items):
     skip = pytest.mark.skip(reason="yade not installed (run `make test` to install it)")
     for it in yade_items:
         it.add_marker(skip)
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    """Every figure a test made is closed after it: pyplot keeps them open, and past 20 in one process its
+    RuntimeWarning (an error for warnings raised from ``analysis``) fails whichever test opens the next one."""
+    yield
+    if "matplotlib.pyplot" in sys.modules:
+        sys.modules["matplotlib.pyplot"].close("all")
