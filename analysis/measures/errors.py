@@ -74,16 +74,27 @@ def estimate_packing_term(values, stderrs, source: str = "") -> PackingTerm:
     return estimate_packing_term_rows(q, s, [0] * len(q), list(range(len(q))), source)
 
 
-def _reml_rows(y: np.ndarray, e: np.ndarray, X: np.ndarray, same: np.ndarray, tau: float) -> float:
-    """-log restricted likelihood of values ``y`` (relative) with errors ``e``, fixed effects ``X`` (one mean per
-    group) and a common offset of variance tau^2 shared by the rows of one packing (``same``: 1 where rows i
-    and j are of one packing)."""
-    V = np.diag(e ** 2) + tau ** 2 * same
-    Vi = np.linalg.inv(V)
-    A = X.T @ Vi @ X
-    beta = np.linalg.solve(A, X.T @ Vi @ y)
-    r = y - X @ beta
-    return 0.5 * float(np.linalg.slogdet(V)[1] + np.linalg.slogdet(A)[1] + r @ Vi @ r)
+def _reml_rows(y: np.ndarray, e: np.ndarray, X: np.ndarray, member: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """-log restricted likelihood at each tau of ``taus``, of values ``y`` (relative) with errors ``e``, fixed
+    effects ``X`` (one mean per group) and a common offset of variance tau^2 shared by the rows of one packing
+    (``member``: packings x rows, 1 where the row is of that packing).
+
+    V = diag(e^2) + tau^2 sum_p 1_p 1_p^T is block-diagonal by packing, each block a diagonal plus one rank-one
+    term: V^-1 = W - sum_p c_p (W 1_p)(W 1_p)^T with W = diag(1/e^2) and c_p = tau^2 / (1 + tau^2 S_p), S_p the
+    sum of W over the block (Sherman-Morrison), and log det V = sum log e^2 + sum_p log(1 + tau^2 S_p)
+    (the determinant lemma).  O(rows) a tau instead of a dense inverse."""
+    w = 1.0 / e ** 2
+    S = member @ w                                   # per packing: sum of weights
+    MX = member @ (w[:, None] * X)                   # per packing and group: sum of w x
+    My = member @ (w * y)                            # per packing: sum of w y
+    t2 = np.asarray(taus, float)[:, None] ** 2
+    c = t2 / (1.0 + t2 * S)                          # taus x packings
+    A = (X.T * w) @ X - np.einsum("tp,pg,ph->tgh", c, MX, MX)
+    b = (X.T * w) @ y - np.einsum("tp,pg,p->tg", c, MX, My)
+    yy = float(np.sum(w * y * y)) - c @ (My * My)
+    beta = np.linalg.solve(A, b[..., None])[..., 0]
+    logdet_V = float(np.sum(np.log(e ** 2))) + np.sum(np.log1p(t2 * S), axis=1)
+    return 0.5 * (logdet_V + np.linalg.slogdet(A)[1] + yy - np.sum(beta * b, axis=1))
 
 
 def estimate_packing_term_rows(values, stderrs, groups, packings, source: str = "") -> PackingTerm:
@@ -105,12 +116,12 @@ def estimate_packing_term_rows(values, stderrs, groups, packings, source: str = 
     means = np.array([np.mean(q[X[:, k] > 0]) for k in range(len(names))])
     scale = X @ means
     y, e = q / scale, s / scale
-    same = np.array([[1.0 if a == b else 0.0 for b in packings] for a in packings])
+    member = np.array([[1.0 if p == name else 0.0 for p in packings] for name in dict.fromkeys(packings)])
     spread = max(float(np.std(y[X[:, k] > 0], ddof=1)) for k in range(len(names)) if np.sum(X[:, k]) > 1) \
         if any(np.sum(X, axis=0) > 1) else 0.0
     top = 3.0 * max(spread, float(np.max(e)))
     grid = np.linspace(0.0, top, 2001)
-    nll = np.array([_reml_rows(y, e, X, same, t) for t in grid])
+    nll = _reml_rows(y, e, X, member, grid)
     best = int(np.argmin(nll))
     inside = grid[nll <= nll[best] + 0.5]
     upper = float("inf") if inside.max() >= grid[-1] else float(inside.max())

@@ -19,6 +19,27 @@ def test_the_estimate_recovers_a_known_packing_term_and_finds_none_where_there_i
         errors.estimate_packing_term([1.0, 1.1], [0.01, 0.01])
 
 
+def test_the_block_likelihood_is_the_dense_one():
+    """The restricted likelihood computed block by block (Sherman-Morrison, the determinant lemma) equals the
+    dense formula, -log L = (log det V + log det X'V^-1X + r'V^-1 r) / 2, on rows of uneven packings and groups."""
+    rng = np.random.default_rng(11)
+    n = 23
+    packings = rng.integers(0, 7, n)
+    X = np.zeros((n, 2))
+    X[np.arange(n), rng.integers(0, 2, n)] = 1.0
+    y, e = 1.0 + 0.03 * rng.standard_normal(n), rng.uniform(0.005, 0.03, n)
+    member = np.array([[1.0 if p == k else 0.0 for p in packings] for k in dict.fromkeys(packings)])
+    taus = np.array([0.0, 0.004, 0.02, 0.1])
+    dense = []
+    for tau in taus:
+        V = np.diag(e ** 2) + tau ** 2 * (packings[:, None] == packings[None, :])
+        Vi = np.linalg.inv(V)
+        A = X.T @ Vi @ X
+        r = y - X @ np.linalg.solve(A, X.T @ Vi @ y)
+        dense.append(0.5 * (np.linalg.slogdet(V)[1] + np.linalg.slogdet(A)[1] + r @ Vi @ r))
+    assert errors._reml_rows(y, e, X, member, taus) == pytest.approx(dense, rel=1e-10, abs=1e-10)
+
+
 def test_rows_of_two_orifices_over_the_same_fills_share_each_fills_offset_and_one_term():
     """Rows of two orifice sizes on the same fills: each size its own mean, each fill one relative offset at both
     sizes (the covariance of ``covariance(shared=True)``), one term."""
