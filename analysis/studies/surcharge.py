@@ -298,8 +298,7 @@ def fit(group, per_run) -> dict:
     Q_end doubles (3A/B), Q_start against Beverloo, the spread of w, the fills at the largest P."""
     rows = [row_of(r) for r in sorted(group, key=lambda r: (r.params.surcharge_pressure, r.params.fill_seed))]
     out = {"surcharge_rows": rows, "windows": {"start": list(START), "end": list(END), "master": list(MASTER_WINDOW)}}
-    ends = [r for r in rows if "Q_end" in r and not r["flagged"]
-            and math.isfinite(r.get("Q_end_stderr", float("nan"))) and r["Q_end_stderr"] > 0]
+    ends = [r for r in rows if _good(r, "Q_end")]
     if len({r["P_Pa"] for r in ends}) >= 3:
         p = np.array([r["P_Pa"] for r in ends])
         q = np.array([r["Q_end"] for r in ends])
