@@ -101,7 +101,8 @@ def run_seeds(root: str, seeds, tag: str = "", jobs: int = 2, timeout: float = 1
             done = False
         if not done:
             todo.append(s)
-    procs, ncpu = [], max(1, os.cpu_count() or 1)
+    procs = []
+    cores = sorted(os.sched_getaffinity(0)) or [0]       # the cores this process may use (taskset, a cpuset)
     try:
         for s in todo:
             while len([q for q in procs if q[1].poll() is None]) >= jobs:     # at most ``jobs`` seeds at once
@@ -110,7 +111,7 @@ def run_seeds(root: str, seeds, tag: str = "", jobs: int = 2, timeout: float = 1
                 if q[1].poll() is not None:
                     budget.release(q[1])                   # a finished seed gives its YADE slot back at once
             busy = {q[3] for q in procs if q[1].poll() is None}
-            core = next((c for c in range(ncpu) if c not in busy), 0)
+            core = next((c for c in cores if c not in busy), cores[0])
             cmd = ["taskset", "-c", str(core), exe, "-n", "-j", "1", "-x",
                    os.path.join(repo, "yade_scripts", "silo_run.py")] + words(s, **changes) + [
                    f"results_dir={out_root}", f"cache_dir={os.path.join(root, 'cache')}"]

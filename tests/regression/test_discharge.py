@@ -65,23 +65,30 @@ def test_the_test_scene_discharges_as_the_golden_discharge_byte_for_byte(baselin
             assert t_next > t_end, f"{name}: the baseline has a line at {t_next} s that the golden lacks"
 
 
-def test_same_seed_one_thread_is_deterministic(baseline, workdir):
-    """A second run from the same packing, stopped earlier, repeats the baseline exactly."""
-    again = load_run(discharge(os.path.join(workdir, "runs"), "again", fill_seed=1, stop_time=0.05))
-    assert again.meta["packing_reused"] is True
+@pytest.fixture(scope="module")
+def from_cache(baseline, workdir):
+    """A short run of the baseline's scene from its cached packing (the baseline filled its own): 0.02 s."""
+    return discharge(os.path.join(workdir, "runs"), "twice", fill_seed=1, stop_time=0.02)
+
+
+def test_same_seed_one_thread_is_deterministic(baseline, from_cache):
+    """A second run from the same packing, now read from the cache and stopped earlier, repeats the baseline
+    exactly (the baseline against the golden discharge holds the code against its past; this, the cached
+    packing against the packing the fill left in memory)."""
+    again = load_run(from_cache)
+    assert again.meta["packing_reused"] is True and baseline.meta["packing_reused"] is False
     n = len(again.timeseries)
-    assert n > 10
+    assert n > 5
     a = again.timeseries
     b = baseline.timeseries.iloc[:n]
     assert list(a.columns) == list(b.columns)
     assert np.array_equal(a.to_numpy(), b.to_numpy(), equal_nan=True)
 
 
-def test_a_complete_run_is_rerun_beside_itself_and_a_folder_of_another_run_is_refused(baseline, workdir):
+def test_a_complete_run_is_rerun_beside_itself_and_a_folder_of_another_run_is_refused(from_cache, workdir):
     """A folder is its run: the same command again reproduces it byte for byte beside it and leaves it as it
     was (meta.json too); the same folder asked for another run (stop_time) is refused, naming the field."""
-    runs = os.path.join(workdir, "runs")
-    folder = discharge(runs, "twice", fill_seed=1, stop_time=0.02)
+    runs, folder = os.path.join(workdir, "runs"), from_cache
     files = sorted(os.listdir(folder))
     before = {f: open(os.path.join(folder, f), "rb").read() for f in files}
     proc = run_yade("silo_run.py", scene_words("twice", fill_seed=1, stop_time=0.02) + [f"results_dir={runs}"])

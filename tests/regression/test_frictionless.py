@@ -31,10 +31,12 @@ def test_energy_balance_mu0_approach2_equals_yade_damping(workdir):
     """mu = 0: the balance (Approach 2) and YADE's accumulated dashpot work (Approach 1) agree.
 
     Tolerance 2 %: YADE's counters integrate F.v per step while Approach 2 differences
-    sampled energies; measured 0.6 % on this scene (0.3 % in the yade-notes, longer run).
+    sampled energies; measured 0.58 % on this scene over 0.05 s of discharge and 0.6 % over 0.1 s (0.3 % in
+    the yade-notes, longer run).  Over 0.05 s the dissipation is already 55 % of the gravity work, so a term
+    left out or counted twice misses by far more than 2 %; the shorter run costs a third of the longer one.
     """
     run = load_run(discharge(os.path.join(workdir, "runs"), "mu0", **FRICTIONLESS,
-                             contact_dissipation=True, stop_time=0.1))
+                             contact_dissipation=True, stop_time=0.05))
     assert run.meta["packing_reused"], "the committed frictionless packing was not used"
     c = approach_comparison(run)
     assert c["friction_J"] == pytest.approx(0.0, abs=1e-12)
