@@ -103,6 +103,7 @@ def run_seeds(root: str, seeds, tag: str = "", jobs: int = 2, timeout: float = 1
             todo.append(s)
     procs = []
     cores = sorted(os.sched_getaffinity(0)) or [0]       # the cores this process may use (taskset, a cpuset)
+    jobs = max(1, min(jobs, budget.SLOTS, len(cores)))    # one slot held covers a second seed: never more seeds than slots
     try:
         for s in todo:
             while len([q for q in procs if q[1].poll() is None]) >= jobs:     # at most ``jobs`` seeds at once

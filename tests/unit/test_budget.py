@@ -108,6 +108,21 @@ def test_the_precision_seeds_take_a_slot_each_and_give_every_one_back(slots, tmp
     assert slots.free_slots() == 2 and budget._held_here == 0
 
 
+def test_with_one_slot_the_precision_seeds_run_one_at_a_time(slots, tmp_path, monkeypatch):
+    """One slot (``SILO_YADE_SLOTS=1``, or one core to use): the seed that holds it must not carry the next seed
+    along (a process that holds every slot takes none more), so the seeds run one after the other."""
+    import precision
+    monkeypatch.setattr(slots, "SLOTS", 1)
+    log = tmp_path / "log"
+    fake = tmp_path / "yade"
+    fake.write_text(f"#!/bin/sh\necho start >> {log}\nsleep 0.3\necho end >> {log}\n")
+    fake.chmod(0o755)
+    monkeypatch.setattr(precision, "yade_executable", lambda: str(fake))
+    precision.run_seeds(str(tmp_path / "root"), [101, 102, 103], jobs=2)
+    assert log.read_text().split() == ["start", "end"] * 3
+    assert slots.free_slots() == 1 and budget._held_here == 0
+
+
 def _tickets(b):
     return [x for x in os.listdir(b.SLOT_DIR) if x.startswith("ticket-")]
 
