@@ -73,7 +73,9 @@ def _fit_q_of_head(group, per_run):
     if rows:
         top = rows[-1]
         for row in rows:
-            row["ode_Q_over_Q_ode_tallest"] = row["ode_Q"] / top["ode_Q"]       # normalised as the DEM's
+            # normalised as the DEM's; where the ODE has the flow stopped at the tallest head (a = 1 - mu(I)/tan phi
+            # < 0 on a smooth wall: Q(M) falls to 0 above some mass) there is nothing to normalise by
+            row["ode_Q_over_Q_ode_tallest"] = row["ode_Q"] / top["ode_Q"] if top["ode_Q"] > 0 else None
             row["Q_over_Q_tallest"] = row["Q_kg_per_s"] / top["Q_kg_per_s"]
             row["Q_over_Q_tallest_stderr"] = row["Q_over_Q_tallest"] * math.hypot(
                 row["Q_stderr_kg_per_s"] / row["Q_kg_per_s"], top["Q_stderr_kg_per_s"] / top["Q_kg_per_s"]) \
@@ -107,6 +109,15 @@ def _head_validation(group, per_run, rows) -> list:
     return out
 
 
+def _nan(x):
+    return float("nan") if x is None else x
+
+
+def _ode_ratio(r) -> str:
+    x = r["ode_Q_over_Q_ode_tallest"]
+    return "– (the ODE's flow stops at the tallest head)" if x is None else f"{x:.3f}"
+
+
 def _render_q_of_head(o):
     lines = ["| run | grains | H / Ds | steady s | Q [g/s] | Q / Q(tallest) | ODE: Q / Q(tallest) | ODE: Q / Q_inf | "
              "Q/Q_Bev | ρo/ρb | ρo/ρb (grain mean v_o) | W_d/Q ÷ (wd) | W_d/Q ÷ (wd, measured σ) | ⟨σrr⟩ ÷ Walters | "
@@ -116,7 +127,7 @@ def _render_q_of_head(o):
         wdm = r.get("wd_over_model_measured_pressures")
         lines.append(f"| {r['run']} | {r.get('grains')} | {r['head_over_Ds']:.2f} | {r['steady_duration_s']:.2f} | "
                      f"{1e3 * r['Q_kg_per_s']:.3f} ± {1e3 * r['Q_stderr_kg_per_s']:.3f} | "
-                     f"{common.pm(r, 'Q_over_Q_tallest')} | {r['ode_Q_over_Q_ode_tallest']:.3f} | {r['ode_Q_over_Q_inf']:.3f} | "
+                     f"{common.pm(r, 'Q_over_Q_tallest')} | {_ode_ratio(r)} | {r['ode_Q_over_Q_inf']:.3f} | "
                      f"{r['Q_over_Q_beverloo']:.3f} | "
                      f"{common.pm(r, 'rho_ratio')} | {common.pm(r, 'rho_ratio_grain_mean')} | {common.pm(r, 'wd_over_model')} | {'–' if wdm is None else f'{wdm:.3f}'} | "
                      f"{common.pm(r, 'wall_sigma_rr_mean_Pa_over_walters')} | {common.pm(r, 'base_force_per_silo_area_Pa_over_walters')} |")
@@ -172,7 +183,7 @@ def _panel_relative_q(a, rows, others=()) -> None:
     h = np.array([r["head_over_Ds"] for r in rows])
     a.errorbar(h, [r["Q_over_Q_tallest"] for r in rows], yerr=[r["Q_over_Q_tallest_stderr"] for r in rows],
                fmt="o", capsize=3, label="DEM, steady flow: Q / Q(tallest head)")
-    a.plot(h, [r["ode_Q_over_Q_ode_tallest"] for r in rows], "s--", label="ODE (Walters): Q / Q(tallest head)")
+    a.plot(h, [_nan(r["ode_Q_over_Q_ode_tallest"]) for r in rows], "s--", label="ODE (Walters): Q / Q(tallest head)")
     a.plot(h, [r["ode_Q_over_Q_inf"] for r in rows], "x:", color="C1", label="ODE (Walters): Q / Q_inf")
     for k, o in enumerate(x for x in others if len(x.get("q_of_head") or []) >= 2):
         orow, colour = o["q_of_head"], f"C{4 + k}"
@@ -180,7 +191,7 @@ def _panel_relative_q(a, rows, others=()) -> None:
         ds = f"Ds = {1e3 * o['silo_diameter_m']:g} mm"
         a.errorbar(oh, [r["Q_over_Q_tallest"] for r in orow], yerr=[r["Q_over_Q_tallest_stderr"] for r in orow],
                    fmt="D", mfc="none", color=colour, capsize=3, label=f"DEM, {ds}")
-        a.plot(oh, [r["ode_Q_over_Q_ode_tallest"] for r in orow], "--", color=colour, label=f"ODE (Walters), {ds}")
+        a.plot(oh, [_nan(r["ode_Q_over_Q_ode_tallest"]) for r in orow], "--", color=colour, label=f"ODE (Walters), {ds}")
     a.set_xlabel("head H / Ds")
     a.set_ylabel("relative flow rate")
     a.set_title("(a) Q against the head, relative")
