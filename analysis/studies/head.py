@@ -188,7 +188,8 @@ def _panel_relative_q(a, rows, others=()) -> None:
     for k, o in enumerate(x for x in others if len(x.get("q_of_head") or []) >= 2):
         orow, colour = o["q_of_head"], f"C{4 + k}"
         oh = [r["head_over_Ds"] for r in orow]
-        ds = f"Ds = {1e3 * o['silo_diameter_m']:g} mm"
+        mu = (o.get("mu_I_of_heads") or {}).get("mu")
+        ds = f"Ds = {1e3 * o['silo_diameter_m']:g} mm" + ("" if mu is None else f", μ = {mu:g}")
         a.errorbar(oh, [r["Q_over_Q_tallest"] for r in orow], yerr=[r["Q_over_Q_tallest_stderr"] for r in orow],
                    fmt="D", mfc="none", color=colour, capsize=3, label=f"DEM, {ds}")
         a.plot(oh, [_nan(r["ode_Q_over_Q_ode_tallest"]) for r in orow], "--", color=colour, label=f"ODE (Walters), {ds}")

@@ -170,6 +170,24 @@ def test_the_head_study_compares_steady_q_with_the_tallest_head_and_the_ode(tmp_
     assert head["validation"] == []                   # no free discharge of this silo
 
 
+def test_a_head_series_where_the_ode_has_stopped_the_flow_is_tabled_without_its_ratio(tmp_path):
+    """A smooth wall (mu = 0.1) at the friction series' silo: with the paper's mu(I) = 0.2, a = 1 - mu(I)/tan phi
+    = -1 and the ODE's Q falls to 0 at the taller head (24 g here), so the ODE's Q/Q(tallest) has nothing to be
+    normalised by: none, told as such in the table, where it stopped the analysis with a division by zero."""
+    from analysis.report import report
+    from analysis import studies
+    from analysis.runs.io import load_run
+    rng = np.random.default_rng(5)
+    runs = [load_run(_steady_run(tmp_path, f"h{h:g}", h * 24e-3, 12.0, rng, ds=24e-3, do=10e-3, mu=0.1))
+            for h in (0.97, 1.47)]
+    head = report.build_summary(runs)["across_runs"][report.series_key(studies.get("head"))]
+    rows = head["q_of_head"]
+    assert len(rows) == 2 and rows[-1]["ode_Q"] == 0.0 and rows[0]["ode_Q"] > 0
+    assert [r["ode_Q_over_Q_ode_tallest"] for r in rows] == [None, None]
+    assert rows[-1]["Q_over_Q_tallest"] == 1.0
+    assert "the ODE's flow stops at the tallest head" in "\n".join(head_study._render_q_of_head(head))
+
+
 def test_a_steady_run_at_its_head_against_walters_and_the_dissipation_model(tmp_path):
     from analysis.measures import steady
     from analysis.model import theory
@@ -283,7 +301,7 @@ def test_the_head_figure_sets_another_silos_heads_beside_the_main_series(tmp_pat
     head = summary["across_runs"][report.series_key(studies.get("head"))]
     assert head["silo_diameter_m"] == 10e-3, "the series with the most runs is the main one"
     labels = [t.get_text() for t in head_study._fig_q_of_head(runs[:3], head, summary).axes[0].get_legend().get_texts()]
-    assert "DEM, Ds = 12 mm" in labels and "ODE (Walters), Ds = 12 mm" in labels, labels
+    assert "DEM, Ds = 12 mm, μ = 0.5" in labels and "ODE (Walters), Ds = 12 mm, μ = 0.5" in labels, labels
     alone = head_study._fig_q_of_head(runs[:3], head, dict(summary, across_runs={})).axes[0].get_legend().get_texts()
     assert not any("12 mm" in t.get_text() for t in alone)
 
