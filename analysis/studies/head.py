@@ -115,7 +115,7 @@ def _nan(x):
 
 def _ode_ratio(r) -> str:
     x = r["ode_Q_over_Q_ode_tallest"]
-    return "– (the ODE's flow stops at the tallest head)" if x is None else f"{x:.3f}"
+    return "– (the ODE's flow stops at the tallest head)" if x is None else common.num(x)
 
 
 def _render_q_of_head(o):
